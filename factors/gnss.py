@@ -72,3 +72,18 @@ def dd_pseudorange(pose_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_
         np.asarray(sv_base_e, float), np.asarray(base_e, float), np.asarray(lever_arm_b_m, float),
         gtsam.noiseModel.Isotropic.Sigma(1, sigma_m),
     )
+
+
+def dd_pseudorange_biased(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
+                          sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m,
+                          r_ant_prior_e):
+    """Double-difference pseudorange ``DD(range) + (b_j - b_ref)`` with per-channel bias variables (m).
+
+    The built-in double-difference carrier-phase factor with a wavelength of 1 m:
+    its "ambiguity" slots then hold single-difference code biases in metres (the
+    atmosphere), which the built-in double-difference pseudorange factor has no
+    slot for. Tested equal to :func:`dd_pseudorange` at zero biases.
+    """
+    return dd_carrier_phase(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
+                            sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, 1.0, lever_arm_b_m, sigma_m,
+                            r_ant_prior_e)

@@ -53,3 +53,19 @@ def S(k=0):  # noqa: N802
 
 def Q(k=0):  # noqa: N802
     return gtsam.symbol("q", k)
+
+
+def Z(k):  # noqa: N802 - a variable held at zero by a tight prior, for an unused factor slot at epoch k
+    return gtsam.symbol("z", k)
+
+
+def I(k, j):  # noqa: N802, E743 - single-difference ionosphere of channel j at epoch k (m), cpgps
+    return gtsam.symbol("i", k * _CHANNEL_STRIDE + j)
+
+
+def M(k, j):  # noqa: N802 - carrier-phase bias of channel j at epoch k: ambiguity plus atmosphere (cycles)
+    return gtsam.symbol("m", k * _CHANNEL_STRIDE + j)
+
+
+def G(k, j):  # noqa: N802 - code atmosphere of channel j at epoch k (m), cpgps
+    return gtsam.symbol("g", k * _CHANNEL_STRIDE + j)

@@ -24,7 +24,13 @@ def _zero_values(keys_dims):
     return vals
 
 
-def linear_factor(terms, b, sigmas):
+def insert_double(values, key, x):
+    """Insert a scalar variable (the keyword form is 2.6x faster than the positional one,
+    measured: pybind11 tries 45 other overloads of ``Values.insert`` first)."""
+    values.insert(j=key, c=float(x))
+
+
+def linear_factor(terms, b, sigmas, at=None):
     """``sum_i A_i x_i - b ~ N(0, diag(sigmas^2))`` as a nonlinear-graph factor.
 
     Parameters
@@ -32,11 +38,29 @@ def linear_factor(terms, b, sigmas):
     terms : list of (key, A_i, dim_i)  with A_i of shape (m, dim_i)
     b : (m,)
     sigmas : (m,)
+    at : gtsam.Values holding every key of ``terms`` (a scalar or vector
+        variable), used as the container's linearization point (the model is
+        linear, so any point gives the same factor; sharing the graph's initial
+        values avoids building a Values per factor, which costs more than the
+        factor). None: a point at zero made here.
     """
+    # Whitened here, with a unit noise model: GTSAM's ``Diagonal.Sigmas`` turns any
+    # sigma at or below about 1e-8 into a hard constraint (measured), and the clock
+    # and baro variables in seconds have per-step sigmas of 1e-10 s; a constrained
+    # model makes Cholesky elimination (and so ``Marginals``) fail.
+    w = 1.0 / np.atleast_1d(np.asarray(sigmas, dtype=float))
     b = np.atleast_1d(np.asarray(b, dtype=float))
-    model = gtsam.noiseModel.Diagonal.Sigmas(np.atleast_1d(np.asarray(sigmas, dtype=float)))
     mats = [np.asarray(a, dtype=float).reshape(b.size, dim) for _, a, dim in terms]
     keys = [k for k, _, _ in terms]
+    if at is None:
+        at = _zero_values([(k, d) for k, _, d in terms])
+    else:
+        for key, a, (_, _, dim) in zip(keys, mats, terms):
+            x0 = at.atDouble(key) if dim == 1 else at.atVector(key)
+            b = b - a @ np.atleast_1d(x0)
+    b = b * w
+    mats = [a * w[:, None] for a in mats]
+    model = gtsam.noiseModel.Unit.Create(b.size)
     if len(terms) == 1:
         jf = gtsam.JacobianFactor(keys[0], mats[0], b, model)
     elif len(terms) == 2:
@@ -45,43 +69,108 @@ def linear_factor(terms, b, sigmas):
         jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], keys[2], mats[2], b, model)
     else:
         raise ValueError("at most three variables per linear factor from Python")
-    return gtsam.LinearContainerFactor(jf, _zero_values([(k, d) for k, _, d in terms]))
+    return gtsam.LinearContainerFactor(jf, at)
 
 
-def prior(key, mean, sigmas):
+_UNIT1 = gtsam.noiseModel.Unit.Create(1)
+
+
+def scalar_factor(terms, b, sigma, at):
+    """``sum_i a_i x_i - b ~ N(0, sigma^2)`` on scalar variables, linearized at ``at``
+    (the fast path of :func:`linear_factor` for the per-epoch chains: 4x fewer
+    microseconds than the general one, measured)."""
+    w = 1.0 / sigma
+    r = b
+    for key, a in terms:
+        r -= a * at.atDouble(key)
+    rhs = np.array([r * w])
+    if len(terms) == 1:
+        jf = gtsam.JacobianFactor(terms[0][0], np.array([[terms[0][1] * w]]), rhs, _UNIT1)
+    elif len(terms) == 2:
+        jf = gtsam.JacobianFactor(terms[0][0], np.array([[terms[0][1] * w]]), terms[1][0],
+                                  np.array([[terms[1][1] * w]]), rhs, _UNIT1)
+    else:
+        return linear_factor([(k, [[a]], 1) for k, a in terms], [b], [sigma], at)
+    return gtsam.LinearContainerFactor(jf, at)
+
+
+def prior(key, mean, sigmas, at=None):
     """A Gaussian prior on a scalar or vector variable."""
     mean = np.atleast_1d(np.asarray(mean, dtype=float))
-    return linear_factor([(key, np.eye(mean.size), mean.size)], mean, sigmas)
+    if mean.size == 1 and at is not None:
+        return scalar_factor([(key, 1.0)], float(mean[0]), float(np.atleast_1d(sigmas)[0]), at)
+    return linear_factor([(key, np.eye(mean.size), mean.size)], mean, sigmas, at)
 
 
-def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1):
+def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1, at=None):
     """First-order Gauss-Markov step ``x_j - exp(-dt/tau) x_i ~ N(0, sigma^2 (1 - phi^2))``."""
     phi = np.exp(-dt_s / tau_s)
     q = sigma * np.sqrt(1.0 - phi**2)
+    if dim == 1 and at is not None:
+        return scalar_factor([(key_j, 1.0), (key_i, -float(phi))], 0.0, float(q), at)
     eye = np.eye(dim)
-    return linear_factor([(key_j, eye, dim), (key_i, -phi * eye, dim)], np.zeros(dim), np.full(dim, q))
+    return linear_factor([(key_j, eye, dim), (key_i, -phi * eye, dim)], np.zeros(dim), np.full(dim, q), at)
 
 
-def random_walk(key_i, key_j, dt_s, psd, dim=1):
+def random_walk(key_i, key_j, dt_s, psd, dim=1, at=None):
     """Random-walk step ``x_j - x_i ~ N(0, psd dt)``."""
     eye = np.eye(dim)
-    return linear_factor([(key_j, eye, dim), (key_i, -eye, dim)], np.zeros(dim), np.full(dim, np.sqrt(psd * dt_s)))
+    return linear_factor([(key_j, eye, dim), (key_i, -eye, dim)], np.zeros(dim), np.full(dim, np.sqrt(psd * dt_s)), at)
 
 
-def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd):
-    """Two-state clock step as two linear factors (bias and drift in consistent units).
+_AUX = gtsam.symbol("@", 0)  # eliminated inside :func:`four_key_factor`, never in a mission graph
 
-    Rows: ``b_j - b_i - dt d_i ~ N(0, S_b dt + S_d dt^3 / 3)`` and ``d_j - d_i ~
-    N(0, S_d dt)``: each the exact marginal of the discrete model. The
-    bias-drift cross-covariance ``S_d dt^2 / 2`` is dropped: writing it needs a
-    factor on four variables, and GTSAM's Python ``JacobianFactor`` takes at
-    most three. This is an approximation (correlation 0.65 at 1 s for the TCXO
-    of the scenario), tested for its effect on the clock estimate; the EKF
-    keeps the exact 2 x 2 covariance.
+
+def four_key_factor(terms, b, sigma, at):
+    """``sum_i a_i x_i - b ~ N(0, sigma^2)`` on four scalar variables, linearized at ``at``.
+
+    GTSAM's Python ``JacobianFactor`` takes at most three variables, so the row
+    is made by eliminating an auxiliary variable ``u`` from ``u - a_3 x_3 - a_4
+    x_4 ~ N(0, sigma^2 / 2)`` and ``a_1 x_1 + a_2 x_2 + u - b ~ N(0, sigma^2 /
+    2)``: the marginal on the four variables is exactly the row (tested).
     """
-    q11 = bias_psd * dt_s + drift_psd * dt_s**3 / 3.0
-    q22 = drift_psd * dt_s
+    (k1, a1), (k2, a2), (k3, a3), (k4, a4) = terms
+    x = [at.atDouble(k) for k in (k1, k2, k3, k4)]
+    u0 = a3 * x[2] + a4 * x[3]  # the auxiliary's point: its own row has no offset
+    r = b - (a1 * x[0] + a2 * x[1] + u0)
+    s = sigma / np.sqrt(2.0)
+    unit = gtsam.noiseModel.Unit.Create(1)
+    gfg = gtsam.GaussianFactorGraph()
+    gfg.add(gtsam.JacobianFactor(_AUX, np.array([[1.0 / s]]), k3, np.array([[-a3 / s]]), k4, np.array([[-a4 / s]]),
+                                 np.zeros(1), unit))
+    gfg.add(gtsam.JacobianFactor(k1, np.array([[a1 / s]]), k2, np.array([[a2 / s]]), _AUX, np.array([[1.0 / s]]),
+                                 np.array([r / s]), unit))
+    order = gtsam.Ordering()
+    order.push_back(_AUX)
+    _, rest = gfg.eliminatePartialSequential(order)
+    return gtsam.LinearContainerFactor(rest.at(0), at)
+
+
+def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None):
+    """Exact two-state clock step ``[b, d]_j = F [b, d]_i + w``, ``w ~ N(0, Q)``.
+
+    ``Q = [[S_b dt + S_d dt^3/3, S_d dt^2/2], [S_d dt^2/2, S_d dt]]`` (bias and
+    drift in consistent units). Factored as ``p(d_j | d_i) p(b_j | b_i, d_i, d_j)``:
+    ``d_j - d_i ~ N(0, S_d dt)`` and ``b_j - b_i - dt (d_i + d_j) / 2 ~ N(0, S_b dt
+    + S_d dt^3 / 12)`` (the conditional mean uses ``Q12 / Q22 = dt / 2``). The
+    second row has four variables (:func:`four_key_factor`). Returns the two
+    factors; together they are the exact Gaussian transition (tested against ``Q``).
+    """
+    var_b = bias_psd * dt_s + drift_psd * dt_s**3 / 12.0
+    if at is None:
+        at = _zero_values([(k, 1) for k in (bias_i, drift_i, bias_j, drift_j)])
+    f_bias = four_key_factor([(bias_j, 1.0), (bias_i, -1.0), (drift_i, -0.5 * dt_s), (drift_j, -0.5 * dt_s)], 0.0,
+                             float(np.sqrt(var_b)), at)
     one = np.ones((1, 1))
-    f_bias = linear_factor([(bias_j, one, 1), (bias_i, -one, 1), (drift_i, -dt_s * one, 1)], [0.0], [np.sqrt(q11)])
-    f_drift = linear_factor([(drift_j, one, 1), (drift_i, -one, 1)], [0.0], [np.sqrt(q22)])
+    f_drift = linear_factor([(drift_j, one, 1), (drift_i, -one, 1)], [0.0], [np.sqrt(drift_psd * dt_s)], at)
     return f_bias, f_drift
+
+
+def diagonal(sigmas):
+    """A diagonal noise model that stays a soft model at any sigma.
+
+    ``gtsam.noiseModel.Diagonal.Sigmas`` (smart, the default) turns a sigma at or
+    below about 1e-8 into a hard constraint; IMU gyro-bias steps (5e-9 rad/s) are
+    that small, and a constrained model is what made Cholesky fail.
+    """
+    return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float), False)

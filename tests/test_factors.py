@@ -173,13 +173,31 @@ def test_linear_process_factors_are_exact():
     phi = np.exp(-0.1)
     expected = (1.5 - phi * 2.0) / (3.0 * np.sqrt(1 - phi**2))
     assert f.error(v) == pytest.approx(0.5 * expected**2, rel=1e-12)
-    fb, fd = linear.clock(K.C(0), K.D(0), K.C(1), K.D(1), 1.0, 0.009, 0.0355)
+    # The clock step is the exact two-state transition: error 0.5 w^T Q^-1 w, whatever the
+    # linearization point of the containers.
+    dt, s_b, s_d = 1.0, 0.009, 0.0355
+    q = np.array([[s_b * dt + s_d * dt**3 / 3, s_d * dt**2 / 2], [s_d * dt**2 / 2, s_d * dt]])
     v2 = gtsam.Values()
+    lp = gtsam.Values()
     for k, x in ((K.C(0), 1.0), (K.D(0), 0.5), (K.C(1), 1.6), (K.D(1), 0.45)):
-        v2.insert(k, x)
-    q11 = 0.009 + 0.0355 / 3
-    assert fb.error(v2) == pytest.approx(0.5 * (1.6 - 1.0 - 0.5) ** 2 / q11, rel=1e-12)
-    assert fd.error(v2) == pytest.approx(0.5 * 0.05**2 / 0.0355, rel=1e-12)
+        linear.insert_double(v2, k, x)
+        linear.insert_double(lp, k, -3.0 * x + 0.7)
+    w = np.array([1.6 - 1.0 - 0.5 * dt, 0.45 - 0.5])
+    for at in (None, lp):
+        fb, fd = linear.clock(K.C(0), K.D(0), K.C(1), K.D(1), dt, s_b, s_d, at)
+        assert fb.error(v2) + fd.error(v2) == pytest.approx(0.5 * w @ np.linalg.solve(q, w), rel=1e-10)
+    f4 = linear.four_key_factor([(K.C(0), 2.0), (K.D(0), -1.0), (K.C(1), 0.5), (K.D(1), 3.0)], 0.25, 0.1, lp)
+    row = 2.0 * 1.0 - 0.5 + 0.5 * 1.6 + 3.0 * 0.45 - 0.25
+    assert f4.error(v2) == pytest.approx(0.5 * (row / 0.1) ** 2, rel=1e-10)
+    g1 = linear.gauss_markov(K.C(0), K.C(1), 10.0, 100.0, 3.0, at=lp)
+    assert g1.error(v2) == pytest.approx(0.5 * ((1.6 - np.exp(-0.1) * 1.0) / (3.0 * np.sqrt(1 - np.exp(-0.2)))) ** 2,
+                                         rel=1e-10)
+    # Sigmas of 1e-10 (clock steps in seconds) stay soft models: GTSAM's smart Diagonal would
+    # make them hard constraints, which Cholesky cannot eliminate.
+    tiny = linear.gauss_markov(K.C(0), K.C(1), 1.0, 1e6, 1e-7, at=lp)
+    assert np.isfinite(tiny.error(v2))
+    assert not tiny.linearize(v2).get_model().isConstrained()
+    assert not linear.diagonal([5e-9, 1.0]).isConstrained()
     p = linear.prior(K.T(1), [1.0, 2.0, 3.0], [1.0, 2.0, 4.0])
     v3 = gtsam.Values()
     v3.insert(K.T(1), np.array([2.0, 2.0, 5.0]))

@@ -1,44 +1,53 @@
-"""Factor-graph estimators: graph construction from a Mission and batch smoothing.
+"""Factor-graph estimators: whole-mission batch smoothing, iSAM2 and fixed-lag.
 
-One graph for the whole mission (see :mod:`factors` for the variables and how
-each factor is evaluated):
+One graph model for all three (see :mod:`factors` for the variables and how
+each factor is evaluated), built epoch by epoch by :class:`GraphBuilder`, so
+the batch smoother and the online estimators hold the same factors:
 
 - keyframes at the GNSS epochs, joined by ``ImuFactor``s preintegrated from
   the Mission's IMU increments, with the IMU bias constant over segments
   (300 s by default) linked by random-walk factors;
 - baro factors and the baro error's Gauss-Markov chain;
 - pseudoranges (sgps: raw; dgps: station-corrected) with the receiver clock
-  (bias and drift chain), one Gauss-Markov correlated range error per channel
-  (restarted when the channel's satellite changes), and for dgps the station
-  troposphere; cpgps: double-difference carrier phase with one float
-  ambiguity per tracking arc (cycles) and double-difference pseudorange;
+  (exact bias-drift transition) and one Gauss-Markov correlated range error
+  per channel (restarted when the channel's satellite changes), and for dgps
+  the station troposphere; cpgps: double-difference carrier phase with one
+  float ambiguity per tracking arc (cycles) and double-difference
+  pseudorange;
 - SAR range / range-rate factors on the target and SAR bias variables;
-- priors equal to the EKF's initial covariance, so both start from the same
-  information.
+- priors equal to the EKF's initial covariance (the Mission's alignment and
+  sensor spec), so both start from the same information.
 
-Initial values: the EKF solution at the keyframes (a CHOICE: a free-inertial
-INS drifts by hundreds of metres vertically over 1,200 s; the EKF is the INS
-with its errors corrected, and the smoother's optimum does not depend on
-where Levenberg-Marquardt starts when it converges).
+Where the estimators differ is only in which guess of the aircraft state the
+builder uses to linearize its bookkeeping (Earth-rate and Coriolis
+compensation of the IMU increments, gravity, Sagnac terms, elevations):
 
-STATE OF THIS MODULE (work in progress, issue 6): the graph builds and
-Levenberg-Marquardt (multifrontal QR) converges, but ``gtsam.Marginals``
-(Cholesky) reports an indeterminate system near the IMU-bias variables, so
-the covariances of the returned Estimate are NaN until that is solved (the
-clock and baro variables in seconds beside metres are the first suspect).
-There is no iSAM2 or fixed-lag estimator yet.
+- ``batch`` takes the EKF solution at the keyframes as initial values (a
+  CHOICE: a free-inertial INS drifts by hundreds of metres vertically over
+  1,200 s; the EKF is the causal INS with its errors corrected, and the
+  smoother's optimum does not depend on where Levenberg-Marquardt starts);
+- ``isam2`` and ``fixed_lag`` predict each new keyframe from their own
+  estimate of the previous one (nothing from the future, nothing from the
+  EKF).
+
+Covariances come from a QR elimination of the linearized graph (a square-root
+method): the inertial chain is so stiff (relative positions known to 1e-5 m
+over a second, absolute ones to metres) that the Cholesky factorization of the
+information matrix, which ``gtsam.Marginals`` uses, reports an indeterminate
+system on missions of a few hundred seconds (measured), while the square root
+has half the condition number's exponent.
 
 The models are the EKF's (``fgsar.measurements``, tested against the
-factors), with two documented differences: the clock step drops the
-bias-drift cross-covariance (``factors.linear.clock``), and the cpgps
-double-difference atmosphere is not a variable (the built-in carrier-phase
-factor has no slot for it).
+factors), with one documented difference: the cpgps double-difference
+atmosphere is not a variable (the built-in carrier-phase factor has no slot for
+it), so the graph has no counterpart of the EKF's per-channel
+single-difference ionosphere states.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
@@ -50,26 +59,70 @@ from factors import imu as fimu
 from factors import keys as K
 from factors import linear, sar
 from fgsar import earth
+from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
 from fgsar.measurements import elevation, iono_obliquity, tropo_mapping
 from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
-ZERO = gtsam.symbol("z", 0)  # a variable fixed at zero for unused factor slots
+ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
+ESTIMATORS = ("batch", "isam2", "fixed-lag")
 
 
 @dataclass(frozen=True)
 class GraphOptions:
-    """Structure of the graph."""
+    """Structure of the graph and settings of its solvers."""
 
     range_bias_states: bool = True
     dd_code: bool = True
     #: IMU bias held constant over segments of this length, linked by random-walk
-    #: factors (a CHOICE: one bias per keyframe makes the gyro-bias chain so stiff,
-    #: 5e-10 rad/s per step, that Cholesky reports an indeterminate system).
+    #: factors (a CHOICE: a bias per keyframe adds 6 variables per epoch for a
+    #: quantity that drifts over an hour; 300 s keeps the bias dynamics and the
+    #: graph small).
     bias_segment_s: float = 300.0
-    max_iterations: int = 20
+    max_iterations: int = 30
+    #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
+    #: 0.5 s pseudorange correlation many times over).
+    lag_s: float = 60.0
+    #: iSAM2 relinearization thresholds on the tangent-space delta, by variable type (a CHOICE,
+    #: measured on the U-2 mission: the models are nonlinear in attitude, almost linear in
+    #: position and velocity (pseudorange curvature 1/(2 x 20,000 km), the IMU factor through
+    #: the attitude only) and exactly linear in the clock, baro, range-error, ambiguity and SAR
+    #: bias variables; GTSAM's single 0.1 relinearized hundreds of variables every tenth epoch,
+    #: p99 update 270 ms, against 16-23 ms with these).
+    relin_rotation_rad: float = 0.002
+    relin_translation_m: float = 10.0
+    relin_velocity_threshold_mps: float = 1.0
+    relin_target_m: float = 10.0
+    #: iSAM2 wildfire threshold for updating old variables' deltas (a CHOICE: the online
+    #: answer reads only the newest variables, at the root, which are always exact; the
+    #: smoothed answer uses a full back-substitution).
+    wildfire: float = 0.1
+    #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
+    #: evaluated at a guess of the trajectory; when the solution is farther than these from
+    #: the guess, the IMU factors are rebuilt at the solution and the solve repeated (a CHOICE:
+    #: 5 cm moves gravity by 1.5e-7 m/s^2, 5 mm/s the Coriolis term by 7e-7 m/s^2).
+    relin_position_m: float = 0.05
+    relin_velocity_mps: float = 0.005
+    max_outer: int = 4
+    #: Marginal covariances of the aircraft at every epoch (batch, and the final
+    #: smoothed iSAM2 solution). Off: NaN covariances, faster.
+    covariances: bool = True
+
+
+@dataclass
+class Nav:
+    """A guess of the aircraft state at a keyframe (ECEF)."""
+
+    C_eb: np.ndarray
+    r_e: np.ndarray
+    v_e: np.ndarray
+
+    @classmethod
+    def from_values(cls, values, k):
+        pose = values.atPose3(K.X(k))
+        return cls(pose.rotation().matrix(), pose.translation(), values.atVector(K.V(k)))
 
 
 @dataclass
@@ -78,6 +131,7 @@ class MissionGraph:
     initial: gtsam.Values
     n_epochs: int
     n_custom_factors: int
+    builder: GraphBuilder = field(repr=False, default=None)
 
 
 def _pose_prior_cov(c_nb, pos_sigma_n, att_sigma_n):
@@ -89,152 +143,342 @@ def _pose_prior_cov(c_nb, pos_sigma_n, att_sigma_n):
     return cov
 
 
-def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions()) -> MissionGraph:
-    """Build the whole-mission graph and its initial values."""
-    validate_mission(mission)
-    s = mission.spec
-    g = mission.gnss
-    rcv = mission.receiver
-    graph = gtsam.NonlinearFactorGraph()
-    vals = gtsam.Values()
-    n = g.time_s.size
-    t_imu = mission.imu.time_s
-    step = float(np.median(np.diff(t_imu)))
-    idx = np.clip(np.round((g.time_s - t_imu[0]) / step).astype(int), 0, t_imu.size - 1)
+class GraphBuilder:
+    """Builds the mission graph one epoch at a time.
 
-    vals.insert(ZERO, 0.0)
-    graph.add(linear.prior(ZERO, [0.0], [1e-6]))
-    lla0 = earth.ecef_to_geodetic(init.position_e_m)
+    ``first(nav0)`` returns the factors and new values of epoch 0 (priors
+    included); ``step(k, nav_prev, nav_k=None, bias=None)`` those of epoch
+    ``k``: the IMU factor from ``k - 1``, the process-model steps, and the
+    measurements at ``k``. ``nav_prev`` is the guess of the state at ``k - 1``
+    used to compensate the increments; ``nav_k`` the guess at ``k`` (None:
+    predicted by the preintegration from ``nav_prev`` and ``bias``). Every
+    value ever inserted is kept in ``self.values`` (the initial values of a
+    batch solve).
+    """
 
-    # --------------------------------------------------------------- states
-    for k in range(n):
-        vals.insert(K.X(k), gtsam.Pose3(gtsam.Rot3(init.C_eb[k]), init.position_e_m[k]))
-        vals.insert(K.V(k), init.velocity_e_mps[k])
-        vals.insert(K.H(k), 0.0)
-    seg = np.floor((g.time_s - g.time_s[0]) / options.bias_segment_s + 1e-9).astype(int)
-    for b in range(seg[-1] + 1):
-        vals.insert(K.B(b), gtsam.imuBias.ConstantBias())
-    al = mission.alignment
-    c_en0 = earth.ned_to_ecef_matrix(lla0[0, 0], lla0[0, 1])
-    c_nb0 = c_en0.T @ init.C_eb[0]
-    graph.add(gtsam.PriorFactorPose3(K.X(0), vals.atPose3(K.X(0)), gtsam.noiseModel.Gaussian.Covariance(
-        _pose_prior_cov(c_nb0, al.position_sigma_m, al.attitude_sigma_rad))))
-    vcov = c_en0 @ np.diag(al.velocity_sigma_mps**2) @ c_en0.T
-    graph.add(gtsam.PriorFactorVector(K.V(0), init.velocity_e_mps[0], gtsam.noiseModel.Gaussian.Covariance(vcov)))
-    bias_sig = np.concatenate([np.full(3, s.accel_bias_sigma_mps2), np.full(3, s.gyro_bias_sigma_rps)])
-    graph.add(gtsam.PriorFactorConstantBias(K.B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(bias_sig)))
-    graph.add(linear.prior(K.H(0), [0.0], [s.baro_gm_sigma_m / C_MPS]))
-
-    # ----------------------------------------------------------------- IMU
-    gyro_rw = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
-    acc_rw = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
-    for b in range(seg[-1]):
-        rw = np.sqrt(np.concatenate([np.full(3, acc_rw), np.full(3, gyro_rw)]) * options.bias_segment_s)
-        graph.add(gtsam.BetweenFactorConstantBias(K.B(b), K.B(b + 1), gtsam.imuBias.ConstantBias(),
-                                                  gtsam.noiseModel.Diagonal.Sigmas(rw)))
-    for k in range(n - 1):
-        a, b = idx[k], idx[k + 1]
-        dt = np.diff(t_imu[a : b + 1])
-        dth = mission.imu.dtheta_b_rad[a:b]
-        rel = Rotation.from_rotvec(np.vstack([np.zeros(3), np.cumsum(dth, axis=0)[:-1]])).as_matrix()
-        c_eb = init.C_eb[k] @ rel
-        frac = (np.arange(b - a) + 0.5) / max(b - a, 1)
-        v_e = init.velocity_e_mps[k] * (1 - frac)[:, None] + init.velocity_e_mps[k + 1] * frac[:, None]
-        dth_e, dv_e = fimu.earth_frame_increments(dth, mission.imu.dv_b_mps[a:b], dt, c_eb, v_e, earth.OMEGA_IE_E)
-        r_mid = 0.5 * (init.position_e_m[k] + init.position_e_m[k + 1])
-        p = fimu.plain_params(earth.gravity_ecef(r_mid), s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts)
-        pim = fimu.preintegrate(p, dth_e, dv_e, dt)
-        graph.add(fimu.imu_factor_shared_bias(K.X(k), K.V(k), K.X(k + 1), K.V(k + 1), K.B(int(seg[k])), pim))
-        dtk = g.time_s[k + 1] - g.time_s[k]
-        graph.add(linear.gauss_markov(K.H(k), K.H(k + 1), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS))
-
-    # ---------------------------------------------------------------- baro
-    kb = np.searchsorted(g.time_s, mission.baro.time_s - 1e-6)
-    for j, k in enumerate(kb):
-        if k < n and abs(g.time_s[k] - mission.baro.time_s[j]) < 1e-6:
-            graph.add(fbaro.baro_factor(K.X(k), K.H(k), mission.baro.altitude_m[j], lla0[k, 0], s.baro_noise_sigma_m))
-
-    # ---------------------------------------------------------------- GNSS
-    lever = s.gps_lever_arm_b_m
-    r_ant0 = init.position_e_m + np.einsum("nij,j->ni", init.C_eb, lever)
-    if rcv in ("sgps", "dgps"):
-        _add_pseudoranges(graph, vals, mission, r_ant0, options)
-    else:
-        _add_double_differences(graph, vals, mission, r_ant0, options)
-
-    # ----------------------------------------------------------------- SAR
-    n_custom = 0
-    for j, tid in enumerate(mission.targets.target_id):
-        vals.insert(K.T(int(tid)), mission.targets.position_e_m[j])
-        graph.add(gtsam.PriorFactorPoint3(K.T(int(tid)), mission.targets.position_e_m[j],
-                                          gtsam.noiseModel.Gaussian.Covariance(mission.targets.covariance_e_m2[j])))
-    vals.insert(K.S(), 0.0)
-    vals.insert(K.Q(), 0.0)
-    graph.add(linear.prior(K.S(), [0.0], [s.sar_range_bias_sigma_m]))
-    graph.add(linear.prior(K.Q(), [0.0], [s.sar_range_rate_bias_sigma_mps]))
-    for j, t in enumerate(mission.sar.time_s):
-        k = int(np.argmin(np.abs(g.time_s - t)))
-        i_imu = int(np.clip(np.round((t - t_imu[0]) / step), 1, t_imu.size - 1))
-        w_ib = mission.imu.dtheta_b_rad[i_imu - 1] / step
-        w_eb = w_ib - init.C_eb[k].T @ earth.OMEGA_IE_E
-        rng, rr = mission.sar.range_m[j], mission.sar.range_rate_mps[j]
-        r_sig = np.sqrt(s.sar_range_sigma_m**2 + (rng * s.sar_propagation_speed_sigma) ** 2)
-        rr_sig = np.sqrt(s.sar_range_rate_sigma_mps**2 + rr**2 * (s.sar_propagation_speed_sigma**2 + s.sar_frequency_sigma**2))
-        graph.add(sar.sar_factor(K.X(k), K.V(k), K.T(int(mission.sar.target_id[j])), K.S(), K.Q(), rng, rr,
-                                 s.sar_lever_arm_b_m, w_eb, r_sig, rr_sig))
-        n_custom += 1
-    return MissionGraph(graph, vals, n, n_custom)
-
-
-def _channel_sigma2(mission, r_ant, k, rcv):
-    """Per-channel correlated range-error variance (the EKF's budget) at epoch k."""
-    s = mission.spec
-    g = mission.gnss
-    sv = g.rover.sv_position_e_m[k]
-    el = elevation(r_ant[None], sv[None])[0]
-    h_r = earth.ecef_to_geodetic(r_ant)[2]
-    f_r = iono_obliquity(el, h_r)
-    trop_r = s.tropo_zenith_sigma_m * np.exp(-max(h_r, 0) / s.tropo_scale_height_m) * tropo_mapping(np.maximum(el, 0.05))
-    if rcv == "sgps":
-        return s.sv_clock_sigma_m**2 + s.ephemeris_sigma_m**2 + (f_r * s.iono_zenith_sigma_m) ** 2 + trop_r**2
-    el_b = elevation(g.base_position_e_m[None], g.base.sv_position_e_m[k][None])[0]
-    h_b = earth.ecef_to_geodetic(g.base_position_e_m)[2]
-    f_b = iono_obliquity(el_b, h_b)
-    d = np.linalg.norm(r_ant - g.base_position_e_m)
-    return ((f_r - f_b) * s.iono_zenith_sigma_m) ** 2 + (f_b * s.iono_gradient_sigma * d) ** 2 + trop_r**2
-
-
-def _add_pseudoranges(graph, vals, mission, r_ant0, options):
-    s = mission.spec
-    g = mission.gnss
-    rcv = mission.receiver
-    n = g.time_s.size
-    k_clk = 2.0 if rcv == "dgps" else 1.0
-    tau = s.pseudorange_correlation_time_s
-    h_b = earth.ecef_to_geodetic(g.base_position_e_m)[2] if rcv == "dgps" else 0.0
-    trop_sigma = s.tropo_zenith_sigma_m * np.exp(-max(h_b, 0.0) / s.tropo_scale_height_m)
-    for k in range(n):
-        vals.insert(K.C(k), 0.0)
-        vals.insert(K.D(k), 0.0)
+    def __init__(self, mission: Mission, options: GraphOptions = GraphOptions()):
+        self.m = mission
+        self.opt = options
+        self.s = s = mission.spec
+        g = mission.gnss
+        self.t = g.time_s
+        self.n = self.t.size
+        t_imu = mission.imu.time_s
+        if self.t[0] < t_imu[0] - 1e-9 or self.t[-1] > t_imu[-1] + 1e-9:
+            raise FgsarError(
+                f"mission: GNSS epochs span {self.t[0]:.3f}..{self.t[-1]:.3f} s but the IMU only "
+                f"{t_imu[0]:.3f}..{t_imu[-1]:.3f} s; the graph needs IMU data between all keyframes"
+            )
+        self.t_imu = t_imu
+        self.idx = np.searchsorted(t_imu, self.t - 1e-9)
+        off = np.abs(t_imu[np.clip(self.idx, 0, t_imu.size - 1)] - self.t)
+        if np.any(off > 1e-6):
+            k = int(np.argmax(off))
+            raise FgsarError(
+                f"mission: GNSS epoch {k} at {self.t[k]:.6f} s falls between IMU samples; the graph keyframes "
+                f"at IMU sample times (resample the GNSS epochs, or the IMU, so they coincide)"
+            )
+        if abs(mission.alignment.time_s - self.t[0]) > 1e-6:
+            raise FgsarError(
+                f"mission: the alignment is at {mission.alignment.time_s:.6f} s but the first GNSS epoch at "
+                f"{self.t[0]:.6f} s; the graph's priors sit on the first keyframe"
+            )
+        self.seg = np.floor((self.t - self.t[0]) / options.bias_segment_s + 1e-9).astype(int)
+        self.values = gtsam.Values()
+        self.n_custom = 0
+        # Measurements at each keyframe.
+        self.baro_at = self._assign(mission.baro.time_s, "baro")
+        self.sar_at = self._assign(mission.sar.time_s, "sar")
+        # IMU noise.
+        self.gyro_rw_psd = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
+        self.acc_rw_psd = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
+        # GNSS bookkeeping (channel arcs), advanced by the steps in order.
+        m = g.sv_id.shape[1]
+        self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
+        self.arc = np.zeros(m, dtype=int)
+        self.next_arc = 0
+        rcv = mission.receiver
+        self.k_clk = 2.0 if rcv == "dgps" else 1.0
         if rcv == "dgps":
-            vals.insert(K.W(k), 0.0)
-    graph.add(linear.prior(K.C(0), [0.0], [np.sqrt(k_clk) * s.clock_bias0_sigma_m / C_MPS]))
-    graph.add(linear.prior(K.D(0), [0.0], [np.sqrt(k_clk) * s.clock_drift0_sigma_mps / C_MPS]))
-    if rcv == "dgps":
-        graph.add(linear.prior(K.W(0), [0.0], [trop_sigma]))
-    sig_pr = s.pseudorange_sigma_m if rcv == "sgps" else np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
-    prev_ids = np.zeros(g.sv_id.shape[1], dtype=g.sv_id.dtype)
-    for k in range(n):
-        if k > 0:
-            dt = g.time_s[k] - g.time_s[k - 1]
-            for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dt,
-                                  k_clk * s.clock_bias_psd_m2ps / C_MPS**2, k_clk * s.clock_drift_psd_m2ps3 / C_MPS**2):
+            self.trop_sigma_m = self._station_trop_sigma()
+        self._next = 0
+        self.imu_local = -1  # index of the IMU factor in the graph returned by the last step()
+        self.guess: dict[int, Nav] = {}  # the state guess each IMU factor k+1 was compensated with
+        self._prepared: dict = {}
+
+    def _assign(self, times, what):
+        """Map each sample time to its keyframe (the nearest epoch, within half an epoch)."""
+        out: dict[int, list[int]] = {}
+        if times.size == 0:
+            return out
+        k = np.clip(np.searchsorted(self.t, times), 1, self.n - 1) if self.n > 1 else np.zeros(times.size, int)
+        if self.n > 1:
+            k = np.where(np.abs(self.t[k - 1] - times) <= np.abs(self.t[k] - times), k - 1, k)
+        spacing = np.median(np.diff(self.t)) if self.n > 1 else 1.0
+        for j, (kk, tt) in enumerate(zip(k, times)):
+            if abs(self.t[kk] - tt) > 0.5 * spacing + 1e-9:
+                raise FgsarError(
+                    f"mission: {what} record {j} at {tt:.3f} s is more than half an epoch from any GNSS epoch; "
+                    f"the graph places {what} measurements at keyframes"
+                )
+            out.setdefault(int(kk), []).append(j)
+        return out
+
+    # ------------------------------------------------------------ helpers
+    def _new(self, values, key, x):
+        linear.insert_double(values, key, x)
+
+    def _commit(self, values):
+        self.values.insert(values)
+
+    # -------------------------------------------------------------- epoch 0
+    def first(self, nav0: Nav):
+        if self._next != 0:
+            raise RuntimeError("first() must be called once, before step()")
+        s, m = self.s, self.m
+        graph = gtsam.NonlinearFactorGraph()
+        vals = gtsam.Values()
+        vals.insert(K.X(0), gtsam.Pose3(gtsam.Rot3(nav0.C_eb), nav0.r_e))
+        vals.insert(K.V(0), np.asarray(nav0.v_e, dtype=float))
+        vals.insert(K.B(0), gtsam.imuBias.ConstantBias())
+        self._new(vals, K.H(0), 0.0)
+        for j, tid in enumerate(m.targets.target_id):
+            vals.insert(K.T(int(tid)), m.targets.position_e_m[j])
+        self._new(vals, K.S(), 0.0)
+        self._new(vals, K.Q(), 0.0)
+        rcv = m.receiver
+        if rcv in ("sgps", "dgps"):
+            self._new(vals, K.C(0), 0.0)
+            self._new(vals, K.D(0), 0.0)
+            if rcv == "dgps":
+                self._new(vals, K.W(0), 0.0)
+        self._commit(vals)
+        at = self.values
+        # The priors are the Mission's alignment (the EKF's initial state and covariance),
+        # whatever guess ``nav0`` the values start from.
+        al = m.alignment
+        lla0 = earth.ecef_to_geodetic(al.position_e_m)
+        c_en0 = earth.ned_to_ecef_matrix(lla0[0], lla0[1])
+        c_nb0 = c_en0.T @ al.C_eb
+        graph.add(gtsam.PriorFactorPose3(K.X(0), gtsam.Pose3(gtsam.Rot3(al.C_eb), al.position_e_m),
+                                         gtsam.noiseModel.Gaussian.Covariance(
+                                             _pose_prior_cov(c_nb0, al.position_sigma_m, al.attitude_sigma_rad))))
+        vcov = c_en0 @ np.diag(al.velocity_sigma_mps**2) @ c_en0.T
+        graph.add(gtsam.PriorFactorVector(K.V(0), np.asarray(al.velocity_e_mps, float),
+                                          gtsam.noiseModel.Gaussian.Covariance(vcov)))
+        bias_sig = np.concatenate([np.full(3, s.accel_bias_sigma_mps2), np.full(3, s.gyro_bias_sigma_rps)])
+        graph.add(gtsam.PriorFactorConstantBias(K.B(0), gtsam.imuBias.ConstantBias(), linear.diagonal(bias_sig)))
+        graph.add(linear.prior(K.H(0), [0.0], [s.baro_gm_sigma_m / C_MPS], at))
+        for j, tid in enumerate(m.targets.target_id):
+            graph.add(gtsam.PriorFactorPoint3(K.T(int(tid)), m.targets.position_e_m[j],
+                                              gtsam.noiseModel.Gaussian.Covariance(m.targets.covariance_e_m2[j])))
+        graph.add(linear.prior(K.S(), [0.0], [s.sar_range_bias_sigma_m], at))
+        graph.add(linear.prior(K.Q(), [0.0], [s.sar_range_rate_bias_sigma_mps], at))
+        if rcv in ("sgps", "dgps"):
+            graph.add(linear.prior(K.C(0), [0.0], [np.sqrt(self.k_clk) * s.clock_bias0_sigma_m / C_MPS], at))
+            graph.add(linear.prior(K.D(0), [0.0], [np.sqrt(self.k_clk) * s.clock_drift0_sigma_mps / C_MPS], at))
+            if rcv == "dgps":
+                graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
+        extra = self._measurements(0, nav0, graph)
+        if extra.size():
+            vals.insert(extra)
+        self._next = 1
+        return graph, vals
+
+    # --------------------------------------------------------------- epochs
+    def _compensate(self, ks, C_prev, r_prev, v_prev):
+        """Earth-frame increments of the intervals ending at keyframes ``ks`` (vectorized).
+
+        ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e).
+        """
+        ks = np.asarray(ks)
+        starts, ends = self.idx[ks - 1], self.idx[ks]
+        counts = ends - starts
+        owner = np.repeat(np.arange(ks.size), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        sidx = np.arange(counts.sum()) - first + starts[owner]
+        imu = self.m.imu
+        dt = self.t_imu[sidx + 1] - self.t_imu[sidx]
+        dth = imu.dtheta_b_rad[sidx]
+        dv = imu.dv_b_mps[sidx]
+
+        def excl_cumsum(x):  # per-interval cumulative sum before each sample
+            c = np.cumsum(x, axis=0)
+            start = (c - x)[first]
+            return c - x - start
+
+        rel = Rotation.from_rotvec(excl_cumsum(dth)).as_matrix()
+        c_eb = np.asarray(C_prev)[owner] @ rel
+        span = self.t[ks] - self.t[ks - 1]
+        g_e = earth.gravity_ecef(np.asarray(r_prev) + 0.5 * span[:, None] * np.asarray(v_prev))
+        # Velocity along the interval from the increments themselves (causal), for the Coriolis term.
+        tau = excl_cumsum(dt[:, None])[:, 0] + 0.5 * dt
+        dv_e = np.einsum("nij,nj->ni", c_eb, dv)
+        v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
+        dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
+        cuts = np.cumsum(counts)[:-1]
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e))
+
+    def prepare(self, guesses):
+        """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
+        ks = np.arange(1, self.n)
+        if ks.size:
+            navs = [guesses(k - 1) for k in ks]
+            out = self._compensate(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
+                                   np.stack([g.v_e for g in navs]))
+            self._prepared = {int(k): (navs[i], out[i]) for i, k in enumerate(ks)}
+
+    def preintegrate(self, k, nav_prev: Nav):
+        """Preintegrated IMU measurements from keyframe k-1 to k, compensated with ``nav_prev``."""
+        s = self.s
+        hit = self._prepared.pop(k, None)
+        if hit is not None and hit[0] is nav_prev:
+            dth_e, dv_c, dt, g_e = hit[1]
+        else:
+            dth_e, dv_c, dt, g_e = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
+        p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts)
+        return fimu.preintegrate(p, dth_e, dv_c, dt)
+
+    def _imu(self, k, pim):
+        return fimu.imu_factor_shared_bias(K.X(k - 1), K.V(k - 1), K.X(k), K.V(k), K.B(int(self.seg[k - 1])), pim)
+
+    def imu_factor(self, k, nav_prev: Nav):
+        """The IMU factor from keyframe k-1 to k, compensated with ``nav_prev`` (for relinearizing)."""
+        self.guess[k - 1] = nav_prev
+        return self._imu(k, self.preintegrate(k, nav_prev))
+
+    def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None):
+        if k != self._next:
+            raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
+        s, m = self.s, self.m
+        graph = gtsam.NonlinearFactorGraph()
+        vals = gtsam.Values()
+        pim = self.preintegrate(k, nav_prev)
+        self.guess[k - 1] = nav_prev
+        if nav_k is None:
+            bias = gtsam.imuBias.ConstantBias() if bias is None else bias
+            pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e), bias)
+            nav_k = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
+        vals.insert(K.X(k), gtsam.Pose3(gtsam.Rot3(nav_k.C_eb), nav_k.r_e))
+        vals.insert(K.V(k), np.asarray(nav_k.v_e, dtype=float))
+        new_seg = self.seg[k] != self.seg[k - 1]
+        if new_seg:
+            vals.insert(K.B(int(self.seg[k])), gtsam.imuBias.ConstantBias() if bias is None else bias)
+        self._new(vals, K.H(k), 0.0)
+        rcv = m.receiver
+        if rcv in ("sgps", "dgps"):
+            self._new(vals, K.C(k), 0.0)
+            self._new(vals, K.D(k), 0.0)
+            if rcv == "dgps":
+                self._new(vals, K.W(k), 0.0)
+        self._commit(vals)
+        at = self.values
+        dtk = float(self.t[k] - self.t[k - 1])
+        if new_seg:
+            rw = np.sqrt(np.concatenate([np.full(3, self.acc_rw_psd), np.full(3, self.gyro_rw_psd)])
+                         * self.opt.bias_segment_s)
+            graph.add(gtsam.BetweenFactorConstantBias(K.B(int(self.seg[k - 1])), K.B(int(self.seg[k])),
+                                                      gtsam.imuBias.ConstantBias(), linear.diagonal(rw)))
+        self.imu_local = graph.size()
+        graph.add(self._imu(k, pim))
+        graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at))
+        if rcv in ("sgps", "dgps"):
+            for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dtk, self.k_clk * s.clock_bias_psd_m2ps / C_MPS**2,
+                                  self.k_clk * s.clock_drift_psd_m2ps3 / C_MPS**2, at):
                 graph.add(f)
             if rcv == "dgps":
-                graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dt, s.tropo_tau_s, trop_sigma))
+                graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
+        new_vals = self._measurements(k, nav_k, graph)
+        if new_vals.size():
+            vals.insert(new_vals)
+        self._next = k + 1
+        return graph, vals, nav_k
+
+    # --------------------------------------------------------- measurements
+    def _measurements(self, k, nav_k: Nav, graph):
+        """Baro, GNSS and SAR factors of epoch k; returns the values of variables they add."""
+        m, s = self.m, self.s
+        extra = gtsam.Values()
+        lla = earth.ecef_to_geodetic(nav_k.r_e)
+        for j in self.baro_at.get(k, ()):
+            alt = m.baro.altitude_m[j]
+            dt = m.baro.time_s[j] - self.t[k]
+            if dt != 0.0:  # move the sample to the keyframe with the guessed vertical speed
+                up = np.array([np.cos(lla[0]) * np.cos(lla[1]), np.cos(lla[0]) * np.sin(lla[1]), np.sin(lla[0])])
+                alt = alt - float(up @ nav_k.v_e) * dt
+            graph.add(fbaro.baro_factor(K.X(k), K.H(k), alt, lla[0], s.baro_noise_sigma_m))
+        r_ant = nav_k.r_e + nav_k.C_eb @ s.gps_lever_arm_b_m
+        if m.receiver in ("sgps", "dgps"):
+            self._pseudoranges(k, r_ant, graph, extra)
+        else:
+            self._double_differences(k, r_ant, graph, extra)
+        for j in self.sar_at.get(k, ()):
+            self._sar(k, j, nav_k, graph)
+        return extra
+
+    def _sar(self, k, j, nav_k, graph):
+        m, s = self.m, self.s
+        t = m.sar.time_s[j]
+        step = float(np.median(np.diff(self.t_imu)))
+        i_imu = int(np.clip(np.round((t - self.t_imu[0]) / step), 1, self.t_imu.size - 1))
+        w_ib = m.imu.dtheta_b_rad[i_imu - 1] / step
+        w_eb = w_ib - nav_k.C_eb.T @ earth.OMEGA_IE_E
+        rng, rr = float(m.sar.range_m[j]), float(m.sar.range_rate_mps[j])
+        dt = t - self.t[k]
+        if dt != 0.0:
+            # First-order move of the look to the keyframe: range by its rate, range rate by
+            # (|v|^2 - rr^2) / range (straight flight); the neglected term is the LOS
+            # acceleration times dt^2 / 2 (under 0.1 m for half a second of a 1.5 deg/s turn).
+            rr_dot = (float(nav_k.v_e @ nav_k.v_e) - rr**2) / rng
+            rng, rr = rng - rr * dt, rr - rr_dot * dt
+        r_sig = np.sqrt(s.sar_range_sigma_m**2 + (rng * s.sar_propagation_speed_sigma) ** 2)
+        rr_sig = np.sqrt(s.sar_range_rate_sigma_mps**2 + rr**2 * (s.sar_propagation_speed_sigma**2 + s.sar_frequency_sigma**2))
+        graph.add(sar.sar_factor(K.X(k), K.V(k), K.T(int(m.sar.target_id[j])), K.S(), K.Q(), rng, rr,
+                                 s.sar_lever_arm_b_m, w_eb, r_sig, rr_sig))
+        self.n_custom += 1
+
+    def _channel_sigma2(self, r_ant, k):
+        """Per-channel correlated range-error variance (the EKF's budget) at epoch k."""
+        s = self.s
+        g = self.m.gnss
+        rcv = self.m.receiver
+        sv = g.rover.sv_position_e_m[k]
+        el = elevation(r_ant[None], sv[None])[0]
+        h_r = earth.ecef_to_geodetic(r_ant)[2]
+        f_r = iono_obliquity(el, h_r)
+        trop_r = s.tropo_zenith_sigma_m * np.exp(-max(h_r, 0) / s.tropo_scale_height_m) * tropo_mapping(np.maximum(el, 0.05))
+        if rcv == "sgps":
+            return s.sv_clock_sigma_m**2 + s.ephemeris_sigma_m**2 + (f_r * s.iono_zenith_sigma_m) ** 2 + trop_r**2
+        el_b = elevation(g.base_position_e_m[None], g.base.sv_position_e_m[k][None])[0]
+        h_b = earth.ecef_to_geodetic(g.base_position_e_m)[2]
+        f_b = iono_obliquity(el_b, h_b)
+        d = np.linalg.norm(r_ant - g.base_position_e_m)
+        return ((f_r - f_b) * s.iono_zenith_sigma_m) ** 2 + (f_b * s.iono_gradient_sigma * d) ** 2 + trop_r**2
+
+    def _pseudoranges(self, k, r_ant, graph, extra):
+        s, g, opt = self.s, self.m.gnss, self.opt
+        rcv = self.m.receiver
+        tau = s.pseudorange_correlation_time_s
+        sig_pr = s.pseudorange_sigma_m if rcv == "sgps" else np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
         ids = g.sv_id[k]
-        sig2 = _channel_sigma2(mission, r_ant0[k], k, rcv)
-        for j in np.flatnonzero(ids > 0):
+        used = np.flatnonzero(ids > 0)
+        sig2 = self._channel_sigma2(r_ant, k)
+        # An unused slot (troposphere for sgps, range error when off) takes a variable held at
+        # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
+        # update touch the whole tree).
+        need_zero = rcv == "sgps" or not opt.range_bias_states
+        if need_zero and used.size:
+            self._new(extra, K.Z(k), 0.0)
+        if opt.range_bias_states:
+            for j in used:
+                self._new(extra, K.R(k, j), 0.0)
+        if extra.size():
+            self.values.insert(extra)
+        at = self.values
+        if need_zero and used.size:
+            graph.add(linear.prior(K.Z(k), [0.0], [ZERO_SIGMA], at))
+        for j in used:
             pr = g.rover.pseudorange_m[k, j]
             sv = g.rover.sv_position_e_m[k, j]
             mapping = 0.0
@@ -242,110 +486,392 @@ def _add_pseudoranges(graph, vals, mission, r_ant0, options):
                 pr = pr - (g.base.pseudorange_m[k, j] - np.linalg.norm(g.base.sv_position_e_m[k, j] - g.base_position_e_m))
                 el_b = elevation(g.base_position_e_m[None], g.base.sv_position_e_m[k, j][None, None])[0, 0]
                 mapping = -float(tropo_mapping(max(el_b, 0.05)))
-            rb_key = ZERO
-            if options.range_bias_states:
+            rb_key = K.Z(k)
+            if opt.range_bias_states:
                 rb_key = K.R(k, j)
-                vals.insert(rb_key, 0.0)
-                if ids[j] != prev_ids[j]:
-                    graph.add(linear.prior(rb_key, [0.0], [np.sqrt(sig2[j])]))
+                if k == 0 or ids[j] != self.prev_ids[j]:
+                    graph.add(linear.prior(rb_key, [0.0], [np.sqrt(sig2[j])], at))
                 else:
-                    dt = g.time_s[k] - g.time_s[k - 1]
-                    graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j])))
-            trop_key = K.W(k) if rcv == "dgps" else ZERO
-            graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant0[k]))
-        prev_ids = ids.copy()
+                    dt = self.t[k] - self.t[k - 1]
+                    graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j]), at=at))
+            trop_key = K.W(k) if rcv == "dgps" else K.Z(k)
+            graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant))
+        self.prev_ids = ids.copy()
 
+    def _double_differences(self, k, r_ant, graph, extra):
+        """cpgps: double differences with the EKF's atmosphere model.
 
-def _add_double_differences(graph, vals, mission, r_ant0, options):
-    s = mission.spec
-    g = mission.gnss
-    n, m = g.sv_id.shape
-    lam = s.wavelength_m
-    base = g.base_position_e_m
-    arc = np.zeros(m, dtype=int)
-    next_arc = 0
-    prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
-    sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m
-    sig_code = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
-    for k in range(n):
+        Per channel, the single-difference ionosphere ``I(k, j)`` (m; Gauss-Markov with
+        the channel budget and the pseudorange correlation time, restarted with the
+        satellite) and, for all channels, the station troposphere ``W(k)`` (m, zenith;
+        mapping ``m_j`` at the station) enter the code as ``I + m_j W`` and the carrier
+        as ``-I + m_j W``, as in the EKF. The built-in double-difference factors have no
+        slot for them, so each channel has a carrier bias ``M(k, j) = N_a + (-I + m_j W) /
+        lambda`` (cycles) and a code bias ``G(k, j) = I + m_j W`` (m), each tied to its
+        parts by a linear factor of sigma 0.1 mm (a CHOICE: 40 times below the carrier
+        noise, loose enough for the QR solvers), and the factors read ``M`` and ``G``.
+        ``N_a`` stays one constant float ambiguity per tracking arc.
+        """
+        s, g, opt = self.s, self.m.gnss, self.opt
+        lam = s.wavelength_m
+        base = g.base_position_e_m
+        sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m
+        sig_code = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
+        tie_m = 1e-4
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
+        atm = opt.range_bias_states
+        new_arcs = []
         for j in used:
-            if ids[j] != prev_ids[j]:
-                arc[j] = next_arc
-                next_arc += 1
+            if k == 0 or ids[j] != self.prev_ids[j]:
+                self.arc[j] = self.next_arc
+                self.next_arc += 1
                 sd_cmc = (g.rover.carrier_phase_m[k, j] - g.base.carrier_phase_m[k, j]) - (
                     g.rover.pseudorange_m[k, j] - g.base.pseudorange_m[k, j]
                 )
-                vals.insert(K.N(arc[j]), sd_cmc / lam)
-                graph.add(linear.prior(K.N(arc[j]), [sd_cmc / lam], [sig_code / lam]))
-        el = elevation(r_ant0[k][None], g.rover.sv_position_e_m[k, used][None])[0]
-        ref = used[int(np.argmax(el))]
-        for j in used:
-            if j == ref:
-                continue
-            args = (
-                g.rover.sv_position_e_m[k, ref], g.rover.sv_position_e_m[k, j],
-                g.base.sv_position_e_m[k, ref], g.base.sv_position_e_m[k, j], base,
-            )
-            graph.add(fgnss.dd_carrier_phase(
-                K.X(k), K.N(arc[ref]), K.N(arc[j]), g.rover.carrier_phase_m[k, ref], g.base.carrier_phase_m[k, ref],
-                g.rover.carrier_phase_m[k, j], g.base.carrier_phase_m[k, j], *args, lam, s.gps_lever_arm_b_m,
-                sig_phase, r_ant0[k]))
-            if options.dd_code:
-                graph.add(fgnss.dd_pseudorange(
-                    K.X(k), g.rover.pseudorange_m[k, ref], g.base.pseudorange_m[k, ref], g.rover.pseudorange_m[k, j],
-                    g.base.pseudorange_m[k, j], *args, s.gps_lever_arm_b_m, sig_code, r_ant0[k]))
-        prev_ids = ids.copy()
+                self._new(extra, K.N(int(self.arc[j])), sd_cmc / lam)
+                new_arcs.append((int(self.arc[j]), sd_cmc / lam))
+            if atm:
+                n0 = float(self.values.atDouble(K.N(int(self.arc[j])))) if not extra.exists(K.N(int(self.arc[j]))) \
+                    else float(extra.atDouble(K.N(int(self.arc[j]))))
+                self._new(extra, K.I(k, j), 0.0)
+                self._new(extra, K.M(k, j), n0)
+                self._new(extra, K.G(k, j), 0.0)
+        if atm:
+            self._new(extra, K.W(k), 0.0)
+        if extra.size():
+            self.values.insert(extra)
+        at = self.values
+        for a, n0 in new_arcs:
+            graph.add(linear.prior(K.N(a), [n0], [sig_code / lam], at))
+        if atm:
+            el_b = elevation(base[None], g.base.sv_position_e_m[k][None])[0]
+            m_trop = -tropo_mapping(np.maximum(el_b, 0.05))  # d(SD measurement)/d(station zenith), as the EKF
+            sig2 = self._channel_sigma2(r_ant, k)
+            if k == 0:
+                graph.add(linear.prior(K.W(0), [0.0], [self._station_trop_sigma()], at))
+            else:
+                graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), self.t[k] - self.t[k - 1], s.tropo_tau_s,
+                                              self._station_trop_sigma(), at=at))
+            for j in used:
+                if k == 0 or ids[j] != self.prev_ids[j]:
+                    graph.add(linear.prior(K.I(k, j), [0.0], [np.sqrt(sig2[j])], at))
+                else:
+                    graph.add(linear.gauss_markov(K.I(k - 1, j), K.I(k, j), self.t[k] - self.t[k - 1],
+                                                  s.pseudorange_correlation_time_s, np.sqrt(sig2[j]), at=at))
+                mj = float(m_trop[j])
+                graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
+                                                  (K.W(k), -mj)], 0.0, tie_m, at))
+                graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
+                                               [0.0], [tie_m], at))
+        if used.size >= 2:
+            el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
+            ref = used[int(np.argmax(el))]
+            for j in used:
+                if j == ref:
+                    continue
+                args = (
+                    g.rover.sv_position_e_m[k, ref], g.rover.sv_position_e_m[k, j],
+                    g.base.sv_position_e_m[k, ref], g.base.sv_position_e_m[k, j], base,
+                )
+                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.N(int(self.arc[ref])), K.N(int(self.arc[j])))
+                graph.add(fgnss.dd_carrier_phase(
+                    K.X(k), *amb, g.rover.carrier_phase_m[k, ref],
+                    g.base.carrier_phase_m[k, ref], g.rover.carrier_phase_m[k, j], g.base.carrier_phase_m[k, j], *args,
+                    lam, s.gps_lever_arm_b_m, sig_phase, r_ant))
+                if opt.dd_code:
+                    code = (g.rover.pseudorange_m[k, ref], g.base.pseudorange_m[k, ref], g.rover.pseudorange_m[k, j],
+                            g.base.pseudorange_m[k, j])
+                    if atm:
+                        graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), K.G(k, j), *code, *args,
+                                                              s.gps_lever_arm_b_m, sig_code, r_ant))
+                    else:
+                        graph.add(fgnss.dd_pseudorange(K.X(k), *code, *args, s.gps_lever_arm_b_m, sig_code, r_ant))
+        self.prev_ids = ids.copy()
+
+    def _station_trop_sigma(self):
+        h_b = earth.ecef_to_geodetic(self.m.gnss.base_position_e_m)[2]
+        return self.s.tropo_zenith_sigma_m * np.exp(-max(h_b, 0.0) / self.s.tropo_scale_height_m)
+
+    # ----------------------------------------------------------- whole graph
+    def build_all(self, guesses):
+        """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe."""
+        navs = [guesses(k) for k in range(self.n)]
+        self.prepare(navs.__getitem__)
+        graph, _ = self.first(navs[0])
+        nav_prev = navs[0]
+        self.imu_index = np.full(self.n, -1)
+        for k in range(1, self.n):
+            nav_k = navs[k]
+            g_k, _, _ = self.step(k, nav_prev, nav_k)
+            self.imu_index[k] = graph.size() + self.imu_local
+            graph.push_back(g_k)
+            nav_prev = nav_k
+        return graph
+
+    def guess_offset(self, values):
+        """Largest position (m) and velocity (m/s) difference between ``values`` and the guesses
+        the IMU factors were compensated with."""
+        dp = dv = 0.0
+        for k, nav in self.guess.items():
+            sol = Nav.from_values(values, k)
+            dp = max(dp, float(np.linalg.norm(sol.r_e - nav.r_e)))
+            dv = max(dv, float(np.linalg.norm(sol.v_e - nav.v_e)))
+        return dp, dv
 
 
-def _estimate_from(mission, values, marginals, n, name, smoothed, elapsed, epoch_times, state_count):
-    pos = np.array([values.atPose3(K.X(k)).translation() for k in range(n)])
-    att = np.array([values.atPose3(K.X(k)).rotation().matrix() for k in range(n)])
-    vel = np.array([values.atVector(K.V(k)) for k in range(n)])
-    lla = earth.ecef_to_geodetic(pos)
-    c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions()) -> MissionGraph:
+    """Build the whole-mission graph with initial values from ``init`` (an Estimate at the epochs)."""
+    validate_mission(mission)
+    if init.time_s.shape != mission.gnss.time_s.shape or np.any(np.abs(init.time_s - mission.gnss.time_s) > 1e-9):
+        raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
+    b = GraphBuilder(mission, options)
+    graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]))
+    return MissionGraph(graph, b.values, b.n, b.n_custom, b)
+
+
+# ------------------------------------------------------------------ solving
+def _unconstrained_message(err):
+    """Translate GTSAM's indeterminate-system error into one naming the variable."""
+    text = str(err)
+    name = ""
+    for line in text.splitlines():
+        if "Symbol:" in line:
+            name = line.split("Symbol:")[1].strip(" ).")
+    hints = {
+        "t": "a target needs a SAR look (or a tighter prior) to be estimated",
+        "n": "an ambiguity needs its satellite's double differences on at least one epoch",
+        "r": "a range-error variable needs its pseudorange",
+        "c": "the clock needs pseudoranges at its epoch",
+        "x": "a pose needs IMU factors to its neighbours and GNSS or a prior",
+        "v": "a velocity needs IMU factors to its neighbours",
+    }
+    hint = hints.get(name[:1], "add a measurement or prior that involves it")
+    return f"graph: the system is not determined near variable {name or '?'}: {hint}"
+
+
+def _covariances(marginal, values, n, target_ids, want_aircraft=True):
+    """NED covariances of the aircraft at each epoch and ECEF covariances of the targets."""
     Pp = np.full((n, 3, 3), np.nan)
     Pv = np.full((n, 3, 3), np.nan)
     Pa = np.full((n, 3, 3), np.nan)
-    if marginals is not None:
+    if want_aircraft:
         for k in range(n):
-            cov = marginals.marginalCovariance(K.X(k))
-            c_nb = c_en[k].T @ att[k]
+            c_eb = values.atPose3(K.X(k)).rotation().matrix()
+            lla = earth.ecef_to_geodetic(values.atPose3(K.X(k)).translation())
+            c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
+            c_nb = c_en.T @ c_eb
+            cov = marginal(K.X(k))
             Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
             Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
-            Pv[k] = c_en[k].T @ marginals.marginalCovariance(K.V(k)) @ c_en[k]
-    tids = mission.targets.target_id
-    tp = np.array([[values.atPoint3(K.T(int(t))) for t in tids]] * n).reshape(n, len(tids), 3)
-    tc = np.full((n, len(tids), 3, 3), np.nan)
-    if marginals is not None:
-        for j, t in enumerate(tids):
-            tc[:, j] = marginals.marginalCovariance(K.T(int(t)))
+            Pv[k] = c_en.T @ marginal(K.V(k)) @ c_en
+    tc = np.stack([marginal(K.T(int(t))) for t in target_ids]) if len(target_ids) else np.zeros((0, 3, 3))
+    return Pp, Pv, Pa, tc
+
+
+def _trajectory(values, n):
+    poses = [values.atPose3(K.X(k)) for k in range(n)]
+    pos = np.array([p.translation() for p in poses])
+    att = np.array([p.rotation().matrix() for p in poses])
+    vel = np.array([values.atVector(K.V(k)) for k in range(n)])
+    return pos, vel, att
+
+
+def _estimate(mission, name, smoothed, pos, vel, att, covs, tp, tc, elapsed, epoch_times, dim):
+    Pp, Pv, Pa = covs
     return Estimate(
         estimator=name, receiver=mission.receiver, smoothed=smoothed, time_s=mission.gnss.time_s.copy(),
         position_e_m=pos, velocity_e_mps=vel, C_eb=att, position_cov_n_m2=Pp, velocity_cov_n_m2ps2=Pv,
-        attitude_cov_n_rad2=Pa, target_id=np.asarray(tids, dtype=np.int32), target_position_e_m=tp,
+        attitude_cov_n_rad2=Pa, target_id=np.asarray(mission.targets.target_id, dtype=np.int32), target_position_e_m=tp,
         target_cov_e_m2=tc, innovations_standardized=np.zeros(0), compute_time_s=elapsed,
-        epoch_compute_time_s=epoch_times, state_count=state_count,
+        epoch_compute_time_s=epoch_times, state_count=int(dim),
     )
 
 
-def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
-    """Whole-mission smoothing by Levenberg-Marquardt, with marginal covariances."""
+def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch_times):
+    """Estimate from a converged whole-mission solution, with covariances from a fresh
+    iSAM2 (QR) Bayes tree of all its factors (measured: ``gtsam.Marginals`` (Cholesky)
+    reports an indeterminate system; a QR Bayes tree's ``marginalFactor`` returns singular
+    square roots for some keys; ISAM2's QR marginals agree with a dense inverse, and a
+    tree built in one batch keeps its separator marginals cached, 0.3 ms a key, where the
+    long chain an incremental run grows costs 0.2 s a key at 300 epochs)."""
     t0 = time.perf_counter()
+    tids = mission.targets.target_id
+    isam = gtsam.ISAM2(_isam2_params(options))
+    try:
+        isam.update(graph, values)
+        Pp, Pv, Pa, tc1 = _covariances(isam.marginalCovariance, values, n, tids, options.covariances)
+    except RuntimeError as err:
+        raise FgsarError(_unconstrained_message(err)) from None
+    pos, vel, att = _trajectory(values, n)
+    tp = np.broadcast_to(np.array([values.atPoint3(K.T(int(t))) for t in tids]).reshape(len(tids), 3), (n, len(tids), 3))
+    tc = np.broadcast_to(tc1, (n, len(tids), 3, 3))
+    elapsed = elapsed0 + time.perf_counter() - t0
+    return _estimate(mission, name, 1, pos, vel, att, (Pp, Pv, Pa), tp.copy(), tc.copy(), elapsed, epoch_times,
+                     values.dim())
+
+
+def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
+    """Whole-mission smoothing by Levenberg-Marquardt (QR), with marginal covariances."""
+    validate_mission(mission)
     if init is None:
         init = ekf.run(mission)
+    t0 = time.perf_counter()
     mg = build(mission, init, options)
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(options.max_iterations)
-    params.setRelativeErrorTol(1e-6)
-    params.setLinearSolverType("MULTIFRONTAL_QR")  # clocks in seconds: Cholesky reports indeterminate systems
-    result = gtsam.LevenbergMarquardtOptimizer(mg.graph, mg.initial, params).optimize()
-    try:
-        marginals = gtsam.Marginals(mg.graph, result)
-        marginals.marginalCovariance(K.X(0))
-    except RuntimeError:  # see the module docstring: not solved yet
-        marginals = None
-    elapsed = time.perf_counter() - t0
-    dim = result.dim()
-    return _estimate_from(mission, result, marginals, mg.n_epochs, "batch", 1, elapsed, np.zeros(mg.n_epochs), dim)
+    params.setRelativeErrorTol(1e-8)
+    params.setAbsoluteErrorTol(1e-8)
+    params.setLinearSolverType("MULTIFRONTAL_QR")  # see the module docstring (stiff inertial chain)
+    b = mg.builder
+    values = mg.initial
+    for _ in range(options.max_outer):
+        try:
+            values = gtsam.LevenbergMarquardtOptimizer(mg.graph, values, params).optimize()
+        except RuntimeError as err:
+            raise FgsarError(_unconstrained_message(err)) from None
+        dp, dv = b.guess_offset(values)
+        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
+            break
+        for k in range(1, b.n):
+            mg.graph.replace(int(b.imu_index[k]), b.imu_factor(k, Nav.from_values(values, k - 1)))
+    return _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
+                              np.zeros(mg.n_epochs))
+
+
+def _isam2_params(options):
+    p = gtsam.ISAM2Params()
+    p.setFactorization("QR")  # Cholesky reports an indeterminate system (see the module docstring)
+    tm = gtsam.ISAM2ThresholdMap()
+    o = options
+    tm.insert(("x", np.array([o.relin_rotation_rad] * 3 + [o.relin_translation_m] * 3)))
+    tm.insert(("v", np.full(3, o.relin_velocity_threshold_mps)))
+    tm.insert(("b", np.array([1e-3] * 3 + [1e-5] * 3)))  # 4 times the accel bias sigma; 2 deg/h
+    tm.insert(("t", np.full(3, o.relin_target_m)))
+    for c in "cdhwrnzsqimg":  # linear variables: never relinearized
+        tm.insert((c, np.full(1, 1e12)))
+    p.setRelinearizeThreshold(tm)
+    p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(o.wildfire))
+    return p
+
+
+def _online(mission, options, fixed_lag, progress=None):
+    validate_mission(mission)
+    t_start = time.perf_counter()
+    b = GraphBuilder(mission, options)
+    n = b.n
+    tids = [int(t) for t in mission.targets.target_id]
+    al = mission.alignment
+    nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
+    if fixed_lag:
+        solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
+    else:
+        solver = gtsam.ISAM2(_isam2_params(options))
+    pos = np.zeros((n, 3))
+    vel = np.zeros((n, 3))
+    att = np.zeros((n, 3, 3))
+    Pp = np.full((n, 3, 3), np.nan)
+    Pv = np.full((n, 3, 3), np.nan)
+    Pa = np.full((n, 3, 3), np.nan)
+    tp = np.zeros((n, len(tids), 3))
+    tc = np.zeros((n, len(tids), 3, 3))
+    times = np.zeros(n)
+    persistent = [K.S(), K.Q()] + [K.T(t) for t in tids]
+    imu_index = np.full(n, -1)
+    for k in range(n):
+        t0 = time.perf_counter()
+        if k == 0:
+            graph, vals = b.first(nav)
+        else:
+            bias = solver.calculateEstimateConstantBias(K.B(int(b.seg[k - 1])))
+            graph, vals, _ = b.step(k, nav, None, bias)
+        try:
+            if fixed_lag:
+                # Variables that live on (target, SAR biases, the bias segment, the
+                # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
+                keep = persistent + [K.B(int(b.seg[k]))]
+                if mission.receiver == "cpgps":
+                    keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
+                stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
+                solver.update(graph, vals, stamps)
+            else:
+                res = solver.update(graph, vals)
+                if k > 0:
+                    imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
+        except RuntimeError as err:
+            raise FgsarError(_unconstrained_message(err)) from None
+        pose = solver.calculateEstimatePose3(K.X(k))
+        nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        pos[k], vel[k], att[k] = nav.r_e, nav.v_e, nav.C_eb
+        lla = earth.ecef_to_geodetic(nav.r_e)
+        c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
+        c_nb = c_en.T @ nav.C_eb
+        cov = solver.marginalCovariance(K.X(k))
+        Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
+        Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
+        Pv[k] = c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en
+        for j, t in enumerate(tids):
+            if k == 0 or k in b.sar_at or (k - 1) in b.sar_at or fixed_lag:
+                tp[k, j] = solver.calculateEstimatePoint3(K.T(t))
+                tc[k, j] = solver.marginalCovariance(K.T(t))
+            else:  # the target changes only through the SAR looks (and relinearization near them)
+                tp[k, j], tc[k, j] = tp[k - 1, j], tc[k - 1, j]
+        times[k] = time.perf_counter() - t0
+        if progress is not None:
+            progress(k + 1, n)
+    elapsed = time.perf_counter() - t_start
+    name = "fixed-lag" if fixed_lag else "isam2"
+    online = _estimate(mission, name, 0, pos, vel, att, (Pp, Pv, Pa), tp, tc, elapsed, times,
+                       solver.getLinearizationPoint().dim())
+    if fixed_lag:
+        return online, None
+    # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
+    t0 = time.perf_counter()
+    values = _converge(solver, n, options)
+    for _ in range(options.max_outer):
+        dp, dv = b.guess_offset(values)
+        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
+            break
+        # Swap the IMU factors for ones compensated at the smoothed trajectory (iSAM2 factor removal).
+        new = gtsam.NonlinearFactorGraph()
+        for k in range(1, n):
+            new.add(b.imu_factor(k, Nav.from_values(values, k - 1)))
+        res = solver.update(new, gtsam.Values(), [int(i) for i in imu_index[1:]])
+        imu_index[1:] = res.getNewFactorsIndices()
+        values = _converge(solver, n, options)
+    factors = solver.getFactorsUnsafe()
+    graph = gtsam.NonlinearFactorGraph()
+    for i in range(factors.size()):
+        if factors.exists(i):
+            graph.add(factors.at(i))
+    smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
+                                  times)
+    return online, smoothed
+
+
+def _converge(solver, n, options):
+    """Run iSAM2 updates (relinearizing) until the trajectory moves less than 0.1 mm."""
+    values = solver.calculateBestEstimate()
+    for _ in range(options.max_iterations):
+        solver.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True)
+        new = solver.calculateBestEstimate()
+        moved = max(float(np.linalg.norm(new.atPose3(K.X(k)).translation() - values.atPose3(K.X(k)).translation()))
+                    for k in range(n))
+        values = new
+        if moved < 1e-4:
+            break
+    return values
+
+
+def isam2(mission: Mission, options: GraphOptions = GraphOptions(), progress=None):
+    """Incremental estimation, epoch by epoch as the data would arrive in flight.
+
+    Returns ``(online, smoothed)``: the estimate available at each epoch (with
+    its covariance) and the final whole-mission solution.
+    """
+    return _online(mission, options, False, progress)
+
+
+def fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None) -> Estimate:
+    """Bounded-memory online smoothing over the last ``options.lag_s`` seconds."""
+    return _online(mission, options, True, progress)[0]
