@@ -125,20 +125,151 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _progress(label):
+    """A tqdm progress bar on standard error for long runs (None when tqdm is missing)."""
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None, None
+    bar = tqdm(total=None, desc=label, unit="epoch", leave=False, file=sys.stderr, mininterval=0.5)
+
+    def update(done, total):
+        if bar.total is None:
+            bar.reset(total=total)
+        bar.n = done
+        bar.refresh() if done == total else bar.update(0)
+
+    return update, bar
+
+
 def _cmd_estimate(args) -> int:
     from fgsar.estimate import write_estimate
     from fgsar.estimators import ekf
     from fgsar.mission import read_mission
 
     mission = read_mission(args.mission)
-    options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma)
-    est = ekf.run(mission, options)
-    write_estimate(args.out, est)
+    if args.estimator == "ekf":
+        if args.smoothed_out:
+            raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
+        options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma)
+        est = ekf.run(mission, options)
+        outs = [(args.out, est)]
+    else:
+        from fgsar.estimators import graph
+
+        if args.imu_bias_states or args.gate_sigma:
+            raise FgsarError("--imu-bias-states and --gate-sigma are EKF options")
+        if args.smoothed_out and args.estimator != "isam2":
+            raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
+        opts = graph.GraphOptions(lag_s=args.lag)
+        update, bar = _progress(args.estimator)
+        try:
+            if args.estimator == "batch":
+                est = graph.batch(mission, opts)
+                outs = [(args.out, est)]
+            elif args.estimator == "isam2":
+                est, smoothed = graph.isam2(mission, opts, progress=update)
+                outs = [(args.out, est)] + ([(args.smoothed_out, smoothed)] if args.smoothed_out else [])
+            else:
+                est = graph.fixed_lag(mission, opts, progress=update)
+                outs = [(args.out, est)]
+        finally:
+            if bar is not None:
+                bar.close()
+    for path, e in outs:
+        write_estimate(path, e)
     print(
         f"{est.estimator} on {args.mission} ({mission.receiver}, {est.state_count} states): "
-        f"{est.time_s.size} epochs in {est.compute_time_s:.1f} s -> {args.out}"
+        f"{est.time_s.size} epochs in {est.compute_time_s:.1f} s -> {', '.join(str(p) for p, _ in outs)}"
     )
     return 0
+
+
+def _names(text, allowed, what):
+    items = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [x for x in items if x not in allowed]
+    if bad or not items:
+        raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(bad) or '(none)'}; expected some of {','.join(allowed)}")
+    return items
+
+
+def _count(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, got {text!r}")
+    return value
+
+
+def _run_study(study, workers, dask):
+    from fgsar import montecarlo
+
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        tqdm = None
+    todo = montecarlo.pending(study)
+    have = len(study.receivers) * len(study.seeds) - len(todo)
+    print(f"study: {len(todo)} runs to compute" + (f" ({have} already stored, kept)" if have else "") + f" -> {study.out_dir}")
+    bar = tqdm(total=len(todo), desc="runs", unit="run", file=sys.stderr) if tqdm and todo else None
+
+    def progress(done, total, err):
+        if bar is not None:
+            bar.update(1)
+        if err:
+            print(f"fgsar: warning: a run failed: {err}", file=sys.stderr)
+
+    try:
+        done, failed = montecarlo.run_study(study, workers=workers, dask=dask, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    return done, failed
+
+
+def _cmd_study(args) -> int:
+    from fgsar import montecarlo
+
+    study = montecarlo.Study(
+        scenario=args.scenario, out_dir=args.out, receivers=args.receivers, estimators=args.estimators,
+        seeds=tuple(range(args.seed0, args.seed0 + args.runs)), duration_s=args.duration, lag_s=args.lag,
+    )
+    _, failed = _run_study(study, args.workers, args.dask)
+    return _report(args.out, failed)
+
+
+def _report(out_dir, failed=()):
+    from analysis.report import write_report
+
+    path, headline = write_report(out_dir)
+    print(headline)
+    print(f"report: {path}")
+    if failed:
+        print(f"fgsar: warning: {len(failed)} run(s) failed; see the *.error.txt files under {out_dir}/runs", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_report(args) -> int:
+    return _report(args.dir)
+
+
+def _cmd_demo(args) -> int:
+    from pathlib import Path
+
+    from fgsar import montecarlo
+
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
+    if not scenario.is_file():
+        raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
+    study = montecarlo.Study(
+        scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "batch", "isam2"),
+        seeds=tuple(range(1, 1 + args.runs)),
+    )
+    _, failed = _run_study(study, args.workers, None)
+    return _report(args.out, failed)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -168,11 +299,41 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
-    p.add_argument("--estimator", default="ekf", choices=("ekf",), help="estimator (default ekf)")
+    p.add_argument("--estimator", default="ekf", choices=("ekf", "batch", "isam2", "fixed-lag"),
+                   help="estimator (default ekf)")
+    p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
+    p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
     p.add_argument("--gate-sigma", type=_positive_float, metavar="K", help="EKF: reject updates beyond a K-sigma chi-square gate")
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")
     p.set_defaults(func=_cmd_estimate)
+
+    from fgsar.montecarlo import ESTIMATORS, RECEIVERS
+
+    p = sub.add_parser("study", help="Monte Carlo study: receivers x estimators x runs, stored per run, and its report")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--receivers", type=lambda t: _names(t, RECEIVERS, "receiver"), default=RECEIVERS,
+                   help="comma-separated (default sgps,dgps,cpgps)")
+    p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
+                   help="comma-separated from ekf,batch,isam2,fixed-lag (default ekf,batch,isam2)")
+    p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
+    p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
+    p.add_argument("--duration", type=_positive_float, metavar="S", help="mission length (default: the analysed window)")
+    p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
+    p.add_argument("--workers", type=_count, help="local processes (default: all cores)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:port, or 'local')")
+    p.add_argument("--out", required=True, metavar="DIR", help="study directory (runs already there are kept)")
+    p.set_defaults(func=_cmd_study)
+
+    p = sub.add_parser("report", help="re-render a study's report from its stored runs")
+    p.add_argument("dir", help="study directory written by 'fgsar study' or 'fgsar demo'")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("demo", help="the main job: the U-2 study, three receivers, EKF vs batch vs iSAM2, and its report")
+    p.add_argument("--runs", type=_count, default=4, help="runs per receiver (default 4: a few minutes on 2 cores)")
+    p.add_argument("--workers", type=_count, help="local processes (default: all cores)")
+    p.add_argument("--out", default="fgsar-out", metavar="DIR", help="output directory (default fgsar-out)")
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 

@@ -1,22 +1,124 @@
-"""Graph smoother (work in progress, issue 6): builds and converges.
+"""Graph estimators against the EKF on the same missions (issue 6), small run count.
 
-Covariances are not available yet (see fgsar/estimators/graph.py); this test
-only holds the optimizer's answer to the EKF's on one short mission.
+A 300 s U-2 mission with the two SAR sets moved to 120 s and 280 s (the
+reference scenario's 150 s and 600 s need a 600 s mission, too long for CI);
+the full 1,200 s figures are in the benchmarks and the issue note.
 """
 
+import dataclasses
+
 import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
 
-from analysis.metrics import run_errors
+from analysis.metrics import nees, nees_band, run_errors
+from fgsar.errors import FgsarError
 from fgsar.estimators import ekf, graph
+from fgsar.simulate import simulate
+
+DURATION_S = 300.0
+LOOKS_S = (120.0, 280.0)
+SEEDS = (31, 32)  # 2 runs per receiver (statistical checks state their slack below)
+ISAM2_ONLINE_SLACK = 1.15  # iSAM2 online target error at a look <= 1.15 x the EKF's (2-run RMS)
+# Batch target error after the second set <= 1.05 x the EKF's: with cpgps the aircraft is known
+# to 0.2 m and the target error (3 m) is the SAR noise's, the same data in both estimators, so
+# the smoother's gain is within the 2-run noise (measured 3.35 vs 3.28 m for seeds 31-32).
+BATCH_TARGET_SLACK = 1.05
+SMOOTHED_MATCH_M = 0.01
+SMOOTHED_MATCH_RAD = 1e-6
 
 
-def test_batch_smoother_converges_near_the_ekf(u2_scenario):
-    from fgsar.simulate import simulate
+@pytest.fixture(scope="module")
+def scenario(u2_scenario):
+    s = u2_scenario.truncated(DURATION_S)
+    tid = u2_scenario.sar.looks[0].target_id
+    looks = tuple(dataclasses.replace(u2_scenario.sar.looks[0], time_s=t, target_id=tid) for t in LOOKS_S)
+    return dataclasses.replace(s, sar=dataclasses.replace(s.sar, looks=looks))
 
-    m, t, _ = simulate(u2_scenario.truncated(120.0), "sgps", 21)
-    e = ekf.run(m)
-    b = graph.batch(m, init=e)
-    rms = lambda est: np.sqrt(np.mean(run_errors(est, t).position_n_m ** 2))  # noqa: E731
-    assert np.isfinite(rms(b))
-    assert rms(b) < 2.0 * rms(e) + 1.0
-    assert b.smoothed == 1 and b.estimator == "batch"
+
+@pytest.fixture(scope="module")
+def results(scenario):
+    out = {}
+    for receiver in ("sgps", "dgps", "cpgps"):
+        for seed in SEEDS:
+            m, t, rep = simulate(scenario, receiver, seed)
+            assert not rep.skipped_looks
+            e = ekf.run(m)
+            b = graph.batch(m, init=e)
+            on, sm = graph.isam2(m)
+            out[receiver, seed] = (m, t, e, b, on, sm)
+    return out
+
+
+def _rms_pos(ests, truths):
+    return np.sqrt(np.mean([np.mean(run_errors(e, t).position_n_m ** 2) for e, t in zip(ests, truths)]))
+
+
+def _target_rms(ests, truths, time_s):
+    errs = []
+    for e, t in zip(ests, truths):
+        k = int(np.searchsorted(e.time_s, time_s))
+        errs.append(run_errors(e, t).target_n_m[k, 0])
+    return float(np.sqrt(np.mean(np.sum(np.square(errs), axis=-1))))
+
+
+@pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])
+def test_isam2_smoothed_equals_batch(results, receiver):
+    for seed in SEEDS:
+        _, _, _, b, on, sm = results[receiver, seed]
+        assert np.max(np.linalg.norm(sm.position_e_m - b.position_e_m, axis=1)) < SMOOTHED_MATCH_M
+        rel = Rotation.from_matrix(np.swapaxes(sm.C_eb, 1, 2) @ b.C_eb).magnitude()
+        assert np.max(rel) < SMOOTHED_MATCH_RAD
+        assert np.max(np.abs(sm.target_position_e_m[-1] - b.target_position_e_m[-1])) < SMOOTHED_MATCH_M
+        for est in (b, on, sm):
+            assert np.all(np.isfinite(est.position_cov_n_m2)) and np.all(np.isfinite(est.target_cov_e_m2))
+        assert on.smoothed == 0 and sm.smoothed == 1 and on.epoch_compute_time_s.shape == on.time_s.shape
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])
+def test_batch_beats_the_ekf_and_isam2_online_keeps_up(results, receiver):
+    rows = [results[receiver, s] for s in SEEDS]
+    truths = [r[1] for r in rows]
+    ekfs, batches, onlines = [r[2] for r in rows], [r[3] for r in rows], [r[4] for r in rows]
+    assert _rms_pos(batches, truths) < _rms_pos(ekfs, truths)
+    assert _target_rms(batches, truths, LOOKS_S[1]) <= BATCH_TARGET_SLACK * _target_rms(ekfs, truths, LOOKS_S[1])
+    for t_look in LOOKS_S:
+        assert _target_rms(onlines, truths, t_look) <= ISAM2_ONLINE_SLACK * _target_rms(ekfs, truths, t_look)
+
+
+@pytest.mark.statistical
+def test_batch_nees_in_band(results):
+    """Mean NEES (3 dof) of the batch aircraft position at 10 epochs and of the target, 6 runs pooled."""
+    pe, pc, te, tc = [], [], [], []
+    for m, t, _, b, _, _ in results.values():
+        r = run_errors(b, t)
+        idx = np.linspace(0, r.time_s.size - 1, 10).astype(int)
+        pe.append(r.position_n_m[idx])
+        pc.append(r.position_cov_n_m2[idx])
+        te.append(r.target_n_m[-1, :1])
+        tc.append(r.target_cov_n_m2[-1, :1])
+    runs = len(pe)
+    lo, hi = nees_band(runs, 3)
+    pos = nees(np.stack(pe), np.stack(pc)).mean(axis=0)  # per epoch over runs
+    assert np.mean((pos >= lo) & (pos <= hi)) >= 0.8, pos  # at least 8 of the 10 epochs inside the band
+    tgt = float(nees(np.stack(te), np.stack(tc)).mean())
+    assert lo <= tgt <= hi
+
+
+def test_fixed_lag_runs_and_agrees_with_isam2_online(scenario):
+    m, t, _ = simulate(scenario.truncated(120.0), "dgps", 41)
+    fl = graph.fixed_lag(m, graph.GraphOptions(lag_s=20.0))
+    on, _ = graph.isam2(m)
+    assert fl.estimator == "fixed-lag" and np.all(np.isfinite(fl.position_cov_n_m2))
+    e_fl = np.sqrt(np.mean(run_errors(fl, t).position_n_m ** 2))
+    e_on = np.sqrt(np.mean(run_errors(on, t).position_n_m ** 2))
+    assert e_fl < 1.5 * e_on + 0.05
+
+
+def test_a_target_without_information_is_named(scenario):
+    """A target with no SAR look and a prior of no information: an error naming it."""
+    m, _, _ = simulate(scenario.truncated(60.0), "sgps", 42)
+    m.targets.covariance_e_m2[:] = np.eye(3) * 1e40
+    with pytest.raises(FgsarError, match=r"variable t\d+: a target needs a SAR look"):
+        graph.batch(m)

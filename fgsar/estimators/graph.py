@@ -95,17 +95,24 @@ class GraphOptions:
     relin_translation_m: float = 10.0
     relin_velocity_threshold_mps: float = 1.0
     relin_target_m: float = 10.0
-    #: iSAM2 wildfire threshold for updating old variables' deltas (a CHOICE: the online
-    #: answer reads only the newest variables, at the root, which are always exact; the
-    #: smoothed answer uses a full back-substitution).
-    wildfire: float = 0.1
+    #: iSAM2 wildfire threshold for updating old variables' deltas (GTSAM's default; 0.1 and
+    #: 1000 were measured no faster on the U-2 mission). The smoothed answer uses a full
+    #: back-substitution.
+    wildfire: float = 0.001
+    #: Online estimators: epochs between refreshes of the target estimate and covariance
+    #: (a CHOICE: each refresh costs tens of milliseconds in the incremental tree; always
+    #: refreshed at the looks and at the last epoch).
+    target_every: int = 10
     #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
     #: evaluated at a guess of the trajectory; when the solution is farther than these from
     #: the guess, the IMU factors are rebuilt at the solution and the solve repeated (a CHOICE:
-    #: 5 cm moves gravity by 1.5e-7 m/s^2, 5 mm/s the Coriolis term by 7e-7 m/s^2).
-    relin_position_m: float = 0.05
-    relin_velocity_mps: float = 0.005
+    #: 0.25 m moves gravity by 8e-7 m/s^2 and 0.02 m/s the Coriolis term by 3e-6 m/s^2, against
+    #: an accelerometer bias sigma of 2.5e-4 m/s^2; measured, the batch and iSAM2 smoothed
+    #: solutions then agree to well under a centimetre).
+    relin_position_m: float = 0.25
+    relin_velocity_mps: float = 0.02
     max_outer: int = 4
+    isam2_max_outer: int = 4
     #: Marginal covariances of the aircraft at every epoch (batch, and the final
     #: smoothed iSAM2 solution). Off: NaN covariances, faster.
     covariances: bool = True
@@ -631,6 +638,26 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
 
 
 # ------------------------------------------------------------------ solving
+NO_INFORMATION_SIGMA_M = 1e7  # a prior looser than the Earth carries no information
+
+
+def check_determined(mission: Mission):
+    """Raise, naming the variable, when the graph would have a variable nothing determines.
+
+    Everything the builder adds is tied to a prior or a process model except the targets,
+    whose only ties are their prior and their SAR looks; a target with no look and a prior
+    looser than ``NO_INFORMATION_SIGMA_M`` would give a meaningless estimate.
+    """
+    seen = set(int(t) for t in mission.sar.target_id)
+    for j, tid in enumerate(mission.targets.target_id):
+        sig = np.sqrt(np.max(np.linalg.eigvalsh(mission.targets.covariance_e_m2[j])))
+        if int(tid) not in seen and not sig < NO_INFORMATION_SIGMA_M:
+            raise FgsarError(
+                f"graph: the system is not determined near variable t{int(tid)}: a target needs a SAR look "
+                f"(or a prior tighter than {NO_INFORMATION_SIGMA_M:.0e} m) to be estimated"
+            )
+
+
 def _unconstrained_message(err):
     """Translate GTSAM's indeterminate-system error into one naming the variable."""
     text = str(err)
@@ -650,18 +677,22 @@ def _unconstrained_message(err):
     return f"graph: the system is not determined near variable {name or '?'}: {hint}"
 
 
-def _covariances(marginal, values, n, target_ids, want_aircraft=True):
+def _covariances(isam, values, n, target_ids, want_aircraft=True):
     """NED covariances of the aircraft at each epoch and ECEF covariances of the targets."""
+    marginal = isam.marginalCovariance
+
+
     Pp = np.full((n, 3, 3), np.nan)
     Pv = np.full((n, 3, 3), np.nan)
     Pa = np.full((n, 3, 3), np.nan)
     if want_aircraft:
         for k in range(n):
-            c_eb = values.atPose3(K.X(k)).rotation().matrix()
-            lla = earth.ecef_to_geodetic(values.atPose3(K.X(k)).translation())
+            pose = values.atPose3(K.X(k))
+            c_eb = pose.rotation().matrix()
+            lla = earth.ecef_to_geodetic(pose.translation())
             c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
             c_nb = c_en.T @ c_eb
-            cov = marginal(K.X(k))
+            cov = marginal(K.X(k))  # two marginals: 1.6 ms each, a joint one 10 ms (measured)
             Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
             Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
             Pv[k] = c_en.T @ marginal(K.V(k)) @ c_en
@@ -700,7 +731,7 @@ def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch
     isam = gtsam.ISAM2(_isam2_params(options))
     try:
         isam.update(graph, values)
-        Pp, Pv, Pa, tc1 = _covariances(isam.marginalCovariance, values, n, tids, options.covariances)
+        Pp, Pv, Pa, tc1 = _covariances(isam, values, n, tids, options.covariances)
     except RuntimeError as err:
         raise FgsarError(_unconstrained_message(err)) from None
     pos, vel, att = _trajectory(values, n)
@@ -714,6 +745,7 @@ def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
     """Whole-mission smoothing by Levenberg-Marquardt (QR), with marginal covariances."""
     validate_mission(mission)
+    check_determined(mission)
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
@@ -725,13 +757,13 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     params.setLinearSolverType("MULTIFRONTAL_QR")  # see the module docstring (stiff inertial chain)
     b = mg.builder
     values = mg.initial
-    for _ in range(options.max_outer):
+    for outer in range(options.max_outer + 1):
         try:
             values = gtsam.LevenbergMarquardtOptimizer(mg.graph, values, params).optimize()
         except RuntimeError as err:
             raise FgsarError(_unconstrained_message(err)) from None
         dp, dv = b.guess_offset(values)
-        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
+        if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps):
             break
         for k in range(1, b.n):
             mg.graph.replace(int(b.imu_index[k]), b.imu_factor(k, Nav.from_values(values, k - 1)))
@@ -757,6 +789,7 @@ def _isam2_params(options):
 
 def _online(mission, options, fixed_lag, progress=None):
     validate_mission(mission)
+    check_determined(mission)
     t_start = time.perf_counter()
     b = GraphBuilder(mission, options)
     n = b.n
@@ -810,11 +843,15 @@ def _online(mission, options, fixed_lag, progress=None):
         Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
         Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
         Pv[k] = c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en
+        # The target moves with every epoch's data (through its correlation with the aircraft
+        # at the looks); its marginal is costly in the incremental tree, so it is refreshed at
+        # each look and every ``target_every`` epochs, and carried between.
+        fresh = k == 0 or k in b.sar_at or (k - 1) in b.sar_at or k % options.target_every == 0 or k == n - 1
         for j, t in enumerate(tids):
-            if k == 0 or k in b.sar_at or (k - 1) in b.sar_at or fixed_lag:
+            if fresh:
                 tp[k, j] = solver.calculateEstimatePoint3(K.T(t))
                 tc[k, j] = solver.marginalCovariance(K.T(t))
-            else:  # the target changes only through the SAR looks (and relinearization near them)
+            else:
                 tp[k, j], tc[k, j] = tp[k - 1, j], tc[k - 1, j]
         times[k] = time.perf_counter() - t0
         if progress is not None:
@@ -828,22 +865,25 @@ def _online(mission, options, fixed_lag, progress=None):
     # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
     t0 = time.perf_counter()
     values = _converge(solver, n, options)
-    for _ in range(options.max_outer):
+    factors = solver.getFactorsUnsafe()
+    graph = gtsam.NonlinearFactorGraph()
+    slot = {}
+    for i in range(factors.size()):
+        if factors.exists(i):
+            slot[i] = graph.size()
+            graph.add(factors.at(i))
+    for _ in range(options.isam2_max_outer):
         dp, dv = b.guess_offset(values)
         if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
             break
-        # Swap the IMU factors for ones compensated at the smoothed trajectory (iSAM2 factor removal).
-        new = gtsam.NonlinearFactorGraph()
+        # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
+        # set in a fresh iSAM2 (one batch step, then its own relinearization): swapping 1,200
+        # factors inside the incremental tree costs 80 s a swap at 600 epochs (measured).
         for k in range(1, n):
-            new.add(b.imu_factor(k, Nav.from_values(values, k - 1)))
-        res = solver.update(new, gtsam.Values(), [int(i) for i in imu_index[1:]])
-        imu_index[1:] = res.getNewFactorsIndices()
-        values = _converge(solver, n, options)
-    factors = solver.getFactorsUnsafe()
-    graph = gtsam.NonlinearFactorGraph()
-    for i in range(factors.size()):
-        if factors.exists(i):
-            graph.add(factors.at(i))
+            graph.replace(slot[int(imu_index[k])], b.imu_factor(k, Nav.from_values(values, k - 1)))
+        fresh = gtsam.ISAM2(_isam2_params(options))
+        fresh.update(graph, values)
+        values = _converge(fresh, n, options)
     smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
                                   times)
     return online, smoothed
@@ -853,7 +893,7 @@ def _converge(solver, n, options):
     """Run iSAM2 updates (relinearizing) until the trajectory moves less than 0.1 mm."""
     values = solver.calculateBestEstimate()
     for _ in range(options.max_iterations):
-        solver.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True)
+        solver.update()
         new = solver.calculateBestEstimate()
         moved = max(float(np.linalg.norm(new.atPose3(K.X(k)).translation() - values.atPose3(K.X(k)).translation()))
                     for k in range(n))

@@ -1,0 +1,239 @@
+"""The comparison report of a Monte Carlo study (HTML, Markdown and CSV tables, PNG figures).
+
+Everything is computed from the stored run files (``fgsar.montecarlo``), so
+``fgsar report DIR`` re-renders it without recomputing. Statistics as the
+paper computes them (``analysis.paper_tables``), plus consistency: the mean
+NEES of the aircraft position (3 dof) and of the target (3 dof) over the runs
+with the two-sided 95 % chi-square band for the run count.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from analysis.metrics import RunErrors, nees, nees_band  # noqa: E402
+from analysis.paper_tables import (  # noqa: E402
+    PAPER_AIRCRAFT,
+    PAPER_CPGPS_TARGET_FT,
+    PAPER_TARGET_IMPROVEMENT_PCT,
+    aircraft_table,
+    targeting_table,
+)
+from fgsar.io import atomic_path  # noqa: E402
+from fgsar.montecarlo import load_study  # noqa: E402
+
+ORDER = ("ekf", "batch", "isam2", "isam2-smoothed", "fixed-lag")
+SMOOTHED = ("batch", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
+
+
+def _errors(arrays):
+    return RunErrors(
+        time_s=arrays["time_s"], position_n_m=arrays["position_n_m"], velocity_n_mps=arrays["velocity_n_mps"],
+        attitude_n_rad=arrays["attitude_n_rad"], position_sigma_m=arrays["position_sigma_m"],
+        velocity_sigma_mps=arrays["velocity_sigma_mps"], attitude_sigma_rad=arrays["attitude_sigma_rad"],
+        position_cov_n_m2=arrays["position_cov_n_m2"], target_n_m=arrays["target_n_m"],
+        target_cov_n_m2=arrays["target_cov_n_m2"],
+    )
+
+
+def summarize(out_dir):
+    """Tables of a study: {receiver: {estimator: row}} and the study's meta."""
+    runs, failures = load_study(out_dir)
+    rows = {}
+    meta0 = None
+    for receiver, items in runs.items():
+        meta0 = items[0][1]
+        window = meta0["analysis_window_s"]
+        looks = meta0["look_times_s"]
+        names = [n for n in ORDER if n in items[0][0]]
+        rows[receiver] = {}
+        for name in names:
+            errs = [_errors(res[name]) for res, _ in items if name in res]
+            air = aircraft_table(errs, window)
+            n_runs = len(errs)
+            row = {"runs": n_runs, **{k: np.asarray(v) for k, v in air.items()}}
+            if len(looks) >= 2 and errs[0].target_n_m.shape[1]:
+                tgt = targeting_table(errs, looks[0], looks[1])
+                row.update({k: np.asarray(v) for k, v in tgt.items()})
+                k2 = int(np.searchsorted(errs[0].time_s, looks[1]))
+                te = np.stack([r.target_n_m[k2, 0] for r in errs])
+                tc = np.stack([r.target_cov_n_m2[k2, 0] for r in errs])
+                row["target_nees"] = float(nees(te[:, None], tc[:, None]).mean())
+            t = errs[0].time_s
+            w = np.flatnonzero((t >= window[0]) & (t <= window[1]))
+            sample = w[:: max(1, w.size // 20)]  # 20 epochs across the window (the epochs are correlated)
+            pe = np.stack([r.position_n_m[sample] for r in errs])
+            pc = np.stack([r.position_cov_n_m2[sample] for r in errs])
+            row["position_nees"] = float(nees(pe, pc).mean()) if np.all(np.isfinite(pc)) else float("nan")
+            row["nees_band"] = nees_band(n_runs, 3)
+            row["compute_time_s"] = float(np.median([res[name]["compute_time_s"] for res, _ in items]))
+            ept = np.concatenate([res[name]["epoch_compute_time_s"] for res, _ in items])
+            row["epoch_ms_median"] = float(np.median(ept) * 1e3) if ept.size and ept.any() else float("nan")
+            row["epoch_ms_p99"] = float(np.percentile(ept, 99) * 1e3) if ept.size and ept.any() else float("nan")
+            row["state_count"] = int(items[0][0][name]["state_count"])
+            rows[receiver][name] = row
+    return rows, meta0, runs, failures
+
+
+def _f(x, fmt="{:.2f}"):
+    if x is None:
+        return "—"
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 0:
+        return "—" if not np.isfinite(x) else fmt.format(float(x))
+    return " / ".join("—" if not np.isfinite(v) else fmt.format(v) for v in x)
+
+
+def _tables(rows):
+    """(title, header, body rows) of each table."""
+    air = []
+    tgt = []
+    cons = []
+    for receiver, ests in rows.items():
+        p = PAPER_AIRCRAFT.get(receiver)
+        if p:
+            air.append([receiver, "paper (EKF, 1999)", "", _f(p[0]), _f(p[1]), _f(p[2]), _f(p[3], "{:.2e}")])
+        for name, r in ests.items():
+            air.append([receiver, name, str(r["runs"]), _f(r["position_ft"]), _f(r["rms_position_ft"]),
+                        _f(r["velocity_fps"]), _f(r["attitude_rad"], "{:.2e}")])
+        pct = PAPER_TARGET_IMPROVEMENT_PCT.get(receiver)
+        if pct is not None:
+            ini = PAPER_CPGPS_TARGET_FT["initial"] if receiver == "cpgps" else None
+            fin = PAPER_CPGPS_TARGET_FT["final"] if receiver == "cpgps" else None
+            tgt.append([receiver, "paper (EKF, 1999)", _f(ini), _f(fin), "—", _f(pct)])
+        for name, r in ests.items():
+            if "final_ft" not in r:
+                continue
+            smoothed = name in SMOOTHED
+            tgt.append([receiver, name, "—" if smoothed else _f(r["initial_ft"]), _f(r["final_ft"]),
+                        _f(r["rms_final_ft"]), "—" if smoothed else _f(r["improvement_pct"])])
+            lo, hi = r["nees_band"]
+            cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
+                         f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
+                         _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
+    return [
+        ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
+         ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
+          "attitude N/E/D (rad)"], air),
+        ("Target errors: RMS per axis N/E/D after the first and the second SAR set (ft); smoothers have one "
+         "whole-mission answer", ["receiver", "estimator", "after set 1 (ft)", "after set 2 (ft)",
+                                  "RMS 3-D after set 2 (ft)", "improvement (%)"], tgt),
+        ("Consistency and cost: mean NEES (3 dof) of the aircraft position (20 epochs of the window) and of the "
+         "target after set 2, against the 95 % band; median compute time per run and per epoch",
+         ["receiver", "estimator", "runs", "position NEES", "target NEES", "95 % band", "run (s)", "epoch median (ms)",
+          "epoch p99 (ms)", "states"], cons),
+    ]
+
+
+def _figures(runs, fig_dir):
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    out = []
+    for receiver, items in runs.items():
+        names = [n for n in ORDER if n in items[0][0]]
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+        for name in names:
+            t = items[0][0][name]["time_s"]
+            e = np.stack([res[name]["position_n_m"] for res, _ in items])
+            s = np.stack([res[name]["position_sigma_m"] for res, _ in items])
+            for i, ax in enumerate(axes):
+                (line,) = ax.plot(t, np.sqrt(np.mean(e[:, :, i] ** 2, axis=0)), lw=1.0, label=f"{name} RMS error")
+                ax.plot(t, np.sqrt(np.mean(s[:, :, i] ** 2, axis=0)), lw=0.8, ls="--", color=line.get_color(),
+                        label=f"{name} sigma")
+        for i, ax in enumerate(axes):
+            ax.set_ylabel(f"{'NED'[i]} position (m)")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7, ncol=2)
+        axes[-1].set_xlabel("mission time (s)")
+        fig.suptitle(f"{receiver}: ensemble RMS position error (solid) and estimator sigma (dashed), {len(items)} runs")
+        path = fig_dir / f"position_{receiver}.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
+        plt.close(fig)
+        out.append((f"{receiver}: aircraft position", path))
+        # Target error norm over time (online estimators) and the smoothed answers.
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        for name in names:
+            t = items[0][0][name]["time_s"]
+            e = np.stack([res[name]["target_n_m"][:, 0] for res, _ in items if res[name]["target_n_m"].shape[1]])
+            if e.size:
+                ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, label=name)
+        for lk in items[0][1]["look_times_s"]:
+            ax.axvline(lk, color="k", lw=0.6, ls=":")
+        ax.set_xlabel("mission time (s)")
+        ax.set_ylabel("RMS 3-D target error (m)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_title(f"{receiver}: target error (dotted: SAR looks)")
+        path = fig_dir / f"target_{receiver}.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png", bbox_inches="tight")
+        plt.close(fig)
+        out.append((f"{receiver}: target", path))
+    return out
+
+
+def write_report(out_dir):
+    """Write report.html, tables.md, tables CSV and figures into ``out_dir``; returns (path, headline)."""
+    out = Path(out_dir)
+    rows, meta, runs, failures = summarize(out)
+    tables = _tables(rows)
+    figs = _figures(runs, out / "figures")
+    manifest = {}
+    if (out / "study.json").exists():
+        manifest = json.loads((out / "study.json").read_text())
+    md = []
+    for title, header, body in tables:
+        md.append(f"### {title}\n")
+        md.append("| " + " | ".join(header) + " |")
+        md.append("|" + "---|" * len(header))
+        md.extend("| " + " | ".join(r) + " |" for r in body)
+        md.append("")
+    with atomic_path(out / "tables.md") as tmp:
+        Path(tmp).write_text("\n".join(md))
+    for i, (title, header, body) in enumerate(tables):
+        with atomic_path(out / f"table{i + 1}.csv") as tmp:
+            with open(tmp, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(header)
+                w.writerows(body)
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>fgsar study report</title>",
+             "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;"
+             "margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:13px}th{background:#eee}"
+             "img{max-width:100%}</style></head><body>",
+             f"<h1>fgsar: factor graph vs EKF, {html.escape(meta['scenario'])}</h1>"]
+    for title, header, body in tables:
+        parts.append(f"<h2>{html.escape(title)}</h2><table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header)
+                     + "</tr>")
+        parts.extend("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
+        parts.append("</table>")
+    parts.append("<h2>Figures</h2>")
+    for title, path in figs:
+        parts.append(f"<h3>{html.escape(title)}</h3><img src='figures/{path.name}' alt='{html.escape(title)}'>")
+    parts.append("<h2>How this was made</h2><ul>")
+    for key in ("scenario", "receivers", "estimators", "seeds", "executor", "machine", "versions"):
+        if key in manifest:
+            parts.append(f"<li>{key}: {html.escape(str(manifest[key]))}</li>")
+    parts.append(f"<li>mission length: {meta['duration_s']:.0f} s, SAR looks at {meta['look_times_s']} s, "
+                 f"analysed window {meta['analysis_window_s']} s</li>")
+    if failures:
+        parts.append(f"<li>failed runs (not in the tables): {html.escape(str(failures))}</li>")
+    parts.append("</ul><p>Paper values: Leonard (1999), reproduced in shared/reference/paper.md; the paper "
+                 "does not give every cell (—).</p></body></html>")
+    path = out / "report.html"
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text("\n".join(parts))
+    head = ["receiver   estimator        RMS position (ft)   target after set 2 (ft)   position NEES"]
+    for receiver, ests in rows.items():
+        for name, r in ests.items():
+            head.append(f"{receiver:10s} {name:16s} {float(r['rms_position_ft']):>10.2f}"
+                        f"   {float(r.get('rms_final_ft', np.nan)):>18.1f}   {r['position_nees']:>16.2f}")
+    return path, "\n".join(head)

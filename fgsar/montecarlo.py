@@ -1,0 +1,263 @@
+"""Monte Carlo studies: scenario x receivers x estimators x runs (seeds).
+
+Each run (one receiver, one seed, every estimator of the study) is computed
+independently and stored in its own HDF5 file, written atomically
+(``runs/<receiver>/run-<seed>.h5``), so an interrupted study resumes where it
+stopped and a finished run is never recomputed. A run that fails is recorded
+(``run-<seed>.error.txt``, with its error) and does not stop the others.
+
+The run file holds, per estimator, the errors against the truth (this module
+is part of the analysis side: it reads the simulator's truth, never passes it
+to an estimator) at the estimator's epochs, the estimator's own sigmas, the
+target errors and covariances, and the compute times. Statistics are computed
+from the stored files (:func:`load_study`), so a report can be re-rendered
+without recomputing anything.
+
+Executors: a local process pool (``workers``; 1 runs in this process), or a
+Dask distributed cluster (``dask="tcp://host:port"`` or ``"local"`` for a
+``LocalCluster``). The seeds fix every random draw, so any executor gives
+bit-identical run files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from fgsar import __version__
+from fgsar.errors import FgsarError
+from fgsar.io import atomic_path
+
+RECEIVERS = ("sgps", "dgps", "cpgps")
+ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")
+#: Estimate names in a run file: isam2 gives its online answer and its smoothed one.
+OUTPUTS = {"ekf": ("ekf",), "batch": ("batch",), "isam2": ("isam2", "isam2-smoothed"), "fixed-lag": ("fixed-lag",)}
+RUN_FORMAT = 1
+
+
+@dataclass
+class Study:
+    """What to compute and where."""
+
+    scenario: str
+    out_dir: str
+    receivers: tuple = RECEIVERS
+    estimators: tuple = ("ekf", "batch", "isam2")
+    seeds: tuple = tuple(range(1, 5))
+    duration_s: float | None = None  # None: the end of the scenario's analysed window
+    lag_s: float = 60.0
+    extra: dict = field(default_factory=dict)
+
+    def validate(self):
+        bad = [r for r in self.receivers if r not in RECEIVERS]
+        if bad:
+            raise FgsarError(f"study: unknown receiver(s) {', '.join(bad)}; expected some of {', '.join(RECEIVERS)}")
+        bad = [e for e in self.estimators if e not in ESTIMATORS]
+        if bad:
+            raise FgsarError(f"study: unknown estimator(s) {', '.join(bad)}; expected some of {', '.join(ESTIMATORS)}")
+        if not self.seeds:
+            raise FgsarError("study: no runs (expected --runs of at least 1)")
+        if not Path(self.scenario).is_file():
+            raise FgsarError(f"{self.scenario}: scenario file not found")
+
+
+def run_path(out_dir, receiver, seed) -> Path:
+    return Path(out_dir) / "runs" / receiver / f"run-{seed:05d}.h5"
+
+
+def _error_path(out_dir, receiver, seed) -> Path:
+    return run_path(out_dir, receiver, seed).with_suffix(".error.txt")
+
+
+def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_s=60.0):
+    """Simulate one mission and run the estimators on it; returns {name: arrays} and meta."""
+    from analysis.metrics import run_errors
+    from fgsar.estimators import ekf, graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulate import simulate
+
+    scen = load_scenario(scenario_path)
+    duration = scen.analysis_window_s[1] if duration_s is None else duration_s
+    scen = scen.truncated(float(duration))
+    mission, truth, report = simulate(scen, receiver, seed)
+    results = {}
+    e_ekf = ekf.run(mission)
+    ests = {}
+    if "ekf" in estimators:
+        ests["ekf"] = e_ekf
+    opts = graph.GraphOptions(lag_s=lag_s)
+    if "batch" in estimators:
+        ests["batch"] = graph.batch(mission, opts, init=e_ekf)
+    if "isam2" in estimators:
+        ests["isam2"], ests["isam2-smoothed"] = graph.isam2(mission, opts)
+    if "fixed-lag" in estimators:
+        ests["fixed-lag"] = graph.fixed_lag(mission, opts)
+    for name, est in ests.items():
+        r = run_errors(est, truth)
+        results[name] = {
+            "time_s": r.time_s,
+            "position_n_m": r.position_n_m,
+            "velocity_n_mps": r.velocity_n_mps,
+            "attitude_n_rad": r.attitude_n_rad,
+            "position_sigma_m": r.position_sigma_m,
+            "velocity_sigma_mps": r.velocity_sigma_mps,
+            "attitude_sigma_rad": r.attitude_sigma_rad,
+            "position_cov_n_m2": r.position_cov_n_m2,
+            "target_n_m": r.target_n_m,
+            "target_cov_n_m2": r.target_cov_n_m2,
+            "compute_time_s": np.float64(est.compute_time_s),
+            "epoch_compute_time_s": est.epoch_compute_time_s,
+            "state_count": np.int64(est.state_count),
+        }
+    meta = {
+        "scenario": scen.name,
+        "receiver": receiver,
+        "seed": int(seed),
+        "duration_s": float(duration),
+        "look_times_s": [float(lk.time_s) for lk in scen.sar.looks],
+        "analysis_window_s": [float(x) for x in scen.analysis_window_s],
+        "skipped_looks": list(report.skipped_looks),
+        "fgsar": __version__,
+        "format": RUN_FORMAT,
+    }
+    return results, meta
+
+
+def write_run(path, results, meta):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["meta"] = json.dumps(meta)
+            for name, arrays in results.items():
+                g = f.create_group(name)
+                for key, value in arrays.items():
+                    g.create_dataset(key, data=value)
+
+
+def read_run(path):
+    try:
+        with h5py.File(path, "r") as f:
+            meta = json.loads(f.attrs["meta"])
+            if meta.get("format", 0) > RUN_FORMAT:
+                raise FgsarError(f"{path}: run file format {meta['format']} is newer than this fgsar reads ({RUN_FORMAT})")
+            results = {name: {k: np.asarray(v[()]) for k, v in f[name].items()} for name in f.keys()}
+    except (OSError, KeyError, ValueError) as exc:
+        raise FgsarError(f"{path}: not a readable fgsar run file ({exc})") from None
+    return results, meta
+
+
+def _task(args):
+    """One run in a worker: compute and write, or record the failure. Returns a status line."""
+    scenario, out_dir, receiver, seed, estimators, duration_s, lag_s = args
+    t0 = time.perf_counter()
+    try:
+        results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s)
+        meta["wall_s"] = time.perf_counter() - t0
+        write_run(run_path(out_dir, receiver, seed), results, meta)
+        err = _error_path(out_dir, receiver, seed)
+        if err.exists():
+            err.unlink()
+        return receiver, seed, None
+    except Exception as exc:  # a failed run is recorded and the study goes on
+        path = _error_path(out_dir, receiver, seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text(f"{type(exc).__name__}: {exc}\n\n{traceback.format_exc()}")
+        return receiver, seed, f"{type(exc).__name__}: {exc}"
+
+
+def pending(study: Study):
+    """The (receiver, seed) runs whose file is missing."""
+    return [(r, s) for r in study.receivers for s in study.seeds if not run_path(study.out_dir, r, s).exists()]
+
+
+def run_study(study: Study, workers=None, dask=None, progress=None):
+    """Compute the missing runs of ``study``; returns (computed, failed) lists."""
+    study.validate()
+    out = Path(study.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = pending(study)
+    tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s) for r, s in todo]
+    _write_manifest(study, workers, dask)
+    done, failed = [], []
+
+    def record(res):
+        receiver, seed, err = res
+        (failed if err else done).append((receiver, seed, err))
+        if progress is not None:
+            progress(len(done) + len(failed), len(tasks), err)
+
+    if not tasks:
+        return done, failed
+    if dask is not None:
+        from fgsar.montecarlo_dask import map_tasks
+
+        for res in map_tasks(_task, tasks, dask):
+            record(res)
+    elif (workers or os.cpu_count() or 1) <= 1 or len(tasks) == 1:
+        for t in tasks:
+            record(_task(t))
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(tasks))) as pool:
+            futures = [pool.submit(_task, t) for t in tasks]
+            for fut in as_completed(futures):
+                record(fut.result())
+    return done, failed
+
+
+def _write_manifest(study, workers, dask):
+    import gtsam  # noqa: F401 - its version for the record
+    import scipy
+
+    man = {
+        "scenario": str(study.scenario),
+        "receivers": list(study.receivers),
+        "estimators": list(study.estimators),
+        "seeds": [int(s) for s in study.seeds],
+        "duration_s": study.duration_s,
+        "lag_s": study.lag_s,
+        "executor": f"dask {dask}" if dask else f"process pool, {workers or os.cpu_count()} workers",
+        "versions": {"fgsar": __version__, "python": platform.python_version(), "numpy": np.__version__,
+                     "scipy": scipy.__version__, "gtsam": _gtsam_version()},
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.platform()}",
+    }
+    path = Path(study.out_dir) / "study.json"
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(man, indent=2))
+
+
+def _gtsam_version():
+    try:
+        from importlib.metadata import version
+
+        return version("gtsam")
+    except Exception:  # pragma: no cover
+        return "unknown"
+
+
+def load_study(out_dir):
+    """Every stored run of a study directory: {receiver: [(results, meta), ...]} and failures."""
+    out = Path(out_dir)
+    if not (out / "runs").is_dir():
+        raise FgsarError(f"{out}: no runs/ folder (expected a directory written by 'fgsar study')")
+    runs, failures = {}, {}
+    for rdir in sorted((out / "runs").iterdir()):
+        if not rdir.is_dir():
+            continue
+        for p in sorted(rdir.glob("run-*.h5")):
+            runs.setdefault(rdir.name, []).append(read_run(p))
+        for p in sorted(rdir.glob("run-*.error.txt")):
+            failures.setdefault(rdir.name, []).append((p.name, p.read_text().splitlines()[0]))
+    if not runs:
+        raise FgsarError(f"{out}: no finished runs to report")
+    return runs, failures

@@ -1,0 +1,93 @@
+"""Monte Carlo runner: one file per run, resume, process pool vs Dask, the report (issue 7)."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fgsar import montecarlo
+from fgsar.cli import main
+
+SCENARIO = str(Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml")
+DURATION_S = 20.0  # a short mission: these tests are about the runner, not the estimators
+
+
+def _study(out, seeds, estimators=("ekf", "batch")):
+    return montecarlo.Study(scenario=SCENARIO, out_dir=str(out), receivers=("sgps", "cpgps"), estimators=estimators,
+                            seeds=tuple(seeds), duration_s=DURATION_S)
+
+
+def _numbers(path):
+    """Every stored array of a run file except the wall-clock times."""
+    results, meta = montecarlo.read_run(path)
+    return {(name, key): v for name, arrays in results.items() for key, v in arrays.items()
+            if "compute_time" not in key}
+
+
+def test_resume_recomputes_only_missing_runs(tmp_path):
+    st = _study(tmp_path, (1, 2))
+    done, failed = montecarlo.run_study(st, workers=1)
+    assert len(done) == 4 and not failed
+    kept = montecarlo.run_path(tmp_path, "sgps", 1)
+    lost = montecarlo.run_path(tmp_path, "cpgps", 2)
+    before = kept.stat().st_mtime_ns
+    lost.unlink()  # as if the study had been killed before this run finished
+    assert montecarlo.pending(st) == [("cpgps", 2)]
+    done, failed = montecarlo.run_study(st, workers=1)
+    assert [(r, s) for r, s, _ in done] == [("cpgps", 2)] and not failed
+    assert kept.stat().st_mtime_ns == before and lost.exists()
+    assert not list(tmp_path.rglob("*.tmp*"))
+
+
+def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
+    real = montecarlo.compute_run
+
+    def flaky(scenario, receiver, seed, *args):
+        if seed == 2:
+            raise RuntimeError("simulated crash")
+        return real(scenario, receiver, seed, *args)
+
+    monkeypatch.setattr(montecarlo, "compute_run", flaky)
+    done, failed = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), workers=1)
+    assert len(done) == 2 and len(failed) == 2
+    err = montecarlo.run_path(tmp_path, "sgps", 2).with_suffix(".error.txt")
+    assert err.read_text().startswith("RuntimeError: simulated crash")
+    assert not montecarlo.run_path(tmp_path, "sgps", 2).exists()
+
+
+def test_process_pool_and_dask_local_cluster_give_identical_runs(tmp_path):
+    pytest.importorskip("distributed")
+    a, b = tmp_path / "pool", tmp_path / "dask"
+    montecarlo.run_study(_study(a, (3, 4)), workers=2)
+    montecarlo.run_study(_study(b, (3, 4)), dask="local")
+    for receiver in ("sgps", "cpgps"):
+        for seed in (3, 4):
+            x = _numbers(montecarlo.run_path(a, receiver, seed))
+            y = _numbers(montecarlo.run_path(b, receiver, seed))
+            assert x.keys() == y.keys()
+            for key in x:
+                np.testing.assert_array_equal(x[key], y[key], err_msg=str(key))
+
+
+def test_cli_study_and_report(tmp_path, capsys):
+    out = tmp_path / "st"
+    code = main(["study", SCENARIO, "--receivers", "sgps", "--estimators", "ekf,batch", "--runs", "2",
+                 "--duration", str(DURATION_S), "--workers", "1", "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "report:" in text and "batch" in text
+    html = (out / "report.html").read_text()
+    assert "<table>" in html and "figures/position_sgps.png" in html
+    assert (out / "figures" / "position_sgps.png").stat().st_size > 1000
+    rows = (out / "table1.csv").read_text().splitlines()
+    assert any(r.startswith("sgps,ekf,2,") for r in rows) and any(r.startswith("sgps,batch,2,") for r in rows)
+    os.remove(out / "report.html")
+    assert main(["report", str(out)]) == 0 and (out / "report.html").exists()
+
+
+def test_cli_study_bad_input(tmp_path, capsys):
+    assert main(["study", SCENARIO, "--receivers", "lgps", "--out", str(tmp_path)]) == 2
+    assert "unknown receiver lgps" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    assert "no runs/ folder" in capsys.readouterr().err
