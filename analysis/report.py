@@ -199,7 +199,7 @@ def write_report(out_dir):
         md.append("")
     with atomic_path(out / "tables.md") as tmp:
         Path(tmp).write_text("\n".join(md))
-    for i, (title, header, body) in enumerate(tables):
+    for i, (_title, header, body) in enumerate(tables):
         with atomic_path(out / f"table{i + 1}.csv") as tmp:
             with open(tmp, "w", newline="") as fh:
                 w = csv.writer(fh)

@@ -266,7 +266,7 @@ def _cmd_demo(args) -> int:
         raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
     study = montecarlo.Study(
         scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "batch", "isam2"),
-        seeds=tuple(range(1, 1 + args.runs)),
+        seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
     )
     _, failed = _run_study(study, args.workers, None)
     return _report(args.out, failed)
@@ -330,7 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("demo", help="the main job: the U-2 study, three receivers, EKF vs batch vs iSAM2, and its report")
-    p.add_argument("--runs", type=_count, default=4, help="runs per receiver (default 4: a few minutes on 2 cores)")
+    p.add_argument("--runs", type=_count, default=2, help="runs per receiver (default 2)")
+    p.add_argument("--duration", type=_positive_float, default=650.0, metavar="S",
+                   help="mission length (default 650 s: both SAR sets, a few minutes on 2 cores; the paper's "
+                        "window is 1,200 s, 'fgsar study' uses it)")
     p.add_argument("--workers", type=_count, help="local processes (default: all cores)")
     p.add_argument("--out", default="fgsar-out", metavar="DIR", help="output directory (default fgsar-out)")
     p.set_defaults(func=_cmd_demo)

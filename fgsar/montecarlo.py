@@ -216,7 +216,6 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
 
 
 def _write_manifest(study, workers, dask):
-    import gtsam  # noqa: F401 - its version for the record
     import scipy
 
     man = {

@@ -91,7 +91,7 @@ def test_batch_beats_the_ekf_and_isam2_online_keeps_up(results, receiver):
 def test_batch_nees_in_band(results):
     """Mean NEES (3 dof) of the batch aircraft position at 10 epochs and of the target, 6 runs pooled."""
     pe, pc, te, tc = [], [], [], []
-    for m, t, _, b, _, _ in results.values():
+    for _m, t, _, b, _, _ in results.values():
         r = run_errors(b, t)
         idx = np.linspace(0, r.time_s.size - 1, 10).astype(int)
         pe.append(r.position_n_m[idx])
@@ -122,3 +122,22 @@ def test_a_target_without_information_is_named(scenario):
     m.targets.covariance_e_m2[:] = np.eye(3) * 1e40
     with pytest.raises(FgsarError, match=r"variable t\d+: a target needs a SAR look"):
         graph.batch(m)
+
+
+def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
+    from fgsar.cli import main
+    from fgsar.estimate import read_estimate
+    from fgsar.mission import write_mission
+
+    m, _, _ = simulate(scenario.truncated(40.0), "dgps", 43)
+    mfile = tmp_path / "m.h5"
+    write_mission(mfile, m)
+    for est in ("batch", "isam2", "fixed-lag"):
+        out = tmp_path / f"{est}.h5"
+        extra = ["--smoothed-out", str(tmp_path / "sm.h5")] if est == "isam2" else []
+        assert main(["estimate", str(mfile), "--estimator", est, "--lag", "10", "--out", str(out), *extra]) == 0
+        e = read_estimate(out)
+        assert e.estimator == est and e.time_s.size == m.gnss.time_s.size
+    assert read_estimate(tmp_path / "sm.h5").smoothed == 1
+    assert main(["estimate", str(mfile), "--estimator", "batch", "--smoothed-out", "x.h5", "--out", "y.h5"]) == 2
+    assert "only isam2" in capsys.readouterr().err

@@ -28,7 +28,9 @@ def test_core_does_not_import_gtsam_matplotlib_or_analysis():
     for path in (REPO / "fgsar").rglob("*.py"):
         imps = _imports(path)
         assert "matplotlib" not in imps, path
-        if path.name != "cli.py":  # the application layer draws figures through analysis
+        # The application layer: the CLI draws figures through analysis, the Monte Carlo runner
+        # scores each run against its truth with analysis.metrics (no estimator sees either).
+        if path.name not in ("cli.py", "montecarlo.py"):
             assert "analysis" not in imps, path
         if path.name not in allowed_gtsam:
             assert "gtsam" not in imps and "factors" not in imps, path

@@ -95,10 +95,12 @@ class GraphOptions:
     relin_translation_m: float = 10.0
     relin_velocity_threshold_mps: float = 1.0
     relin_target_m: float = 10.0
-    #: iSAM2 wildfire threshold for updating old variables' deltas (GTSAM's default; 0.1 and
-    #: 1000 were measured no faster on the U-2 mission). The smoothed answer uses a full
-    #: back-substitution.
-    wildfire: float = 0.001
+    #: iSAM2 wildfire threshold for updating old variables' deltas (a CHOICE: effectively off.
+    #: The online answer reads the newest keyframe and bias, which sit in the re-eliminated
+    #: top of the tree and are exact; the target and the smoothed answer use a full
+    #: back-substitution. With GTSAM's 0.001 the update of old deltas grew with the mission:
+    #: 21 ms an epoch at 555 epochs against 6.5 ms.)
+    wildfire: float = 1e6
     #: Online estimators: epochs between refreshes of the target estimate and covariance
     #: (a CHOICE: each refresh costs tens of milliseconds in the incremental tree; always
     #: refreshed at the looks and at the last epoch).
@@ -847,9 +849,12 @@ def _online(mission, options, fixed_lag, progress=None):
         # at the looks); its marginal is costly in the incremental tree, so it is refreshed at
         # each look and every ``target_every`` epochs, and carried between.
         fresh = k == 0 or k in b.sar_at or (k - 1) in b.sar_at or k % options.target_every == 0 or k == n - 1
+        best = None
         for j, t in enumerate(tids):
             if fresh:
-                tp[k, j] = solver.calculateEstimatePoint3(K.T(t))
+                if best is None:
+                    best = (solver.getISAM2() if fixed_lag else solver).calculateBestEstimate()
+                tp[k, j] = best.atPoint3(K.T(t))
                 tc[k, j] = solver.marginalCovariance(K.T(t))
             else:
                 tp[k, j], tc[k, j] = tp[k - 1, j], tc[k - 1, j]

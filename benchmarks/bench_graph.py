@@ -1,0 +1,80 @@
+"""Graph estimators: batch smoothing, iSAM2 and fixed-lag against mission length (issues 6, 8).
+
+Each case runs in a fresh process (so its peak resident memory, GTSAM's C++
+heap included, is its own): simulate one U-2 mission, run the EKF (the batch
+smoother's initial values and the baseline of the ratio), the batch smoother,
+iSAM2 (online, then the final smoothed solution) and, up to 1,200 s, the
+fixed-lag smoother. One repetition per case (minutes each); the per-epoch
+figures are medians and percentiles over the mission's epochs.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
+SEED = 6000
+
+
+def _case(args):
+    receiver, duration, with_fixed_lag = args
+    from fgsar.estimators import ekf, graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulate import simulate
+
+    scen = load_scenario(SCENARIO).truncated(duration)
+    m, _, _ = simulate(scen, receiver, SEED)
+    out = {"case": f"{receiver}, {duration:.0f} s ({m.gnss.time_s.size} epochs, {m.gnss.sv_id.shape[1]} channels)"}
+    t0 = time.perf_counter()
+    e = ekf.run(m)
+    out["ekf_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    graph.batch(m, init=e)
+    out["batch_s"] = time.perf_counter() - t0
+    out["batch_over_ekf"] = out["batch_s"] / out["ekf_s"]
+    t0 = time.perf_counter()
+    on, _ = graph.isam2(m)
+    out["isam2_total_s"] = time.perf_counter() - t0
+    ept = on.epoch_compute_time_s
+    out["isam2_online_s"] = float(ept.sum())
+    out["isam2_epoch_ms"] = {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
+    out["isam2_real_time_factor"] = float(duration / ept.sum())
+    if with_fixed_lag:
+        t0 = time.perf_counter()
+        fl = graph.fixed_lag(m)
+        out["fixed_lag_s"] = time.perf_counter() - t0
+        ept = fl.epoch_compute_time_s
+        out["fixed_lag_epoch_ms"] = {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
+        out["fixed_lag_real_time_factor"] = float(duration / ept.sum())
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # Summary fields of the harness's printout.
+    out.update(median_s=out["batch_s"], min_s=out["batch_s"], max_s=out["batch_s"], repeat=1)
+    return out
+
+
+def run(quick=False):
+    cases = [("sgps", 300.0, True), ("sgps", 1200.0, True)]
+    if not quick:
+        cases += [("cpgps", 1200.0, True), ("sgps", 3700.0, False)]
+    ctx = mp.get_context("spawn")
+    results = []
+    for c in cases:
+        with ctx.Pool(1) as pool:
+            results.append(pool.apply(_case, (c,)))
+    sg = {r["case"].split(" ")[1]: r for r in results if r["case"].startswith("sgps")}
+    lengths = sorted((float(k), v["batch_s"]) for k, v in sg.items())
+    if len(lengths) >= 2:
+        x = np.log([a for a, _ in lengths])
+        y = np.log([b for _, b in lengths])
+        slope = float(np.polyfit(x, y, 1)[0])
+        results.append({"case": "sgps batch time against mission length (log-log slope; 1 = linear)",
+                        "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "slope": slope})
+    return write("graph", results, "Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
+                 "process per case; peak RSS includes the Python interpreter and the imports.")
