@@ -93,6 +93,28 @@ def _f(x, fmt="{:.2f}"):
     return " / ".join("—" if not np.isfinite(v) else fmt.format(v) for v in x)
 
 
+PAPER_FILTER_STATES = {"sgps": 18, "dgps": 18, "cpgps": 20}  # paper.md
+
+
+def _state_table(rows):
+    from fgsar.sensors import PAPER_TRUTH_STATES, truth_state_counts
+
+    body = []
+    for receiver, ests in rows.items():
+        ours = truth_state_counts(receiver)
+        paper = PAPER_TRUTH_STATES.get(receiver, (None,) * 4)
+        n_ekf = ests["ekf"]["state_count"] if "ekf" in ests else None
+        graph = next((r["state_count"] for n, r in ests.items() if n != "ekf"), None)
+        body.append([receiver, f"{ours[3]} ({ours[0]} / {ours[1]} / {ours[2]})",
+                     f"{paper[3]} ({paper[0]} / {paper[1]} / {paper[2]})" if paper[3] else "—",
+                     str(PAPER_FILTER_STATES.get(receiver, "—")), str(n_ekf) if n_ekf is not None else "—",
+                     str(graph) if graph is not None else "—"])
+    return ("Model sizes: truth-model states (INS / GPS / SAR), the paper's filter, our EKF, and the "
+            "graph's variable dimension for the whole mission", ["receiver", "truth model (ours)", "truth model (paper)",
+                                                               "paper EKF states", "our EKF states",
+                                                               "graph dimension"], body)
+
+
 def _tables(rows):
     """(title, header, body rows) of each table."""
     air = []
@@ -121,6 +143,7 @@ def _tables(rows):
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
                          _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
     return [
+        _state_table(rows),
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
          ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
           "attitude N/E/D (rad)"], air),
@@ -178,6 +201,27 @@ def _figures(runs, fig_dir):
             fig.savefig(tmp, dpi=90, format="png", bbox_inches="tight")
         plt.close(fig)
         out.append((f"{receiver}: target", path))
+        # Position NEES over time against the two-sided 95 % band for the run count.
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        for name in names:
+            t = items[0][0][name]["time_s"]
+            e = np.stack([res[name]["position_n_m"] for res, _ in items])
+            c = np.stack([res[name]["position_cov_n_m2"] for res, _ in items])
+            if np.all(np.isfinite(c)):
+                ax.plot(t, nees(e, c).mean(axis=0), lw=0.8, label=name)
+        lo, hi = nees_band(len(items), 3)
+        ax.axhspan(lo, hi, color="0.85", label="95 % band")
+        ax.set_yscale("log")
+        ax.set_xlabel("mission time (s)")
+        ax.set_ylabel("mean position NEES (3 dof)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_title(f"{receiver}: position NEES over {len(items)} runs")
+        path = fig_dir / f"nees_{receiver}.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png", bbox_inches="tight")
+        plt.close(fig)
+        out.append((f"{receiver}: position NEES", path))
     return out
 
 

@@ -80,7 +80,8 @@ def test_cli_study_and_report(tmp_path, capsys):
     html = (out / "report.html").read_text()
     assert "<table>" in html and "figures/position_sgps.png" in html
     assert (out / "figures" / "position_sgps.png").stat().st_size > 1000
-    rows = (out / "table1.csv").read_text().splitlines()
+    rows = (out / "table2.csv").read_text().splitlines()
+    assert (out / "table1.csv").read_text().splitlines()[1].startswith("sgps,74 (40 / 27 / 7),75 (39 / 30 / 6),18,")
     assert any(r.startswith("sgps,ekf,2,") for r in rows) and any(r.startswith("sgps,batch,2,") for r in rows)
     os.remove(out / "report.html")
     assert main(["report", str(out)]) == 0 and (out / "report.html").exists()
