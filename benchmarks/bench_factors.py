@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import gtsam
+import numpy as np
 
 from benchmarks.harness import measure, write
 from fgsar.estimators import ekf, graph
@@ -44,8 +45,13 @@ def run(quick=False):
             mg = graph.build(m, init)
             build_s = time.perf_counter() - t0
             builtin = _without_custom(mg.graph)
-            lin, _ = measure(lambda mg=mg: mg.graph.linearize(mg.initial), repeat=reps, memory=False)
-            lin_b, _ = measure(lambda g=builtin, mg=mg: g.linearize(mg.initial), repeat=reps, memory=False)
+            # Repetitions: at least ``reps`` and at least 2 s of linearizing, so a 10 ms case
+            # is not measured on three samples of a timer (the first full run: 38 us/epoch +- 50 %).
+            t0 = time.perf_counter()
+            mg.graph.linearize(mg.initial)
+            lin_reps = max(reps, int(np.ceil(2.0 / max(time.perf_counter() - t0, 1e-3))))
+            lin, _ = measure(lambda mg=mg: mg.graph.linearize(mg.initial), repeat=lin_reps, memory=False)
+            lin_b, _ = measure(lambda g=builtin, mg=mg: g.linearize(mg.initial), repeat=lin_reps, memory=False)
             # One Gauss-Newton iteration: GTSAM linearizes inside C++, calling the Python factors.
             gn, _ = measure(lambda mg=mg: _gn(mg.graph, mg.initial), repeat=reps, memory=False)
             gn_b, _ = measure(lambda g=builtin, mg=mg: _gn(g, mg.initial), repeat=reps, memory=False)

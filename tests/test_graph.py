@@ -141,3 +141,34 @@ def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
     assert read_estimate(tmp_path / "sm.h5").smoothed == 1
     assert main(["estimate", str(mfile), "--estimator", "batch", "--smoothed-out", "x.h5", "--out", "y.h5"]) == 2
     assert "only isam2" in capsys.readouterr().err
+
+
+def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
+    """The live API, fed in arrival order, gives isam2's online answer at every epoch."""
+    m, _, _ = simulate(scenario.truncated(130.0), "cpgps", 44)
+    on, _ = graph.isam2(m)
+    g = m.gnss
+    live = graph.OnlineEstimator(m.receiver, m.spec, m.alignment, m.targets, g.sv_id.shape[1], g.base_position_e_m)
+    t_imu = m.imu.time_s
+    prev = -np.inf
+    for k, t in enumerate(g.time_s):
+        sel = (t_imu[1:] > prev) & (t_imu[1:] <= t + 1e-9)
+        if sel.any():
+            live.add_imu(t_imu[1:][sel], m.imu.dtheta_b_rad[sel], m.imu.dv_b_mps[sel])
+        for j in np.flatnonzero((m.baro.time_s > prev) & (m.baro.time_s <= t + 1e-9)):
+            live.add_baro(m.baro.time_s[j], m.baro.altitude_m[j])
+        for j in np.flatnonzero((m.sar.time_s > prev) & (m.sar.time_s <= t + 1e-9)):
+            live.add_sar(m.sar.time_s[j], m.sar.target_id[j], m.sar.range_m[j], m.sar.range_rate_mps[j])
+        est = live.add_gnss(t, g.sv_id[k], g.rover.pseudorange_m[k], g.rover.carrier_phase_m[k],
+                            g.rover.sv_position_e_m[k], g.base.pseudorange_m[k], g.base.carrier_phase_m[k],
+                            g.base.sv_position_e_m[k])
+        np.testing.assert_allclose(est["position_e_m"], on.position_e_m[k], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(est["position_cov_n_m2"], on.position_cov_n_m2[k], rtol=1e-6, atol=1e-12)
+        if k - 1 in (int(np.searchsorted(g.time_s, ts)) for ts in m.sar.time_s):
+            np.testing.assert_allclose(est["target_position_e_m"], on.target_position_e_m[k], rtol=0, atol=1e-6)
+        prev = t
+    assert live.current() is est
+    with pytest.raises(FgsarError, match="does not follow"):
+        live.add_gnss(g.time_s[-1], g.sv_id[-1], g.rover.pseudorange_m[-1], g.rover.carrier_phase_m[-1],
+                      g.rover.sv_position_e_m[-1], g.base.pseudorange_m[-1], g.base.carrier_phase_m[-1],
+                      g.base.sv_position_e_m[-1])

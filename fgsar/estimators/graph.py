@@ -102,9 +102,11 @@ class GraphOptions:
     #: 21 ms an epoch at 555 epochs against 6.5 ms.)
     wildfire: float = 1e6
     #: Online estimators: epochs between refreshes of the target estimate and covariance
-    #: (a CHOICE: each refresh costs tens of milliseconds in the incremental tree; always
-    #: refreshed at the looks and at the last epoch).
-    target_every: int = 10
+    #: (a CHOICE: a refresh costs a full back-substitution and a marginal deep in the
+    #: incremental tree, 1.5 s at 1,200 epochs (measured); always refreshed at each SAR look,
+    #: the epoch after it, and the last epoch; keeping the target at the root of the tree
+    #: instead made every update 20 times slower, measured).
+    target_every: int = 100
     #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
     #: evaluated at a guess of the trajectory; when the solution is farther than these from
     #: the guess, the IMU factors are rebuilt at the solution and the solve repeated (a CHOICE:
@@ -211,9 +213,41 @@ class GraphBuilder:
         if rcv == "dgps":
             self.trop_sigma_m = self._station_trop_sigma()
         self._next = 0
+        self.n_final = -1  # the mission's epoch count when known (batch and replay), else -1
         self.imu_local = -1  # index of the IMU factor in the graph returned by the last step()
         self.guess: dict[int, Nav] = {}  # the state guess each IMU factor k+1 was compensated with
         self._prepared: dict = {}
+
+    def extend(self, mission: Mission):
+        """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
+
+        Baro and SAR samples received since the last epoch are attached to the new epoch
+        (a live feed cannot wait for the nearest one), moved to it as in :meth:`_measurements`.
+        """
+        k = mission.gnss.time_s.size - 1
+        if k != self.n:
+            raise RuntimeError(f"extend(): expected {self.n + 1} epochs, got {k + 1}")
+        t_k = float(mission.gnss.time_s[k])
+        if t_k <= self.t[-1]:
+            raise FgsarError(f"online: GNSS epoch at {t_k:.6f} s does not follow the last one ({self.t[-1]:.6f} s)")
+        t_imu = mission.imu.time_s
+        i = int(np.searchsorted(t_imu, t_k - 1e-9))
+        if i >= t_imu.size or abs(t_imu[i] - t_k) > 1e-6:
+            raise FgsarError(f"online: GNSS epoch at {t_k:.6f} s has no IMU sample at its time (IMU up to "
+                             f"{t_imu[-1]:.6f} s); feed the IMU up to each epoch first")
+        spacing = t_k - self.t[-1]
+        for what, times, seen, at in (("baro", mission.baro.time_s, "_baro_seen", self.baro_at),
+                                      ("sar", mission.sar.time_s, "_sar_seen", self.sar_at)):
+            start = getattr(self, seen, len(sum(at.values(), [])))
+            for j in range(start, times.size):
+                if not (t_k - spacing - 1e-9 < times[j] <= t_k + 1e-9):
+                    raise FgsarError(f"online: {what} sample at {times[j]:.3f} s is not between the last epoch "
+                                     f"and the one at {t_k:.3f} s")
+                at.setdefault(k, []).append(j)
+            setattr(self, seen, times.size)
+        self.m, self.t, self.n, self.t_imu = mission, mission.gnss.time_s, k + 1, t_imu
+        self.idx = np.append(self.idx, i)
+        self.seg = np.append(self.seg, int(np.floor((t_k - self.t[0]) / self.opt.bias_segment_s + 1e-9)))
 
     def _assign(self, times, what):
         """Map each sample time to its keyframe (the nearest epoch, within half an epoch)."""
@@ -789,78 +823,99 @@ def _isam2_params(options):
     return p
 
 
-def _online(mission, options, fixed_lag, progress=None):
-    validate_mission(mission)
-    check_determined(mission)
-    t_start = time.perf_counter()
-    b = GraphBuilder(mission, options)
-    n = b.n
-    tids = [int(t) for t in mission.targets.target_id]
-    al = mission.alignment
-    nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
-    if fixed_lag:
-        solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
-    else:
-        solver = gtsam.ISAM2(_isam2_params(options))
-    pos = np.zeros((n, 3))
-    vel = np.zeros((n, 3))
-    att = np.zeros((n, 3, 3))
-    Pp = np.full((n, 3, 3), np.nan)
-    Pv = np.full((n, 3, 3), np.nan)
-    Pa = np.full((n, 3, 3), np.nan)
-    tp = np.zeros((n, len(tids), 3))
-    tc = np.zeros((n, len(tids), 3, 3))
-    times = np.zeros(n)
-    persistent = [K.S(), K.Q()] + [K.T(t) for t in tids]
-    imu_index = np.full(n, -1)
-    for k in range(n):
+class _Tracker:
+    """The online solver: one iSAM2 (or fixed-lag smoother) fed epoch by epoch by a builder."""
+
+    def __init__(self, builder: GraphBuilder, options: GraphOptions, fixed_lag: bool):
+        self.b = builder
+        self.opt = options
+        self.fixed_lag = fixed_lag
+        m = builder.m
+        self.tids = [int(t) for t in m.targets.target_id]
+        al = m.alignment
+        self.nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
+        if fixed_lag:
+            self.solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
+        else:
+            self.solver = gtsam.ISAM2(_isam2_params(options))
+        self.persistent = [K.S(), K.Q()] + [K.T(t) for t in self.tids]
+        self.imu_index = {}
+        self.last_target = None
+
+    def process(self, k):
+        """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
+        b, solver, opt = self.b, self.solver, self.opt
         t0 = time.perf_counter()
         if k == 0:
-            graph, vals = b.first(nav)
+            graph, vals = b.first(self.nav)
         else:
             bias = solver.calculateEstimateConstantBias(K.B(int(b.seg[k - 1])))
-            graph, vals, _ = b.step(k, nav, None, bias)
+            graph, vals, _ = b.step(k, self.nav, None, bias)
         try:
-            if fixed_lag:
+            if self.fixed_lag:
                 # Variables that live on (target, SAR biases, the bias segment, the
                 # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
-                keep = persistent + [K.B(int(b.seg[k]))]
-                if mission.receiver == "cpgps":
+                keep = self.persistent + [K.B(int(b.seg[k]))]
+                if b.m.receiver == "cpgps":
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
             else:
                 res = solver.update(graph, vals)
                 if k > 0:
-                    imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
+                    self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
         except RuntimeError as err:
             raise FgsarError(_unconstrained_message(err)) from None
         pose = solver.calculateEstimatePose3(K.X(k))
         nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
-        pos[k], vel[k], att[k] = nav.r_e, nav.v_e, nav.C_eb
+        self.nav = nav
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
         cov = solver.marginalCovariance(K.X(k))
-        Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
-        Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
-        Pv[k] = c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en
+        out = {
+            "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
+            "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
+            "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
+        }
         # The target moves with every epoch's data (through its correlation with the aircraft
         # at the looks); its marginal is costly in the incremental tree, so it is refreshed at
         # each look and every ``target_every`` epochs, and carried between.
-        fresh = k == 0 or k in b.sar_at or (k - 1) in b.sar_at or k % options.target_every == 0 or k == n - 1
-        best = None
-        for j, t in enumerate(tids):
-            if fresh:
-                if best is None:
-                    best = (solver.getISAM2() if fixed_lag else solver).calculateBestEstimate()
-                tp[k, j] = best.atPoint3(K.T(t))
-                tc[k, j] = solver.marginalCovariance(K.T(t))
-            else:
-                tp[k, j], tc[k, j] = tp[k - 1, j], tc[k - 1, j]
-        times[k] = time.perf_counter() - t0
+        fresh = (self.last_target is None or k in b.sar_at or (k - 1) in b.sar_at or k % opt.target_every == 0
+                 or k == b.n_final - 1)
+        if fresh and self.tids:
+            best = (solver.getISAM2() if self.fixed_lag else solver).calculateBestEstimate()
+            self.last_target = (np.array([best.atPoint3(K.T(t)) for t in self.tids]),
+                                np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
+        elif not self.tids:
+            self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
+        out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
+        out["compute_time_s"] = time.perf_counter() - t0
+        return out
+
+
+def _online(mission, options, fixed_lag, progress=None):
+    validate_mission(mission)
+    check_determined(mission)
+    t_start = time.perf_counter()
+    b = GraphBuilder(mission, options)
+    b.n_final = b.n
+    n = b.n
+    tr = _Tracker(b, options, fixed_lag)
+    solver = tr.solver
+    snaps = []
+    for k in range(n):
+        snaps.append(tr.process(k))
         if progress is not None:
             progress(k + 1, n)
+    stack = lambda key: np.stack([sn[key] for sn in snaps])  # noqa: E731
+    pos, vel, att = stack("position_e_m"), stack("velocity_e_mps"), stack("C_eb")
+    Pp, Pv, Pa = stack("position_cov_n_m2"), stack("velocity_cov_n_m2ps2"), stack("attitude_cov_n_rad2")
+    tp, tc = stack("target_position_e_m"), stack("target_cov_e_m2")
+    times = np.array([sn["compute_time_s"] for sn in snaps])
+    imu_index = np.full(n, -1)
+    for k, i in tr.imu_index.items():
+        imu_index[k] = i
     elapsed = time.perf_counter() - t_start
     name = "fixed-lag" if fixed_lag else "isam2"
     online = _estimate(mission, name, 0, pos, vel, att, (Pp, Pv, Pa), tp, tc, elapsed, times,
@@ -920,3 +975,120 @@ def isam2(mission: Mission, options: GraphOptions = GraphOptions(), progress=Non
 def fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None) -> Estimate:
     """Bounded-memory online smoothing over the last ``options.lag_s`` seconds."""
     return _online(mission, options, True, progress)[0]
+
+
+class _Grow:
+    """An append-only array with amortized O(1) appends and O(1) views."""
+
+    def __init__(self, tail_shape, dtype=float):
+        self.a = np.zeros((16, *tail_shape), dtype=dtype)
+        self.n = 0
+
+    def extend(self, rows):
+        rows = np.asarray(rows, dtype=self.a.dtype).reshape((-1, *self.a.shape[1:]))
+        while self.n + rows.shape[0] > self.a.shape[0]:
+            self.a = np.concatenate([self.a, np.zeros_like(self.a)])
+        self.a[self.n : self.n + rows.shape[0]] = rows
+        self.n += rows.shape[0]
+
+    def view(self):
+        return self.a[: self.n]
+
+
+class OnlineEstimator:
+    """Live estimation for users who feed data as it arrives (iSAM2, or fixed-lag).
+
+    Feed the IMU, baro and SAR samples up to each GNSS epoch, then the epoch; each
+    :meth:`add_gnss` returns the estimate at that epoch with its covariance (the same
+    answer :func:`isam2` gives at that epoch when the samples sit at the epochs, tested).
+    Times are mission seconds; arrays as in the Mission file (``docs/mission-format.md``).
+
+    ``receiver``, ``spec``, ``alignment``, ``targets``, ``base_position_e_m``: as the Mission's
+    fields (the alignment at the first GNSS epoch; the base for dgps/cpgps).
+    """
+
+    def __init__(self, receiver, spec, alignment, targets, channels, base_position_e_m=None,
+                 options: GraphOptions = GraphOptions(), fixed_lag=False, name="live"):
+        if receiver not in ("sgps", "dgps", "cpgps"):
+            raise FgsarError(f"online: receiver {receiver!r}; expected sgps, dgps or cpgps")
+        if receiver != "sgps" and base_position_e_m is None:
+            raise FgsarError(f"online: {receiver} needs the reference station's position (base_position_e_m)")
+        self.receiver, self.spec, self.alignment, self.targets = receiver, spec, alignment, targets
+        self.base = None if base_position_e_m is None else np.asarray(base_position_e_m, float)
+        self.options, self.fixed_lag, self.name = options, fixed_lag, name
+        self.m = channels
+        self.imu_t = _Grow(())
+        self.imu_t.extend([alignment.time_s])
+        self.dth, self.dv = _Grow((3,)), _Grow((3,))
+        self.baro_t, self.baro_h = _Grow(()), _Grow(())
+        self.sar_t, self.sar_id, self.sar_r, self.sar_rr = _Grow(()), _Grow((), np.int64), _Grow(()), _Grow(())
+        self.g_t, self.g_id = _Grow(()), _Grow((channels,), np.int64)
+        self.obs = {side: {"pseudorange_m": _Grow((channels,)), "carrier_phase_m": _Grow((channels,)),
+                           "sv_position_e_m": _Grow((channels, 3))} for side in ("rover", "base")}
+        self.builder = None
+        self.tracker = None
+        self.last = None
+
+    def add_imu(self, time_s, dtheta_b_rad, dv_b_mps):
+        """IMU increments ending at ``time_s`` (k,), each over the interval since the previous sample."""
+        t = np.atleast_1d(np.asarray(time_s, float))
+        prev = self.imu_t.view()[-1]
+        if not (np.all(np.isfinite(t)) and t[0] > prev and np.all(np.diff(t) > 0)):
+            raise FgsarError(f"online: IMU times must increase from {prev:.6f} s")
+        d1, d2 = np.asarray(dtheta_b_rad, float).reshape(-1, 3), np.asarray(dv_b_mps, float).reshape(-1, 3)
+        if d1.shape[0] != t.size or d2.shape[0] != t.size or not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2))):
+            raise FgsarError("online: IMU increments must be finite, one row (3) per time")
+        self.imu_t.extend(t)
+        self.dth.extend(d1)
+        self.dv.extend(d2)
+
+    def add_baro(self, time_s, altitude_m):
+        if not np.isfinite(altitude_m):
+            raise FgsarError(f"online: baro altitude at {time_s:.3f} s is not finite")
+        self.baro_t.extend([time_s])
+        self.baro_h.extend([altitude_m])
+
+    def add_sar(self, time_s, target_id, range_m, range_rate_mps):
+        if int(target_id) not in set(int(x) for x in self.targets.target_id):
+            raise FgsarError(f"online: SAR look at {time_s:.3f} s is at target {target_id}, which has no prior")
+        self.sar_t.extend([time_s])
+        self.sar_id.extend([int(target_id)])
+        self.sar_r.extend([range_m])
+        self.sar_rr.extend([range_rate_mps])
+
+    def add_gnss(self, time_s, sv_id, pseudorange_m, carrier_phase_m, sv_position_e_m,
+                 base_pseudorange_m=None, base_carrier_phase_m=None, base_sv_position_e_m=None):
+        """One GNSS epoch (channels as in the Mission); returns the estimate at it (a dict)."""
+        self.g_t.extend([time_s])
+        self.g_id.extend([sv_id])
+        for side, vals in (("rover", (pseudorange_m, carrier_phase_m, sv_position_e_m)),
+                           ("base", (base_pseudorange_m, base_carrier_phase_m, base_sv_position_e_m))):
+            for key, v in zip(("pseudorange_m", "carrier_phase_m", "sv_position_e_m"), vals):
+                shape = self.obs[side][key].a.shape[1:]
+                self.obs[side][key].extend(np.full(shape, np.nan) if v is None else v)
+        mission = self._mission()
+        if self.builder is None:  # the samples are checked as they arrive (a Mission's checks need a whole file)
+            self.builder = GraphBuilder(mission, self.options)
+            self.tracker = _Tracker(self.builder, self.options, self.fixed_lag)
+        else:
+            self.builder.extend(mission)
+        self.last = self.tracker.process(self.builder.n - 1)
+        return self.last
+
+    def current(self):
+        """The latest estimate (None before the first GNSS epoch)."""
+        return self.last
+
+    def _mission(self):
+        from fgsar.mission import BaroData, GnssData, ImuData, ReceiverObs, SarData
+
+        obs = {side: ReceiverObs(**{k: g.view() for k, g in d.items()}) for side, d in self.obs.items()}
+        return Mission(
+            name=self.name, receiver=self.receiver, start_time_utc="",
+            imu=ImuData(self.imu_t.view(), self.dth.view(), self.dv.view()),
+            baro=BaroData(self.baro_t.view(), self.baro_h.view()),
+            gnss=GnssData(self.g_t.view(), self.g_id.view(), obs["rover"], obs["base"] if self.base is not None else None,
+                          self.base),
+            sar=SarData(self.sar_t.view(), self.sar_id.view(), self.sar_r.view(), self.sar_rr.view()),
+            targets=self.targets, alignment=self.alignment, spec=self.spec,
+        )
