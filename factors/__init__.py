@@ -7,13 +7,17 @@ expect) and ``D(k)`` its drift (s/s), ``R(k, j)`` per-channel correlated range
 error (m), ``W(k)`` station troposphere zenith residual (m), ``H(k)`` baro
 error (s, in a clock slot), ``N(a)`` float single-difference ambiguity of tracking arc
 ``a`` (cycles: the C++ factor multiplies by the wavelength, measured), ``T(id)``
-target position (Point3), ``S(0)`` / ``Q(0)`` SAR range / range-rate bias.
+target position (Point3), ``S(0)`` / ``Q(0)`` SAR range / range-rate bias;
+``Z(k)`` a variable held at zero for an unused factor slot at epoch k; cpgps:
+``I(k, j)`` single-difference ionosphere (m), ``M(k, j)`` carrier bias (ambiguity
+plus atmosphere, cycles) and ``G(k, j)`` code atmosphere (m) of channel j.
 
 How each measurement is evaluated (see ``gtsam.md``: a Python ``CustomFactor``
 inside GTSAM's optimizers costs time proportional to the whole graph on every
 call, so per-epoch factors are built-in C++ factors):
 
-- INS: ``CombinedImuFactor`` with parameters (gravity, Coriolis) per interval;
+- INS: ``ImuFactor`` with gravity per interval (Earth rate and Coriolis removed from
+  the increments, ``factors.imu``) and a segment-wise constant bias variable;
 - GPS: ``UndifferencedPseudorangeFactorArm``, ``DoubleDifferenceCarrierPhaseFactorArm``,
   ``DoubleDifferencePseudorangeFactorArm`` (C++);
 - baro: a C++ pseudorange factor from the centre of curvature of the prime

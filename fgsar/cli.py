@@ -136,8 +136,7 @@ def _progress(label):
     def update(done, total):
         if bar.total is None:
             bar.reset(total=total)
-        bar.n = done
-        bar.refresh() if done == total else bar.update(0)
+        bar.update(done - bar.n)
 
     return update, bar
 

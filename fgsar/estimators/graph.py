@@ -30,18 +30,17 @@ compensation of the IMU increments, gravity, Sagnac terms, elevations):
   estimate of the previous one (nothing from the future, nothing from the
   EKF).
 
-Covariances come from a QR elimination of the linearized graph (a square-root
-method): the inertial chain is so stiff (relative positions known to 1e-5 m
-over a second, absolute ones to metres) that the Cholesky factorization of the
-information matrix, which ``gtsam.Marginals`` uses, reports an indeterminate
-system on missions of a few hundred seconds (measured), while the square root
-has half the condition number's exponent.
+Covariances come from a QR (square-root) iSAM2 tree: the inertial chain is so
+stiff (relative positions known to 1e-5 m over a second, absolute ones to
+metres) that the Cholesky factorization of the information matrix, which
+``gtsam.Marginals`` uses, reports an indeterminate system on missions of a few
+hundred seconds (measured).
 
 The models are the EKF's (``fgsar.measurements``, tested against the
-factors), with one documented difference: the cpgps double-difference
-atmosphere is not a variable (the built-in carrier-phase factor has no slot for
-it), so the graph has no counterpart of the EKF's per-channel
-single-difference ionosphere states.
+factors), including its cpgps atmosphere (per-channel single-difference
+ionosphere, station troposphere) through tie variables; the one structural
+difference is the IMU bias, a random walk held constant over 300 s segments.
+:class:`OnlineEstimator` is the same iSAM2 estimator fed live.
 """
 
 from __future__ import annotations
