@@ -186,6 +186,7 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
     study.validate()
     out = Path(study.out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    _check_same_study(study)
     todo = pending(study)
     tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s) for r, s in todo]
     _write_manifest(study, workers, dask)
@@ -213,6 +214,28 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
             for fut in as_completed(futures):
                 record(fut.result())
     return done, failed
+
+
+#: What makes stored runs comparable: a directory holds one study of these settings.
+_IDENTITY = ("scenario", "estimators", "duration_s", "lag_s")
+
+
+def _check_same_study(study):
+    """Refuse to mix runs of other settings into a study directory (resume needs the same study)."""
+    path = Path(study.out_dir) / "study.json"
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        raise FgsarError(f"{path}: not a readable study manifest; use another --out") from None
+    new = {"scenario": str(study.scenario), "estimators": list(study.estimators), "duration_s": study.duration_s,
+           "lag_s": study.lag_s}
+    diff = [k for k in _IDENTITY if old.get(k) != new[k]]
+    if diff:
+        k = diff[0]
+        raise FgsarError(f"{path}: this directory holds a study with {k} {old.get(k)!r}, not {new[k]!r}; "
+                         f"resume it with the same settings or use another --out")
 
 
 def _write_manifest(study, workers, dask):

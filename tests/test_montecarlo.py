@@ -92,3 +92,13 @@ def test_cli_study_bad_input(tmp_path, capsys):
     assert "unknown receiver lgps" in capsys.readouterr().err
     assert main(["report", str(tmp_path / "nothing")]) == 2
     assert "no runs/ folder" in capsys.readouterr().err
+
+
+def test_a_study_directory_holds_one_study(tmp_path):
+    montecarlo.run_study(_study(tmp_path, (1,), ("ekf",)), workers=1)
+    other = _study(tmp_path, (1, 2), ("ekf",))
+    other.duration_s = 25.0
+    with pytest.raises(montecarlo.FgsarError, match="duration_s 20.0, not 25.0"):
+        montecarlo.run_study(other, workers=1)
+    done, _ = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), workers=1)  # more seeds: fine
+    assert [(r, s) for r, s, _ in done] == [("sgps", 2), ("cpgps", 2)]
