@@ -157,6 +157,12 @@ def _tables(rows):
     ]
 
 
+def _save_png(fig, path, **kw):
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png", **kw)
+    plt.close(fig)
+
+
 def _figures(runs, fig_dir):
     fig_dir.mkdir(parents=True, exist_ok=True)
     out = []
@@ -178,9 +184,7 @@ def _figures(runs, fig_dir):
         axes[-1].set_xlabel("mission time (s)")
         fig.suptitle(f"{receiver}: ensemble RMS position error (solid) and estimator sigma (dashed), {len(items)} runs")
         path = fig_dir / f"position_{receiver}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=90, format="png")
-        plt.close(fig)
+        _save_png(fig, path)
         out.append((f"{receiver}: aircraft position", path))
         # Target error norm over time (online estimators) and the smoothed answers.
         fig, ax = plt.subplots(figsize=(9, 3.5))
@@ -197,9 +201,7 @@ def _figures(runs, fig_dir):
         ax.legend(fontsize=7)
         ax.set_title(f"{receiver}: target error (dotted: SAR looks)")
         path = fig_dir / f"target_{receiver}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=90, format="png", bbox_inches="tight")
-        plt.close(fig)
+        _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: target", path))
         # Position NEES over time against the two-sided 95 % band for the run count.
         fig, ax = plt.subplots(figsize=(9, 3.5))
@@ -218,9 +220,7 @@ def _figures(runs, fig_dir):
         ax.legend(fontsize=7)
         ax.set_title(f"{receiver}: position NEES over {len(items)} runs")
         path = fig_dir / f"nees_{receiver}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=90, format="png", bbox_inches="tight")
-        plt.close(fig)
+        _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: position NEES", path))
     return out
 

@@ -89,14 +89,23 @@ def _cmd_profile(args) -> int:
     return 0
 
 
-def _seed(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative seed, got {text!r}")
-    return value
+def _whole(minimum, below):
+    """An argparse type: a whole number of at least ``minimum`` (``below`` says what it must be)."""
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {below}, got {text!r}")
+        return value
+
+    return parse
+
+
+_seed = _whole(0, "a non-negative seed")
+_count = _whole(1, "at least 1")
 
 
 def _cmd_simulate(args) -> int:
@@ -190,16 +199,6 @@ def _names(text, allowed, what):
     if bad or not items:
         raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(bad) or '(none)'}; expected some of {','.join(allowed)}")
     return items
-
-
-def _count(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1, got {text!r}")
-    return value
 
 
 def _run_study(study, workers, dask):

@@ -27,7 +27,7 @@ import platform
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -39,8 +39,6 @@ from fgsar.io import atomic_path
 
 RECEIVERS = ("sgps", "dgps", "cpgps")
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")
-#: Estimate names in a run file: isam2 gives its online answer and its smoothed one.
-OUTPUTS = {"ekf": ("ekf",), "batch": ("batch",), "isam2": ("isam2", "isam2-smoothed"), "fixed-lag": ("fixed-lag",)}
 RUN_FORMAT = 1
 
 
@@ -55,7 +53,6 @@ class Study:
     seeds: tuple = tuple(range(1, 5))
     duration_s: float | None = None  # None: the end of the scenario's analysed window
     lag_s: float = 60.0
-    extra: dict = field(default_factory=dict)
 
     def validate(self):
         bad = [r for r in self.receivers if r not in RECEIVERS]

@@ -57,7 +57,6 @@ def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
 
 
 def test_process_pool_and_dask_local_cluster_give_identical_runs(tmp_path):
-    pytest.importorskip("distributed")
     a, b = tmp_path / "pool", tmp_path / "dask"
     montecarlo.run_study(_study(a, (3, 4)), workers=2)
     montecarlo.run_study(_study(b, (3, 4)), dask="local")

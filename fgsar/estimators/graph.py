@@ -66,7 +66,6 @@ from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
-ESTIMATORS = ("batch", "isam2", "fixed-lag")
 
 
 @dataclass(frozen=True)
@@ -199,6 +198,8 @@ class GraphBuilder:
         # Measurements at each keyframe.
         self.baro_at = self._assign(mission.baro.time_s, "baro")
         self.sar_at = self._assign(mission.sar.time_s, "sar")
+        self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
+        self._sar_seen = mission.sar.time_s.size
         # IMU noise.
         self.gyro_rw_psd = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
         self.acc_rw_psd = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
@@ -237,8 +238,7 @@ class GraphBuilder:
         spacing = t_k - self.t[-1]
         for what, times, seen, at in (("baro", mission.baro.time_s, "_baro_seen", self.baro_at),
                                       ("sar", mission.sar.time_s, "_sar_seen", self.sar_at)):
-            start = getattr(self, seen, len(sum(at.values(), [])))
-            for j in range(start, times.size):
+            for j in range(getattr(self, seen), times.size):
                 if not (t_k - spacing - 1e-9 < times[j] <= t_k + 1e-9):
                     raise FgsarError(f"online: {what} sample at {times[j]:.3f} s is not between the last epoch "
                                      f"and the one at {t_k:.3f} s")
