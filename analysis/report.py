@@ -31,8 +31,8 @@ from analysis.paper_tables import (  # noqa: E402
 from fgsar.io import atomic_path  # noqa: E402
 from fgsar.montecarlo import load_study  # noqa: E402
 
-ORDER = ("ekf", "batch", "isam2", "isam2-smoothed", "fixed-lag")
-SMOOTHED = ("batch", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
+ORDER = ("ekf", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
+SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
 
 
 def _errors(arrays):
@@ -80,6 +80,9 @@ def summarize(out_dir):
             row["epoch_ms_median"] = float(np.median(ept) * 1e3) if ept.size and ept.any() else float("nan")
             row["epoch_ms_p99"] = float(np.percentile(ept, 99) * 1e3) if ept.size and ept.any() else float("nan")
             row["state_count"] = int(items[0][0][name]["state_count"])
+            fixed = [res[name]["ambiguity_fixed"] for res, _ in items if "ambiguity_fixed" in res[name]]
+            if fixed:
+                row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
     return rows, meta0, runs, failures
 
@@ -125,7 +128,8 @@ def _tables(rows):
         if p:
             air.append([receiver, "paper (EKF, 1999)", "", _f(p[0]), _f(p[1]), _f(p[2]), _f(p[3], "{:.2e}")])
         for name, r in ests.items():
-            air.append([receiver, name, str(r["runs"]), _f(r["position_ft"]), _f(r["rms_position_ft"]),
+            label = f"{name} ({r['fixed_pct']:.0f} % of epochs fixed)" if "fixed_pct" in r else name
+            air.append([receiver, label, str(r["runs"]), _f(r["position_ft"]), _f(r["rms_position_ft"]),
                         _f(r["velocity_fps"]), _f(r["attitude_rad"], "{:.2e}")])
         pct = PAPER_TARGET_IMPROVEMENT_PCT.get(receiver)
         if pct is not None:

@@ -28,8 +28,18 @@ def sagnac_m(r_sv_e, r_rx_e):
     return GTSAM_OMEGA_IE_RPS / C_MPS * (r_sv_e[..., 0] * r_rx_e[..., 1] - r_sv_e[..., 1] * r_rx_e[..., 0])
 
 
+def noise(sigma_m, huber_k=None):
+    """Isotropic 1-D noise of ``sigma_m``, made robust (Huber, threshold ``huber_k`` sigmas)
+    when ``huber_k`` is given: quadratic inside ``k`` sigmas, linear beyond, so a pseudorange
+    outlier pulls with a bounded force instead of its full square."""
+    base = gtsam.noiseModel.Isotropic.Sigma(1, sigma_m)
+    if huber_k is None:
+        return base
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k)), base)
+
+
 def pseudorange(pose_key, clock_key, range_bias_key, tropo_key, pseudorange_m, r_sv_e, lever_arm_b_m,
-                tropo_mapping, sigma_m, r_ant_prior_e):
+                tropo_mapping, sigma_m, r_ant_prior_e, huber_k=None):
     """Pseudorange ``|r_sv - r_ant| + c clock + range_bias + m tropo`` (C++ factor).
 
     ``range_bias_key`` (m) and ``tropo_key`` (m, zenith, with mapping
@@ -39,14 +49,13 @@ def pseudorange(pose_key, clock_key, range_bias_key, tropo_key, pseudorange_m, r
     measured = float(pseudorange_m + sagnac_m(r_sv_e, r_ant_prior_e))
     return gtsam.UndifferencedPseudorangeFactorArm(
         pose_key, clock_key, tropo_key, range_bias_key, measured, np.asarray(r_sv_e, float),
-        np.asarray(lever_arm_b_m, float), float(tropo_mapping), 1.0, 0.0,
-        gtsam.noiseModel.Isotropic.Sigma(1, sigma_m),
+        np.asarray(lever_arm_b_m, float), float(tropo_mapping), 1.0, 0.0, noise(sigma_m, huber_k),
     )
 
 
 def dd_carrier_phase(pose_key, amb_ref_key, amb_key, phase_rover_ref_m, phase_base_ref_m, phase_rover_m,
                      phase_base_m, sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, wavelength_m,
-                     lever_arm_b_m, sigma_m, r_ant_prior_e):
+                     lever_arm_b_m, sigma_m, r_ant_prior_e, huber_k=None):
     """Double-difference carrier phase ``DD(range) + wavelength (N - N_ref)``; ambiguities in cycles."""
     corr = (sagnac_m(sv_rover_e, r_ant_prior_e) - sagnac_m(sv_base_e, base_e)) - (
         sagnac_m(sv_ref_rover_e, r_ant_prior_e) - sagnac_m(sv_ref_base_e, base_e)
@@ -55,13 +64,12 @@ def dd_carrier_phase(pose_key, amb_ref_key, amb_key, phase_rover_ref_m, phase_ba
         pose_key, amb_ref_key, amb_key, float(phase_rover_ref_m), float(phase_base_ref_m),
         float(phase_rover_m + corr), float(phase_base_m), np.asarray(sv_ref_rover_e, float),
         np.asarray(sv_rover_e, float), np.asarray(sv_ref_base_e, float), np.asarray(sv_base_e, float),
-        np.asarray(base_e, float), float(wavelength_m), np.asarray(lever_arm_b_m, float),
-        gtsam.noiseModel.Isotropic.Sigma(1, sigma_m),
+        np.asarray(base_e, float), float(wavelength_m), np.asarray(lever_arm_b_m, float), noise(sigma_m, huber_k),
     )
 
 
 def dd_pseudorange(pose_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m, sv_ref_rover_e, sv_rover_e,
-                   sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m, r_ant_prior_e):
+                   sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m, r_ant_prior_e, huber_k=None):
     """Double-difference pseudorange (no clock, no ambiguity)."""
     corr = (sagnac_m(sv_rover_e, r_ant_prior_e) - sagnac_m(sv_base_e, base_e)) - (
         sagnac_m(sv_ref_rover_e, r_ant_prior_e) - sagnac_m(sv_ref_base_e, base_e)
@@ -70,13 +78,13 @@ def dd_pseudorange(pose_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_
         pose_key, float(pr_rover_ref_m), float(pr_base_ref_m), float(pr_rover_m + corr), float(pr_base_m),
         np.asarray(sv_ref_rover_e, float), np.asarray(sv_rover_e, float), np.asarray(sv_ref_base_e, float),
         np.asarray(sv_base_e, float), np.asarray(base_e, float), np.asarray(lever_arm_b_m, float),
-        gtsam.noiseModel.Isotropic.Sigma(1, sigma_m),
+        noise(sigma_m, huber_k),
     )
 
 
 def dd_pseudorange_biased(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
                           sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m,
-                          r_ant_prior_e):
+                          r_ant_prior_e, huber_k=None):
     """Double-difference pseudorange ``DD(range) + (b_j - b_ref)`` with per-channel bias variables (m).
 
     The built-in double-difference carrier-phase factor with a wavelength of 1 m:
@@ -86,4 +94,4 @@ def dd_pseudorange_biased(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_b
     """
     return dd_carrier_phase(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
                             sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, 1.0, lever_arm_b_m, sigma_m,
-                            r_ant_prior_e)
+                            r_ant_prior_e, huber_k)

@@ -146,6 +146,41 @@ def four_key_factor(terms, b, sigma, at):
     return gtsam.LinearContainerFactor(rest.at(0), at)
 
 
+def row_factor(terms, b, sigma, at):
+    """``sum_i a_i x_i - b ~ N(0, sigma^2)`` on any number of scalar variables.
+
+    Three or fewer: one ``JacobianFactor``. More: a chain of auxiliary variables
+    ``u_1 = a_1 x_1 + a_2 x_2``, ``u_i = u_(i-1) + a_(i+1) x_(i+1)``, closed by
+    ``u_last + ... - b``, each row with variance ``sigma^2 / rows``, and the auxiliaries
+    eliminated: the marginal on the variables is exactly the row (tested), as in
+    :func:`four_key_factor`. Used for fixed integer combinations of ambiguities.
+    """
+    terms = [(k, float(a)) for k, a in terms]
+    if len(terms) <= 3:
+        return linear_factor([(k, [[a]], 1) for k, a in terms], [b], [sigma], at)
+    r = float(b) - sum(a * at.atDouble(k) for k, a in terms)
+    first, middle, last = terms[:2], terms[2:-2], terms[-2:]
+    rows = 2 + len(middle)
+    w = np.sqrt(rows) / sigma
+    unit = gtsam.noiseModel.Unit.Create(1)
+    aux = [gtsam.symbol("@", i + 1) for i in range(1 + len(middle))]
+    gfg = gtsam.GaussianFactorGraph()
+    one = np.array([[w]])
+    gfg.add(gtsam.JacobianFactor(aux[0], one, first[0][0], np.array([[-first[0][1] * w]]), first[1][0],
+                                 np.array([[-first[1][1] * w]]), np.zeros(1), unit))
+    for i, (k, a) in enumerate(middle):
+        gfg.add(gtsam.JacobianFactor(aux[i + 1], one, aux[i], -one, k, np.array([[-a * w]]), np.zeros(1), unit))
+    gfg.add(gtsam.JacobianFactor(aux[-1], one, last[0][0], np.array([[last[0][1] * w]]), last[1][0],
+                                 np.array([[last[1][1] * w]]), np.array([r * w]), unit))
+    order = gtsam.Ordering()
+    for u in aux:
+        order.push_back(u)
+    _, rest = gfg.eliminatePartialSequential(order)
+    if rest.size() != 1:  # pragma: no cover - one row of the original variables remains by construction
+        raise RuntimeError("row_factor: elimination left more than one factor")
+    return gtsam.LinearContainerFactor(rest.at(0), at)
+
+
 def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None):
     """Exact two-state clock step ``[b, d]_j = F [b, d]_i + w``, ``w ~ N(0, Q)``.
 

@@ -159,6 +159,8 @@ def _cmd_estimate(args) -> int:
     if args.estimator == "ekf":
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
+        if args.fix_ambiguities:
+            raise FgsarError("--fix-ambiguities: the EKF keeps the paper's float ambiguities; use batch or isam2")
         options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma)
         est = ekf.run(mission, options)
         outs = [(args.out, est)]
@@ -169,7 +171,10 @@ def _cmd_estimate(args) -> int:
             raise FgsarError("--imu-bias-states and --gate-sigma are EKF options")
         if args.smoothed_out and args.estimator != "isam2":
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
-        opts = graph.GraphOptions(lag_s=args.lag)
+        if args.fix_ambiguities and (mission.receiver != "cpgps" or args.estimator == "fixed-lag"):
+            raise FgsarError(f"--fix-ambiguities: needs a cpgps Mission ({args.mission} is {mission.receiver}) "
+                             "and the batch or isam2 estimator")
+        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities)
         update, bar = _progress(args.estimator)
         try:
             if args.estimator == "batch":
@@ -190,6 +195,9 @@ def _cmd_estimate(args) -> int:
         f"{est.estimator} on {args.mission} ({mission.receiver}, {est.state_count} states): "
         f"{est.time_s.size} epochs in {est.compute_time_s:.1f} s -> {', '.join(str(p) for p, _ in outs)}"
     )
+    for path, e in outs:
+        if e.ambiguity_fixed is not None:
+            print(f"  {path}: ambiguities fixed at {int(e.ambiguity_fixed.sum())} of {e.time_s.size} epochs")
     return 0
 
 
@@ -303,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
     p.add_argument("--gate-sigma", type=_positive_float, metavar="K", help="EKF: reject updates beyond a K-sigma chi-square gate")
+    p.add_argument("--fix-ambiguities", action="store_true",
+                   help="cpgps, batch or isam2: fix the integer ambiguities (LAMBDA, ratio test) and feed them back")
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")
     p.set_defaults(func=_cmd_estimate)
 
@@ -313,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--receivers", type=lambda t: _names(t, RECEIVERS, "receiver"), default=RECEIVERS,
                    help="comma-separated (default sgps,dgps,cpgps)")
     p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
-                   help="comma-separated from ekf,batch,isam2,fixed-lag (default ekf,batch,isam2)")
+                   help="comma-separated from ekf,batch,batch-fixed,isam2,fixed-lag (default ekf,batch,isam2; batch-fixed: cpgps only)")
     p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
     p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
     p.add_argument("--duration", type=_positive_float, metavar="S", help="mission length (default: the analysed window)")

@@ -37,6 +37,12 @@ class Estimate:
     compute_time_s : float  total wall time
     epoch_compute_time_s : (n,)  wall time of each epoch's update
     state_count : int  number of estimated states (or variables' dimension for graphs)
+    ambiguity_fixed : (n,) bool or None  cpgps with ambiguity resolution: whether every
+        double-difference ambiguity of the epoch is held at a fixed integer; None when
+        no resolution was asked (the float solution)
+    ambiguity_dd_cycles : (n, channels) or None  at fixed epochs, the estimated double-difference
+        ambiguity of each channel against the epoch's first tracked channel (cycles; an integer
+        to the fixing factors' 1e-3 cycles); NaN for that channel, untracked ones and float epochs
     """
 
     estimator: str
@@ -56,6 +62,8 @@ class Estimate:
     compute_time_s: float
     epoch_compute_time_s: np.ndarray
     state_count: int
+    ambiguity_fixed: np.ndarray | None = None
+    ambiguity_dd_cycles: np.ndarray | None = None
 
 
 def write_estimate(path, est: Estimate):

@@ -182,7 +182,8 @@ class Truth:
     receivers. sar_*: the random biases and, per measurement, the noise and
     the geometric range / range rate. target_position_e_m (T, 3).
     gnss_cycle_slips (S, 3): epoch index, satellite id and jump (cycles) of each
-    rover cycle slip.
+    rover cycle slip. gnss_outlier_m (n, channels): the rover pseudorange outlier
+    errors (zero where none).
     """
 
     seed: int
@@ -227,6 +228,7 @@ class Truth:
     alignment_position_error_n_m: np.ndarray
     alignment_velocity_error_n_mps: np.ndarray
     alignment_attitude_error_n_rad: np.ndarray
+    gnss_outlier_m: np.ndarray | None = None  # rover pseudorange outlier errors, per epoch and channel
 
 
 # ----------------------------------------------------------------- generic I/O

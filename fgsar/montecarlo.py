@@ -21,6 +21,7 @@ bit-identical run files.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -38,7 +39,8 @@ from fgsar.errors import FgsarError
 from fgsar.io import atomic_path
 
 RECEIVERS = ("sgps", "dgps", "cpgps")
-ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")
+#: "batch-fixed": the batch smoother with integer ambiguity resolution (cpgps runs only).
+ESTIMATORS = ("ekf", "batch", "batch-fixed", "isam2", "fixed-lag")
 RUN_FORMAT = 1
 
 
@@ -94,6 +96,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     opts = graph.GraphOptions(lag_s=lag_s)
     if "batch" in estimators:
         ests["batch"] = graph.batch(mission, opts, init=e_ekf)
+    if "batch-fixed" in estimators and receiver == "cpgps":
+        ests["batch-fixed"] = graph.batch(mission, dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
     if "isam2" in estimators:
         ests["isam2"], ests["isam2-smoothed"] = graph.isam2(mission, opts)
     if "fixed-lag" in estimators:
@@ -115,6 +119,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
             "epoch_compute_time_s": est.epoch_compute_time_s,
             "state_count": np.int64(est.state_count),
         }
+        if est.ambiguity_fixed is not None:
+            results[name]["ambiguity_fixed"] = est.ambiguity_fixed.astype(np.int8)
     meta = {
         "scenario": scen.name,
         "receiver": receiver,

@@ -86,6 +86,8 @@ GPS_KEYS = (
     ("base_code_sigma_m", "base_code_sigma", "length"),
     ("carrier_phase_sigma_m", "carrier_phase_sigma", "length"),
     ("cycle_slip_rate_per_s", "cycle_slip_rate", "per_time"),
+    ("pseudorange_outlier_probability", "pseudorange_outlier_probability", "fraction"),
+    ("pseudorange_outlier_sigma_m", "pseudorange_outlier_sigma", "length"),
 )
 SAR_KEYS = (
     ("range_clock_sigma_m", "range_clock_sigma", "length"),
@@ -109,10 +111,13 @@ class GpsConfig:
     errors: GpsErrorModel = GpsErrorModel()
     rate_hz: float = 1.0
     mask_rad: float = math.radians(10.0)
-    channels: int = 4
+    channels: int | None = 4  # None: all in view
     start_time_utc: _dt.datetime = _dt.datetime(1999, 3, 1, 18, 0, tzinfo=_dt.UTC)
     base_lla: tuple = (math.radians(34.92), math.radians(-117.89), 700.0)
     lever_arm_b_m: tuple = (0.0, 0.0, 0.0)
+    #: GPS outages (``[[gps.outage]]``): (start, duration) in mission seconds; no satellite
+    #: is tracked in ``start <= t < start + duration``.
+    outages: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -379,8 +384,10 @@ def _gps(t: Table) -> GpsConfig:
     rate = t.quantity("rate", "frequency", default=d.rate_hz, positive=True)
     mask = t.quantity("elevation_mask", "angle", default=d.mask_rad, minimum=0.0, maximum=math.radians(60.0))
     channels = t.raw("channels", d.channels)
-    if isinstance(channels, bool) or not isinstance(channels, int) or not 4 <= channels <= 24:
-        t._fail("channels", f"expected a whole number of channels from 4 to 24, got {channels!r}")
+    if channels == "all-in-view":
+        channels = None
+    elif isinstance(channels, bool) or not isinstance(channels, int) or not 4 <= channels <= 24:
+        t._fail("channels", f"expected a whole number of channels from 4 to 24 or \"all-in-view\", got {channels!r}")
     start = t.raw("start_time_utc", d.start_time_utc)
     if not isinstance(start, _dt.datetime) or start.tzinfo is None:
         t._fail("start_time_utc", f"expected a TOML date-time with a zone, e.g. 1999-03-01T18:00:00Z, got {start!r}")
@@ -388,8 +395,18 @@ def _gps(t: Table) -> GpsConfig:
     base_lla = _lla(base) if base.data else d.base_lla
     base.finish()
     lever = _vector(t, "lever_arm_b", "length", d.lever_arm_b_m)
+    if errors.pseudorange_outlier_probability > 1.0:
+        t._fail("pseudorange_outlier_probability",
+                f"expected a probability from 0 to 1, got {errors.pseudorange_outlier_probability!r}")
+    outages = []
+    if "outage" in t.data:
+        for ot in t.array_of_tables("outage"):
+            start_s = ot.quantity("start", "time", minimum=0.0)
+            duration_s = ot.quantity("duration", "time", positive=True)
+            ot.finish()
+            outages.append((start_s, duration_s))
     t.finish()
-    return GpsConfig(errors, rate, mask, channels, start, base_lla, lever)
+    return GpsConfig(errors, rate, mask, channels, start, base_lla, lever, tuple(outages))
 
 
 def _sar(t: Table, duration_s) -> SarConfig:

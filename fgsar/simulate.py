@@ -37,7 +37,7 @@ from fgsar.sensors import imu as imu_mod
 from fgsar.sensors import sar as sar_mod
 
 # Append new streams at the end: a stream's index is part of its seed.
-_STREAMS = ("imu", "baro", "clock", "sv", "iono", "tropo", "code", "base", "phase", "ambiguity", "sar", "align", "target", "slip")
+_STREAMS = ("imu", "baro", "clock", "sv", "iono", "tropo", "code", "base", "phase", "ambiguity", "sar", "align", "target", "slip", "outlier")
 
 
 def _rngs(seed: int):
@@ -152,11 +152,13 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
     el_base = gps_mod.elevation(sv_base, base_rep)
     if differential:
         visible &= el_base >= g.mask_rad
-    channels = None if all_in_view else g.channels
+    channels = None if all_in_view else g.channels  # None in the scenario: all in view
     try:
         idx = gps_mod.select_channels(sv_true, r_ant, visible, channels)
     except ValueError as exc:
         raise FgsarError(f"{scenario.path}: gps: {exc}") from None
+    for start_s, duration_s in g.outages:  # nothing tracked: the receiver loses lock on every satellite
+        idx[(t_gps >= start_s) & (t_gps < start_s + duration_s)] = -1
     used = idx >= 0
     rows = np.arange(n)[:, None]
     sel = np.where(used, idx, 0)
@@ -196,7 +198,11 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
     for k, sv, jump in slips:
         amb_r[k:, sv] += jump * tracked[k:, sv]
 
-    pr_r = rng_true + clock[0, :, :1] + sv_clk + iono_r + tropo_r + code
+    outlier = np.zeros((n, 24))
+    if e.pseudorange_outlier_probability > 0.0:
+        hit = rngs["outlier"].random((n, 24)) < e.pseudorange_outlier_probability
+        outlier = np.where(hit, rngs["outlier"].standard_normal((n, 24)) * e.pseudorange_outlier_sigma_m, 0.0)
+    pr_r = rng_true + clock[0, :, :1] + sv_clk + iono_r + tropo_r + code + outlier
     pr_b = rng_base + clock[1, :, :1] + sv_clk + iono_b + tropo_b + base_code
     cp_r = rng_true + clock[0, :, :1] + sv_clk - iono_r + tropo_r + lam * amb_r + phase_noise[0]
     cp_b = rng_base + clock[1, :, :1] + sv_clk - iono_b + tropo_b + lam * amb_b + phase_noise[1]
@@ -360,6 +366,7 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         base_ambiguity_cycles=pick(amb_b, 0).astype(np.int64) if differential else None,
         base_ephemeris_range_m=pick0(eph_range_b) if differential else None,
         gnss_cycle_slips=np.array([[k, sv + 1, j] for k, sv, j in slips], dtype=np.int64).reshape(-1, 3),
+        gnss_outlier_m=pick0(outlier),
         sar_biases=np.array(biases),
         sar_range_noise_m=v_r[keep] if np.ndim(v_r) else np.zeros(0),
         sar_range_rate_noise_mps=v_rd[keep] if np.ndim(v_rd) else np.zeros(0),

@@ -31,6 +31,7 @@ UNITS = {
     "psd_m2ps": {"m2ps": 1.0},
     "psd_m2ps3": {"m2ps3": 1.0},
     "count": {"": 1.0},
+    "fraction": {"": 1.0},
 }
 
 

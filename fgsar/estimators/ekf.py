@@ -479,6 +479,8 @@ class _Filter:
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
         self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base, cp_r - cp_b - (pr_r - pr_b))
+        if used.size < 2:  # no double difference (an outage, or one satellite left): coast
+            return x, P
         el = elevation(r_ant[:1], sv_r[:1, used])[0]
         ref = int(np.argmax(el))
         D = double_difference_matrix(used.size, ref)

@@ -57,7 +57,7 @@ from factors import gnss as fgnss
 from factors import imu as fimu
 from factors import keys as K
 from factors import linear, sar
-from fgsar import earth
+from fgsar import ambiguity, earth
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
@@ -118,6 +118,27 @@ class GraphOptions:
     #: Marginal covariances of the aircraft at every epoch (batch, and the final
     #: smoothed iSAM2 solution). Off: NaN covariances, faster.
     covariances: bool = True
+    #: cpgps: resolve the integer ambiguities (LAMBDA, ratio test and success rate, partial
+    #: fixing) on the float solution and feed the fixed integers back. False: the paper's
+    #: float solution.
+    fix_ambiguities: bool = False
+    #: Sigma (cycles) of the factors that hold a fixed integer combination (a CHOICE: 1e-3
+    #: cycles, 0.2 mm, a tenth of the carrier noise: effectively a constraint, yet not so
+    #: tight that the QR solvers see a rank-deficient system).
+    fixed_ambiguity_sigma_cycles: float = 1e-3
+    #: iSAM2 online: epochs between resolution attempts while some tracked double
+    #: difference is still float (a CHOICE: 10 s; each attempt costs a joint marginal of
+    #: the tracked arcs' ambiguities).
+    fix_every: int = 10
+    #: Robust pseudorange noise: Huber with this threshold in sigmas, or None for the Gaussian
+    #: model of the paper (a CHOICE when used: 3 sigmas leaves the Gaussian core untouched and
+    #: bounds what a pseudorange outlier can pull).
+    pseudorange_huber_k: float | None = None
+    #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
+    #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
+    #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
+    #: moves it by at least a wavelength, 0.19 m).
+    slip_threshold_m: float | None = 0.1
 
 
 @dataclass
@@ -208,6 +229,10 @@ class GraphBuilder:
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
         self.arc = np.zeros(m, dtype=int)
         self.next_arc = 0
+        self.arcs_at = {}  # cpgps: epoch -> ambiguity arcs of its double differences
+        self.arc_start = {}  # cpgps: arc -> (first epoch, channel)
+        self.channels_at = {}  # cpgps: epoch -> channels of arcs_at
+        self.slips = []  # cpgps: detected cycle slips (epoch, channel, size in cycles)
         rcv = mission.receiver
         self.k_clk = 2.0 if rcv == "dgps" else 1.0
         if rcv == "dgps":
@@ -398,10 +423,13 @@ class GraphBuilder:
         vals = gtsam.Values()
         pim = self.preintegrate(k, nav_prev)
         self.guess[k - 1] = nav_prev
+        pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e),
+                           gtsam.imuBias.ConstantBias() if bias is None else bias)
         if nav_k is None:
-            bias = gtsam.imuBias.ConstantBias() if bias is None else bias
-            pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e), bias)
             nav_k = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
+        lever = s.gps_lever_arm_b_m
+        # the antenna one epoch apart, as the INS moves it (for cycle-slip detection)
+        self._slip_geometry = (nav_prev.r_e + nav_prev.C_eb @ lever, pred.position() + pred.attitude().matrix() @ lever)
         vals.insert(K.X(k), gtsam.Pose3(gtsam.Rot3(nav_k.C_eb), nav_k.r_e))
         vals.insert(K.V(k), np.asarray(nav_k.v_e, dtype=float))
         new_seg = self.seg[k] != self.seg[k - 1]
@@ -537,7 +565,8 @@ class GraphBuilder:
                     dt = self.t[k] - self.t[k - 1]
                     graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j]), at=at))
             trop_key = K.W(k) if rcv == "dgps" else K.Z(k)
-            graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant))
+            graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
+                                        opt.pseudorange_huber_k))
         self.prev_ids = ids.copy()
 
     def _double_differences(self, k, r_ant, graph, extra):
@@ -564,9 +593,11 @@ class GraphBuilder:
         used = np.flatnonzero(ids > 0)
         atm = opt.range_bias_states
         new_arcs = []
+        slipped = self._cycle_slips(k, r_ant, ids)
         for j in used:
-            if k == 0 or ids[j] != self.prev_ids[j]:
+            if k == 0 or ids[j] != self.prev_ids[j] or j in slipped:
                 self.arc[j] = self.next_arc
+                self.arc_start[self.next_arc] = (k, int(j))
                 self.next_arc += 1
                 sd_cmc = (g.rover.carrier_phase_m[k, j] - g.base.carrier_phase_m[k, j]) - (
                     g.rover.pseudorange_m[k, j] - g.base.pseudorange_m[k, j]
@@ -607,6 +638,8 @@ class GraphBuilder:
                 graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
                                                [0.0], [tie_m], at))
         if used.size >= 2:
+            self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
+            self.channels_at[k] = tuple(int(j) for j in used)
             el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
             ref = used[int(np.argmax(el))]
             for j in used:
@@ -626,10 +659,48 @@ class GraphBuilder:
                             g.base.pseudorange_m[k, j])
                     if atm:
                         graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), K.G(k, j), *code, *args,
-                                                              s.gps_lever_arm_b_m, sig_code, r_ant))
+                                                              s.gps_lever_arm_b_m, sig_code, r_ant,
+                                                              opt.pseudorange_huber_k))
                     else:
-                        graph.add(fgnss.dd_pseudorange(K.X(k), *code, *args, s.gps_lever_arm_b_m, sig_code, r_ant))
+                        graph.add(fgnss.dd_pseudorange(K.X(k), *code, *args, s.gps_lever_arm_b_m, sig_code, r_ant,
+                                                       opt.pseudorange_huber_k))
         self.prev_ids = ids.copy()
+
+    def _cycle_slips(self, k, r_ant, ids):
+        """Channels whose carrier phase jumped since the previous epoch (cpgps).
+
+        The test statistic of channel j is the epoch-to-epoch change of its
+        single-difference carrier phase minus the change of its single-difference range
+        over the antenna motion the INS predicts from the previous keyframe's guess (the
+        previous estimate online, the initial trajectory in batch), less the median over
+        the continuing channels (which removes the receivers' clock drift difference). A
+        slip of one cycle moves it by a wavelength; carrier noise and the prediction error
+        over one epoch by a few centimetres at most.
+        Channels beyond ``options.slip_threshold_m`` restart their ambiguity arc.
+        """
+        g = self.m.gnss
+        prev = getattr(self, "_prev_phase", None)
+        lam = self.s.wavelength_m
+        sd_phase = g.rover.carrier_phase_m[k] - g.base.carrier_phase_m[k]
+        self._prev_phase = (k, ids.copy(), sd_phase)
+        if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
+            return set()
+        _, ids0, phase0 = prev
+        cont = np.flatnonzero((ids > 0) & (ids == ids0))
+        if cont.size < 2:
+            return set()
+        r0, r1 = self._slip_geometry
+        rb = g.base_position_e_m
+        sd_range = lambda i, r: (np.linalg.norm(g.rover.sv_position_e_m[i, cont] - r, axis=1)  # noqa: E731
+                                 - np.linalg.norm(g.base.sv_position_e_m[i, cont] - rb, axis=1))
+        d = (sd_phase[cont] - phase0[cont]) - (sd_range(k, r1) - sd_range(k - 1, r0))
+        d = d - np.median(d)
+        hit = cont[np.abs(d) > self.opt.slip_threshold_m]
+        if cont.size == 2 and hit.size:  # no majority: both restart
+            hit = cont
+        for j in hit:
+            self.slips.append((k, int(j), float(d[list(cont).index(j)] / lam)))
+        return set(int(j) for j in hit)
 
     def _station_trop_sigma(self):
         h_b = earth.ecef_to_geodetic(self.m.gnss.base_position_e_m)[2]
@@ -802,8 +873,142 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
             break
         for k in range(1, b.n):
             mg.graph.replace(int(b.imu_index[k]), b.imu_factor(k, Nav.from_values(values, k - 1)))
-    return _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
-                              np.zeros(mg.n_epochs))
+    flags = None
+    if options.fix_ambiguities and mission.receiver == "cpgps":
+        fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
+        if fixes.size():
+            mg.graph.push_back(fixes)
+            try:
+                values = gtsam.LevenbergMarquardtOptimizer(mg.graph, values, params).optimize()
+            except RuntimeError as err:
+                raise FgsarError(_unconstrained_message(err)) from None
+    est = _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
+                             np.zeros(mg.n_epochs))
+    if flags is not None:
+        est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
+    return est
+
+
+class AmbiguityFixer:
+    """The integer combinations of single-difference ambiguities held fixed so far.
+
+    Resolution is LAMBDA (:mod:`fgsar.ambiguity`) on the double differences of a set
+    of arcs against its first arc (any reference gives the same integer lattice);
+    each accepted combination that is not already implied by the fixed ones becomes
+    a linear factor on the ``N`` variables with sigma
+    ``options.fixed_ambiguity_sigma_cycles``. An epoch counts as fixed when every
+    double difference of its arcs is implied by the fixed combinations.
+    """
+
+    def __init__(self, options):
+        self.sigma = options.fixed_ambiguity_sigma_cycles
+        self.rows = {}  # arc -> column
+        self.fixed = np.zeros((0, 0))
+        self.last = None  # the last Fix
+
+    def _col(self, a):
+        if a not in self.rows:
+            self.rows[a] = len(self.rows)
+            self.fixed = np.hstack([self.fixed, np.zeros((self.fixed.shape[0], 1))])
+        return self.rows[a]
+
+    def _dd(self, arcs):
+        R = np.zeros((len(arcs) - 1, len(self.rows)))
+        for r, a in enumerate(arcs[1:]):
+            R[r, self.rows[a]] = 1.0
+            R[r, self.rows[arcs[0]]] = -1.0
+        return R
+
+    def is_fixed(self, arcs):
+        if len(arcs) < 2 or not self.fixed.shape[0] or any(a not in self.rows for a in arcs):
+            return False
+        R = self._dd(arcs)
+        base = np.linalg.matrix_rank(self.fixed)
+        return bool(np.linalg.matrix_rank(np.vstack([self.fixed, R])) == base)
+
+    def resolve(self, arcs, n_float, Q, at):
+        """LAMBDA on arcs' float SD ambiguities ``n_float`` (cycles), joint covariance ``Q``.
+
+        Returns a graph of the factors for the newly fixed combinations (possibly empty).
+        """
+        arcs = list(arcs)
+        out = gtsam.NonlinearFactorGraph()
+        if len(arcs) < 2:
+            return out
+        for a in arcs:
+            self._col(a)
+        D = np.hstack([-np.ones((len(arcs) - 1, 1)), np.eye(len(arcs) - 1)])
+        fix = ambiguity.resolve(D @ n_float, D @ Q @ D.T)
+        self.last = fix
+        if not fix.fixed:
+            return out
+        C = fix.combinations @ D
+        rank = np.linalg.matrix_rank(self.fixed) if self.fixed.shape[0] else 0
+        for row, z in zip(C, fix.integers):
+            full = np.zeros(len(self.rows))
+            for i, a in enumerate(arcs):
+                full[self.rows[a]] = row[i]
+            stacked = np.vstack([self.fixed, full])
+            if np.linalg.matrix_rank(stacked) == rank:
+                continue  # already implied by the fixed combinations
+            self.fixed, rank = stacked, rank + 1
+            nz = np.flatnonzero(row)
+            out.add(linear.row_factor([(K.N(arcs[i]), float(row[i])) for i in nz], float(z), self.sigma, at))
+        return out
+
+
+def _fixed_dd(builder, k, value, width):
+    """Double-difference ambiguities (cycles) of epoch k's channels against its first
+    tracked channel, from ``value(key)``; NaN for the reference and untracked channels."""
+    out = np.full(width, np.nan)
+    arcs, chans = builder.arcs_at[k], builder.channels_at[k]
+    ref = value(K.N(arcs[0]))
+    for a, j in zip(arcs[1:], chans[1:]):
+        out[j] = value(K.N(a)) - ref
+    return out
+
+
+def _ambiguity_table(builder, flags, value):
+    """(n, channels) fixed double-difference ambiguities (:func:`_fixed_dd`), NaN rows where float."""
+    width = builder.m.gnss.sv_id.shape[1]
+    table = np.full((builder.n, width), np.nan)
+    for k in np.flatnonzero(flags):
+        table[k] = _fixed_dd(builder, k, value, width)
+    return table
+
+
+def _joint_ambiguities(solver, values, arcs):
+    """Float SD ambiguities of ``arcs`` (ascending) and their joint marginal covariance."""
+    keys = gtsam.KeyVector([K.N(a) for a in arcs])  # ascending keys: the joint marginal's order
+    Q = solver.jointMarginalCovariance(keys).fullMatrix()
+    return np.array([values.atDouble(K.N(a)) for a in arcs]), Q
+
+
+def resolve_ambiguities(graph, values, builder, options, fixer=None):
+    """LAMBDA on all float ambiguities of a converged whole-mission cpgps solution.
+
+    Returns ``(factors, fixed_per_epoch, fixer)``: a graph of the new fixing factors,
+    a bool per epoch (every double difference of the epoch fixed) and the fixer.
+    """
+    b = builder
+    fixer = fixer or AmbiguityFixer(options)
+    arcs = sorted({a for t in b.arcs_at.values() for a in t})
+    out = gtsam.NonlinearFactorGraph()
+    if len(arcs) >= 2:
+        isam = gtsam.ISAM2(_isam2_params(options))
+        try:
+            isam.update(graph, values)
+            n_sd, Q = _joint_ambiguities(isam, values, arcs)
+        except RuntimeError as err:
+            raise FgsarError(_unconstrained_message(err)) from None
+        out = fixer.resolve(arcs, n_sd, Q, values)
+    flags = np.zeros(b.n, dtype=bool)
+    cache = {}
+    for k, t in b.arcs_at.items():
+        if t not in cache:
+            cache[t] = fixer.is_fixed(t)
+        flags[k] = cache[t]
+    return out, flags, fixer
 
 
 def _isam2_params(options):
@@ -840,6 +1045,9 @@ class _Tracker:
         self.persistent = [K.S(), K.Q()] + [K.T(t) for t in self.tids]
         self.imu_index = {}
         self.last_target = None
+        self.fixer = None
+        if options.fix_ambiguities and m.receiver == "cpgps" and not fixed_lag:
+            self.fixer = AmbiguityFixer(options)
 
     def process(self, k):
         """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
@@ -865,6 +1073,9 @@ class _Tracker:
                     self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
         except RuntimeError as err:
             raise FgsarError(_unconstrained_message(err)) from None
+        fixed = False
+        if self.fixer is not None:
+            fixed = self._fix(k)
         pose = solver.calculateEstimatePose3(K.X(k))
         nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
         self.nav = nav
@@ -889,8 +1100,32 @@ class _Tracker:
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
         out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
+        out["ambiguity_fixed"] = fixed
+        if self.fixer is not None:
+            width = b.m.gnss.sv_id.shape[1]
+            out["ambiguity_dd_cycles"] = (_fixed_dd(b, k, solver.calculateEstimateDouble, width) if fixed
+                                          else np.full(width, np.nan))
         out["compute_time_s"] = time.perf_counter() - t0
         return out
+
+    def _fix(self, k):
+        """Try LAMBDA on the tracked arcs every ``fix_every`` epochs while some are float."""
+        arcs = self.b.arcs_at.get(k)
+        if not arcs:
+            return False
+        arcs = sorted(arcs)
+        if self.fixer.is_fixed(arcs):
+            return True
+        if k % self.opt.fix_every:
+            return False
+        # The tracked arcs' ambiguities sit in the re-eliminated top of the tree (the newest
+        # factors involve them), so their deltas are current without a full back-substitution.
+        n_sd = np.array([self.solver.calculateEstimateDouble(K.N(a)) for a in arcs])
+        Q = self.solver.jointMarginalCovariance(gtsam.KeyVector([K.N(a) for a in arcs])).fullMatrix()
+        fixes = self.fixer.resolve(arcs, n_sd, Q, self.solver.getLinearizationPoint())
+        if fixes.size():
+            self.solver.update(fixes, gtsam.Values())
+        return self.fixer.is_fixed(arcs)
 
 
 def _online(mission, options, fixed_lag, progress=None):
@@ -919,6 +1154,9 @@ def _online(mission, options, fixed_lag, progress=None):
     name = "fixed-lag" if fixed_lag else "isam2"
     online = _estimate(mission, name, 0, pos, vel, att, (Pp, Pv, Pa), tp, tc, elapsed, times,
                        solver.getLinearizationPoint().dim())
+    if tr.fixer is not None:
+        online.ambiguity_fixed = np.array([sn["ambiguity_fixed"] for sn in snaps], dtype=bool)
+        online.ambiguity_dd_cycles = stack("ambiguity_dd_cycles")
     if fixed_lag:
         return online, None
     # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
@@ -943,8 +1181,18 @@ def _online(mission, options, fixed_lag, progress=None):
         fresh = gtsam.ISAM2(_isam2_params(options))
         fresh.update(graph, values)
         values = _converge(fresh, n, options)
+    flags = None
+    if tr.fixer is not None:  # what the whole mission fixes beyond the online fixes
+        fixes, flags, _ = resolve_ambiguities(graph, values, b, options, tr.fixer)
+        if fixes.size():
+            graph.push_back(fixes)
+            fresh = gtsam.ISAM2(_isam2_params(options))
+            fresh.update(graph, values)
+            values = _converge(fresh, n, options)
     smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
                                   times)
+    if flags is not None:
+        smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return online, smoothed
 
 

@@ -263,3 +263,9 @@ class GpsErrorModel:
     #: most ``cycle_slip_max_cycles`` cycles from its epoch on.
     cycle_slip_rate_per_s: float = 0.0
     cycle_slip_max_cycles: int = 10
+    #: Pseudorange outliers of the rover, for the reliability work: each rover pseudorange is
+    #: an outlier with this probability (0, off, by default) and then carries an extra
+    #: error drawn from N(0, pseudorange_outlier_sigma_m^2) (a CHOICE: 30 m, "a few tens of
+    #: metres" as in the reliability issue; multipath or a tracking fault).
+    pseudorange_outlier_probability: float = 0.0
+    pseudorange_outlier_sigma_m: float = 30.0
