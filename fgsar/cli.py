@@ -161,6 +161,8 @@ def _cmd_estimate(args) -> int:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities:
             raise FgsarError("--fix-ambiguities: the EKF keeps the paper's float ambiguities; use batch or isam2")
+        if args.huber:
+            raise FgsarError("--huber: a graph option; the EKF rejects outliers with --gate-sigma")
         options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma)
         est = ekf.run(mission, options)
         outs = [(args.out, est)]
@@ -174,7 +176,7 @@ def _cmd_estimate(args) -> int:
         if args.fix_ambiguities and (mission.receiver != "cpgps" or args.estimator == "fixed-lag"):
             raise FgsarError(f"--fix-ambiguities: needs a cpgps Mission ({args.mission} is {mission.receiver}) "
                              "and the batch or isam2 estimator")
-        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities)
+        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, pseudorange_huber_k=args.huber)
         update, bar = _progress(args.estimator)
         try:
             if args.estimator == "batch":
@@ -311,6 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
     p.add_argument("--gate-sigma", type=_positive_float, metavar="K", help="EKF: reject updates beyond a K-sigma chi-square gate")
+    p.add_argument("--huber", type=_positive_float, metavar="K",
+                   help="graph estimators: robust (Huber) pseudorange noise, threshold K sigmas (e.g. 3)")
     p.add_argument("--fix-ambiguities", action="store_true",
                    help="cpgps, batch or isam2: fix the integer ambiguities (LAMBDA, ratio test) and feed them back")
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")

@@ -1,0 +1,155 @@
+"""Faults in flight data: GPS outages, pseudorange outliers, cycle slips, satellite set changes.
+
+Each fault is a scenario option of the simulator; the estimators know nothing of it
+(no truth is read), and each test compares against the same seed without the fault.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from analysis.metrics import run_errors
+from fgsar.errors import FgsarError
+from fgsar.estimators import ekf, graph
+from fgsar.scenario import load_scenario
+from fgsar.simulate import simulate
+
+from .conftest import SCENARIOS
+from .test_ambiguity import _correct
+
+U2 = SCENARIOS / "u2_racetrack.toml"
+MISSION_S = 700.0
+
+
+def _with_gps(scen, **changes):
+    errors = {k: v for k, v in changes.items() if hasattr(scen.gps.errors, k)}
+    config = {k: v for k, v in changes.items() if k not in errors}
+    gps = dataclasses.replace(scen.gps, errors=dataclasses.replace(scen.gps.errors, **errors), **config)
+    return dataclasses.replace(scen, gps=gps)
+
+
+def _rms_m(est, truth, window=None):
+    r = run_errors(est, truth)
+    keep = np.ones(r.time_s.size, bool) if window is None else (r.time_s >= window[0]) & (r.time_s < window[1])
+    return float(np.sqrt(np.mean(np.sum(r.position_n_m[keep] ** 2, axis=1))))
+
+
+# ------------------------------------------------------------------ outages
+def test_outages_are_read_from_the_scenario_file(tmp_path):
+    text = U2.read_text().replace("[gps.base]", "[[gps.outage]]\nstart_s = 200.0\nduration_s = 60.0\n\n[gps.base]")
+    path = tmp_path / "outage.toml"
+    path.write_text(text)
+    scen = load_scenario(path)
+    assert scen.gps.outages == ((200.0, 60.0),)
+    mission, _, _ = simulate(scen.truncated(300.0), "sgps", 5)
+    t = mission.gnss.time_s
+    inside = (t >= 200.0) & (t < 260.0)
+    assert np.all(mission.gnss.sv_id[inside] == 0) and np.all(mission.gnss.sv_id[~inside].max(axis=1) > 0)
+    path.write_text(text.replace("duration_s = 60.0", "duration_s = -5.0"))
+    with pytest.raises(FgsarError, match=r"outage\[0\]\.duration_s: expected a positive value"):
+        load_scenario(path)
+
+
+@pytest.fixture(scope="module")
+def outage_runs():
+    """sgps, seed 31, 700 s: no outage, a 60 s outage from 300 s, a 300 s outage from 200 s."""
+    scen = load_scenario(U2).truncated(MISSION_S)
+    out = {}
+    for label, outages in (("none", ()), ("60", ((300.0, 60.0),)), ("300", ((200.0, 300.0),))):
+        mission, truth, _ = simulate(_with_gps(scen, outages=outages), "sgps", 31)
+        ests = {"ekf": ekf.run(mission)}
+        ests["batch"] = graph.batch(mission, init=ests["ekf"])
+        ests["isam2"] = graph.isam2(mission)[0]
+        out[label] = (outages, truth, ests)
+    return out
+
+
+@pytest.mark.parametrize("label", ["60", "300"])
+def test_estimators_coast_through_an_outage_and_recover(outage_runs, label):
+    """Seed 31. During the outage every estimator's position error stays inside 3 sigma
+    (per axis, at least 99 % of the epochs), the online estimators' sigma grows over it, the
+    smoother's sigma inside it exceeds its sigma before it; from 60 s after the outage on,
+    the RMS position error is within 2x of the same seed's run without the outage."""
+    (start, duration), = outage_runs[label][0]
+    _, truth, ests = outage_runs[label]
+    _, truth0, ests0 = outage_runs["none"]
+    for name, est in ests.items():
+        r = run_errors(est, truth)
+        inside = (r.time_s >= start) & (r.time_s < start + duration)
+        before = (r.time_s >= start - 60.0) & (r.time_s < start)
+        z = np.abs(r.position_n_m[inside]) / r.position_sigma_m[inside]
+        assert np.mean(z <= 3.0) >= 0.99, (name, z.max())
+        sig = np.linalg.norm(r.position_sigma_m, axis=1)
+        if name == "batch":
+            assert sig[inside].max() > sig[before].max(), name
+        else:
+            assert sig[inside][-1] > 1.1 * sig[before][-1], (name, sig[inside][-1], sig[before][-1])
+        after = (start + duration + 60.0, MISSION_S)
+        assert _rms_m(est, truth, after) <= 2.0 * _rms_m(ests0[name], truth0, after), name
+
+
+def test_satellite_set_changes_keep_the_estimate_consistent(outage_runs):
+    """Seed 31, no outage: within 10 s of each change of the tracked set (satellites setting and
+    rising), every estimator's position error is inside 3 sigma per axis at 99 % of the epochs."""
+    _, truth, ests = outage_runs["none"]
+    mission_ids = simulate(load_scenario(U2).truncated(MISSION_S), "sgps", 31)[0].gnss.sv_id
+    changes = np.flatnonzero(np.any(mission_ids[1:] != mission_ids[:-1], axis=1)) + 1
+    assert changes.size >= 1
+    for name, est in ests.items():
+        r = run_errors(est, truth)
+        near = np.zeros(r.time_s.size, bool)
+        for k in changes:
+            near |= np.abs(r.time_s - r.time_s[k]) <= 10.0
+        z = np.abs(r.position_n_m[near]) / r.position_sigma_m[near]
+        assert np.mean(z <= 3.0) >= 0.99, (name, z.max())
+
+
+# ------------------------------------------------------------------ outliers
+def test_robust_noise_and_gating_hold_the_outlier_free_error():
+    """dgps, seed 31, 300 s, 5 % of the rover pseudoranges with an extra N(0, 30 m) error (61
+    outliers). The gated EKF (5-sigma chi-square gate) and the Huber (3 sigma) graph estimators
+    stay within 2x of their outlier-free RMS position error; the plain Gaussian batch is hurt
+    more than the Huber one (so the outliers matter here)."""
+    scen = load_scenario(U2).truncated(300.0)
+    clean, truth0, _ = simulate(scen, "dgps", 31)
+    dirty, truth1, _ = simulate(_with_gps(scen, pseudorange_outlier_probability=0.05), "dgps", 31)
+    assert np.count_nonzero(truth1.gnss_outlier_m) > 30
+    gate = ekf.EkfOptions(gate_sigma=5.0)
+    huber = dataclasses.replace(graph.GraphOptions(), pseudorange_huber_k=3.0)
+    runs = {
+        "ekf (gated)": lambda m: ekf.run(m, gate),
+        "batch (huber)": lambda m: graph.batch(m, huber, init=ekf.run(m, gate)),
+        "isam2 (huber)": lambda m: graph.isam2(m, huber)[0],
+    }
+    for name, run in runs.items():
+        assert _rms_m(run(dirty), truth1) <= 2.0 * _rms_m(run(clean), truth0), name
+    init = ekf.run(dirty, gate)
+    assert _rms_m(graph.batch(dirty, init=init), truth1) > _rms_m(graph.batch(dirty, huber, init=init), truth1)
+
+
+# ------------------------------------------------------------------ cycle slips
+def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
+    """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one
+    slip of one cycle here): the builder detects every true slip at its epoch and channel and
+    restarts the ambiguity there; with fixing, at least 99 % of the fixed epochs have every
+    integer right (the truth includes the slip). With detection off, the same fix is wrong
+    somewhere (so the slip matters)."""
+    scen = _with_gps(load_scenario(SCENARIOS / "u2_racetrack_rtk.toml").truncated(300.0), cycle_slip_rate_per_s=0.003)
+    mission, truth, _ = simulate(scen, "cpgps", 32)
+    assert truth.gnss_cycle_slips.shape[0] >= 1
+    init = ekf.run(mission)
+    builder = graph.build(mission, init).builder
+    detected = {(k, j) for k, j, _ in builder.slips}
+    for k, sv, _jump in truth.gnss_cycle_slips:
+        j = int(np.flatnonzero(mission.gnss.sv_id[k] == sv)[0])
+        assert (int(k), j) in detected
+    fix = dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True)
+    est = graph.batch(mission, fix, init=init)
+    n_fixed, n_right = _correct(est, mission, truth)
+    assert n_fixed > 0 and n_right >= 0.99 * n_fixed
+    blind = graph.batch(mission, dataclasses.replace(fix, slip_threshold_m=None), init=init)
+    n_fixed, n_right = _correct(blind, mission, truth)
+    assert n_right < n_fixed
