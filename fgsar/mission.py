@@ -385,6 +385,28 @@ def _finite(where, name, arr, allow_nan_mask=None):
         raise FgsarError(f"{where}: {name}: non-finite value at record {idx}")
 
 
+#: Plausibility limits of the validation (CHOICES: far outside any flight, inside what the
+#: estimators' arithmetic handles; a value beyond them is a corrupted or mis-scaled record).
+MAX_SPECIFIC_FORCE_MPS2 = 1000.0  # about 100 g
+MAX_BODY_RATE_RPS = 30.0  # about 1,700 deg/s
+EARTH_RADIUS_RANGE_M = (6.0e6, 7.0e6)  # the aircraft, targets and station: within ~600 km of the surface
+SV_RADIUS_RANGE_M = (2.0e7, 3.5e7)  # GNSS orbits (GPS 26,560 km)
+MAX_PSEUDORANGE_M = 1.0e8  # a range of ~2.6e7 m plus any receiver clock offset below 0.25 s
+PSEUDORANGE_RANGE_M = (5.0e6, MAX_PSEUDORANGE_M)  # GPS ranges are 2.0e7-2.6e7 m; clock offsets below 50 ms
+MAX_SAR_RANGE_M = 1.0e6
+ALTITUDE_RANGE_M = (-1.0e3, 1.0e5)
+
+
+def _within(where, name, values, lo, hi, what, mask=None):
+    v = np.asarray(values, dtype=float)
+    bad = ~((v >= lo) & (v <= hi))
+    if mask is not None:
+        bad &= mask
+    if np.any(bad):
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise FgsarError(f"{where}: {name}: {what} {v[idx]:.6g} at record {idx} is outside {lo:g} to {hi:g}")
+
+
 def validate_mission(m: Mission, where: str = "mission"):
     """Check a Mission's contents; raise FgsarError naming the dataset and record."""
     _check(m.receiver in RECEIVERS, where, "/receiver", f"expected one of {', '.join(RECEIVERS)}, found {m.receiver!r}")
@@ -405,10 +427,15 @@ def validate_mission(m: Mission, where: str = "mission"):
             f"expected a uniform {np.median(dt):.4g} s"
         )
     t0, t1 = imu.time_s[0], imu.time_s[-1]
+    _within(where, "/imu/dv_b_mps", np.linalg.norm(imu.dv_b_mps, axis=1) / dt, 0.0, MAX_SPECIFIC_FORCE_MPS2,
+            "specific force (m/s^2)")
+    _within(where, "/imu/dtheta_b_rad", np.linalg.norm(imu.dtheta_b_rad, axis=1) / dt, 0.0, MAX_BODY_RATE_RPS,
+            "body rate (rad/s)")
 
     _times(where, "/baro/time_s", m.baro.time_s)
     _shape(where, "/baro/altitude_m", m.baro.altitude_m, (m.baro.time_s.size,))
     _finite(where, "/baro/altitude_m", m.baro.altitude_m)
+    _within(where, "/baro/altitude_m", m.baro.altitude_m, *ALTITUDE_RANGE_M, "altitude (m)")
 
     g = m.gnss
     _times(where, "/gnss/time_s", g.time_s)
@@ -431,11 +458,18 @@ def validate_mission(m: Mission, where: str = "mission"):
         _finite(where, f"{p}/sv_position_e_m", obs.sv_position_e_m, empty[..., None])
         if m.receiver == "cpgps":
             _finite(where, f"{p}/carrier_phase_m", obs.carrier_phase_m, empty)
+            _within(where, f"{p}/carrier_phase_m", np.abs(obs.carrier_phase_m), 0.0, MAX_PSEUDORANGE_M, "|phase| (m)",
+                    ~empty)
+        _within(where, f"{p}/pseudorange_m", obs.pseudorange_m, *PSEUDORANGE_RANGE_M, "pseudorange (m)", ~empty)
+        _within(where, f"{p}/sv_position_e_m", np.linalg.norm(obs.sv_position_e_m, axis=-1), *SV_RADIUS_RANGE_M,
+                "satellite radius (m)", ~empty)
     if m.receiver in ("dgps", "cpgps"):
         _check(g.base is not None, where, "/gnss/base", f"a {m.receiver} mission needs base-station observations")
         _check(g.base_position_e_m is not None, where, "/gnss/base_position_e_m", "missing")
         _shape(where, "/gnss/base_position_e_m", g.base_position_e_m, (3,))
         _finite(where, "/gnss/base_position_e_m", g.base_position_e_m)
+        _within(where, "/gnss/base_position_e_m", [np.linalg.norm(g.base_position_e_m)], *EARTH_RADIUS_RANGE_M,
+                "radius (m)")
 
     s = m.sar
     k = s.time_s.size
@@ -445,12 +479,19 @@ def validate_mission(m: Mission, where: str = "mission"):
         _shape(where, f"/sar/{name}", getattr(s, name), (k,))
     _finite(where, "/sar/range_m", s.range_m)
     _finite(where, "/sar/range_rate_mps", s.range_rate_mps)
+    _within(where, "/sar/range_m", s.range_m, 0.0, MAX_SAR_RANGE_M, "slant range (m)")
+    _within(where, "/sar/range_rate_mps", np.abs(s.range_rate_mps), 0.0, 1.0e4, "|range rate| (m/s)")
     tp = m.targets
     nt = tp.target_id.size
     _shape(where, "/targets/position_e_m", tp.position_e_m, (nt, 3))
     _shape(where, "/targets/covariance_e_m2", tp.covariance_e_m2, (nt, 3, 3))
     _finite(where, "/targets/position_e_m", tp.position_e_m)
     _finite(where, "/targets/covariance_e_m2", tp.covariance_e_m2)
+    _within(where, "/targets/position_e_m", np.linalg.norm(tp.position_e_m, axis=-1), *EARTH_RADIUS_RANGE_M, "radius (m)")
+    for j in range(nt):
+        c = tp.covariance_e_m2[j]
+        if not (np.allclose(c, c.T, rtol=0.0, atol=1e-9 * np.abs(c).max()) and np.all(np.linalg.eigvalsh(0.5 * (c + c.T)) > 0.0)):
+            raise FgsarError(f"{where}: /targets/covariance_e_m2: record {j} is not a symmetric positive-definite matrix")
     unknown = ~np.isin(s.target_id, tp.target_id)
     if np.any(unknown):
         j = int(np.argmax(unknown))
@@ -464,6 +505,12 @@ def validate_mission(m: Mission, where: str = "mission"):
     for name, shape in (("position_e_m", (3,)), ("velocity_e_mps", (3,)), ("C_eb", (3, 3)), ("position_sigma_m", (3,)), ("velocity_sigma_mps", (3,)), ("attitude_sigma_rad", (3,))):
         _shape(where, f"/alignment/{name}", getattr(a, name), shape)
         _finite(where, f"/alignment/{name}", getattr(a, name))
+        if name.endswith("sigma_m") or name.endswith("sigma_mps") or name.endswith("sigma_rad"):
+            _within(where, f"/alignment/{name}", getattr(a, name), 1e-12, 1e7, "sigma")
+    _within(where, "/alignment/position_e_m", [np.linalg.norm(a.position_e_m)], *EARTH_RADIUS_RANGE_M, "radius (m)")
+    c = np.asarray(a.C_eb, dtype=float)
+    if not np.allclose(c @ c.T, np.eye(3), atol=1e-6) or not np.linalg.det(c) > 0:
+        raise FgsarError(f"{where}: /alignment/C_eb: expected a rotation matrix (orthonormal, determinant +1)")
     spec = m.spec
     for f in fields(spec):
         v = np.asarray(getattr(spec, f.name), dtype=float)

@@ -190,6 +190,10 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
     out = Path(study.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_same_study(study)
+    # Temporary files of runs a killed study was writing: never complete, safe to drop (a
+    # directory holds one study, run by one command at a time).
+    for stale in (out / "runs").glob("*/.run-*.part"):
+        stale.unlink(missing_ok=True)
     todo = pending(study)
     tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s) for r, s in todo]
     _write_manifest(study, workers, dask)

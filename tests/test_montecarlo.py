@@ -37,7 +37,7 @@ def test_resume_recomputes_only_missing_runs(tmp_path):
     done, failed = montecarlo.run_study(st, workers=1)
     assert [(r, s) for r, s, _ in done] == [("cpgps", 2)] and not failed
     assert kept.stat().st_mtime_ns == before and lost.exists()
-    assert not list(tmp_path.rglob("*.tmp*"))
+    assert not list(tmp_path.rglob("*.part"))
 
 
 def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
@@ -101,3 +101,35 @@ def test_a_study_directory_holds_one_study(tmp_path):
         montecarlo.run_study(other, workers=1)
     done, _ = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), workers=1)  # more seeds: fine
     assert [(r, s) for r, s, _ in done] == [("sgps", 2), ("cpgps", 2)]
+
+
+def test_a_killed_study_resumes_with_every_finished_run_intact(tmp_path):
+    """A study process killed (SIGKILL) midway: every run file it left is complete and is kept
+    as it is; the same command again computes only the missing runs and leaves no temporary
+    file behind."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "st"
+    args = ["study", SCENARIO, "--receivers", "sgps", "--estimators", "ekf", "--runs", "12", "--duration",
+            str(DURATION_S), "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "fgsar", *args], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = out / "runs" / "sgps"
+    deadline = time.monotonic() + 300.0
+    while time.monotonic() < deadline and len(list(runs.glob("run-*.h5"))) < 2:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = sorted(runs.glob("run-*.h5"))
+    assert 2 <= len(finished) < 12, len(finished)
+    stamps = {}
+    for p in finished:
+        montecarlo.read_run(p)  # complete, or this raises
+        stamps[p] = p.stat().st_mtime_ns
+    assert main(args) == 0
+    assert len(list(runs.glob("run-*.h5"))) == 12
+    assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
+    assert not list(out.rglob("*.part"))

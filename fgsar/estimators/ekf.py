@@ -193,7 +193,16 @@ def run(missions, options: EkfOptions = EkfOptions()):
         validate_mission(m)
     _check_batch(missions)
     t_start = time.perf_counter()
-    ests = _Filter(missions, options).run()
+    hint = "implausible measurements in the input? (an innovation gate, --gate-sigma, rejects outliers)"
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            ests = _Filter(missions, options).run()
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise FgsarError(f"ekf: the filter diverged ({exc}); {hint}") from None
+    for e in ests:
+        bad = ~np.all(np.isfinite(e.position_e_m), axis=1)
+        if bad.any():
+            raise FgsarError(f"ekf: the filter diverged at epoch {int(np.argmax(bad))} ({e.time_s[np.argmax(bad)]:g} s); {hint}")
     wall = time.perf_counter() - t_start
     for e in ests:
         e.compute_time_s = wall / len(ests)

@@ -815,6 +815,11 @@ def _trajectory(values, n):
 
 
 def _estimate(mission, name, smoothed, pos, vel, att, covs, tp, tc, elapsed, epoch_times, dim):
+    bad = ~np.all(np.isfinite(pos), axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise FgsarError(f"{name}: the solution is not finite from epoch {k} ({mission.gnss.time_s[k]:g} s); "
+                         "implausible measurements in the input? (--huber bounds what an outlier can pull)")
     Pp, Pv, Pa = covs
     return Estimate(
         estimator=name, receiver=mission.receiver, smoothed=smoothed, time_s=mission.gnss.time_s.copy(),
