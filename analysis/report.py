@@ -137,11 +137,10 @@ def _tables(rows):
             fin = PAPER_CPGPS_TARGET_FT["final"] if receiver == "cpgps" else None
             tgt.append([receiver, "paper (EKF, 1999)", _f(ini), _f(fin), "—", _f(pct)])
         for name, r in ests.items():
-            if "final_ft" not in r:
-                continue
-            smoothed = name in SMOOTHED
-            tgt.append([receiver, name, "—" if smoothed else _f(r["initial_ft"]), _f(r["final_ft"]),
-                        _f(r["rms_final_ft"]), "—" if smoothed else _f(r["improvement_pct"])])
+            if "final_ft" in r:
+                smoothed = name in SMOOTHED
+                tgt.append([receiver, name, "—" if smoothed else _f(r["initial_ft"]), _f(r["final_ft"]),
+                            _f(r["rms_final_ft"]), "—" if smoothed else _f(r["improvement_pct"])])
             lo, hi = r["nees_band"]
             cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
@@ -167,9 +166,135 @@ def _save_png(fig, path, **kw):
     plt.close(fig)
 
 
-def _figures(runs, fig_dir):
+CHI2_2DOF_95 = 5.991464547107979  # chi-square 95 % point, 2 degrees of freedom
+
+
+def _ellipse(ax, cov2, k2, **kw):
+    """Draw the ellipse ``x' cov^-1 x = k2`` (east on x, north on y) centred at zero."""
+    from matplotlib.patches import Ellipse
+
+    vals, vecs = np.linalg.eigh(cov2)
+    vals = np.maximum(vals, 0.0)
+    angle = np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1]))
+    ax.add_patch(Ellipse((0.0, 0.0), 2 * np.sqrt(k2 * vals[1]), 2 * np.sqrt(k2 * vals[0]), angle=angle, fill=False, **kw))
+
+
+def _ellipse_figure(receiver, items, names, fig_dir):
+    """Horizontal target errors after each SAR set: per-run errors, the mean estimator
+    covariance's 95 % ellipse (solid) and the ensemble's (dashed)."""
+    looks = items[0][1]["look_times_s"]
+    if not looks or not items[0][0][names[0]]["target_n_m"].shape[1]:
+        return None
+    fig, axes = plt.subplots(1, len(looks), figsize=(4.6 * len(looks), 4.6), squeeze=False)
+    for i, (ax, lk) in enumerate(zip(axes[0], looks)):
+        for c, name in enumerate(names):
+            if name in SMOOTHED and i < len(looks) - 1:
+                continue  # a smoother's one answer is shown after the last set
+            t = items[0][0][name]["time_s"]
+            k = min(int(np.searchsorted(t, lk)), t.size - 1)
+            e = np.stack([res[name]["target_n_m"][k, 0, :2] for res, _ in items if name in res])[:, ::-1]  # (E, N)
+            cov = np.stack([res[name]["target_cov_n_m2"][k, 0, :2, :2] for res, _ in items if name in res])
+            cov = cov[:, ::-1, ::-1].mean(axis=0)
+            color = f"C{c}"
+            ax.plot(e[:, 0], e[:, 1], ".", ms=3, color=color, alpha=0.6)
+            _ellipse(ax, cov, CHI2_2DOF_95, color=color, lw=1.2, label=f"{name} (estimator)")
+            if e.shape[0] >= 3:
+                _ellipse(ax, np.cov(e.T), CHI2_2DOF_95, color=color, lw=1.0, ls="--")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+        ax.axhline(0, color="0.7", lw=0.5)
+        ax.axvline(0, color="0.7", lw=0.5)
+        ax.set_xlabel("east error (m)")
+        ax.set_ylabel("north error (m)")
+        ax.set_title(f"after SAR set {i + 1} ({lk:g} s)")
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=7)
+    fig.suptitle(f"{receiver}: target horizontal error, 95 % ellipses (solid: estimator, dashed: ensemble), "
+                 f"{len(items)} runs", fontsize=9)
+    path = fig_dir / f"ellipses_{receiver}.png"
+    _save_png(fig, path, bbox_inches="tight")
+    return (f"{receiver}: target error ellipses after each SAR set", path)
+
+
+def _compute_time_figure(receiver, items, names, fig_dir):
+    """Median over runs of each estimator's per-epoch compute time."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    drawn = False
+    for name in names:
+        ept = np.stack([res[name]["epoch_compute_time_s"] for res, _ in items if name in res])
+        if not ept.any():
+            continue  # a batch smoother has no per-epoch time
+        t = items[0][0][name]["time_s"]
+        ax.plot(t, np.median(ept, axis=0) * 1e3, lw=0.8, label=f"{name} (median of {ept.shape[0]} runs)")
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_yscale("log")
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("compute time per epoch (ms)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{receiver}: per-epoch compute time")
+    path = fig_dir / f"compute_{receiver}.png"
+    _save_png(fig, path, bbox_inches="tight")
+    return (f"{receiver}: per-epoch compute time", path)
+
+
+def _ground_track_figure(scenario_path, duration_s, fig_dir):
+    """The scenario's ground track with each SAR look's line of sight to its target."""
+    from fgsar import earth
+    from fgsar.errors import FgsarError
+    from fgsar.scenario import load_scenario
+
+    try:
+        scen = load_scenario(scenario_path).truncated(duration_s)
+    except (FgsarError, ValueError):
+        return None  # the study's scenario file is gone or changed: no track
+    kin = scen.profile().kinematics(np.arange(0.0, duration_s + 1e-9, 1.0))
+    lat0, lon0, h0 = kin.lla[0]
+    r_n, r_e = earth.radii_of_curvature(lat0)
+
+    def ne_km(lla):
+        lla = np.atleast_2d(lla)
+        return ((lla[:, 1] - lon0) * (r_e + h0) * np.cos(lat0) / 1e3, (lla[:, 0] - lat0) * (r_n + h0) / 1e3)
+
+    fig, ax = plt.subplots(figsize=(7, 7))
+    x, y = ne_km(kin.lla)
+    ax.plot(x, y, lw=1.2, label=f"aircraft track, 0-{duration_s:g} s")
+    ax.plot(x[0], y[0], "go", label="start")
+    for tg in scen.sar.targets:
+        tx, ty = ne_km(np.array(tg.lla))
+        ax.plot(tx, ty, "k^", ms=8)
+        ax.annotate(f"target {tg.target_id}", (tx[0], ty[0]), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    targets = {tg.target_id: np.array(tg.lla) for tg in scen.sar.targets}
+    for i, lk in enumerate(scen.sar.looks):
+        j = int(np.argmin(np.abs(kin.t_s - lk.time_s)))
+        tx, ty = ne_km(targets[lk.target_id])
+        ax.plot([x[j], tx[0]], [y[j], ty[0]], "r-", lw=0.8, label="SAR line of sight" if i == 0 else None)
+        ax.annotate(f"{lk.time_s:g} s", (x[j], y[j]), textcoords="offset points", xytext=(5, -10), fontsize=8,
+                    color="r")
+    bx, by = ne_km(np.array(scen.gps.base_lla))
+    ax.plot(bx, by, "bs", label="reference station (dgps, cpgps)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east of start (km)")
+    ax.set_ylabel("north of start (km)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scen.name}: ground track and SAR look geometry")
+    path = fig_dir / "ground_track.png"
+    _save_png(fig, path, bbox_inches="tight")
+    return ("ground track and SAR look geometry", path)
+
+
+def _figures(runs, fig_dir, scenario_path=None):
     fig_dir.mkdir(parents=True, exist_ok=True)
     out = []
+    if scenario_path is not None:
+        meta = next(iter(runs.values()))[0][1]
+        track = _ground_track_figure(scenario_path, meta["duration_s"], fig_dir)
+        if track is not None:
+            out.append(track)
     for receiver, items in runs.items():
         names = [n for n in ORDER if n in items[0][0]]
         fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
@@ -226,7 +351,33 @@ def _figures(runs, fig_dir):
         path = fig_dir / f"nees_{receiver}.png"
         _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: position NEES", path))
+        for extra in (_ellipse_figure(receiver, items, names, fig_dir), _compute_time_figure(receiver, items, names, fig_dir)):
+            if extra is not None:
+                out.append(extra)
     return out
+
+
+#: A check the page runs on itself once loaded: figures that failed to load and tables without
+#: rows are counted into #page-check (read by the headless-browser test) and shown in red.
+PAGE_CHECK = """<p id="page-check"></p>
+<script>
+window.addEventListener("load", function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var broken = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); });
+  var tables = Array.prototype.slice.call(document.querySelectorAll("table"));
+  var empty = tables.filter(function (t) { return t.rows.length < 2; });
+  var el = document.getElementById("page-check");
+  el.setAttribute("data-images", imgs.length);
+  el.setAttribute("data-broken", broken.map(function (i) { return i.getAttribute("src"); }).join(" "));
+  el.setAttribute("data-tables", tables.length);
+  el.setAttribute("data-empty-tables", empty.length);
+  if (broken.length || empty.length) {
+    el.textContent = "This page is incomplete: " + broken.length + " figure(s) did not load, " +
+      empty.length + " table(s) have no rows.";
+    el.style.color = "red";
+  }
+});
+</script>"""
 
 
 def write_report(out_dir):
@@ -234,10 +385,10 @@ def write_report(out_dir):
     out = Path(out_dir)
     rows, meta, runs, failures = summarize(out)
     tables = _tables(rows)
-    figs = _figures(runs, out / "figures")
     manifest = {}
     if (out / "study.json").exists():
         manifest = json.loads((out / "study.json").read_text())
+    figs = _figures(runs, out / "figures", manifest.get("scenario"))
     md = []
     for title, header, body in tables:
         md.append(f"### {title}\n")
@@ -259,8 +410,12 @@ def write_report(out_dir):
              "img{max-width:100%}</style></head><body>",
              f"<h1>fgsar: factor graph vs EKF, {html.escape(meta['scenario'])}</h1>"]
     for title, header, body in tables:
-        parts.append(f"<h2>{html.escape(title)}</h2><table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header)
-                     + "</tr>")
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        if not body:  # e.g. no SAR look inside the missions: say so instead of an empty table
+            parts.append("<p><em>No rows for this study (for the target tables: no SAR look inside the "
+                         "missions).</em></p>")
+            continue
+        parts.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>")
         parts.extend("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
         parts.append("</table>")
     parts.append("<h2>Figures</h2>")
@@ -270,12 +425,19 @@ def write_report(out_dir):
     for key in ("scenario", "receivers", "estimators", "seeds", "executor", "machine", "versions"):
         if key in manifest:
             parts.append(f"<li>{key}: {html.escape(str(manifest[key]))}</li>")
+    counts = ", ".join(f"{r} {len(items)}" for r, items in runs.items())
+    parts.append(f"<li>finished runs per receiver: {html.escape(counts)}</li>")
     parts.append(f"<li>mission length: {meta['duration_s']:.0f} s, SAR looks at {meta['look_times_s']} s, "
                  f"analysed window {meta['analysis_window_s']} s</li>")
     if failures:
         parts.append(f"<li>failed runs (not in the tables): {html.escape(str(failures))}</li>")
+    if manifest.get("scenario") and not any(p.name == "ground_track.png" for _, p in figs):
+        parts.append(f"<li>ground track not drawn: the scenario file {html.escape(manifest['scenario'])} could not "
+                     "be read</li>")
     parts.append("</ul><p>Paper values: Leonard (1999), reproduced in shared/reference/paper.md; the paper "
-                 "does not give every cell (—).</p></body></html>")
+                 "does not give every cell (—).</p>")
+    parts.append(PAGE_CHECK)
+    parts.append("</body></html>")
     path = out / "report.html"
     with atomic_path(path) as tmp:
         Path(tmp).write_text("\n".join(parts))

@@ -236,8 +236,8 @@ def _check_same_study(study):
         old = json.loads(path.read_text())
     except (OSError, ValueError):
         raise FgsarError(f"{path}: not a readable study manifest; use another --out") from None
-    new = {"scenario": str(study.scenario), "estimators": list(study.estimators), "duration_s": study.duration_s,
-           "lag_s": study.lag_s}
+    new = {"scenario": str(Path(study.scenario).resolve()), "estimators": list(study.estimators),
+           "duration_s": study.duration_s, "lag_s": study.lag_s}
     diff = [k for k in _IDENTITY if old.get(k) != new[k]]
     if diff:
         k = diff[0]
@@ -249,7 +249,7 @@ def _write_manifest(study, workers, dask):
     import scipy
 
     man = {
-        "scenario": str(study.scenario),
+        "scenario": str(Path(study.scenario).resolve()),
         "receivers": list(study.receivers),
         "estimators": list(study.estimators),
         "seeds": [int(s) for s in study.seeds],

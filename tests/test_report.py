@@ -1,0 +1,59 @@
+"""The report page, opened as a reader would: headless Chromium loads it and the page's own
+check counts figures that did not load and tables without rows (issue 7)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from fgsar import montecarlo
+from analysis.report import write_report
+
+from .conftest import SCENARIOS
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# CI installs Chromium (.ci/run); elsewhere the test says plainly that it did not run.
+pytestmark = pytest.mark.skipif(CHROMIUM is None and os.environ.get("CI") != "true",
+                                reason="headless Chromium is not installed (Debian package 'chromium')")
+
+
+def _page_check(html_path):
+    out = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000",
+                          "--dump-dom", html_path.as_uri()], capture_output=True, text=True, timeout=120, check=True)
+    tag = re.search(r'<p id="page-check"([^>]*)>', out.stdout)
+    assert tag, "the page's self-check did not run"
+    return dict(re.findall(r'data-([a-z-]+)="([^"]*)"', tag.group(1)))
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    st = montecarlo.Study(scenario=str(SCENARIOS / "u2_racetrack.toml"), out_dir=str(out), receivers=("sgps", "cpgps"),
+                          estimators=("ekf", "batch"), seeds=(1, 2), duration_s=20.0)
+    montecarlo.run_study(st, workers=1)
+    write_report(out)
+    return out
+
+
+def test_every_figure_loads_and_every_table_has_rows(study):
+    assert CHROMIUM is not None, "CI must have headless Chromium (.ci/run installs it)"
+    html = (study / "report.html").read_text()
+    n_img = len(re.findall(r"<img ", html))
+    assert n_img >= 1 + 2 * 4  # the ground track, and per receiver position, target, NEES, compute time
+    check = _page_check(study / "report.html")
+    assert check["broken"] == ""
+    assert int(check["images"]) == n_img
+    assert int(check["tables"]) == 4 and int(check["empty-tables"]) == 0
+
+
+def test_the_page_check_reports_a_missing_figure(study, tmp_path):
+    assert CHROMIUM is not None
+    copy = tmp_path / "copy"
+    shutil.copytree(study, copy)
+    (copy / "figures" / "nees_sgps.png").unlink()
+    check = _page_check(copy / "report.html")
+    assert check["broken"] == "figures/nees_sgps.png"
