@@ -10,8 +10,8 @@ import subprocess
 
 import pytest
 
-from fgsar import montecarlo
 from analysis.report import write_report
+from fgsar import montecarlo
 
 from .conftest import SCENARIOS
 
