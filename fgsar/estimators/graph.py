@@ -1127,7 +1127,10 @@ class _Tracker:
         # factors involve them), so their deltas are current without a full back-substitution.
         n_sd = np.array([self.solver.calculateEstimateDouble(K.N(a)) for a in arcs])
         Q = self.solver.jointMarginalCovariance(gtsam.KeyVector([K.N(a) for a in arcs])).fullMatrix()
-        fixes = self.fixer.resolve(arcs, n_sd, Q, self.solver.getLinearizationPoint())
+        at = gtsam.Values()  # the fixing rows are linear: any point serves, and a copy of the whole
+        for a, x in zip(arcs, n_sd):  # linearization point would cost time growing with the mission
+            linear.insert_double(at, K.N(a), x)
+        fixes = self.fixer.resolve(arcs, n_sd, Q, at)
         if fixes.size():
             self.solver.update(fixes, gtsam.Values())
         return self.fixer.is_fixed(arcs)
