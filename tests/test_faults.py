@@ -153,3 +153,22 @@ def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer
     blind = graph.batch(mission, dataclasses.replace(fix, slip_threshold_m=None), init=init)
     n_fixed, n_right = _correct(blind, mission, truth)
     assert n_right < n_fixed
+
+
+def test_the_ekf_detects_cycle_slips_and_restarts_the_ambiguity():
+    """The paper's cpgps receiver, seed 33, 300 s, slips at 0.002 per second per satellite (two
+    here, of -2 and +10 cycles): the EKF's detector finds both at their epoch and channel, and its
+    RMS position error stays within 1.2x of the slip-free run; with detection off it is more than
+    1.5x (so the slips matter)."""
+    scen = load_scenario(U2).truncated(300.0)
+    clean, truth0, _ = simulate(scen, "cpgps", 33)
+    slipped, truth1, _ = simulate(_with_gps(scen, cycle_slip_rate_per_s=0.002), "cpgps", 33)
+    assert truth1.gnss_cycle_slips.shape[0] == 2
+    filt = ekf._Filter([slipped], ekf.EkfOptions())
+    est = filt.run()[0]
+    found = {(k, j) for k, j, _ in filt.slips}
+    for k, sv, _jump in truth1.gnss_cycle_slips:
+        assert (int(k), int(np.flatnonzero(slipped.gnss.sv_id[k] == sv)[0])) in found
+    base = _rms_m(ekf.run(clean), truth0)
+    assert _rms_m(est, truth1) <= 1.2 * base
+    assert _rms_m(ekf.run(slipped, ekf.EkfOptions(slip_threshold_m=None)), truth1) > 1.5 * base

@@ -100,6 +100,10 @@ class EkfOptions:
     ambiguity_psd_m2ps: float = 1e-6
     dd_code: bool = True  # cpgps: also use double-difference pseudoranges (the paper uses carrier only)
     gate_sigma: float | None = None  # e.g. 5.0: reject updates whose NIS exceeds the 5-sigma chi-square gate
+    #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
+    #: channel's single-difference phase against the INS-predicted range change, less the median
+    #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.
+    slip_threshold_m: float | None = 0.1
 
 
 def _skew(v):
@@ -487,8 +491,19 @@ class _Filter:
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
-        self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base, cp_r - cp_b - (pr_r - pr_b))
+        epoch = k  # (k is reused below for the row count)
+        cmc = cp_r - cp_b - (pr_r - pr_b)
+        slipped = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
+        self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base, cmc)
+        for r, j in zip(*np.nonzero(slipped)):  # restart the ambiguity, keep the ionosphere
+            i = L.amb.start + j
+            P[r, i, :] = 0.0
+            P[r, :, i] = 0.0
+            x[r, i] = cmc[r, j]
+            P[r, i, i] = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+        self.slips.extend((int(epoch), int(j), int(r)) for r, j in zip(*np.nonzero(slipped)))
         if used.size < 2:  # no double difference (an outage, or one satellite left): coast
+            self._slip_prev = None
             return x, P
         el = elevation(r_ant[:1], sv_r[:1, used])[0]
         ref = int(np.argmax(el))
@@ -525,7 +540,35 @@ class _Filter:
             y = np.concatenate([y_phase, y_code], axis=1)
         else:
             y = y_phase
-        return self._update(x, P, y, H, Rm)
+        x, P = self._update(x, P, y, H, Rm)
+        # The corrected antenna position (the error state's position part is fed back next).
+        self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
+        return x, P
+
+    def _cycle_slips(self, k, ids, r_ant, sv_r, sv_b, r_base, sd_phase):
+        """(R, m) bool: channels whose carrier phase jumped since the previous epoch."""
+        out = np.zeros(sd_phase.shape, dtype=bool)
+        prev = getattr(self, "_slip_prev", None)
+        if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
+            return out
+        _, ids0, phase0, r0 = prev
+        cont = np.flatnonzero((ids > 0) & (ids == ids0))
+        if cont.size < 2:
+            return out
+        sv_r0 = self.obs["rover", "sv_position_e_m"][:, k - 1]
+        sv_b0 = self.obs["base", "sv_position_e_m"][:, k - 1]
+
+        def sd_range(sv_rover, sv_base, r):
+            return (np.linalg.norm(sv_rover[:, cont] - r[:, None, :], axis=-1)
+                    - np.linalg.norm(sv_base[:, cont] - r_base, axis=-1))
+
+        d = (sd_phase[:, cont] - phase0[:, cont]) - (sd_range(sv_r, sv_b, r_ant) - sd_range(sv_r0, sv_b0, r0))
+        d = d - np.median(d, axis=1, keepdims=True)
+        hit = np.abs(d) > self.opt.slip_threshold_m
+        if cont.size == 2:  # no majority: both restart
+            hit |= hit[:, ::-1]
+        out[:, cont] = hit
+        return out
 
     def _channel_changes(self, ids, x, P, r_ant, sv_r, sv_b, r_base, code_minus_carrier=None):
         """(Re)initialise per-channel states whose satellite changed (in place)."""
@@ -594,6 +637,8 @@ class _Filter:
         m0 = self.missions[0]
         nav, x, P = self._initial()
         self.innov = []
+        self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
+        self._slip_prev = None
         self.prev_ids = np.zeros(self.channels, dtype=m0.gnss.sv_id.dtype)
         self.rbias_sigma2 = np.ones((R, self.channels))
         dt_imu = np.diff(self.t_imu)
