@@ -221,9 +221,11 @@ def _compute_time_figure(receiver, items, names, fig_dir):
     fig, ax = plt.subplots(figsize=(9, 3.5))
     drawn = False
     for name in names:
+        if name in SMOOTHED:
+            continue  # no per-epoch time of its own (iSAM2's smoothed answer carries the online times)
         ept = np.stack([res[name]["epoch_compute_time_s"] for res, _ in items if name in res])
         if not ept.any():
-            continue  # a batch smoother has no per-epoch time
+            continue
         t = items[0][0][name]["time_s"]
         ax.plot(t, np.median(ept, axis=0) * 1e3, lw=0.8, label=f"{name} (median of {ept.shape[0]} runs)")
         drawn = True
