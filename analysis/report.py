@@ -166,6 +166,15 @@ def _save_png(fig, path, **kw):
     plt.close(fig)
 
 
+def _time_axes(ax, ylabel, title, which="major"):
+    """Label, grid, legend and title of a plot against mission time."""
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, which=which)
+    ax.legend(fontsize=7)
+    ax.set_title(title)
+
+
 CHI2_2DOF_95 = 5.991464547107979  # chi-square 95 % point, 2 degrees of freedom
 
 
@@ -233,11 +242,7 @@ def _compute_time_figure(receiver, items, names, fig_dir):
         plt.close(fig)
         return None
     ax.set_yscale("log")
-    ax.set_xlabel("mission time (s)")
-    ax.set_ylabel("compute time per epoch (ms)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-    ax.set_title(f"{receiver}: per-epoch compute time")
+    _time_axes(ax, "compute time per epoch (ms)", f"{receiver}: per-epoch compute time", which="both")
     path = fig_dir / f"compute_{receiver}.png"
     _save_png(fig, path, bbox_inches="tight")
     return (f"{receiver}: per-epoch compute time", path)
@@ -326,11 +331,7 @@ def _figures(runs, fig_dir, scenario_path=None):
                 ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, label=name)
         for lk in items[0][1]["look_times_s"]:
             ax.axvline(lk, color="k", lw=0.6, ls=":")
-        ax.set_xlabel("mission time (s)")
-        ax.set_ylabel("RMS 3-D target error (m)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        ax.set_title(f"{receiver}: target error (dotted: SAR looks)")
+        _time_axes(ax, "RMS 3-D target error (m)", f"{receiver}: target error (dotted: SAR looks)")
         path = fig_dir / f"target_{receiver}.png"
         _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: target", path))
@@ -345,11 +346,7 @@ def _figures(runs, fig_dir, scenario_path=None):
         lo, hi = nees_band(len(items), 3)
         ax.axhspan(lo, hi, color="0.85", label="95 % band")
         ax.set_yscale("log")
-        ax.set_xlabel("mission time (s)")
-        ax.set_ylabel("mean position NEES (3 dof)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        ax.set_title(f"{receiver}: position NEES over {len(items)} runs")
+        _time_axes(ax, "mean position NEES (3 dof)", f"{receiver}: position NEES over {len(items)} runs")
         path = fig_dir / f"nees_{receiver}.png"
         _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: position NEES", path))

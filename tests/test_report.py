@@ -3,7 +3,6 @@ check counts figures that did not load and tables without rows (issue 7)."""
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
@@ -16,12 +15,11 @@ from fgsar import montecarlo
 from .conftest import SCENARIOS
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-# CI installs Chromium (.ci/run); elsewhere the test says plainly that it did not run.
-pytestmark = pytest.mark.skipif(CHROMIUM is None and os.environ.get("CI") != "true",
-                                reason="headless Chromium is not installed (Debian package 'chromium')")
+NEEDS = "headless Chromium is needed (Debian: apt-get install chromium; .ci/run installs it)"
 
 
 def _page_check(html_path):
+    assert CHROMIUM is not None, NEEDS
     out = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000",
                           "--dump-dom", html_path.as_uri()], capture_output=True, text=True, timeout=120, check=True)
     tag = re.search(r'<p id="page-check"([^>]*)>', out.stdout)
@@ -40,7 +38,6 @@ def study(tmp_path_factory):
 
 
 def test_every_figure_loads_and_every_table_has_rows(study):
-    assert CHROMIUM is not None, "CI must have headless Chromium (.ci/run installs it)"
     html = (study / "report.html").read_text()
     n_img = len(re.findall(r"<img ", html))
     assert n_img >= 1 + 2 * 4  # the ground track, and per receiver position, target, NEES, compute time
@@ -51,7 +48,6 @@ def test_every_figure_loads_and_every_table_has_rows(study):
 
 
 def test_the_page_check_reports_a_missing_figure(study, tmp_path):
-    assert CHROMIUM is not None
     copy = tmp_path / "copy"
     shutil.copytree(study, copy)
     (copy / "figures" / "nees_sgps.png").unlink()

@@ -423,13 +423,16 @@ class GraphBuilder:
         vals = gtsam.Values()
         pim = self.preintegrate(k, nav_prev)
         self.guess[k - 1] = nav_prev
-        pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e),
-                           gtsam.imuBias.ConstantBias() if bias is None else bias)
+        pred = None
+        if nav_k is None or m.receiver == "cpgps":
+            pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e),
+                               gtsam.imuBias.ConstantBias() if bias is None else bias)
         if nav_k is None:
             nav_k = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
-        lever = s.gps_lever_arm_b_m
-        # the antenna one epoch apart, as the INS moves it (for cycle-slip detection)
-        self._slip_geometry = (nav_prev.r_e + nav_prev.C_eb @ lever, pred.position() + pred.attitude().matrix() @ lever)
+        if m.receiver == "cpgps":  # the antenna one epoch apart, as the INS moves it (cycle-slip detection)
+            lever = s.gps_lever_arm_b_m
+            self._slip_geometry = (nav_prev.r_e + nav_prev.C_eb @ lever,
+                                   pred.position() + pred.attitude().matrix() @ lever)
         vals.insert(K.X(k), gtsam.Pose3(gtsam.Rot3(nav_k.C_eb), nav_k.r_e))
         vals.insert(K.V(k), np.asarray(nav_k.v_e, dtype=float))
         new_seg = self.seg[k] != self.seg[k - 1]
