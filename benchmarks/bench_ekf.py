@@ -50,6 +50,10 @@ def run(quick=False):
         tc = np.stack([r.target_cov_n_m2[-1, 0] for r in errs])[:, None]
         ratios["target"] = consistency_ratio(te, np.sqrt(np.diagonal(tc, axis1=-2, axis2=-1))).tolist()
         lo, hi = nees_band(runs, 3)
+        # Aircraft position NEES at 20 epochs spread over the window (as the study's table), per epoch
+        # averaged over the runs, then over the epochs.
+        w = np.linspace(0, pos.shape[1] - 1, 20).round().astype(int)
+        pos_nees = nees(pos[:, w], np.stack([r.position_cov_n_m2 for r in errs])[:, w]).mean(axis=0)
         looks = [lk.time_s for lk in scen.sar.looks]
         air = aircraft_table(errs, scen.analysis_window_s)
         tgt = targeting_table(errs, looks[0], looks[1])
@@ -67,6 +71,8 @@ def run(quick=False):
                 "consistency_ratio_rms_error_over_sigma": ratios,
                 "target_mean_nees": float(nees(te, tc).mean()),
                 "target_nees_band_95": [lo, hi],
+                "position_mean_nees": float(pos_nees.mean()),
+                "position_mean_nees_per_epoch_min_max": [float(pos_nees.min()), float(pos_nees.max())],
                 "ours": {k: np.asarray(v).tolist() for k, v in {**air, **tgt}.items()},
                 "paper": {
                     "position_ft": p[0],

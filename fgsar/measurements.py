@@ -113,3 +113,27 @@ def iono_obliquity(el_rad, height_m=0.0):
 def tropo_mapping(el_rad):
     """Tropospheric mapping ``1 / sin(el)`` (adequate above a 5-10 deg mask)."""
     return 1.0 / np.sin(el_rad)
+
+
+def white_equivalent_sigma(sigma, correlation_time_s, interval_s):
+    """Sigma of the white noise equivalent to a first-order Gauss-Markov error sampled every
+    ``interval_s``: the one with the same long-run (zero-frequency) variance,
+    ``sigma * sqrt((1 + rho) / (1 - rho))`` with ``rho = exp(-interval / tau)``.
+
+    An estimator that models a correlated error as white over-trusts the average of its
+    samples by ``(1 + rho) / (1 - rho)``; the position solution of an INS-aided filter or
+    smoother is such an average (the inertial chain ties the epochs together). For the code
+    loop of the U-2 scenario (0.5 s at 1 Hz) the factor is 1.15 in sigma.
+    """
+    if correlation_time_s <= 0.0:
+        return float(sigma)
+    rho = np.exp(-interval_s / correlation_time_s)
+    return float(sigma * np.sqrt((1.0 + rho) / (1.0 - rho)))
+
+
+def code_sigma_m(spec, differential):
+    """Per-epoch sigma (m) of the pseudorange noise an estimator should assume (white equivalent
+    of the rover code noise; with the station's white code noise when ``differential``)."""
+    rover = white_equivalent_sigma(spec.pseudorange_sigma_m, spec.pseudorange_noise_correlation_s,
+                                   1.0 / spec.gps_rate_hz)
+    return float(np.hypot(rover, spec.base_pseudorange_sigma_m)) if differential else rover

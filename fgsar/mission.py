@@ -154,6 +154,10 @@ class SensorSpec:
     sar_frequency_sigma: float
     gps_lever_arm_b_m: np.ndarray
     sar_lever_arm_b_m: np.ndarray
+    #: Correlation time (s) of the rover's code tracking-loop noise (a first-order Gauss-Markov
+    #: error of sigma ``pseudorange_sigma_m``); 0: white. Optional in Mission files (older files
+    #: read as white).
+    pseudorange_noise_correlation_s: float = 0.0
 
 
 @dataclass
@@ -280,6 +284,9 @@ def _read(group, cls, path, prefix=""):
             kwargs[f.name] = ds[()]
         else:
             if f.name not in group.attrs:
+                if f.default is not dataclasses.MISSING:
+                    kwargs[f.name] = f.default
+                    continue
                 raise FgsarError(f"{path}: attribute {name} is missing")
             raw = group.attrs[f.name]
             try:
@@ -515,3 +522,5 @@ def validate_mission(m: Mission, where: str = "mission"):
     for f in fields(spec):
         v = np.asarray(getattr(spec, f.name), dtype=float)
         _check(np.all(np.isfinite(v)), where, f"/spec/{f.name}", f"expected a finite value, found {v}")
+    _within(where, "/spec/pseudorange_noise_correlation_s", [spec.pseudorange_noise_correlation_s], 0.0, 1e6,
+            "correlation time (s)")

@@ -318,6 +318,7 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         sar_frequency_sigma=s.errors.frequency_sigma,
         gps_lever_arm_b_m=np.asarray(g.lever_arm_b_m, dtype=float),
         sar_lever_arm_b_m=np.asarray(s.lever_arm_b_m, dtype=float),
+        pseudorange_noise_correlation_s=e.code_loop_tau_s,
     )
     mission = Mission(
         name=scenario.name,

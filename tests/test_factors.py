@@ -173,6 +173,9 @@ def test_linear_process_factors_are_exact():
     phi = np.exp(-0.1)
     expected = (1.5 - phi * 2.0) / (3.0 * np.sqrt(1 - phi**2))
     assert f.error(v) == pytest.approx(0.5 * expected**2, rel=1e-12)
+    # Modulated (x = s(t) u): the previous value scaled by the sigma ratio, the step's noise at the new sigma.
+    fm = linear.gauss_markov(K.H(0), K.H(1), 10.0, 100.0, 3.0, scale=1.2)
+    assert fm.error(v) == pytest.approx(0.5 * ((1.5 - 1.2 * phi * 2.0) / (3.0 * np.sqrt(1 - phi**2))) ** 2, rel=1e-12)
     # The clock step is the exact two-state transition: error 0.5 w^T Q^-1 w, whatever the
     # linearization point of the containers.
     dt, s_b, s_d = 1.0, 0.009, 0.0355

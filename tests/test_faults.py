@@ -135,8 +135,9 @@ def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one
     slip of one cycle here): the builder detects every true slip at its epoch and channel and
     restarts the ambiguity there; with fixing, at least 99 % of the fixed epochs have every
-    integer right (the truth includes the slip). With detection off, the same fix is wrong
-    somewhere (so the slip matters)."""
+    integer right (the truth includes the slip). With detection off, the slip matters: fewer
+    epochs are fixed right (measured: with the earlier atmosphere model the fix locked onto a
+    wrong integer; with the baseline-scaled one the ratio test declines every fix)."""
     scen = _with_gps(load_scenario(SCENARIOS / "u2_racetrack_rtk.toml").truncated(300.0), cycle_slip_rate_per_s=0.003)
     mission, truth, _ = simulate(scen, "cpgps", 32)
     assert truth.gnss_cycle_slips.shape[0] >= 1
@@ -151,8 +152,8 @@ def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer
     n_fixed, n_right = _correct(est, mission, truth)
     assert n_fixed > 0 and n_right >= 0.99 * n_fixed
     blind = graph.batch(mission, dataclasses.replace(fix, slip_threshold_m=None), init=init)
-    n_fixed, n_right = _correct(blind, mission, truth)
-    assert n_right < n_fixed
+    _, n_right_blind = _correct(blind, mission, truth)
+    assert n_right_blind < n_right
 
 
 def test_the_ekf_detects_cycle_slips_and_restarts_the_ambiguity():

@@ -1,13 +1,15 @@
 import numpy as np
 
-from fgsar import earth
+from fgsar import earth, processes
 from fgsar.measurements import (
     baro_altitude,
+    code_sigma_m,
     double_difference,
     double_difference_matrix,
     pseudorange,
     sar_range,
     sar_range_rate,
+    white_equivalent_sigma,
 )
 
 JACOBIAN_TOL = 1e-6  # relative to the Jacobian's scale; central differences, step below
@@ -56,3 +58,25 @@ def test_baro_jacobian_and_double_difference():
     sd = np.array([3.0, 5.0, 11.0, 7.0])
     np.testing.assert_allclose(double_difference(sd, 2), [-8.0, -6.0, -4.0])
     np.testing.assert_allclose(double_difference_matrix(4, 2) @ sd, double_difference(sd, 2))
+
+
+def test_white_equivalent_sigma_matches_the_variance_of_averages():
+    """The white-equivalent sigma of the code loop's Gauss-Markov noise (1 m, 0.5 s, 1 Hz) predicts
+    the variance of averages of its samples. Seed 7; 24 channels x 20,000 epochs, means over 50
+    epochs (9,600 means, about 1.4 % standard error of their variance); tolerance 6 %. Taking the
+    noise as white would be 31 % off."""
+    t = np.arange(20000.0)
+    x = processes.gauss_markov(np.random.default_rng(7), t, np.full(24, 1.0), 0.5, 1)[0]
+    means = x.reshape(400, 50, 24).mean(axis=1)
+    measured = np.sqrt(means.var() * 50)
+    predicted = white_equivalent_sigma(1.0, 0.5, 1.0)
+    assert abs(predicted - np.sqrt((1 + np.exp(-2.0)) / (1 - np.exp(-2.0)))) < 1e-12
+    assert abs(measured / predicted - 1.0) < 0.06, (measured, predicted)
+    assert white_equivalent_sigma(1.0, 0.0, 1.0) == 1.0  # white stays white
+
+
+def test_code_sigma_combines_rover_and_station():
+    class Spec:
+        pseudorange_sigma_m, pseudorange_noise_correlation_s, gps_rate_hz, base_pseudorange_sigma_m = 1.0, 0.0, 1.0, 0.3
+    assert code_sigma_m(Spec, False) == 1.0
+    assert abs(code_sigma_m(Spec, True) - np.hypot(1.0, 0.3)) < 1e-12

@@ -101,3 +101,20 @@ def test_simulate_command_is_reproducible(tmp_path, capsys):
     code = main(["simulate", scen, "--receiver", "xgps", "--seed", "9", "--out", str(a)])
     assert code == 2
     assert "--receiver" in capsys.readouterr().err
+
+
+def test_optional_spec_attribute_defaults_and_required_ones_are_named(mission_file):
+    """A Mission file from before the code-noise correlation time reads as white code noise;
+    a missing required attribute is still an error naming it."""
+    assert read_mission(mission_file).spec.pseudorange_noise_correlation_s == 0.5
+    with h5py.File(mission_file, "r+") as h5:
+        del h5["spec"].attrs["pseudorange_noise_correlation_s"]
+    assert read_mission(mission_file).spec.pseudorange_noise_correlation_s == 0.0
+    with h5py.File(mission_file, "r+") as h5:
+        h5["spec"].attrs["pseudorange_noise_correlation_s"] = -1.0
+    with pytest.raises(FgsarError, match="pseudorange_noise_correlation_s"):
+        read_mission(mission_file)
+    with h5py.File(mission_file, "r+") as h5:
+        del h5["spec"].attrs["pseudorange_sigma_m"]
+    with pytest.raises(FgsarError, match="/spec/pseudorange_sigma_m is missing"):
+        read_mission(mission_file)

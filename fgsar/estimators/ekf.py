@@ -63,6 +63,7 @@ from fgsar.attitude import cross
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.measurements import (
+    code_sigma_m,
     double_difference_matrix,
     elevation,
     iono_obliquity,
@@ -471,7 +472,7 @@ class _Filter:
         if self.receiver == "sgps":
             self._channel_changes(ids, x, P, r_ant, sv_r, None, None)
             y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, used)
-            Rm = np.broadcast_to(np.eye(used.size) * s.pseudorange_sigma_m**2, (R, used.size, used.size)).copy()
+            Rm = np.broadcast_to(np.eye(used.size) * code_sigma_m(s, False) ** 2, (R, used.size, used.size)).copy()
             return self._update(x, P, y, H, Rm)
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
@@ -485,7 +486,7 @@ class _Filter:
                 mt = self._station_tropo_mapping(sv_b)
                 y = y - (mt * x[:, L.trop])[:, used]
                 H[:, :, L.trop.start] = mt[:, used]
-            var = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+            var = code_sigma_m(s, True) ** 2
             Rm = np.broadcast_to(np.eye(used.size) * var, (R, used.size, used.size)).copy()
             return self._update(x, P, y, H, Rm)
         # cpgps: double differences against the highest satellite of the epoch.
@@ -536,7 +537,7 @@ class _Filter:
         DDt = D @ D.T
         Rm[:, :nd, :nd] = DDt * 2 * s.carrier_phase_sigma_m**2  # rover and station phases
         if self.opt.dd_code:
-            Rm[:, nd:, nd:] = DDt * (s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2)
+            Rm[:, nd:, nd:] = DDt * code_sigma_m(s, True) ** 2
             y = np.concatenate([y_phase, y_code], axis=1)
         else:
             y = y_phase
@@ -577,7 +578,18 @@ class _Filter:
         changed = np.flatnonzero(ids != prev)
         if L.rbias is not None or L.amb is not None:
             sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)
-            self.rbias_sigma2 = np.where(ids > 0, sig2, 1.0)
+            new_sig2 = np.where(ids > 0, sig2, 1.0)
+            if L.rbias is not None:
+                # Each channel's error is a unit Gauss-Markov process scaled by its budget, which
+                # changes with elevation and baseline: a continuing channel's state and its
+                # covariance rows scale with the budget's sigma.
+                cont = np.flatnonzero((ids == prev) & (ids > 0))
+                ratio = np.sqrt(new_sig2[:, cont] / self.rbias_sigma2[:, cont])  # (R, c)
+                i = L.rbias.start + cont
+                x[:, i] *= ratio
+                P[:, i, :] *= ratio[:, :, None]
+                P[:, :, i] *= ratio[:, None, :]
+            self.rbias_sigma2 = new_sig2
         for j in changed:
             for sl in (L.rbias, L.amb):
                 if sl is None:

@@ -9,8 +9,10 @@ the batch smoother and the online estimators hold the same factors:
   (300 s by default) linked by random-walk factors;
 - baro factors and the baro error's Gauss-Markov chain;
 - pseudoranges (sgps: raw; dgps: station-corrected) with the receiver clock
-  (exact bias-drift transition) and one Gauss-Markov correlated range error
-  per channel (restarted when the channel's satellite changes), and for dgps
+  (exact bias-drift transition) and one correlated range error per channel (a
+  unit Gauss-Markov process scaled by the channel's error budget, which changes
+  with elevation and baseline; restarted when the channel's satellite
+  changes), and for dgps
   the station troposphere; cpgps: double-difference carrier phase with one
   float ambiguity per tracking arc (cycles) and double-difference
   pseudorange;
@@ -61,7 +63,7 @@ from fgsar import ambiguity, earth
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
-from fgsar.measurements import elevation, iono_obliquity, tropo_mapping
+from fgsar.measurements import code_sigma_m, elevation, iono_obliquity, tropo_mapping
 from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
@@ -533,7 +535,7 @@ class GraphBuilder:
         s, g, opt = self.s, self.m.gnss, self.opt
         rcv = self.m.receiver
         tau = s.pseudorange_correlation_time_s
-        sig_pr = s.pseudorange_sigma_m if rcv == "sgps" else np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
+        sig_pr = code_sigma_m(s, rcv != "sgps")  # white equivalent of the correlated code noise
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
         sig2 = self._channel_sigma2(r_ant, k)
@@ -566,11 +568,13 @@ class GraphBuilder:
                     graph.add(linear.prior(rb_key, [0.0], [np.sqrt(sig2[j])], at))
                 else:
                     dt = self.t[k] - self.t[k - 1]
-                    graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j]), at=at))
+                    graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j]), at=at,
+                                                  scale=np.sqrt(sig2[j] / self.prev_sig2[j])))
             trop_key = K.W(k) if rcv == "dgps" else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
                                         opt.pseudorange_huber_k))
         self.prev_ids = ids.copy()
+        self.prev_sig2 = sig2
 
     def _double_differences(self, k, r_ant, graph, extra):
         """cpgps: double differences with the EKF's atmosphere model.
@@ -590,7 +594,8 @@ class GraphBuilder:
         lam = s.wavelength_m
         base = g.base_position_e_m
         sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m
-        sig_code = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)
+        sig_code = code_sigma_m(s, True)  # white equivalent of the correlated code noise
+        sig_code1 = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)  # one epoch's code
         tie_m = 1e-4
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
@@ -619,7 +624,7 @@ class GraphBuilder:
             self.values.insert(extra)
         at = self.values
         for a, n0 in new_arcs:
-            graph.add(linear.prior(K.N(a), [n0], [sig_code / lam], at))
+            graph.add(linear.prior(K.N(a), [n0], [sig_code1 / lam], at))
         if atm:
             el_b = elevation(base[None], g.base.sv_position_e_m[k][None])[0]
             m_trop = -tropo_mapping(np.maximum(el_b, 0.05))  # d(SD measurement)/d(station zenith), as the EKF
@@ -634,12 +639,14 @@ class GraphBuilder:
                     graph.add(linear.prior(K.I(k, j), [0.0], [np.sqrt(sig2[j])], at))
                 else:
                     graph.add(linear.gauss_markov(K.I(k - 1, j), K.I(k, j), self.t[k] - self.t[k - 1],
-                                                  s.pseudorange_correlation_time_s, np.sqrt(sig2[j]), at=at))
+                                                  s.pseudorange_correlation_time_s, np.sqrt(sig2[j]), at=at,
+                                                  scale=np.sqrt(sig2[j] / self.prev_sig2[j])))
                 mj = float(m_trop[j])
                 graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
                                                   (K.W(k), -mj)], 0.0, tie_m, at))
                 graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
                                                [0.0], [tie_m], at))
+            self.prev_sig2 = sig2
         if used.size >= 2:
             self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
             self.channels_at[k] = tuple(int(j) for j in used)
