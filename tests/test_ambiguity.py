@@ -134,10 +134,9 @@ def rtk_runs():
 def test_batch_fixes_right_integers_and_beats_the_float_solution(rtk_runs):
     """Seeds 31-32, 300 s each, u2_racetrack_rtk: at least half the epochs fixed, at least 99 % of
     fixed epochs with every integer right, and the fixed solution's pooled aircraft position RMS
-    at least 2 times below the float solution's on the same missions. (The issue asks for 3x;
-    measured here 2.96x: fixed 1.9 cm against float 5.5 cm, the fixed solution limited by the
-    double-difference atmosphere the graph still estimates. The bound is a regression bound
-    below the measured figure, not the issue's.)"""
+    at least 3 times below the float solution's on the same missions (the issue's figure).
+    Measured 2026-12-14: all 602 epochs fixed and right, fixed 1.08 cm against float 5.86 cm,
+    5.4x (2.96x before the atmospheric residuals were scaled with the baseline)."""
     n_epochs = n_fixed = n_right = 0
     se_float, se_fixed = [], []
     for mission, truth, float_est, fixed_est in rtk_runs:
@@ -152,7 +151,7 @@ def test_batch_fixes_right_integers_and_beats_the_float_solution(rtk_runs):
     assert n_right >= 0.99 * n_fixed
     rms_float = np.sqrt(np.mean(np.concatenate(se_float)))
     rms_fixed = np.sqrt(np.mean(np.concatenate(se_fixed)))
-    assert rms_fixed * 2.0 <= rms_float, (rms_fixed, rms_float)
+    assert rms_fixed * 3.0 <= rms_float, (rms_fixed, rms_float)
 
 
 def test_isam2_fixes_online_and_its_smoothed_fix_equals_batch(rtk_runs):
