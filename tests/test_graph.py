@@ -172,3 +172,27 @@ def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
         live.add_gnss(g.time_s[-1], g.sv_id[-1], g.rover.pseudorange_m[-1], g.rover.carrier_phase_m[-1],
                       g.rover.sv_position_e_m[-1], g.base.pseudorange_m[-1], g.base.carrier_phase_m[-1],
                       g.base.sv_position_e_m[-1])
+
+
+@pytest.mark.parametrize("receiver", ["sgps", "cpgps"])
+def test_marginal_sweep_equals_isam2_marginals(scenario, receiver):
+    """The one-sweep square-root marginals (:func:`graph.marginals`) of every pose, velocity and
+    the target equal iSAM2's ``marginalCovariance`` on the same factors (seed 31, 120 s;
+    tolerance 1e-6 of the product of the sigmas, measured 1e-9)."""
+    import gtsam
+
+    from factors import keys as K
+
+    m, _, _ = simulate(scenario.truncated(120.0), receiver, 31)
+    mg = graph.build(m, ekf.run(m))
+    gfg = mg.graph.linearize(mg.initial)
+    tree = gfg.eliminateMultifrontal(gtsam.Ordering.ColamdGaussianFactorGraph(gfg), gtsam.EliminateQR)
+    keys = [K.X(k) for k in range(mg.n_epochs)] + [K.V(k) for k in range(mg.n_epochs)] + [K.T(1)]
+    ours = graph.marginals(tree, mg.initial.dims(), keys)
+    isam = gtsam.ISAM2(graph._isam2_params(graph.GraphOptions()))
+    isam.update(mg.graph, mg.initial)
+    assert set(ours) == set(keys)
+    for key in keys:
+        ref = isam.marginalCovariance(key)
+        scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+        assert np.max(np.abs(ours[key] - ref) / scale) < 1e-6, gtsam.Symbol(key).string()

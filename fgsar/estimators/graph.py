@@ -793,11 +793,83 @@ def _unconstrained_message(err):
     return f"graph: the system is not determined near variable {name or '?'}: {hint}"
 
 
-def _covariances(isam, values, n, target_ids, want_aircraft=True):
-    """NED covariances of the aircraft at each epoch and ECEF covariances of the targets."""
-    marginal = isam.marginalCovariance
+def marginals(tree, dims, keys):
+    """Marginal covariances of ``keys`` from a Bayes tree (a QR elimination), in one top-down sweep.
+
+    Each clique holds the conditional ``R x_F + S x_S = d`` (unit noise) on its frontal variables
+    ``F`` given its separator ``S``. Going down from the root, each clique keeps a square root
+    ``G`` of the joint covariance of ``F`` and ``S`` (``G G' = Sigma``),
+    ``G = [[R^-1, -R^-1 S V], [0, V]]`` with ``V V' = Sigma_SS``; a child's ``V`` comes from a QR
+    of the parent's ``G`` rows of the child's separator (every separator lies in its parent's
+    variables). Square roots, not covariances, are propagated: on this stiff chain
+    (relative positions known to 1e-5 m, absolute ones to metres, clocks in seconds) a
+    covariance recursion loses 1-2 digits per clique (measured: 1e20 m^2 at the leaves of a
+    300-epoch tree), while this one agrees with iSAM2's ``marginalCovariance`` to 1e-9
+    relative (tested). Cost: one triangular inverse and one QR per clique, about 0.1 ms, where
+    ``marginalCovariance`` walks each key's path to the root (1.9 ms a key at 1,200 epochs).
+    """
+    from scipy.linalg.lapack import dgeqrf, dtrtri
+
+    want = set(int(k) for k in keys)
+    cliques = {}
+    for key in dims:
+        c = tree[key]
+        f = c.conditional().firstFrontalKey()
+        if f not in cliques:
+            cliques[f] = c
+    parent = {f: (None if c.isRoot() else c.parent().conditional().firstFrontalKey()) for f, c in cliques.items()}
+    depth = {}
+    for f in cliques:
+        path = []
+        g = f
+        while g is not None and g not in depth:
+            path.append(g)
+            g = parent[g]
+        d = -1 if g is None else depth[g]
+        for h in reversed(path):
+            d += 1
+            depth[h] = d
+    store = {}
+    out = {}
+    for f in sorted(cliques, key=depth.__getitem__):
+        cond = cliques[f].conditional()
+        ks = list(cond.keys())
+        R, S = cond.R(), cond.S()
+        nf, ns = R.shape[0], S.shape[1]
+        Ri, info = dtrtri(R, lower=0)
+        if info != 0:
+            raise FgsarError(f"graph: singular conditional at variable {gtsam.Symbol(f).string()} (no information)")
+        offs = {}
+        pos = i = 0
+        while pos < nf:
+            offs[ks[i]] = (pos, pos + dims[ks[i]])
+            pos += dims[ks[i]]
+            i += 1
+        if ns:
+            Gp, offp = store[parent[f]]
+            rows = np.concatenate([np.arange(*offp[k]) for k in ks[i:]])
+            qr_, _tau, _work, _info = dgeqrf(Gp[rows].T)
+            V = np.triu(qr_[:ns]).T  # Gp[rows] Gp[rows]' = V V'
+            G = np.zeros((nf + ns, nf + ns))
+            G[:nf, :nf] = Ri
+            G[:nf, nf:] = -Ri @ (S @ V)
+            G[nf:, nf:] = V
+            for k in ks[i:]:
+                offs[k] = (pos, pos + dims[k])
+                pos += dims[k]
+        else:
+            G = Ri
+        store[f] = (G, offs)
+        for k in ks[:i]:
+            if k in want:
+                a, b = offs[k]
+                out[k] = G[a:b] @ G[a:b].T
+    return out
 
 
+def _covariances(cov, values, n, target_ids, want_aircraft=True):
+    """NED covariances of the aircraft at each epoch and ECEF covariances of the targets, from
+    ``cov`` (key -> marginal covariance)."""
     Pp = np.full((n, 3, 3), np.nan)
     Pv = np.full((n, 3, 3), np.nan)
     Pa = np.full((n, 3, 3), np.nan)
@@ -808,11 +880,11 @@ def _covariances(isam, values, n, target_ids, want_aircraft=True):
             lla = earth.ecef_to_geodetic(pose.translation())
             c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
             c_nb = c_en.T @ c_eb
-            cov = marginal(K.X(k))  # two marginals: 1.6 ms each, a joint one 10 ms (measured)
-            Pa[k] = c_nb @ cov[:3, :3] @ c_nb.T
-            Pp[k] = c_nb @ cov[3:, 3:] @ c_nb.T
-            Pv[k] = c_en.T @ marginal(K.V(k)) @ c_en
-    tc = np.stack([marginal(K.T(int(t))) for t in target_ids]) if len(target_ids) else np.zeros((0, 3, 3))
+            c = cov[K.X(k)]
+            Pa[k] = c_nb @ c[:3, :3] @ c_nb.T
+            Pp[k] = c_nb @ c[3:, 3:] @ c_nb.T
+            Pv[k] = c_en.T @ cov[K.V(k)] @ c_en
+    tc = np.stack([cov[K.T(int(t))] for t in target_ids]) if len(target_ids) else np.zeros((0, 3, 3))
     return Pp, Pv, Pa, tc
 
 
@@ -840,21 +912,24 @@ def _estimate(mission, name, smoothed, pos, vel, att, covs, tp, tc, elapsed, epo
     )
 
 
-def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch_times):
-    """Estimate from a converged whole-mission solution, with covariances from a fresh
-    iSAM2 (QR) Bayes tree of all its factors (measured: ``gtsam.Marginals`` (Cholesky)
-    reports an indeterminate system; a QR Bayes tree's ``marginalFactor`` returns singular
-    square roots for some keys; ISAM2's QR marginals agree with a dense inverse, and a
-    tree built in one batch keeps its separator marginals cached, 0.3 ms a key, where the
-    long chain an incremental run grows costs 0.2 s a key at 300 epochs)."""
+def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch_times, tree=None):
+    """Estimate from a converged whole-mission solution, with covariances from a QR
+    (square-root) elimination of all its factors (``tree``, or one made here at ``values``),
+    by :func:`marginals` (measured: ``gtsam.Marginals`` (Cholesky) reports an indeterminate
+    system on this graph; see the module docstring)."""
     t0 = time.perf_counter()
     tids = mission.targets.target_id
-    isam = gtsam.ISAM2(_isam2_params(options))
+    want = [K.T(int(t)) for t in tids]
+    if options.covariances:
+        want += [K.X(k) for k in range(n)] + [K.V(k) for k in range(n)]
     try:
-        isam.update(graph, values)
-        Pp, Pv, Pa, tc1 = _covariances(isam, values, n, tids, options.covariances)
+        if tree is None:
+            gfg = graph.linearize(values)
+            tree = gfg.eliminateMultifrontal(gtsam.Ordering.ColamdGaussianFactorGraph(gfg), gtsam.EliminateQR)
+        cov = marginals(tree, values.dims(), want)
     except RuntimeError as err:
         raise FgsarError(_unconstrained_message(err)) from None
+    Pp, Pv, Pa, tc1 = _covariances(cov, values, n, tids, options.covariances)
     pos, vel, att = _trajectory(values, n)
     tp = np.broadcast_to(np.array([values.atPoint3(K.T(int(t))) for t in tids]).reshape(len(tids), 3), (n, len(tids), 3))
     tc = np.broadcast_to(tc1, (n, len(tids), 3, 3))
