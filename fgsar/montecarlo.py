@@ -179,6 +179,15 @@ def _task(args):
         return receiver, seed, f"{type(exc).__name__}: {exc}"
 
 
+def _one_blas_thread():
+    """Pool workers use one BLAS thread each: the pool is the parallelism, and BLAS threads on
+    top of it oversubscribe the cores (measured: the graph's covariance sweep takes twice as
+    long with two BLAS threads on a 2-core machine whose other core is busy)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def pending(study: Study):
     """The (receiver, seed) runs whose file is missing."""
     return [(r, s) for r in study.receivers for s in study.seeds if not run_path(study.out_dir, r, s).exists()]
@@ -216,7 +225,8 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
         for t in tasks:
             record(_task(t))
     else:
-        with ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(tasks))) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(tasks)),
+                                 initializer=_one_blas_thread) as pool:
             futures = [pool.submit(_task, t) for t in tasks]
             for fut in as_completed(futures):
                 record(fut.result())

@@ -809,7 +809,13 @@ def marginals(tree, dims, keys):
     ``marginalCovariance`` walks each key's path to the root (1.9 ms a key at 1,200 epochs).
     """
     from scipy.linalg.lapack import dgeqrf, dtrtri
+    from threadpoolctl import threadpool_limits
 
+    with threadpool_limits(1, user_api="blas"):  # small matrices: BLAS threads only contend (measured 2x)
+        return _marginals(tree, dims, keys, dgeqrf, dtrtri)
+
+
+def _marginals(tree, dims, keys, dgeqrf, dtrtri):
     want = set(int(k) for k in keys)
     cliques = {}
     for key in dims:
@@ -831,6 +837,7 @@ def marginals(tree, dims, keys):
             depth[h] = d
     store = {}
     out = {}
+    upper = {}  # upper-triangle masks by size
     for f in sorted(cliques, key=depth.__getitem__):
         cond = cliques[f].conditional()
         ks = list(cond.keys())
@@ -847,9 +854,14 @@ def marginals(tree, dims, keys):
             i += 1
         if ns:
             Gp, offp = store[parent[f]]
-            rows = np.concatenate([np.arange(*offp[k]) for k in ks[i:]])
+            rows = []
+            for k in ks[i:]:
+                rows.extend(range(*offp[k]))
             qr_, _tau, _work, _info = dgeqrf(Gp[rows].T)
-            V = np.triu(qr_[:ns]).T  # Gp[rows] Gp[rows]' = V V'
+            mask = upper.get(ns)
+            if mask is None:
+                mask = upper[ns] = np.triu(np.ones((ns, ns)))
+            V = (qr_[:ns] * mask).T  # Gp[rows] Gp[rows]' = V V'
             G = np.zeros((nf + ns, nf + ns))
             G[:nf, :nf] = Ri
             G[:nf, nf:] = -Ri @ (S @ V)
@@ -938,26 +950,67 @@ def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch
                      values.dim())
 
 
+def _gauss_newton(graph, values, max_iterations, ordering=None):
+    """Gauss-Newton on the whole graph with multifrontal QR.
+
+    Returns ``(values, tree)``: the solution and the elimination made at the last
+    linearization point, one converged step from ``values`` (its covariances are the
+    solution's to the step's size); ``tree`` is None when a step would raise the error
+    (the caller falls back to Levenberg-Marquardt from ``values``). Converged: the relative
+    error decrease below 1e-8, Levenberg-Marquardt's tolerance here (measured at 1,200 s: both
+    take 3 iterations from the EKF's trajectory and agree to 4 um; the time is the QR
+    elimination, so undamped steps cost the same, and the last elimination serves the
+    covariances).
+    """
+    if ordering is None:
+        ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
+    err = graph.error(values)
+    tree = None
+    for _ in range(max_iterations):
+        tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
+        new = values.retract(tree.optimize())
+        new_err = graph.error(new)
+        if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-12):
+            return values, None
+        done = err - new_err <= 1e-8 * err
+        values, err = new, new_err
+        if done:
+            break
+    return values, tree
+
+
+def _solve_whole(graph, values, options, ordering=None):
+    """Gauss-Newton on the whole graph, Levenberg-Marquardt (QR) from where a Gauss-Newton step
+    would raise the error; returns ``(values, tree or None)`` (see :func:`_gauss_newton`)."""
+    try:
+        values, tree = _gauss_newton(graph, values, options.max_iterations, ordering)
+        if tree is None:
+            params = gtsam.LevenbergMarquardtParams()
+            params.setMaxIterations(options.max_iterations)
+            params.setRelativeErrorTol(1e-8)
+            params.setAbsoluteErrorTol(1e-8)
+            params.setLinearSolverType("MULTIFRONTAL_QR")  # see the module docstring (stiff inertial chain)
+            values = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    except RuntimeError as err:
+        raise FgsarError(_unconstrained_message(err)) from None
+    return values, tree
+
+
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
-    """Whole-mission smoothing by Levenberg-Marquardt (QR), with marginal covariances."""
+    """Whole-mission smoothing: Gauss-Newton (QR), Levenberg-Marquardt where a Gauss-Newton step
+    would raise the error, with marginal covariances."""
     validate_mission(mission)
     check_determined(mission)
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
     mg = build(mission, init, options)
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(options.max_iterations)
-    params.setRelativeErrorTol(1e-8)
-    params.setAbsoluteErrorTol(1e-8)
-    params.setLinearSolverType("MULTIFRONTAL_QR")  # see the module docstring (stiff inertial chain)
     b = mg.builder
+    solve = lambda values, ordering=None: _solve_whole(mg.graph, values, options, ordering)  # noqa: E731
+    ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
     values = mg.initial
     for outer in range(options.max_outer + 1):
-        try:
-            values = gtsam.LevenbergMarquardtOptimizer(mg.graph, values, params).optimize()
-        except RuntimeError as err:
-            raise FgsarError(_unconstrained_message(err)) from None
+        values, tree = solve(values, ordering)
         dp, dv = b.guess_offset(values)
         if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps):
             break
@@ -968,12 +1021,9 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
         if fixes.size():
             mg.graph.push_back(fixes)
-            try:
-                values = gtsam.LevenbergMarquardtOptimizer(mg.graph, values, params).optimize()
-            except RuntimeError as err:
-                raise FgsarError(_unconstrained_message(err)) from None
+            values, tree = solve(values)
     est = _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
-                             np.zeros(mg.n_epochs))
+                             np.zeros(mg.n_epochs), tree)
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
@@ -1262,28 +1312,26 @@ def _online(mission, options, fixed_lag, progress=None):
         if factors.exists(i):
             slot[i] = graph.size()
             graph.add(factors.at(i))
+    tree = None
+    whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
         dp, dv = b.guess_offset(values)
         if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
             break
         # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
-        # set in a fresh iSAM2 (one batch step, then its own relinearization): swapping 1,200
-        # factors inside the incremental tree costs 80 s a swap at 600 epochs (measured).
+        # set at once: swapping 1,200 factors inside the incremental tree costs 80 s a swap at
+        # 600 epochs (measured).
         for k in range(1, n):
             graph.replace(slot[int(imu_index[k])], b.imu_factor(k, Nav.from_values(values, k - 1)))
-        fresh = gtsam.ISAM2(_isam2_params(options))
-        fresh.update(graph, values)
-        values = _converge(fresh, n, options)
+        values, tree = whole(values)
     flags = None
     if tr.fixer is not None:  # what the whole mission fixes beyond the online fixes
         fixes, flags, _ = resolve_ambiguities(graph, values, b, options, tr.fixer)
         if fixes.size():
             graph.push_back(fixes)
-            fresh = gtsam.ISAM2(_isam2_params(options))
-            fresh.update(graph, values)
-            values = _converge(fresh, n, options)
+            values, tree = whole(values)
     smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
-                                  times)
+                                  times, tree)
     if flags is not None:
         smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return online, smoothed
