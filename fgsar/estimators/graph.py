@@ -417,6 +417,14 @@ class GraphBuilder:
         self.guess[k - 1] = nav_prev
         return self._imu(k, self.preintegrate(k, nav_prev))
 
+    def imu_factors_at(self, values):
+        """Every interval's IMU factor recompensated at the trajectory in ``values`` (all
+        intervals compensated in one vectorized pass): yields ``(k, factor)`` for k = 1..n-1."""
+        navs = [Nav.from_values(values, k) for k in range(self.n - 1)]
+        self.prepare(navs.__getitem__)
+        for k in range(1, self.n):
+            yield k, self.imu_factor(k, navs[k - 1])
+
     def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None):
         if k != self._next:
             raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
@@ -1014,8 +1022,8 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         dp, dv = b.guess_offset(values)
         if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps):
             break
-        for k in range(1, b.n):
-            mg.graph.replace(int(b.imu_index[k]), b.imu_factor(k, Nav.from_values(values, k - 1)))
+        for k, f in b.imu_factors_at(values):
+            mg.graph.replace(int(b.imu_index[k]), f)
     flags = None
     if options.fix_ambiguities and mission.receiver == "cpgps":
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
@@ -1321,8 +1329,8 @@ def _online(mission, options, fixed_lag, progress=None):
         # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
         # set at once: swapping 1,200 factors inside the incremental tree costs 80 s a swap at
         # 600 epochs (measured).
-        for k in range(1, n):
-            graph.replace(slot[int(imu_index[k])], b.imu_factor(k, Nav.from_values(values, k - 1)))
+        for k, f in b.imu_factors_at(values):
+            graph.replace(slot[int(imu_index[k])], f)
         values, tree = whole(values)
     flags = None
     if tr.fixer is not None:  # what the whole mission fixes beyond the online fixes
