@@ -978,8 +978,10 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
         tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
         new = values.retract(tree.optimize())
         new_err = graph.error(new)
-        if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-12):
+        if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
             return values, None
+        if new_err >= err:  # converged to rounding: ``tree`` is linearized at ``values`` itself
+            return values, tree
         done = err - new_err <= 1e-8 * err
         values, err = new, new_err
         if done:
