@@ -49,7 +49,7 @@ def _case(args):
     e = ekf.run(m)
     out["ekf_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    graph.batch(m, init=e)
+    b = graph.batch(m, init=e)
     out["batch_s"] = time.perf_counter() - t0
     out["batch_over_ekf"] = out["batch_s"] / out["ekf_s"]
     out["batch_per_epoch_ms"] = out["batch_s"] / m.gnss.time_s.size * 1e3
@@ -58,8 +58,12 @@ def _case(args):
         out.update(median_s=out["batch_s"], min_s=out["batch_s"], max_s=out["batch_s"], repeat=1)
         return out
     t0 = time.perf_counter()
-    on, _ = graph.isam2(m)
+    on, sm = graph.isam2(m)
     out["isam2_total_s"] = time.perf_counter() - t0
+    # The smoothed solution after the online pass, against the batch smoother (time and answer).
+    out["isam2_smoothing_s"] = float(sm.compute_time_s - on.compute_time_s)
+    out["isam2_smoothing_over_batch"] = out["isam2_smoothing_s"] / out["batch_s"]
+    out["isam2_smoothed_minus_batch_max_m"] = float(np.max(np.linalg.norm(sm.position_e_m - b.position_e_m, axis=1)))
     ept = on.epoch_compute_time_s
     out["isam2_online_s"] = float(ept.sum())
     out["isam2_epoch_ms"] = {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
