@@ -6,7 +6,7 @@ the batch smoother and the online estimators hold the same factors:
 
 - keyframes at the GNSS epochs, joined by ``ImuFactor``s preintegrated from
   the Mission's IMU increments, with the IMU bias constant over segments
-  (300 s by default) linked by random-walk factors;
+  (60 s by default) linked by random-walk factors;
 - baro factors and the baro error's Gauss-Markov chain;
 - pseudoranges (sgps: raw; dgps: station-corrected) with the receiver clock
   (exact bias-drift transition) and one correlated range error per channel (a
@@ -41,7 +41,7 @@ hundred seconds (measured).
 The models are the EKF's (``fgsar.measurements``, tested against the
 factors), including its cpgps atmosphere (per-channel single-difference
 ionosphere, station troposphere) through tie variables; the one structural
-difference is the IMU bias, a random walk held constant over 300 s segments.
+difference is the IMU bias, a random walk held constant over 60 s segments.
 :class:`OnlineEstimator` is the same iSAM2 estimator fed live.
 """
 
@@ -78,9 +78,11 @@ class GraphOptions:
     dd_code: bool = True
     #: IMU bias held constant over segments of this length, linked by random-walk
     #: factors (a CHOICE: a bias per keyframe adds 6 variables per epoch for a
-    #: quantity that drifts over an hour; 300 s keeps the bias dynamics and the
-    #: graph small).
-    bias_segment_s: float = 300.0
+    #: quantity that drifts over an hour. Measured, cpgps, 20 runs of 650 s, seeds 1-20:
+    #: 300 s segments left the smoother over-confident (the accelerometer bias drifts by
+    #: about 10 ug within 300 s, half a metre of position over 100 s), 60 s cut the
+    #: position NEES and error by 10-15 %, 20 s changed nothing more.)
+    bias_segment_s: float = 60.0
     max_iterations: int = 30
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
     #: 0.5 s pseudorange correlation many times over).
