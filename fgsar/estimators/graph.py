@@ -845,7 +845,11 @@ def _marginals(tree, dims, keys, dgeqrf, dtrtri):
         for h in reversed(path):
             d += 1
             depth[h] = d
-    store = {}
+    children = {}
+    for f, p in parent.items():
+        if p is not None:
+            children[p] = children.get(p, 0) + 1
+    store = {}  # square roots of the cliques whose children are still to come (memory: the frontier)
     out = {}
     upper = {}  # upper-triangle masks by size
     for f in sorted(cliques, key=depth.__getitem__):
@@ -879,9 +883,13 @@ def _marginals(tree, dims, keys, dgeqrf, dtrtri):
             for k in ks[i:]:
                 offs[k] = (pos, pos + dims[k])
                 pos += dims[k]
+            left = children[parent[f]] = children[parent[f]] - 1
+            if left == 0:
+                del store[parent[f]]
         else:
             G = Ri
-        store[f] = (G, offs)
+        if children.get(f):
+            store[f] = (G, offs)
         for k in ks[:i]:
             if k in want:
                 a, b = offs[k]
