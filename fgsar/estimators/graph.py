@@ -32,8 +32,9 @@ compensation of the IMU increments, gravity, Sagnac terms, elevations):
   estimate of the previous one (nothing from the future, nothing from the
   EKF).
 
-Covariances come from a QR (square-root) iSAM2 tree: the inertial chain is so
-stiff (relative positions known to 1e-5 m over a second, absolute ones to
+Solutions and covariances come from QR (square-root) eliminations (the batch
+smoother's Gauss-Newton, iSAM2 set to QR, the sweep of :func:`marginals`): the
+inertial chain is so stiff (relative positions known to 1e-5 m over a second, absolute ones to
 metres) that the Cholesky factorization of the information matrix, which
 ``gtsam.Marginals`` uses, reports an indeterminate system on missions of a few
 hundred seconds (measured).
