@@ -103,7 +103,7 @@ def prior(key, mean, sigmas, at=None):
 
 
 def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1, at=None, scale=1.0):
-    """First-order Gauss-Markov step ``x_j - scale exp(-dt/tau) x_i ~ N(0, sigma^2 (1 - phi^2))``.
+    """First-order Gauss-Markov step ``x_j - scale phi x_i ~ N(0, sigma^2 (1 - phi^2))``, ``phi = exp(-dt/tau)``.
 
     ``scale`` (default 1) is the ratio ``sigma_j / sigma_i`` of a modulated process ``x = s(t) u``
     (``u`` a unit Gauss-Markov process, ``s`` a known, slowly changing sigma such as an

@@ -53,7 +53,9 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
+from scipy.linalg.lapack import dgeqrf, dtrtri
 from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
 
 from factors import baro as fbaro
 from factors import gnss as fgnss
@@ -819,14 +821,11 @@ def marginals(tree, dims, keys):
     relative (tested). Cost: one triangular inverse and one QR per clique, about 0.1 ms, where
     ``marginalCovariance`` walks each key's path to the root (1.9 ms a key at 1,200 epochs).
     """
-    from scipy.linalg.lapack import dgeqrf, dtrtri
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(1, user_api="blas"):  # small matrices: BLAS threads only contend (measured 2x)
-        return _marginals(tree, dims, keys, dgeqrf, dtrtri)
+        return _marginals(tree, dims, keys)
 
 
-def _marginals(tree, dims, keys, dgeqrf, dtrtri):
+def _marginals(tree, dims, keys):
     want = set(int(k) for k in keys)
     cliques = {}
     for key in dims:
@@ -847,7 +846,7 @@ def _marginals(tree, dims, keys, dgeqrf, dtrtri):
             d += 1
             depth[h] = d
     children = {}
-    for f, p in parent.items():
+    for p in parent.values():
         if p is not None:
             children[p] = children.get(p, 0) + 1
     store = {}  # square roots of the cliques whose children are still to come (memory: the frontier)
