@@ -4,8 +4,10 @@ Each case runs in a fresh process (so its peak resident memory, GTSAM's C++
 heap included, is its own): simulate one U-2 mission, run the EKF (the batch
 smoother's initial values and the baseline of the ratio), the batch smoother,
 iSAM2 (online, then the final smoothed solution) and, up to 1,200 s, the
-fixed-lag smoother. One repetition per case (minutes each); the per-epoch
-figures are medians and percentiles over the mission's epochs.
+fixed-lag smoother, ``REPEAT`` times on the same mission. Times are medians over
+the repetitions with their range; the per-epoch figures are percentiles over the
+mission's epochs, each the median over the repetitions with its range; ratios are
+taken within a repetition, then the median.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from benchmarks.harness import write
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 SEED = 6000
+REPEAT = 3  # repetitions of each case (a CHOICE: the full suite in about 25 minutes on 2 cores)
 
 
 def _scenario(duration):
@@ -37,47 +40,75 @@ def _scenario(duration):
     return scen.truncated(duration)
 
 
+def _stats(xs):
+    xs = [float(x) for x in xs]
+    return {"median": float(np.median(xs)), "min": min(xs), "max": max(xs), "times": xs}
+
+
+def _percentiles(ept):
+    return {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
+
+
+def _median_of(dicts):
+    """The per-key median over repetitions of percentile dicts, with each key's spread."""
+    return {q: float(np.median([d[q] for d in dicts])) for q in dicts[0]} | {
+        f"{q}_range": [float(min(d[q] for d in dicts)), float(max(d[q] for d in dicts))] for q in dicts[0]}
+
+
 def _case(args):
-    receiver, duration, with_fixed_lag, with_isam2, all_in_view = args
+    receiver, duration, with_fixed_lag, with_isam2, all_in_view, reps = args
     from fgsar.estimators import ekf, graph
     from fgsar.simulate import simulate
 
     m, _, _ = simulate(_scenario(duration), receiver, SEED, all_in_view=all_in_view)
     view = ", all in view" if all_in_view else ""
-    out = {"case": f"{receiver}, {duration:.0f} s ({m.gnss.time_s.size} epochs, {m.gnss.sv_id.shape[1]} channels{view})"}
-    t0 = time.perf_counter()
-    e = ekf.run(m)
-    out["ekf_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    b = graph.batch(m, init=e)
-    out["batch_s"] = time.perf_counter() - t0
-    out["batch_over_ekf"] = out["batch_s"] / out["ekf_s"]
-    out["batch_per_epoch_ms"] = out["batch_s"] / m.gnss.time_s.size * 1e3
-    if not with_isam2:
-        out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        out.update(median_s=out["batch_s"], min_s=out["batch_s"], max_s=out["batch_s"], repeat=1)
-        return out
-    t0 = time.perf_counter()
-    on, sm = graph.isam2(m)
-    out["isam2_total_s"] = time.perf_counter() - t0
-    # The smoothed solution after the online pass, against the batch smoother (time and answer).
-    out["isam2_smoothing_s"] = float(sm.compute_time_s - on.compute_time_s)
-    out["isam2_smoothing_over_batch"] = out["isam2_smoothing_s"] / out["batch_s"]
-    out["isam2_smoothed_minus_batch_max_m"] = float(np.max(np.linalg.norm(sm.position_e_m - b.position_e_m, axis=1)))
-    ept = on.epoch_compute_time_s
-    out["isam2_online_s"] = float(ept.sum())
-    out["isam2_epoch_ms"] = {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
-    out["isam2_real_time_factor"] = float(duration / ept.sum())
-    if with_fixed_lag:
+    out = {"case": f"{receiver}, {duration:.0f} s ({m.gnss.time_s.size} epochs, {m.gnss.sv_id.shape[1]} channels{view})",
+           "repeat": reps}
+    t_ekf, t_batch, its, t_isam, t_smooth, t_online, ep_isam, diff, t_fl, ep_fl, fl_online = ([] for _ in range(11))
+    for _ in range(reps):  # the same mission each time: the spread is the machine's
         t0 = time.perf_counter()
-        fl = graph.fixed_lag(m)
-        out["fixed_lag_s"] = time.perf_counter() - t0
-        ept = fl.epoch_compute_time_s
-        out["fixed_lag_epoch_ms"] = {q: float(np.percentile(ept, p) * 1e3) for q, p in (("median", 50), ("p99", 99), ("max", 100))}
-        out["fixed_lag_real_time_factor"] = float(duration / ept.sum())
+        e = ekf.run(m)
+        t_ekf.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        b = graph.batch(m, init=e)
+        t_batch.append(time.perf_counter() - t0)
+        its.append(b.solver_iterations)
+        if with_isam2:
+            t0 = time.perf_counter()
+            on, sm = graph.isam2(m)
+            t_isam.append(time.perf_counter() - t0)
+            t_smooth.append(float(sm.compute_time_s - on.compute_time_s))
+            diff.append(float(np.max(np.linalg.norm(sm.position_e_m - b.position_e_m, axis=1))))
+            t_online.append(float(on.epoch_compute_time_s.sum()))
+            ep_isam.append(_percentiles(on.epoch_compute_time_s))
+        if with_fixed_lag:
+            t0 = time.perf_counter()
+            fl = graph.fixed_lag(m)
+            t_fl.append(time.perf_counter() - t0)
+            ep_fl.append(_percentiles(fl.epoch_compute_time_s))
+            fl_online.append(float(fl.epoch_compute_time_s.sum()))
+    ekf_s, batch_s = _stats(t_ekf), _stats(t_batch)
+    out.update(median_s=batch_s["median"], min_s=batch_s["min"], max_s=batch_s["max"], batch_times_s=batch_s["times"])
+    out["ekf_s"] = ekf_s["median"]
+    out["ekf_times_s"] = ekf_s["times"]
+    out["batch_s"] = batch_s["median"]
+    out["batch_iterations"] = its[-1]  # the same mission: the same count every repetition
+    out["batch_over_ekf"] = float(np.median(np.array(t_batch) / np.array(t_ekf)))  # paired, per repetition
+    out["batch_per_epoch_ms"] = batch_s["median"] / m.gnss.time_s.size * 1e3
+    if with_isam2:
+        out["isam2_total_s"] = _stats(t_isam)["median"]
+        # The smoothed solution after the online pass, against the batch smoother (time and answer).
+        out["isam2_smoothing_s"] = _stats(t_smooth)["median"]
+        out["isam2_smoothing_over_batch"] = float(np.median(np.array(t_smooth) / np.array(t_batch)))
+        out["isam2_smoothed_minus_batch_max_m"] = max(diff)
+        out["isam2_online_s"] = _stats(t_online)["median"]
+        out["isam2_epoch_ms"] = _median_of(ep_isam)
+        out["isam2_real_time_factor"] = float(duration / out["isam2_online_s"])
+    if with_fixed_lag:
+        out["fixed_lag_s"] = _stats(t_fl)["median"]
+        out["fixed_lag_epoch_ms"] = _median_of(ep_fl)
+        out["fixed_lag_real_time_factor"] = float(duration / np.median(fl_online))
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    # Summary fields of the harness's printout.
-    out.update(median_s=out["batch_s"], min_s=out["batch_s"], max_s=out["batch_s"], repeat=1)
     return out
 
 
@@ -88,6 +119,8 @@ def run(quick=False):
         cases += [("cpgps", 1200.0, True, True, False), ("sgps", 1200.0, False, True, True),
                   ("sgps", 3700.0, False, True, False),
                   ("sgps", 14800.0, False, False, False)]  # four racetracks: batch and EKF only (iSAM2 is minutes)
+    reps = 1 if quick else REPEAT
+    cases = [c + (reps,) for c in cases]
     ctx = mp.get_context("spawn")
     results = []
     for c in cases:
@@ -107,5 +140,6 @@ def run(quick=False):
             results.append({"case": f"sgps batch time per epoch, {a1:.0f} s over {a0:.0f} s (1 = linear)",
                             "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                             "slope": float((b1 / a1) / (b0 / a0))})
-    return write("graph", results, "Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
-                 "process per case; peak RSS includes the Python interpreter and the imports.")
+    return write("graph", results, f"Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
+                 f"process per case, {reps} repetition(s) in it; peak RSS includes the Python interpreter and the "
+                 "imports.")

@@ -52,6 +52,7 @@ def measure(fn, repeat=3, memory=True):
     """Run ``fn`` ``repeat`` times; return timing statistics and the last result."""
     times, result = [], None
     for _ in range(repeat):
+        result = None  # the previous result is freed outside the timed call
         t0 = time.perf_counter()
         result = fn()
         times.append(time.perf_counter() - t0)

@@ -43,6 +43,9 @@ class Estimate:
     ambiguity_dd_cycles : (n, channels) or None  at fixed epochs, the estimated double-difference
         ambiguity of each channel against the epoch's first tracked channel (cycles; an integer
         to the fixing factors' 1e-3 cycles); NaN for that channel, untracked ones and float epochs
+    solver_iterations : int  linearizations of the whole graph (Gauss-Newton and Levenberg-Marquardt
+        iterations, all relinearization rounds) that made a smoothed graph solution; 0 for the EKF
+        and the online answers
     """
 
     estimator: str
@@ -64,6 +67,7 @@ class Estimate:
     state_count: int
     ambiguity_fixed: np.ndarray | None = None
     ambiguity_dd_cycles: np.ndarray | None = None
+    solver_iterations: int = 0
 
 
 def write_estimate(path, est: Estimate):

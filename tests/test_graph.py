@@ -138,6 +138,8 @@ def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
         assert main(["estimate", str(mfile), "--estimator", est, "--lag", "10", "--out", str(out), *extra]) == 0
         e = read_estimate(out)
         assert e.estimator == est and e.time_s.size == m.gnss.time_s.size
+        # Whole-graph solver iterations: counted for the batch smoother, none for online answers.
+        assert (e.solver_iterations >= 1) if est == "batch" else (e.solver_iterations == 0)
     assert read_estimate(tmp_path / "sm.h5").smoothed == 1
     assert main(["estimate", str(mfile), "--estimator", "batch", "--smoothed-out", "x.h5", "--out", "y.h5"]) == 2
     assert "only isam2" in capsys.readouterr().err

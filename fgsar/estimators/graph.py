@@ -971,7 +971,7 @@ def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch
 def _gauss_newton(graph, values, max_iterations, ordering=None):
     """Gauss-Newton on the whole graph with multifrontal QR.
 
-    Returns ``(values, tree)``: the solution and the elimination made at the last
+    Returns ``(values, tree, iterations)``: the solution and the elimination made at the last
     linearization point, one converged step from ``values`` (its covariances are the
     solution's to the step's size); ``tree`` is None when a step would raise the error
     (the caller falls back to Levenberg-Marquardt from ``values``). Converged: the relative
@@ -984,36 +984,39 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
         ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
     err = graph.error(values)
     tree = None
-    for _ in range(max_iterations):
+    for it in range(1, max_iterations + 1):
         tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
         new = values.retract(tree.optimize())
         new_err = graph.error(new)
         if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
-            return values, None
+            return values, None, it
         if new_err >= err:  # converged to rounding: ``tree`` is linearized at ``values`` itself
-            return values, tree
+            return values, tree, it
         done = err - new_err <= 1e-8 * err
         values, err = new, new_err
         if done:
             break
-    return values, tree
+    return values, tree, it
 
 
 def _solve_whole(graph, values, options, ordering=None):
     """Gauss-Newton on the whole graph, Levenberg-Marquardt (QR) from where a Gauss-Newton step
-    would raise the error; returns ``(values, tree or None)`` (see :func:`_gauss_newton`)."""
+    would raise the error; returns ``(values, tree or None, iterations)`` (see :func:`_gauss_newton`;
+    ``iterations`` counts the linearizations of both)."""
     try:
-        values, tree = _gauss_newton(graph, values, options.max_iterations, ordering)
+        values, tree, iterations = _gauss_newton(graph, values, options.max_iterations, ordering)
         if tree is None:
             params = gtsam.LevenbergMarquardtParams()
             params.setMaxIterations(options.max_iterations)
             params.setRelativeErrorTol(1e-8)
             params.setAbsoluteErrorTol(1e-8)
             params.setLinearSolverType("MULTIFRONTAL_QR")  # see the module docstring (stiff inertial chain)
-            values = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+            lm = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+            values = lm.optimize()
+            iterations += lm.iterations()
     except RuntimeError as err:
         raise FgsarError(_unconstrained_message(err)) from None
-    return values, tree
+    return values, tree, iterations
 
 
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
@@ -1028,9 +1031,10 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     b = mg.builder
     solve = lambda values, ordering=None: _solve_whole(mg.graph, values, options, ordering)  # noqa: E731
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
-    values = mg.initial
+    values, iterations = mg.initial, 0
     for outer in range(options.max_outer + 1):
-        values, tree = solve(values, ordering)
+        values, tree, its = solve(values, ordering)
+        iterations += its
         dp, dv = b.guess_offset(values)
         if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps):
             break
@@ -1041,9 +1045,11 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
         if fixes.size():
             mg.graph.push_back(fixes)
-            values, tree = solve(values)
+            values, tree, its = solve(values)
+            iterations += its
     est = _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
                              np.zeros(mg.n_epochs), tree)
+    est.solver_iterations = iterations
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
@@ -1332,7 +1338,7 @@ def _online(mission, options, fixed_lag, progress=None):
         if factors.exists(i):
             slot[i] = graph.size()
             graph.add(factors.at(i))
-    tree = None
+    tree, iterations = None, 0
     whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
         dp, dv = b.guess_offset(values)
@@ -1343,15 +1349,18 @@ def _online(mission, options, fixed_lag, progress=None):
         # 600 epochs (measured).
         for k, f in b.imu_factors_at(values):
             graph.replace(slot[int(imu_index[k])], f)
-        values, tree = whole(values)
+        values, tree, its = whole(values)
+        iterations += its
     flags = None
     if tr.fixer is not None:  # what the whole mission fixes beyond the online fixes
         fixes, flags, _ = resolve_ambiguities(graph, values, b, options, tr.fixer)
         if fixes.size():
             graph.push_back(fixes)
-            values, tree = whole(values)
+            values, tree, its = whole(values)
+            iterations += its
     smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
                                   times, tree)
+    smoothed.solver_iterations = iterations
     if flags is not None:
         smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return online, smoothed
