@@ -137,3 +137,30 @@ def code_sigma_m(spec, differential):
     rover = white_equivalent_sigma(spec.pseudorange_sigma_m, spec.pseudorange_noise_correlation_s,
                                    1.0 / spec.gps_rate_hz)
     return float(np.hypot(rover, spec.base_pseudorange_sigma_m)) if differential else rover
+
+
+def level_flight_accel_bias_sigma_mps2(spec):
+    """Per body axis (x, y, z), the sigma (m/s^2) of the accelerometer error that acts as a bias
+    in level flight (specific force (0, 0, -g)): the bias, with the misalignment times g on x and
+    y and the scale factor times g on z (the estimators' prior of a body-frame accel bias)."""
+    g = earth.G0_MPS2
+    xy = np.hypot(spec.accel_bias_sigma_mps2, spec.accel_misalignment_sigma_rad * g)
+    return np.array([xy, xy, np.hypot(spec.accel_bias_sigma_mps2, spec.accel_scale_factor_sigma * g)])
+
+
+def maneuver_imu_psd(spec, f_b, w_ib_b, down_b, horizon_s):
+    """White-noise PSDs per body axis, ``(accel (..., 3) m^2/s^3, gyro (..., 3) rad^2/s)``, that
+    stand in for the IMU scale-factor and misalignment errors beyond what acts in level flight.
+
+    Each error is a random constant; over the horizon ``horizon_s`` it acts as a bias (an
+    estimator's CHOICE, as for the bias itself): the scale factor times the axis's own
+    specific force beyond level flight's (``f_b + g down_b``) or body rate, the misalignment
+    times the other two axes'. ``f_b``, ``w_ib_b`` (..., 3): mean specific force (m/s^2) and
+    body rate (rad/s) over the interval; ``down_b`` (..., 3): the local down direction in body
+    axes.
+    """
+    df2 = (np.asarray(f_b) + earth.G0_MPS2 * np.asarray(down_b)) ** 2
+    w2 = np.asarray(w_ib_b) ** 2
+    acc = spec.accel_scale_factor_sigma**2 * df2 + spec.accel_misalignment_sigma_rad**2 * (df2.sum(-1, keepdims=True) - df2)
+    gyr = spec.gyro_scale_factor_sigma**2 * w2 + spec.gyro_misalignment_sigma_rad**2 * (w2.sum(-1, keepdims=True) - w2)
+    return acc * horizon_s, gyr * horizon_s

@@ -158,6 +158,12 @@ class SensorSpec:
     #: error of sigma ``pseudorange_sigma_m``); 0: white. Optional in Mission files (older files
     #: read as white).
     pseudorange_noise_correlation_s: float = 0.0
+    #: IMU scale-factor and misalignment errors (1-sigma, per axis; dimensionless and rad), the
+    #: estimators' model of what acts beyond the biases; optional in Mission files (absent: 0).
+    gyro_scale_factor_sigma: float = 0.0
+    gyro_misalignment_sigma_rad: float = 0.0
+    accel_scale_factor_sigma: float = 0.0
+    accel_misalignment_sigma_rad: float = 0.0
 
 
 @dataclass
@@ -524,3 +530,7 @@ def validate_mission(m: Mission, where: str = "mission"):
         _check(np.all(np.isfinite(v)), where, f"/spec/{f.name}", f"expected a finite value, found {v}")
     _within(where, "/spec/pseudorange_noise_correlation_s", [spec.pseudorange_noise_correlation_s], 0.0, 1e6,
             "correlation time (s)")
+    for name in ("gyro_scale_factor_sigma", "accel_scale_factor_sigma"):
+        _within(where, f"/spec/{name}", [getattr(spec, name)], 0.0, 0.1, "scale-factor sigma (dimensionless, 0.1 = 10 %)")
+    for name in ("gyro_misalignment_sigma_rad", "accel_misalignment_sigma_rad"):
+        _within(where, f"/spec/{name}", [getattr(spec, name)], 0.0, 0.1, "misalignment sigma (rad)")

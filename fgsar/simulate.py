@@ -319,6 +319,10 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         gps_lever_arm_b_m=np.asarray(g.lever_arm_b_m, dtype=float),
         sar_lever_arm_b_m=np.asarray(s.lever_arm_b_m, dtype=float),
         pseudorange_noise_correlation_s=e.code_loop_tau_s,
+        gyro_scale_factor_sigma=im.gyro_scale_factor_sigma,
+        gyro_misalignment_sigma_rad=im.gyro_misalignment_sigma_rad,
+        accel_scale_factor_sigma=im.accel_scale_factor_sigma,
+        accel_misalignment_sigma_rad=im.accel_misalignment_sigma_rad,
     )
     mission = Mission(
         name=scenario.name,

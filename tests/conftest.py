@@ -35,3 +35,22 @@ def simulated(u2_scenario):
     from fgsar.simulate import simulate
 
     return {rcv: simulate(u2_scenario, rcv, 11) for rcv in ("sgps", "dgps", "cpgps")}
+
+
+def swap_channels(mission, k0, a, b):
+    """A copy of ``mission`` with the receiver channels ``a`` and ``b`` exchanged from epoch ``k0``
+    on (the same satellites and measurements, tracked in the other channel)."""
+    import copy
+
+    m = copy.deepcopy(mission)
+    g = m.gnss
+
+    def swap(arr):
+        arr[k0:, [a, b]] = arr[k0:, [b, a]]
+
+    swap(g.sv_id)
+    for obs in (g.rover, g.base):
+        if obs is not None:
+            for arr in (obs.pseudorange_m, obs.carrier_phase_m, obs.sv_position_e_m):
+                swap(arr)
+    return m

@@ -93,7 +93,24 @@ def test_batch_equals_single_runs(window_scenario):
     one = ekf.run(ms[1])
     np.testing.assert_allclose(both[1].position_e_m, one.position_e_m, atol=1e-6)
     np.testing.assert_allclose(both[1].position_cov_n_m2, one.position_cov_n_m2, rtol=1e-9, atol=1e-12)
-    assert one.state_count == 11 + 2 + 4 + 1 + 2 + 3
+    # INS 11, clock 2, one range-error state per satellite tracked, station troposphere, SAR 2 + 3.
+    n_sats = np.unique(ms[1].gnss.sv_id[ms[1].gnss.sv_id > 0]).size
+    assert n_sats > 4  # this window's 4 channels see more satellites than 4
+    assert one.state_count == 11 + 2 + n_sats + 1 + 2 + 3
+
+
+@pytest.mark.parametrize("receiver", ["sgps", "dgps"])
+def test_a_satellite_keeps_its_range_error_when_it_changes_channel(window_scenario, receiver):
+    """The correlated range errors belong to satellites, not channels: the same data with two
+    satellites tracked in each other's channel from epoch 60 on give the same estimate (a
+    per-channel state would restart both errors and move the solution by metres)."""
+    from fgsar.simulate import simulate
+    from tests.conftest import swap_channels
+
+    m, _, _ = simulate(window_scenario.truncated(120.0), receiver, 11)
+    a, b = ekf.run(m), ekf.run(swap_channels(m, 60, 0, 1))
+    np.testing.assert_allclose(b.position_e_m, a.position_e_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.position_cov_n_m2, a.position_cov_n_m2, rtol=1e-6, atol=1e-9)
 
 
 def test_imu_bias_variant(window_scenario):

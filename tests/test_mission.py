@@ -115,6 +115,21 @@ def test_optional_spec_attribute_defaults_and_required_ones_are_named(mission_fi
     with pytest.raises(FgsarError, match="pseudorange_noise_correlation_s"):
         read_mission(mission_file)
     with h5py.File(mission_file, "r+") as h5:
+        h5["spec"].attrs["pseudorange_noise_correlation_s"] = 0.5
+    # The IMU scale-factor and misalignment sigmas: written by the simulator (the scenario's
+    # 100 ppm accelerometer scale factor), absent in older files (read as 0), range-checked.
+    assert read_mission(mission_file).spec.accel_scale_factor_sigma == pytest.approx(100e-6)
+    with h5py.File(mission_file, "r+") as h5:
+        for name in ("gyro_scale_factor_sigma", "gyro_misalignment_sigma_rad", "accel_scale_factor_sigma",
+                     "accel_misalignment_sigma_rad"):
+            del h5["spec"].attrs[name]
+    spec = read_mission(mission_file).spec
+    assert (spec.gyro_scale_factor_sigma, spec.accel_misalignment_sigma_rad) == (0.0, 0.0)
+    with h5py.File(mission_file, "r+") as h5:
+        h5["spec"].attrs["gyro_misalignment_sigma_rad"] = 2.0
+    with pytest.raises(FgsarError, match="gyro_misalignment_sigma_rad"):
+        read_mission(mission_file)
+    with h5py.File(mission_file, "r+") as h5:
         del h5["spec"].attrs["pseudorange_sigma_m"]
     with pytest.raises(FgsarError, match="/spec/pseudorange_sigma_m is missing"):
         read_mission(mission_file)

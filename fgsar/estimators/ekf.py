@@ -67,6 +67,8 @@ from fgsar.measurements import (
     double_difference_matrix,
     elevation,
     iono_obliquity,
+    level_flight_accel_bias_sigma_mps2,
+    maneuver_imu_psd,
     pseudorange,
     sar_range,
     sar_range_rate,
@@ -87,7 +89,13 @@ class EkfOptions:
     chosen on tuning seeds 1000-1011 of the 1,200 s U-2 mission (separate
     from the test seeds): 60 s left the CPGPS velocity error at 0.70-0.75 of
     its filter sigma, 30 s put the SGPS north velocity at 1.22; 40 s lies
-    between.
+    between. (That was before the filter knew the scale-factor and misalignment errors.)
+    The same horizon sets the white noise of what acts only in manoeuvres
+    (:meth:`_Filter._maneuver_psd`): scale factor and misalignment times the
+    specific force beyond level flight's and times the body rate, and, without
+    IMU-bias states, the move of a body-frame bias held as an apparent tilt
+    when the aircraft turns. In level flight the z scale factor times g acts
+    as a vertical-accel bias: the vertical-accel state's sigma includes it.
     The float ambiguities are random constants with a random-walk floor
     ``ambiguity_psd_m2ps`` = 1e-6 m^2/s (a CHOICE: a millimetre per
     quarter hour, for what the atmosphere budget of the range-bias states
@@ -145,7 +153,7 @@ def _expm(A, order=8):
 class _Layout:
     """Indices of the state vector."""
 
-    def __init__(self, receiver, channels, n_targets, imu_bias, range_bias, station_tropo):
+    def __init__(self, receiver, channels, n_targets, imu_bias, range_bias, station_tropo, n_sats):
         i = 0
 
         def take(k):
@@ -161,7 +169,9 @@ class _Layout:
         self.ab = take(3) if imu_bias else None
         self.clock = take(2) if receiver != "cpgps" else None
         self.amb = take(channels) if receiver == "cpgps" else None
-        self.rbias = take(channels) if range_bias else None
+        # One correlated range-error state per satellite (not per channel): a satellite that
+        # leaves the tracked set and comes back brings back the same error.
+        self.rbias = take(n_sats) if range_bias else None
         # Station troposphere zenith residual (dgps, cpgps): one state shared by all channels.
         self.trop = take(1) if receiver != "sgps" and station_tropo else None
         self.sar = take(2)
@@ -225,8 +235,13 @@ class _Filter:
         self.channels = m0.gnss.sv_id.shape[1]
         self.target_ids = list(m0.targets.target_id)
         rb = options.range_bias_states
+        sats = np.unique(m0.gnss.sv_id[m0.gnss.sv_id > 0])
+        self.sat_slot = np.zeros(int(max(sats.max(initial=0), 0)) + 1, dtype=int)  # satellite id -> rbias slot
+        self.sat_slot[sats] = np.arange(sats.size)
+        self.n_sats = int(sats.size)
         self.L = _Layout(
-            self.receiver, self.channels, len(self.target_ids), options.imu_bias_states, rb, options.station_tropo_state
+            self.receiver, self.channels, len(self.target_ids), options.imu_bias_states, rb, options.station_tropo_state,
+            self.n_sats,
         )
         # Stacked data (runs first).
         self.dtheta = np.stack([m.imu.dtheta_b_rad for m in missions])
@@ -259,10 +274,12 @@ class _Filter:
         d[:, L.v] = np.stack([a.velocity_sigma_mps for a in al]) ** 2
         d[:, L.psi] = np.stack([a.attitude_sigma_rad for a in al]) ** 2
         d[:, L.baro] = s.baro_gm_sigma_m**2
-        d[:, L.fd] = s.accel_bias_sigma_mps2**2
+        # The vertical-accel state holds, without IMU-bias states, the z axis's level-flight bias
+        # (the scale factor times g with the bias); with them, the body-frame bias states do.
+        d[:, L.fd] = self._body_bias2()[2] if L.gb is None else s.accel_bias_sigma_mps2**2
         if L.gb is not None:
             d[:, L.gb] = s.gyro_bias_sigma_rps**2
-            d[:, L.ab] = s.accel_bias_sigma_mps2**2
+            d[:, L.ab] = self._body_bias2()
         if L.clock is not None:
             k = 2.0 if self.receiver == "dgps" else 1.0  # rover minus station clock
             d[:, L.clock] = [k * s.clock_bias0_sigma_m**2, k * s.clock_drift0_sigma_mps**2]
@@ -276,7 +293,7 @@ class _Filter:
         return nav, x, P
 
     # ------------------------------------------------------------ dynamics
-    def _F_Q(self, nav, f_b_mean):
+    def _F_Q(self, nav, f_b_mean, w_ib_b_mean=None):
         """Continuous-time F and Q (runs, n, n) at the current nominal state."""
         L, R, s = self.L, self.R, self.spec
         lla = earth.ecef_to_geodetic(nav.r_e)
@@ -324,14 +341,20 @@ class _Filter:
             idx = np.arange(L.gb.start, L.ab.stop)
             F[:, idx, idx] = np.concatenate([np.full(3, -1.0 / s.gyro_bias_tau_s), np.full(3, -1.0 / s.accel_bias_tau_s)])
             q[:, L.gb] = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
-            q[:, L.ab] = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
+            q[:, L.ab] = 2 * self._body_bias2() / s.accel_bias_tau_s  # stationary at the prior
             q[:, L.v] = s.accel_vrw_mps_per_rts**2
             q[:, L.psi] = s.gyro_arw_rad_per_rts**2
         else:
             q[:, L.v] = s.accel_vrw_mps_per_rts**2 + s.accel_bias_sigma_mps2**2 * T
             q[:, L.psi] = s.gyro_arw_rad_per_rts**2 + s.gyro_bias_sigma_rps**2 * T
+        if w_ib_b_mean is not None:
+            qv, qpsi = self._maneuver_psd(c_nb, f_b_mean, w_ib_b_mean, w_in, L.gb is None)
+            q[:, L.v] += qv
+            q[:, L.psi] += qpsi
         q[:, L.baro] = 2 * s.baro_gm_sigma_m**2 / s.baro_gm_tau_s
-        q[:, L.fd] = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
+        # A stationary Gauss-Markov process at the vertical-accel state's prior sigma (its scale
+        # factor part is a random constant in truth: a CHOICE, the bias's correlation time for all).
+        q[:, L.fd] = 2 * (self._body_bias2()[2] if L.gb is None else s.accel_bias_sigma_mps2**2) / s.accel_bias_tau_s
         if L.clock is not None:
             k = 2.0 if self.receiver == "dgps" else 1.0
             F[:, L.clock.start, L.clock.start + 1] = 1.0
@@ -343,9 +366,32 @@ class _Filter:
             q[:, L.trop] = 2 * self._station_tropo_sigma() ** 2 / s.tropo_tau_s
         if L.rbias is not None:
             tau = s.pseudorange_correlation_time_s
-            F[:, L.rbias, L.rbias] = -np.eye(self.channels) / tau
+            F[:, L.rbias, L.rbias] = -np.eye(self.n_sats) / tau
             q[:, L.rbias] = 2 * self.rbias_sigma2 / tau
         return F, q
+
+    def _body_bias2(self):
+        """Per body axis, the variance of the accelerometer error that acts as a bias in level flight."""
+        return level_flight_accel_bias_sigma_mps2(self.spec) ** 2
+
+    def _maneuver_psd(self, c_nb, f_b, w_ib_b, w_in_n, reduced):
+        """White-noise PSD (velocity, attitude; NED) of the IMU errors the filter has no states
+        for that act only while the aircraft manoeuvres (see ``EkfOptions``)."""
+        T = self.opt.bias_noise_time_s
+        c_bn = np.swapaxes(c_nb, -1, -2)
+        acc, gyr = maneuver_imu_psd(self.spec, f_b, w_ib_b, c_bn[:, :, 2], T)
+        qv = np.einsum("rij,rj,rij->ri", c_nb, acc, c_nb)
+        qpsi = np.einsum("rij,rj,rij->ri", c_nb, gyr, c_nb)
+        if reduced:
+            # A body-frame bias held in level flight as an apparent tilt (bias / g) and in the
+            # vertical-accel state turns with the aircraft: over the horizon T it moves by about
+            # min(|w_nb| T, 2) times its size, a tilt error; random-walk noise of that size over
+            # T (PSD = size^2 / T).
+            w_nb = w_ib_b - np.einsum("rij,rj->ri", c_bn, w_in_n)
+            rot = np.minimum(np.linalg.norm(w_nb, axis=-1) * T, 2.0)
+            tilt2 = rot**2 * self._body_bias2().sum() / 3.0 / earth.G0_MPS2**2 / T
+            qpsi = qpsi + tilt2[:, None] * np.array([1.0, 1.0, 0.0])
+        return qv, qpsi
 
     @staticmethod
     def _discretize(F, q, dt):
@@ -428,6 +474,10 @@ class _Filter:
         el_b = elevation(np.broadcast_to(r_base, (sv_b.shape[0], 3)), sv_b)
         return -tropo_mapping(np.maximum(el_b, 0.05))
 
+    def _rb(self, ids):
+        """State index of each channel's satellite range error (empty channels: the first slot)."""
+        return self.L.rbias.start + self.sat_slot[np.maximum(ids, 0)]
+
     def _rbias_sigma2(self, r_ant, sv_r, sv_b, r_base):
         """Prior variance of each channel's correlated pseudorange error (R, m)."""
         s = self.spec
@@ -446,19 +496,19 @@ class _Filter:
             var = var + (self._station_tropo_sigma() * tropo_mapping(np.maximum(el_b, 0.05))) ** 2
         return var
 
-    def _pseudorange_rows(self, x, measured, r_ant, sv_r, l_n, c_ne, used):
+    def _pseudorange_rows(self, x, measured, r_ant, sv_r, l_n, c_ne, ids, used):
         """Innovations and H of (corrected) pseudoranges: geometry + clock + range bias."""
         L = self.L
         h, d = pseudorange(r_ant[:, None, :], sv_r, x[:, L.clock.start][:, None])
         if L.rbias is not None:
-            h = h + x[:, L.rbias]
+            h = h + x[:, self._rb(ids)]
         y = (measured - h)[:, used]
         Hp, Hpsi = self._H_position(d[:, used], l_n, c_ne)
         H = np.zeros((self.R, used.size, L.n))
         H[:, :, L.p], H[:, :, L.psi] = Hp, Hpsi
         H[:, :, L.clock.start] = 1.0
         if L.rbias is not None:
-            H[:, np.arange(used.size), L.rbias.start + used] = 1.0
+            H[:, np.arange(used.size), self._rb(ids)[used]] = 1.0
         return y, H
 
     def _gnss_update(self, k, nav, x, P):
@@ -471,7 +521,7 @@ class _Filter:
         pr_r = self.obs["rover", "pseudorange_m"][:, k]
         if self.receiver == "sgps":
             self._channel_changes(ids, x, P, r_ant, sv_r, None, None)
-            y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, used)
+            y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
             Rm = np.broadcast_to(np.eye(used.size) * code_sigma_m(s, False) ** 2, (R, used.size, used.size)).copy()
             return self._update(x, P, y, H, Rm)
         r_base = g0.base_position_e_m
@@ -481,7 +531,7 @@ class _Filter:
         if self.receiver == "dgps":
             self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base)
             corrected = pr_r - (pr_b - geom_b)
-            y, H = self._pseudorange_rows(x, corrected, r_ant, sv_r, l_n, c_ne, used)
+            y, H = self._pseudorange_rows(x, corrected, r_ant, sv_r, l_n, c_ne, ids, used)
             if L.trop is not None:
                 mt = self._station_tropo_mapping(sv_b)
                 y = y - (mt * x[:, L.trop])[:, used]
@@ -514,7 +564,7 @@ class _Filter:
         sd_geom = (geom_r - geom_b)[:, used]
         Hp1, Hpsi1 = self._H_position(d[:, used], l_n, c_ne)
         Hp, Hpsi = np.einsum("ij,rjk->rik", D, Hp1), np.einsum("ij,rjk->rik", D, Hpsi1)
-        iono = x[:, L.rbias][:, used] if L.rbias is not None else 0.0
+        iono = x[:, self._rb(ids)[used]] if L.rbias is not None else 0.0
         trop = self._station_tropo_mapping(sv_b)[:, used] * x[:, L.trop] if L.trop is not None else 0.0
         amb = x[:, L.amb][:, used] - iono + trop
         y_phase = np.einsum("ij,rj->ri", D, (cp_r - cp_b)[:, used] - sd_geom - amb)
@@ -527,9 +577,9 @@ class _Filter:
         H[:, :nd, L.amb.start + used] = D
         if L.rbias is not None:
             # Single-difference ionosphere (code delay): advances the phase, delays the code.
-            H[:, :nd, L.rbias.start + used] = -D
+            H[:, :nd, self._rb(ids)[used]] = -D
             if self.opt.dd_code:
-                H[:, nd:, L.rbias.start + used] = D
+                H[:, nd:, self._rb(ids)[used]] = D
         if L.trop is not None:
             mt = self._station_tropo_mapping(sv_b)[:, used]
             H[:, :, L.trop.start] = np.tile(np.einsum("ij,rj->ri", D, mt), (1, k // nd))
@@ -572,39 +622,41 @@ class _Filter:
         return out
 
     def _channel_changes(self, ids, x, P, r_ant, sv_r, sv_b, r_base, code_minus_carrier=None):
-        """(Re)initialise per-channel states whose satellite changed (in place)."""
+        """Per-satellite range errors and per-channel ambiguities at this epoch's channels (in place)."""
         L = self.L
         prev = self.prev_ids
         changed = np.flatnonzero(ids != prev)
-        if L.rbias is not None or L.amb is not None:
+        if L.rbias is not None:
+            # Each satellite's error is a unit Gauss-Markov process scaled by its budget, which
+            # changes with elevation and baseline: a satellite tracked before (at the last epoch
+            # or earlier) keeps its state, which with its covariance rows scales with the
+            # budget's sigma; a satellite seen for the first time starts from its budget.
             sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)
-            new_sig2 = np.where(ids > 0, sig2, 1.0)
-            if L.rbias is not None:
-                # Each channel's error is a unit Gauss-Markov process scaled by its budget, which
-                # changes with elevation and baseline: a continuing channel's state and its
-                # covariance rows scale with the budget's sigma.
-                cont = np.flatnonzero((ids == prev) & (ids > 0))
-                ratio = np.sqrt(new_sig2[:, cont] / self.rbias_sigma2[:, cont])  # (R, c)
-                i = L.rbias.start + cont
-                x[:, i] *= ratio
-                P[:, i, :] *= ratio[:, :, None]
-                P[:, :, i] *= ratio[:, None, :]
-            self.rbias_sigma2 = new_sig2
-        for j in changed:
-            for sl in (L.rbias, L.amb):
-                if sl is None:
-                    continue
-                i = sl.start + j
+            used = np.flatnonzero(ids > 0)
+            slots = self.sat_slot[ids[used]]
+            seen = self.sat_seen[slots]
+            old, new = slots[seen], slots[~seen]
+            ratio = np.sqrt(sig2[:, used[seen]] / self.rbias_sigma2[:, old])  # (R, c)
+            i = L.rbias.start + old
+            x[:, i] *= ratio
+            P[:, i, :] *= ratio[:, :, None]
+            P[:, :, i] *= ratio[:, None, :]
+            i = L.rbias.start + new
+            x[:, i] = 0.0
+            P[:, i, :] = 0.0
+            P[:, :, i] = 0.0
+            P[:, i, i] = sig2[:, used[~seen]]
+            self.rbias_sigma2[:, slots] = sig2[:, used]
+            self.sat_seen[slots] = True
+        if L.amb is not None:
+            for j in changed:  # a new arc: a new ambiguity
+                i = L.amb.start + j
                 P[:, i, :] = 0.0
                 P[:, :, i] = 0.0
-                if sl is L.rbias:
-                    x[:, i] = 0.0
-                    P[:, i, i] = self.rbias_sigma2[:, j]
-                else:
-                    s = self.spec
-                    if ids[j] > 0:
-                        x[:, i] = code_minus_carrier[:, j]  # SD carrier minus SD code
-                    P[:, i, i] = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+                s = self.spec
+                if ids[j] > 0:
+                    x[:, i] = code_minus_carrier[:, j]  # SD carrier minus SD code
+                P[:, i, i] = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
         self.prev_ids = ids.copy()
 
     # ---------------------------------------------------------------- SAR
@@ -652,7 +704,8 @@ class _Filter:
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
         self.prev_ids = np.zeros(self.channels, dtype=m0.gnss.sv_id.dtype)
-        self.rbias_sigma2 = np.ones((R, self.channels))
+        self.rbias_sigma2 = np.ones((R, self.n_sats))
+        self.sat_seen = np.zeros(self.n_sats, dtype=bool)
         dt_imu = np.diff(self.t_imu)
         step = float(np.median(dt_imu))
 
@@ -695,7 +748,8 @@ class _Filter:
                     dth = dth - x[:, None, L.gb] * dt_col
                     dvv = dvv - x[:, None, L.ab] * dt_col
                 f_mean = dvv.sum(axis=1) / (self.t_imu[i] - self.t_imu[i_prev])
-                F, q = self._F_Q(nav, f_mean)
+                w_mean = dth.sum(axis=1) / (self.t_imu[i] - self.t_imu[i_prev])
+                F, q = self._F_Q(nav, f_mean, w_mean)
                 phi, Qd = self._discretize(F, q, self.t_imu[i] - self.t_imu[i_prev])
                 nav = strapdown.integrate(nav, self.t_imu[i_prev : i + 1], dth, dvv)
                 # The mechanization is compensated with the bias estimates, so the
