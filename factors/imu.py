@@ -50,11 +50,19 @@ def combined_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, gyro
     return p
 
 
-def plain_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, integration_sigma_m=1e-6):
-    """Parameters for ``ImuFactor`` (bias held by a separate variable, no bias random walk)."""
+def plain_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, integration_sigma_m=1e-6,
+                 gyro_extra_psd=None, accel_extra_psd=None):
+    """Parameters for ``ImuFactor`` (bias held by a separate variable, no bias random walk).
+
+    ``gyro_extra_psd`` (rad^2/s), ``accel_extra_psd`` (m^2/s^3): optional (3,) white-noise PSDs
+    per body axis added to the sensors' noise (errors an estimator models as white over the
+    interval, e.g. scale factor and misalignment while manoeuvring).
+    """
     p = gtsam.PreintegrationParams(np.asarray(gravity_e, dtype=float))
-    p.setGyroscopeCovariance(np.eye(3) * gyro_arw_rad_per_rts**2)
-    p.setAccelerometerCovariance(np.eye(3) * accel_vrw_mps_per_rts**2)
+    gyro = np.full(3, gyro_arw_rad_per_rts**2) + (0.0 if gyro_extra_psd is None else np.asarray(gyro_extra_psd, float))
+    acc = np.full(3, accel_vrw_mps_per_rts**2) + (0.0 if accel_extra_psd is None else np.asarray(accel_extra_psd, float))
+    p.setGyroscopeCovariance(np.diag(gyro))
+    p.setAccelerometerCovariance(np.diag(acc))
     p.setIntegrationCovariance(np.eye(3) * integration_sigma_m**2)
     return p
 

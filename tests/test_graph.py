@@ -116,6 +116,17 @@ def test_fixed_lag_runs_and_agrees_with_isam2_online(scenario):
     assert e_fl < 1.5 * e_on + 0.05
 
 
+def test_a_satellite_keeps_its_range_error_when_it_changes_channel(scenario):
+    """As the EKF's: the range-error variables chain per satellite, so the same data with two
+    satellites in each other's channel from epoch 30 on give the same batch solution."""
+    from tests.conftest import swap_channels
+
+    m, _, _ = simulate(scenario.truncated(60.0), "dgps", 12)
+    init = ekf.run(m)
+    a, b = graph.batch(m, init=init), graph.batch(swap_channels(m, 30, 0, 1), init=init)
+    np.testing.assert_allclose(b.position_e_m, a.position_e_m, rtol=0, atol=1e-5)
+
+
 def test_a_target_without_information_is_named(scenario):
     """A target with no SAR look and a prior of no information: an error naming it."""
     m, _, _ = simulate(scenario.truncated(60.0), "sgps", 42)

@@ -66,11 +66,22 @@ from fgsar import ambiguity, earth
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
-from fgsar.measurements import code_sigma_m, elevation, iono_obliquity, tropo_mapping
+from fgsar.measurements import (
+    code_sigma_m,
+    elevation,
+    iono_obliquity,
+    level_flight_accel_bias_sigma_mps2,
+    maneuver_imu_psd,
+    tropo_mapping,
+)
 from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
+#: Prior sigma (m) of a tracking arc's single-difference ambiguity when the double-difference code
+#: factors carry the code information: a gauge for the part no double difference sees (a CHOICE,
+#: 100 times a single-difference code sigma: information-free, well inside the QR's range).
+AMBIGUITY_GAUGE_SIGMA_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -86,6 +97,10 @@ class GraphOptions:
     #: about 10 ug within 300 s, half a metre of position over 100 s), 60 s cut the
     #: position NEES and error by 10-15 %, 20 s changed nothing more.)
     bias_segment_s: float = 60.0
+    #: Horizon (s) over which the IMU scale-factor and misalignment errors act as a bias while the
+    #: aircraft manoeuvres: white noise of PSD error^2 x horizon added to the preintegration
+    #: (``measurements.maneuver_imu_psd``; a CHOICE, the EKF's ``bias_noise_time_s``).
+    maneuver_noise_time_s: float = 40.0
     max_iterations: int = 30
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
     #: 0.5 s pseudorange correlation many times over).
@@ -234,6 +249,13 @@ class GraphBuilder:
         # GNSS bookkeeping (channel arcs), advanced by the steps in order.
         m = g.sv_id.shape[1]
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
+        # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
+        # epochs, through channel changes and gaps (a satellite that comes back brings back its
+        # error): satellite id -> (last epoch, channel, budget variance). A gap longer than
+        # ``link_horizon_s`` starts the chain again (the fixed-lag smoother sets its lag: the
+        # old variable is gone from its window).
+        self.sat_last = {}
+        self.link_horizon_s = np.inf
         self.arc = np.zeros(m, dtype=int)
         self.next_arc = 0
         self.arcs_at = {}  # cpgps: epoch -> ambiguity arcs of its double differences
@@ -340,7 +362,9 @@ class GraphBuilder:
         vcov = c_en0 @ np.diag(al.velocity_sigma_mps**2) @ c_en0.T
         graph.add(gtsam.PriorFactorVector(K.V(0), np.asarray(al.velocity_e_mps, float),
                                           gtsam.noiseModel.Gaussian.Covariance(vcov)))
-        bias_sig = np.concatenate([np.full(3, s.accel_bias_sigma_mps2), np.full(3, s.gyro_bias_sigma_rps)])
+        # Body-frame accel prior: the bias with what acts as one in level flight (scale factor x g on
+        # z, misalignment x g on x, y); these are random constants, so the random walk stays the bias's.
+        bias_sig = np.concatenate([level_flight_accel_bias_sigma_mps2(s), np.full(3, s.gyro_bias_sigma_rps)])
         graph.add(gtsam.PriorFactorConstantBias(K.B(0), gtsam.imuBias.ConstantBias(), linear.diagonal(bias_sig)))
         graph.add(linear.prior(K.H(0), [0.0], [s.baro_gm_sigma_m / C_MPS], at))
         for j, tid in enumerate(m.targets.target_id):
@@ -411,7 +435,12 @@ class GraphBuilder:
             dth_e, dv_c, dt, g_e = hit[1]
         else:
             dth_e, dv_c, dt, g_e = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
-        p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts)
+        span = float(dt.sum())
+        lla = earth.ecef_to_geodetic(nav_prev.r_e)
+        down_b = nav_prev.C_eb.T @ earth.ned_to_ecef_matrix(lla[0], lla[1])[:, 2]
+        acc, gyr = maneuver_imu_psd(s, dv_c.sum(0) / span, dth_e.sum(0) / span, down_b, self.opt.maneuver_noise_time_s)
+        p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
+                              accel_extra_psd=acc)
         return fimu.preintegrate(p, dth_e, dv_c, dt)
 
     def _imu(self, k, pim):
@@ -544,10 +573,24 @@ class GraphBuilder:
         d = np.linalg.norm(r_ant - g.base_position_e_m)
         return ((f_r - f_b) * s.iono_zenith_sigma_m) ** 2 + (f_b * s.iono_gradient_sigma * d) ** 2 + trop_r**2
 
+    def _range_error_link(self, k, j, key, sig2, graph, at):
+        """The factor of channel j's range-error variable at epoch k: a prior at the satellite's
+        budget when it is new, else the scaled Gauss-Markov step from its last variable."""
+        sat = int(self.m.gnss.sv_id[k, j])
+        last = self.sat_last.get(sat)
+        sigma = float(np.sqrt(sig2))
+        if last is None or self.t[k] - self.t[last[0]] > self.link_horizon_s:
+            graph.add(linear.prior(key(k, j), [0.0], [sigma], at))
+        else:
+            kl, jl, sig2_last = last
+            graph.add(linear.gauss_markov(key(kl, jl), key(k, j), self.t[k] - self.t[kl],
+                                          self.s.pseudorange_correlation_time_s, sigma, at=at,
+                                          scale=float(np.sqrt(sig2 / sig2_last))))
+        self.sat_last[sat] = (k, j, float(sig2))
+
     def _pseudoranges(self, k, r_ant, graph, extra):
         s, g, opt = self.s, self.m.gnss, self.opt
         rcv = self.m.receiver
-        tau = s.pseudorange_correlation_time_s
         sig_pr = code_sigma_m(s, rcv != "sgps")  # white equivalent of the correlated code noise
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
@@ -577,17 +620,11 @@ class GraphBuilder:
             rb_key = K.Z(k)
             if opt.range_bias_states:
                 rb_key = K.R(k, j)
-                if k == 0 or ids[j] != self.prev_ids[j]:
-                    graph.add(linear.prior(rb_key, [0.0], [np.sqrt(sig2[j])], at))
-                else:
-                    dt = self.t[k] - self.t[k - 1]
-                    graph.add(linear.gauss_markov(K.R(k - 1, j), rb_key, dt, tau, np.sqrt(sig2[j]), at=at,
-                                                  scale=np.sqrt(sig2[j] / self.prev_sig2[j])))
+                self._range_error_link(k, j, K.R, sig2[j], graph, at)
             trop_key = K.W(k) if rcv == "dgps" else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
                                         opt.pseudorange_huber_k))
         self.prev_ids = ids.copy()
-        self.prev_sig2 = sig2
 
     def _double_differences(self, k, r_ant, graph, extra):
         """cpgps: double differences with the EKF's atmosphere model.
@@ -636,8 +673,16 @@ class GraphBuilder:
         if extra.size():
             self.values.insert(extra)
         at = self.values
+        # With double-difference code factors, the arc's prior only fixes the common part of the
+        # single differences that no double difference sees (a gauge, AMBIGUITY_GAUGE_SIGMA_M);
+        # the code information comes from the code factors. A prior at one epoch's code sigma
+        # counted that epoch's code twice and took the arc start's ionosphere (code minus carrier
+        # is 2 I off) as independent of the ionosphere variables: measured 2026-12-16, cpgps
+        # batch position NEES over 30 runs of 650 s (seeds 1-30) 3.57 -> 3.24. Carrier only
+        # (dd_code off, the paper's): the code-minus-carrier prior is the code information.
+        sig_n = (AMBIGUITY_GAUGE_SIGMA_M if opt.dd_code else sig_code1) / lam
         for a, n0 in new_arcs:
-            graph.add(linear.prior(K.N(a), [n0], [sig_code1 / lam], at))
+            graph.add(linear.prior(K.N(a), [n0], [sig_n], at))
         if atm:
             el_b = elevation(base[None], g.base.sv_position_e_m[k][None])[0]
             m_trop = -tropo_mapping(np.maximum(el_b, 0.05))  # d(SD measurement)/d(station zenith), as the EKF
@@ -648,18 +693,12 @@ class GraphBuilder:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), self.t[k] - self.t[k - 1], s.tropo_tau_s,
                                               self._station_trop_sigma(), at=at))
             for j in used:
-                if k == 0 or ids[j] != self.prev_ids[j]:
-                    graph.add(linear.prior(K.I(k, j), [0.0], [np.sqrt(sig2[j])], at))
-                else:
-                    graph.add(linear.gauss_markov(K.I(k - 1, j), K.I(k, j), self.t[k] - self.t[k - 1],
-                                                  s.pseudorange_correlation_time_s, np.sqrt(sig2[j]), at=at,
-                                                  scale=np.sqrt(sig2[j] / self.prev_sig2[j])))
+                self._range_error_link(k, j, K.I, sig2[j], graph, at)
                 mj = float(m_trop[j])
                 graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
                                                   (K.W(k), -mj)], 0.0, tie_m, at))
                 graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
                                                [0.0], [tie_m], at))
-            self.prev_sig2 = sig2
         if used.size >= 2:
             self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
             self.channels_at[k] = tuple(int(j) for j in used)
@@ -1206,6 +1245,8 @@ class _Tracker:
         self.nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
         if fixed_lag:
             self.solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
+            # A range-error chain may not reach back to a variable the window has dropped.
+            builder.link_horizon_s = options.lag_s - 1e-6
         else:
             self.solver = gtsam.ISAM2(_isam2_params(options))
         self.persistent = [K.S(), K.Q()] + [K.T(t) for t in self.tids]
