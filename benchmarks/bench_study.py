@@ -10,7 +10,7 @@ from pathlib import Path
 from benchmarks.harness import write
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
-ESTIMATORS = ("ekf", "batch", "isam2")
+ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the 15-minute target
 
 
 def _study(out, seeds, duration_s):
@@ -23,7 +23,7 @@ def _study(out, seeds, duration_s):
 def run(quick=False):
     from fgsar import montecarlo
 
-    duration_s, per_receiver = (60.0, 1) if quick else (300.0, 2)
+    duration_s, per_receiver = (60.0, 1) if quick else (1200.0, 1)  # the analysed window, as the study's default
     results = []
     rates = {}
     for workers in (1, 2):
@@ -41,5 +41,10 @@ def run(quick=False):
                         "runs_per_minute": rates[workers]})
     results.append({"case": "scaling efficiency, 2 workers over 1 (rate ratio / 2)", "median_s": float("nan"),
                     "min_s": float("nan"), "max_s": float("nan"), "efficiency": rates[2] / rates[1] / 2.0})
+    # The target: a 100-run, three-receiver, four-estimator study (100 runs per receiver,
+    # 300 in all) under 15 minutes on 2 cores; projected from the 2-worker rate.
+    results.append({"case": f"projected 300-run study ({duration_s:.0f} s missions, 2 workers), minutes",
+                    "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
+                    "projected_minutes": 300.0 / rates[2]})
     return write("study", results, "Seeds from 1000; with 2 workers twice the runs, so both pools are full; "
                  "one repetition (minutes each).")
