@@ -3,6 +3,7 @@ workers, runs per minute and the scaling efficiency, measured in one run (issue 
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 from benchmarks.harness import write
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
+REPEAT = 2  # passes of each pool size (a CHOICE: about 16 minutes on 2 cores)
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the issue's 15-minute target
 
 
@@ -24,27 +26,38 @@ def run(quick=False):
     from fgsar import montecarlo
 
     duration_s, per_receiver = (60.0, 1) if quick else (1200.0, 1)  # the analysed window, as the study's default
+    reps = 1 if quick else REPEAT
     results = []
-    rates = {}
+    rates = {1: [], 2: []}
+    walls = {1: [], 2: []}
+    for rep in range(reps):  # 1 worker, 2 workers, 1 worker, ...: a slow spell falls on both
+        for workers in (1, 2):
+            n_seeds = per_receiver * workers  # with 2 workers twice the runs, so both pools are full
+            with tempfile.TemporaryDirectory() as tmp:
+                seed0 = 1000 + 10 * rep
+                st = _study(tmp, range(seed0, seed0 + n_seeds), duration_s)
+                t0 = time.perf_counter()
+                done, failed = montecarlo.run_study(st, workers=workers)
+                wall = time.perf_counter() - t0
+            if failed:
+                raise RuntimeError(f"study benchmark: {len(failed)} runs failed")
+            walls[workers].append(wall)
+            rates[workers].append(len(done) / wall * 60.0)
     for workers in (1, 2):
-        with tempfile.TemporaryDirectory() as tmp:
-            st = _study(tmp, range(1000, 1000 + 2 * per_receiver if workers == 2 else 1000 + per_receiver),
-                        duration_s)
-            t0 = time.perf_counter()
-            done, failed = montecarlo.run_study(st, workers=workers)
-            wall = time.perf_counter() - t0
-        if failed:
-            raise RuntimeError(f"study benchmark: {len(failed)} runs failed")
-        rates[workers] = len(done) / wall * 60.0
-        results.append({"case": f"{len(done)} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
-                                f"{workers} worker(s)", "median_s": wall, "min_s": wall, "max_s": wall, "repeat": 1,
-                        "runs_per_minute": rates[workers]})
+        n_runs = 3 * per_receiver * workers
+        results.append({"case": f"{n_runs} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
+                                f"{workers} worker(s)", "median_s": statistics.median(walls[workers]),
+                        "min_s": min(walls[workers]), "max_s": max(walls[workers]), "repeat": reps,
+                        "runs_per_minute": statistics.median(rates[workers]),
+                        "runs_per_minute_each": rates[workers]})
+    eff = [r2 / r1 / 2.0 for r1, r2 in zip(rates[1], rates[2])]  # paired per repetition
     results.append({"case": "scaling efficiency, 2 workers over 1 (rate ratio / 2)", "median_s": float("nan"),
-                    "min_s": float("nan"), "max_s": float("nan"), "efficiency": rates[2] / rates[1] / 2.0})
+                    "min_s": float("nan"), "max_s": float("nan"), "efficiency": statistics.median(eff),
+                    "efficiency_each": eff})
     # The issue's target: a 100-run, three-receiver, four-estimator study (100 runs per receiver,
     # 300 in all) under 15 minutes on 2 cores; projected from the 2-worker rate.
     results.append({"case": f"projected 300-run study ({duration_s:.0f} s missions, 2 workers), minutes",
                     "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
-                    "projected_minutes": 300.0 / rates[2]})
-    return write("study", results, "Seeds from 1000; with 2 workers twice the runs, so both pools are full; "
-                 "one repetition (minutes each).")
+                    "projected_minutes": 300.0 / statistics.median(rates[2])})
+    return write("study", results, f"Seeds from 1000 (10 apart per repetition); {reps} repetition(s), 1 and 2 "
+                 "workers alternating; with 2 workers twice the runs, so both pools are full.")
