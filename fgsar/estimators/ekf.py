@@ -234,6 +234,11 @@ class _Filter:
         self.spec = m0.spec
         self.channels = m0.gnss.sv_id.shape[1]
         self.target_ids = list(m0.targets.target_id)
+        # Per body axis, the variance of the accelerometer error that acts as a bias in level flight;
+        # the vertical-accel state holds, without IMU-bias states, the z axis's (the scale factor
+        # times g with the bias); with them, the body-frame bias states do.
+        self.body_bias2 = level_flight_accel_bias_sigma_mps2(self.spec) ** 2
+        self.fd_sigma2 = self.body_bias2[2] if not options.imu_bias_states else self.spec.accel_bias_sigma_mps2**2
         rb = options.range_bias_states
         sats = np.unique(m0.gnss.sv_id[m0.gnss.sv_id > 0])
         self.sat_slot = np.zeros(int(max(sats.max(initial=0), 0)) + 1, dtype=int)  # satellite id -> rbias slot
@@ -274,12 +279,10 @@ class _Filter:
         d[:, L.v] = np.stack([a.velocity_sigma_mps for a in al]) ** 2
         d[:, L.psi] = np.stack([a.attitude_sigma_rad for a in al]) ** 2
         d[:, L.baro] = s.baro_gm_sigma_m**2
-        # The vertical-accel state holds, without IMU-bias states, the z axis's level-flight bias
-        # (the scale factor times g with the bias); with them, the body-frame bias states do.
-        d[:, L.fd] = self._body_bias2()[2] if L.gb is None else s.accel_bias_sigma_mps2**2
+        d[:, L.fd] = self.fd_sigma2
         if L.gb is not None:
             d[:, L.gb] = s.gyro_bias_sigma_rps**2
-            d[:, L.ab] = self._body_bias2()
+            d[:, L.ab] = self.body_bias2
         if L.clock is not None:
             k = 2.0 if self.receiver == "dgps" else 1.0  # rover minus station clock
             d[:, L.clock] = [k * s.clock_bias0_sigma_m**2, k * s.clock_drift0_sigma_mps**2]
@@ -293,7 +296,7 @@ class _Filter:
         return nav, x, P
 
     # ------------------------------------------------------------ dynamics
-    def _F_Q(self, nav, f_b_mean, w_ib_b_mean=None):
+    def _F_Q(self, nav, f_b_mean, w_ib_b_mean):
         """Continuous-time F and Q (runs, n, n) at the current nominal state."""
         L, R, s = self.L, self.R, self.spec
         lla = earth.ecef_to_geodetic(nav.r_e)
@@ -341,20 +344,19 @@ class _Filter:
             idx = np.arange(L.gb.start, L.ab.stop)
             F[:, idx, idx] = np.concatenate([np.full(3, -1.0 / s.gyro_bias_tau_s), np.full(3, -1.0 / s.accel_bias_tau_s)])
             q[:, L.gb] = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
-            q[:, L.ab] = 2 * self._body_bias2() / s.accel_bias_tau_s  # stationary at the prior
+            q[:, L.ab] = 2 * self.body_bias2 / s.accel_bias_tau_s  # stationary at the prior
             q[:, L.v] = s.accel_vrw_mps_per_rts**2
             q[:, L.psi] = s.gyro_arw_rad_per_rts**2
         else:
             q[:, L.v] = s.accel_vrw_mps_per_rts**2 + s.accel_bias_sigma_mps2**2 * T
             q[:, L.psi] = s.gyro_arw_rad_per_rts**2 + s.gyro_bias_sigma_rps**2 * T
-        if w_ib_b_mean is not None:
-            qv, qpsi = self._maneuver_psd(c_nb, f_b_mean, w_ib_b_mean, w_in, L.gb is None)
-            q[:, L.v] += qv
-            q[:, L.psi] += qpsi
+        qv, qpsi = self._maneuver_psd(c_nb, f_b_mean, w_ib_b_mean, w_in, L.gb is None)
+        q[:, L.v] += qv
+        q[:, L.psi] += qpsi
         q[:, L.baro] = 2 * s.baro_gm_sigma_m**2 / s.baro_gm_tau_s
         # A stationary Gauss-Markov process at the vertical-accel state's prior sigma (its scale
         # factor part is a random constant in truth: a CHOICE, the bias's correlation time for all).
-        q[:, L.fd] = 2 * (self._body_bias2()[2] if L.gb is None else s.accel_bias_sigma_mps2**2) / s.accel_bias_tau_s
+        q[:, L.fd] = 2 * self.fd_sigma2 / s.accel_bias_tau_s
         if L.clock is not None:
             k = 2.0 if self.receiver == "dgps" else 1.0
             F[:, L.clock.start, L.clock.start + 1] = 1.0
@@ -369,10 +371,6 @@ class _Filter:
             F[:, L.rbias, L.rbias] = -np.eye(self.n_sats) / tau
             q[:, L.rbias] = 2 * self.rbias_sigma2 / tau
         return F, q
-
-    def _body_bias2(self):
-        """Per body axis, the variance of the accelerometer error that acts as a bias in level flight."""
-        return level_flight_accel_bias_sigma_mps2(self.spec) ** 2
 
     def _maneuver_psd(self, c_nb, f_b, w_ib_b, w_in_n, reduced):
         """White-noise PSD (velocity, attitude; NED) of the IMU errors the filter has no states
@@ -389,7 +387,7 @@ class _Filter:
             # T (PSD = size^2 / T).
             w_nb = w_ib_b - np.einsum("rij,rj->ri", c_bn, w_in_n)
             rot = np.minimum(np.linalg.norm(w_nb, axis=-1) * T, 2.0)
-            tilt2 = rot**2 * self._body_bias2().sum() / 3.0 / earth.G0_MPS2**2 / T
+            tilt2 = rot**2 * self.body_bias2.sum() / 3.0 / earth.G0_MPS2**2 / T
             qpsi = qpsi + tilt2[:, None] * np.array([1.0, 1.0, 0.0])
         return qv, qpsi
 

@@ -388,7 +388,7 @@ class GraphBuilder:
         """Earth-frame increments of the intervals ending at keyframes ``ks`` (vectorized).
 
         ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e).
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
         """
         ks = np.asarray(ks)
         starts, ends = self.idx[ks - 1], self.idx[ks]
@@ -415,8 +415,16 @@ class GraphBuilder:
         dv_e = np.einsum("nij,nj->ni", c_eb, dv)
         v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
         dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
+        # The manoeuvre noise of each interval, from its mean specific force and rate and the
+        # local down direction in body axes at its start.
+        heads = np.cumsum(counts) - counts
+        span_s = np.add.reduceat(dt, heads)[:, None]
+        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
+        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
+        acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
+                                    down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr))
 
     def prepare(self, guesses):
         """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
@@ -432,13 +440,10 @@ class GraphBuilder:
         s = self.s
         hit = self._prepared.pop(k, None)
         if hit is not None and hit[0] is nav_prev:
-            dth_e, dv_c, dt, g_e = hit[1]
+            dth_e, dv_c, dt, g_e, acc, gyr = hit[1]
         else:
-            dth_e, dv_c, dt, g_e = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
-        span = float(dt.sum())
-        lla = earth.ecef_to_geodetic(nav_prev.r_e)
-        down_b = nav_prev.C_eb.T @ earth.ned_to_ecef_matrix(lla[0], lla[1])[:, 2]
-        acc, gyr = maneuver_imu_psd(s, dv_c.sum(0) / span, dth_e.sum(0) / span, down_b, self.opt.maneuver_noise_time_s)
+            dth_e, dv_c, dt, g_e, acc, gyr = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None],
+                                                              nav_prev.v_e[None])[0]
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
         return fimu.preintegrate(p, dth_e, dv_c, dt)
