@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
+from scipy.stats import bootstrap, chi2
 
 from fgsar import earth
 
@@ -112,3 +112,36 @@ def nees_band(runs, dim, confidence=0.95):
 def mean_error_trace(errors):
     """The paper's ``M_e(t)`` and the ensemble sigma about it: (n, k) each."""
     return errors.mean(axis=0), errors.std(axis=0, ddof=1)
+
+
+#: Resamples and seed of the paired bootstrap (a CHOICE: 4,000 BCa resamples put the
+#: interval ends within about 0.2 % of their value; the fixed seed makes a report reproducible).
+PAIRED_BOOTSTRAP_RESAMPLES = 4000
+PAIRED_BOOTSTRAP_SEED = 0
+
+
+def paired_rms_ratio(sq_a, sq_b, confidence=0.95):
+    """RMS of A over RMS of B from per-run squared errors on the same runs, with a paired
+    bootstrap (BCa) confidence interval: (ratio, low, high).
+
+    ``sq_a[i]`` and ``sq_b[i]`` are run i's squared errors (e.g. squared 3-D target error) of the
+    two estimators on the same data, so the interval accounts for what the runs share (for the
+    target after a SAR look, mostly the SAR noise); a ratio whose interval holds 1 is a tie on
+    these runs. Fewer than 3 runs or a zero RMS of B give NaNs.
+    """
+    a = np.asarray(sq_a, dtype=float)
+    b = np.asarray(sq_b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError("paired_rms_ratio: sq_a and sq_b must be 1-D and of one length")
+    if a.size < 3 or not np.mean(b) > 0.0:
+        return float("nan"), float("nan"), float("nan")
+
+    def stat(x, y, axis=-1):
+        return np.sqrt(np.mean(x, axis=axis) / np.mean(y, axis=axis))
+
+    ratio = float(stat(a, b))
+    if np.array_equal(a, b):
+        return ratio, ratio, ratio  # identical estimators: no spread to resample
+    res = bootstrap((a, b), stat, paired=True, vectorized=True, n_resamples=PAIRED_BOOTSTRAP_RESAMPLES,
+                    confidence_level=confidence, method="BCa", rng=np.random.default_rng(PAIRED_BOOTSTRAP_SEED))
+    return ratio, float(res.confidence_interval.low), float(res.confidence_interval.high)

@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from analysis.metrics import RunErrors, nees, nees_band  # noqa: E402
+from analysis.metrics import RunErrors, nees, nees_band, paired_rms_ratio  # noqa: E402
 from analysis.paper_tables import (  # noqa: E402
     PAPER_AIRCRAFT,
     PAPER_CPGPS_TARGET_FT,
@@ -84,7 +84,48 @@ def summarize(out_dir):
             if fixed:
                 row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
+        if "ekf" in names:
+            for name in names[1:]:
+                rows[receiver][name]["paired"] = _paired_with_ekf(items, name, window, looks)
     return rows, meta0, runs, failures
+
+
+def _paired_with_ekf(items, name, window, looks):
+    """RMS of ``name`` over the EKF's on the runs that have both, with paired 95 % intervals:
+    aircraft 3-D position over the analysed window, 3-D target after each of the first two SAR
+    sets (a smoother after the second only, when there are two)."""
+    both = [res for res, _ in items if name in res and "ekf" in res]
+    out = {"runs": len(both)}
+    if not both:
+        return out
+    t = both[0]["ekf"]["time_s"]
+    w = (t >= window[0]) & (t <= window[1])
+
+    def per_run(est, f):
+        return np.array([f(res[est]) for res in both])
+
+    def air(r):
+        return float(np.mean(np.sum(r["position_n_m"][w] ** 2, axis=-1)))
+
+    out["position"] = paired_rms_ratio(per_run(name, air), per_run("ekf", air))
+    if both[0]["ekf"]["target_n_m"].shape[1]:
+        for i, key in list(enumerate(("target_set1", "target_set2")))[: len(looks)]:
+            k = int(np.searchsorted(t, looks[i]))
+            if (name in SMOOTHED and i == 0 and len(looks) > 1) or k >= t.size:
+                continue  # a smoother's one answer is shown after the second set, as in the target table
+
+            def tgt(r, k=k):
+                return float(np.sum(r["target_n_m"][k, 0] ** 2))
+
+            out[key] = paired_rms_ratio(per_run(name, tgt), per_run("ekf", tgt))
+    return out
+
+
+def _ratio(x):
+    """'0.97 (0.95 – 0.99)' for a (ratio, low, high) triple."""
+    if x is None or not np.isfinite(x[0]):
+        return "—"
+    return f"{x[0]:.3f} ({x[1]:.3f} – {x[2]:.3f})"
 
 
 def _f(x, fmt="{:.2f}"):
@@ -145,7 +186,10 @@ def _tables(rows):
             cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
                          _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
-    return [
+    paired = [[receiver, name, str(r["paired"]["runs"]), _ratio(r["paired"].get("position")),
+               _ratio(r["paired"].get("target_set1")), _ratio(r["paired"].get("target_set2"))]
+              for receiver, ests in rows.items() for name, r in ests.items() if "paired" in r]
+    tables = [
         _state_table(rows),
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
          ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
@@ -158,6 +202,13 @@ def _tables(rows):
          ["receiver", "estimator", "runs", "position NEES", "target NEES", "95 % band", "run (s)", "epoch median (ms)",
           "epoch p99 (ms)", "states"], cons),
     ]
+    if paired:  # a study with the EKF and another estimator
+        tables.append(
+        ("Paired with the EKF on the same runs: RMS error over the EKF's, with the 95 % paired bootstrap "
+         "interval (an interval that holds 1 is a tie on these runs); aircraft 3-D position over the window, "
+         "3-D target after each SAR set",
+         ["receiver", "estimator", "runs", "aircraft position", "target after set 1", "target after set 2"], paired))
+    return tables
 
 
 def _save_png(fig, path, **kw):

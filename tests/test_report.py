@@ -9,7 +9,10 @@ import subprocess
 
 import pytest
 
-from analysis.report import write_report
+import numpy as np
+
+from analysis.metrics import paired_rms_ratio
+from analysis.report import summarize, write_report
 from fgsar import montecarlo
 
 from .conftest import SCENARIOS
@@ -44,7 +47,7 @@ def test_every_figure_loads_and_every_table_has_rows(study):
     check = _page_check(study / "report.html")
     assert check["broken"] == ""
     assert int(check["images"]) == n_img
-    assert int(check["tables"]) == 4 and int(check["empty-tables"]) == 0
+    assert int(check["tables"]) == 5 and int(check["empty-tables"]) == 0  # the 5th: paired with the EKF
 
 
 def test_the_page_check_reports_a_missing_figure(study, tmp_path):
@@ -53,3 +56,42 @@ def test_the_page_check_reports_a_missing_figure(study, tmp_path):
     (copy / "figures" / "nees_sgps.png").unlink()
     check = _page_check(copy / "report.html")
     assert check["broken"] == "figures/nees_sgps.png"
+
+
+def test_the_paired_table_pairs_each_estimator_with_the_ekf_on_the_same_runs(study):
+    rows, *_ = summarize(study)
+    for receiver in ("sgps", "cpgps"):
+        paired = rows[receiver]["batch"]["paired"]
+        assert paired["runs"] == 2
+        assert "target_set1" not in paired  # a smoother has no answer after the first set
+        assert np.all(np.isnan(paired["position"]))  # 2 runs: too few for an interval
+        assert "paired" not in rows[receiver]["ekf"]
+
+
+def test_paired_rms_ratio_sees_a_small_gain_that_the_shared_noise_hides():
+    """Seed 11, 200 runs: errors share a large common part (as the SAR noise is shared by two
+    estimators of one target) and differ by a small one. B = c + 1.0 x, A = c + 0.5 x with
+    |c| >> |x|: the true RMS ratio is sqrt((1 + 0.25 r) / (1 + r)), r = var x / var c = 0.04,
+    0.985. Unpaired the two RMS overlap; paired, the interval must exclude 1 and hold the truth."""
+    rng = np.random.default_rng(11)
+    c = rng.normal(0.0, 10.0, (200, 3))
+    x = rng.normal(0.0, 2.0, (200, 3))
+    a = np.sum((c + 0.5 * x) ** 2, axis=1)
+    b = np.sum((c + x) ** 2, axis=1)
+    ratio, lo, hi = paired_rms_ratio(a, b)
+    truth = np.sqrt((1 + 0.25 * 0.04) / (1 + 0.04))
+    assert lo < truth < hi and hi < 1.0
+    assert lo < ratio < hi
+
+
+def test_paired_rms_ratio_calls_a_tie_a_tie():
+    """Seed 12, 200 runs: A and B are the same estimator up to independent small noise; the
+    interval holds 1. Identical inputs give exactly 1 with no width; 2 runs give NaN."""
+    rng = np.random.default_rng(12)
+    c = rng.normal(0.0, 10.0, (200, 3))
+    a = np.sum((c + rng.normal(0.0, 1.0, (200, 3))) ** 2, axis=1)
+    b = np.sum((c + rng.normal(0.0, 1.0, (200, 3))) ** 2, axis=1)
+    ratio, lo, hi = paired_rms_ratio(a, b)
+    assert lo < 1.0 < hi
+    assert paired_rms_ratio(b, b) == (1.0, 1.0, 1.0)
+    assert np.all(np.isnan(paired_rms_ratio(a[:2], b[:2])))
