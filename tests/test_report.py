@@ -7,9 +7,8 @@ import re
 import shutil
 import subprocess
 
-import pytest
-
 import numpy as np
+import pytest
 
 from analysis.metrics import paired_rms_ratio
 from analysis.report import summarize, write_report
