@@ -7,6 +7,7 @@ the full 1,200 s figures are in the benchmarks and the issue note.
 
 import dataclasses
 
+import gtsam
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -209,3 +210,60 @@ def test_marginal_sweep_equals_isam2_marginals(scenario, receiver):
         ref = isam.marginalCovariance(key)
         scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
         assert np.max(np.abs(ours[key] - ref) / scale) < 1e-6, gtsam.Symbol(key).string()
+
+
+@pytest.mark.parametrize("atmosphere", [True, False])
+def test_double_differences_carry_the_shared_reference_noise(scenario, atmosphere):
+    """An epoch's double differences share the reference channel's single-difference noise
+    (covariance sigma^2 (I + 1 1^T), the EKF's D D^T). The graph's cpgps factors of one epoch,
+    with ambiguities and atmosphere given, must put exactly that information on the pose:
+    J^T (sigma^2 (I + 1 1^T))^-1 J per measurement type, J the rows' pose Jacobians. One row per
+    double difference with the single-difference sigma (the graph before 2026-12-16) gives
+    J^T J / sigma^2, for 4 channels 4 times too much along 1."""
+    from factors import keys as K
+    from fgsar.measurements import code_sigma_m
+
+    m, _, _ = simulate(scenario.truncated(8.0), "cpgps", 5)
+    opts = graph.GraphOptions(range_bias_states=atmosphere)
+    mg = graph.build(m, ekf.run(m), opts)
+    k = 5
+    used = np.flatnonzero(m.gnss.sv_id[k] > 0)
+    assert used.size == 4
+    mine = {K.X(k), K.W(k), K.Z(k)} | {f(k, int(j)) for f in (K.M, K.G, K.I) for j in used}
+    mine |= {K.N(int(mg.builder.arc[j])) for j in used}
+    given = {K.W(k), *(K.N(int(mg.builder.arc[j])) for j in used), *(K.I(k, int(j)) for j in used)}
+    sub = gtsam.NonlinearFactorGraph()
+    rows = {"phase": [], "code": []}
+    s = m.spec
+    sig = {"phase": np.sqrt(2.0) * s.carrier_phase_sigma_m, "code": code_sigma_m(s, True)}
+    for i in range(mg.graph.size()):
+        f = mg.graph.at(i)
+        if f is None or not set(f.keys()) <= mine or not set(f.keys()) - given - {K.X(k)}:
+            continue  # another epoch's, or a factor on given variables only
+        sub.add(f)
+        if K.X(k) in f.keys():  # a double difference: its pose row, unwhitened
+            A = f.linearize(mg.initial).jacobian()[0][:, :6]
+            kind = "phase" if f.noiseModel().sigmas()[0] < 0.1 else "code"
+            rows[kind].append(A[0] * sig[kind])
+    assert len(rows["phase"]) == len(rows["code"]) == used.size - 1
+    # Information on the pose, the given variables conditioned on, the per-epoch biases eliminated.
+    gfg = sub.linearize(mg.initial)
+    ks = [int(key) for key in sub.keyVector()]
+    cond = [key for key in ks if key in given]
+    free = [key for key in ks if key not in given and key != K.X(k)]
+    order = gtsam.Ordering()
+    for key in cond + free + [K.X(k)]:
+        order.push_back(key)
+    A, _ = gfg.jacobian(order)
+    assert A.shape[1] == len(cond) + len(free) + 6  # every variable but the pose is scalar
+    H = A.T @ A
+    x = slice(A.shape[1] - 6, None)  # the pose, last
+    b = slice(len(cond), A.shape[1] - 6)  # the per-epoch biases; the given variables' columns dropped
+    hx, hb, hxb = H[x, x], H[b, b], H[x, b]
+    info = hx - hxb @ np.linalg.solve(hb, hxb.T)
+    want = np.zeros((6, 6))
+    for kind, J in rows.items():
+        J = np.array(J)
+        cov = sig[kind] ** 2 * (np.eye(len(J)) + np.ones((len(J), len(J))))
+        want += J.T @ np.linalg.solve(cov, J)
+    np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())

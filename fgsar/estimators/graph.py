@@ -644,12 +644,19 @@ class GraphBuilder:
         parts by a linear factor of sigma 0.1 mm (a CHOICE: 40 times below the carrier
         noise, loose enough for the QR solvers), and the factors read ``M`` and ``G``.
         ``N_a`` stays one constant float ambiguity per tracking arc.
+
+        The double differences of an epoch share the reference channel's single-difference
+        noise (covariance ``sigma^2 (I + 1 1^T)``), while GTSAM's double-difference factors are
+        one row each. The reference channel's carrier and code biases therefore carry that
+        noise: their ties (or, without atmosphere variables, a per-epoch reference bias tied
+        to the arc ambiguity) have the single-difference sigma, which, marginalized, gives
+        each factor's row exactly the shared-reference covariance (the EKF's ``D D^T``).
         """
         s, g, opt = self.s, self.m.gnss, self.opt
         lam = s.wavelength_m
         base = g.base_position_e_m
-        sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m
-        sig_code = code_sigma_m(s, True)  # white equivalent of the correlated code noise
+        sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m  # single difference: rover and station phases
+        sig_code = code_sigma_m(s, True)  # single difference, white equivalent of the correlated code noise
         sig_code1 = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)  # one epoch's code
         tie_m = 1e-4
         ids = g.sv_id[k]
@@ -657,6 +664,10 @@ class GraphBuilder:
         atm = opt.range_bias_states
         new_arcs = []
         slipped = self._cycle_slips(k, r_ant, ids)
+        ref = -1
+        if used.size >= 2:  # the highest satellite is the double differences' reference
+            el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
+            ref = int(used[int(np.argmax(el))])
         for j in used:
             if k == 0 or ids[j] != self.prev_ids[j] or j in slipped:
                 self.arc[j] = self.next_arc
@@ -675,6 +686,13 @@ class GraphBuilder:
                 self._new(extra, K.G(k, j), 0.0)
         if atm:
             self._new(extra, K.W(k), 0.0)
+        elif ref >= 0:  # the reference's noise: a carrier bias on its arc, a code bias, a zero slot
+            n_ref = K.N(int(self.arc[ref]))
+            self._new(extra, K.M(k, ref), float(extra.atDouble(n_ref)) if extra.exists(n_ref)
+                      else float(self.values.atDouble(n_ref)))
+            if opt.dd_code:
+                self._new(extra, K.G(k, ref), 0.0)
+                self._new(extra, K.Z(k), 0.0)
         if extra.size():
             self.values.insert(extra)
         at = self.values
@@ -700,15 +718,20 @@ class GraphBuilder:
             for j in used:
                 self._range_error_link(k, j, K.I, sig2[j], graph, at)
                 mj = float(m_trop[j])
+                tie_phase, tie_code = (sig_phase, sig_code) if j == ref else (tie_m, tie_m)
                 graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
-                                                  (K.W(k), -mj)], 0.0, tie_m, at))
+                                                  (K.W(k), -mj)], 0.0, tie_phase, at))
                 graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
-                                               [0.0], [tie_m], at))
+                                               [0.0], [tie_code], at))
+        elif ref >= 0:
+            graph.add(linear.linear_factor([(K.M(k, ref), [[lam]], 1), (K.N(int(self.arc[ref])), [[-lam]], 1)],
+                                           [0.0], [sig_phase], at))
+            if opt.dd_code:
+                graph.add(linear.prior(K.G(k, ref), [0.0], [sig_code], at))
+                graph.add(linear.prior(K.Z(k), [0.0], [ZERO_SIGMA], at))
         if used.size >= 2:
             self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
             self.channels_at[k] = tuple(int(j) for j in used)
-            el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
-            ref = used[int(np.argmax(el))]
             for j in used:
                 if j == ref:
                     continue
@@ -716,7 +739,7 @@ class GraphBuilder:
                     g.rover.sv_position_e_m[k, ref], g.rover.sv_position_e_m[k, j],
                     g.base.sv_position_e_m[k, ref], g.base.sv_position_e_m[k, j], base,
                 )
-                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.N(int(self.arc[ref])), K.N(int(self.arc[j])))
+                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.M(k, ref), K.N(int(self.arc[j])))
                 graph.add(fgnss.dd_carrier_phase(
                     K.X(k), *amb, g.rover.carrier_phase_m[k, ref],
                     g.base.carrier_phase_m[k, ref], g.rover.carrier_phase_m[k, j], g.base.carrier_phase_m[k, j], *args,
@@ -724,13 +747,10 @@ class GraphBuilder:
                 if opt.dd_code:
                     code = (g.rover.pseudorange_m[k, ref], g.base.pseudorange_m[k, ref], g.rover.pseudorange_m[k, j],
                             g.base.pseudorange_m[k, j])
-                    if atm:
-                        graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), K.G(k, j), *code, *args,
-                                                              s.gps_lever_arm_b_m, sig_code, r_ant,
-                                                              opt.pseudorange_huber_k))
-                    else:
-                        graph.add(fgnss.dd_pseudorange(K.X(k), *code, *args, s.gps_lever_arm_b_m, sig_code, r_ant,
-                                                       opt.pseudorange_huber_k))
+                    bias_j = K.G(k, j) if atm else K.Z(k)
+                    graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), bias_j, *code, *args,
+                                                          s.gps_lever_arm_b_m, sig_code, r_ant,
+                                                          opt.pseudorange_huber_k))
         self.prev_ids = ids.copy()
 
     def _cycle_slips(self, k, r_ant, ids):
