@@ -131,6 +131,15 @@ def white_equivalent_sigma(sigma, correlation_time_s, interval_s):
     return float(sigma * np.sqrt((1.0 + rho) / (1.0 - rho)))
 
 
+#: Prior sigma (m) of a tracking arc's single-difference ambiguity (cpgps) when double-difference
+#: code measurements carry the code information: a gauge for the part no double difference sees
+#: (a CHOICE, 100 times a single-difference code sigma: information-free, well inside the
+#: solvers' range). A prior at the arc's first code-minus-carrier with one epoch's code sigma
+#: would count that epoch's code twice and take its ionosphere (code minus carrier is 2 I off)
+#: as independent of the ionosphere states. Used by the EKF and the graph.
+AMBIGUITY_GAUGE_SIGMA_M = 100.0
+
+
 def code_sigma_m(spec, differential):
     """Per-epoch sigma (m) of the pseudorange noise an estimator should assume (white equivalent
     of the rover code noise; with the station's white code noise when ``differential``)."""

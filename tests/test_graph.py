@@ -267,3 +267,17 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
         cov = sig[kind] ** 2 * (np.eye(len(J)) + np.ones((len(J), len(J))))
         want += J.T @ np.linalg.solve(cov, J)
     np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])
+def test_at_the_last_epoch_the_smoother_and_the_ekf_know_the_same(scenario, receiver):
+    """At a mission's last epoch a filter and a smoother of the same model hold the same
+    information, so the EKF's position covariance there must equal the batch smoother's (10 s
+    mission, seed 3, 0.1 %; measured 1e-5 relative). Fails when the two models part: the EKF's
+    cpgps ambiguity prior at one epoch's code sigma, or the graph's double differences without
+    the shared reference noise, put the variances 1.8 and 2.2 times apart (both checked)."""
+    m, _, _ = simulate(scenario.truncated(10.0), receiver, 3)
+    e = ekf.run(m)
+    b = graph.batch(m, init=e)
+    np.testing.assert_allclose(e.position_cov_n_m2[-1], b.position_cov_n_m2[-1], rtol=1e-3,
+                               atol=1e-3 * np.max(np.abs(b.position_cov_n_m2[-1])))

@@ -63,6 +63,7 @@ from fgsar.attitude import cross
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.measurements import (
+    AMBIGUITY_GAUGE_SIGMA_M,
     code_sigma_m,
     double_difference_matrix,
     elevation,
@@ -549,7 +550,7 @@ class _Filter:
             P[r, i, :] = 0.0
             P[r, :, i] = 0.0
             x[r, i] = cmc[r, j]
-            P[r, i, i] = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+            P[r, i, i] = self._new_ambiguity_var()
         self.slips.extend((int(epoch), int(j), int(r)) for r, j in zip(*np.nonzero(slipped)))
         if used.size < 2:  # no double difference (an outage, or one satellite left): coast
             self._slip_prev = None
@@ -651,11 +652,20 @@ class _Filter:
                 i = L.amb.start + j
                 P[:, i, :] = 0.0
                 P[:, :, i] = 0.0
-                s = self.spec
                 if ids[j] > 0:
                     x[:, i] = code_minus_carrier[:, j]  # SD carrier minus SD code
-                P[:, i, i] = s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+                P[:, i, i] = self._new_ambiguity_var()
         self.prev_ids = ids.copy()
+
+    def _new_ambiguity_var(self):
+        """Prior variance (m^2) of a new arc's ambiguity: a gauge when the double-difference code
+        rows carry the code (their first epoch must not count twice, nor the arc start's
+        ionosphere be taken as independent of the ionosphere states); carrier only (the paper's),
+        one epoch's code-minus-carrier."""
+        s = self.spec
+        if self.opt.dd_code:
+            return AMBIGUITY_GAUGE_SIGMA_M**2
+        return s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
 
     # ---------------------------------------------------------------- SAR
     def _sar_update(self, js, nav, x, P):

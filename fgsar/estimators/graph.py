@@ -67,6 +67,7 @@ from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
 from fgsar.measurements import (
+    AMBIGUITY_GAUGE_SIGMA_M,
     code_sigma_m,
     elevation,
     iono_obliquity,
@@ -78,10 +79,6 @@ from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
-#: Prior sigma (m) of a tracking arc's single-difference ambiguity when the double-difference code
-#: factors carry the code information: a gauge for the part no double difference sees (a CHOICE,
-#: 100 times a single-difference code sigma: information-free, well inside the QR's range).
-AMBIGUITY_GAUGE_SIGMA_M = 100.0
 
 
 @dataclass(frozen=True)
