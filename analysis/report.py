@@ -203,11 +203,13 @@ def _tables(rows):
           "epoch p99 (ms)", "states"], cons),
     ]
     if paired:  # a study with the EKF and another estimator
-        tables.append(
-        ("Paired with the EKF on the same runs: RMS error over the EKF's, with the 95 % paired bootstrap "
-         "interval (an interval that holds 1 is a tie on these runs); aircraft 3-D position over the window, "
-         "3-D target after each SAR set",
-         ["receiver", "estimator", "runs", "aircraft position", "target after set 1", "target after set 2"], paired))
+        tables.append((
+            "Paired with the EKF on the same runs: RMS error over the EKF's, with the 95 % paired bootstrap "
+            "interval (an interval that holds 1 is a tie on these runs); aircraft 3-D position over the window, "
+            "3-D target after each SAR set",
+            ["receiver", "estimator", "runs", "aircraft position", "target after set 1", "target after set 2"],
+            paired,
+        ))
     return tables
 
 
