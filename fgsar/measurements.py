@@ -140,6 +140,16 @@ def white_equivalent_sigma(sigma, correlation_time_s, interval_s):
 AMBIGUITY_GAUGE_SIGMA_M = 100.0
 
 
+def new_arc_ambiguity_sigma_m(spec, dd_code):
+    """Prior sigma (m) of a new tracking arc's single-difference ambiguity, started at the arc's
+    code minus carrier: the gauge when double-difference code measurements carry the code
+    (``dd_code``), else one epoch's single-difference code sigma (the carrier-only filter's only
+    code information)."""
+    if dd_code:
+        return AMBIGUITY_GAUGE_SIGMA_M
+    return float(np.hypot(spec.pseudorange_sigma_m, spec.base_pseudorange_sigma_m))
+
+
 def code_sigma_m(spec, differential):
     """Per-epoch sigma (m) of the pseudorange noise an estimator should assume (white equivalent
     of the rover code noise; with the station's white code noise when ``differential``)."""

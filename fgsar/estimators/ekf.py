@@ -63,13 +63,13 @@ from fgsar.attitude import cross
 from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.measurements import (
-    AMBIGUITY_GAUGE_SIGMA_M,
     code_sigma_m,
     double_difference_matrix,
     elevation,
     iono_obliquity,
     level_flight_accel_bias_sigma_mps2,
     maneuver_imu_psd,
+    new_arc_ambiguity_sigma_m,
     pseudorange,
     sar_range,
     sar_range_rate,
@@ -658,14 +658,8 @@ class _Filter:
         self.prev_ids = ids.copy()
 
     def _new_ambiguity_var(self):
-        """Prior variance (m^2) of a new arc's ambiguity: a gauge when the double-difference code
-        rows carry the code (their first epoch must not count twice, nor the arc start's
-        ionosphere be taken as independent of the ionosphere states); carrier only (the paper's),
-        one epoch's code-minus-carrier."""
-        s = self.spec
-        if self.opt.dd_code:
-            return AMBIGUITY_GAUGE_SIGMA_M**2
-        return s.pseudorange_sigma_m**2 + s.base_pseudorange_sigma_m**2
+        """Prior variance (m^2) of a new arc's ambiguity (``measurements.new_arc_ambiguity_sigma_m``)."""
+        return new_arc_ambiguity_sigma_m(self.spec, self.opt.dd_code) ** 2
 
     # ---------------------------------------------------------------- SAR
     def _sar_update(self, js, nav, x, P):

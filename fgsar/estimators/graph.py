@@ -67,12 +67,12 @@ from fgsar.errors import FgsarError
 from fgsar.estimate import Estimate
 from fgsar.estimators import ekf
 from fgsar.measurements import (
-    AMBIGUITY_GAUGE_SIGMA_M,
     code_sigma_m,
     elevation,
     iono_obliquity,
     level_flight_accel_bias_sigma_mps2,
     maneuver_imu_psd,
+    new_arc_ambiguity_sigma_m,
     tropo_mapping,
 )
 from fgsar.mission import Mission, validate_mission
@@ -654,13 +654,17 @@ class GraphBuilder:
         base = g.base_position_e_m
         sig_phase = np.sqrt(2.0) * s.carrier_phase_sigma_m  # single difference: rover and station phases
         sig_code = code_sigma_m(s, True)  # single difference, white equivalent of the correlated code noise
-        sig_code1 = np.hypot(s.pseudorange_sigma_m, s.base_pseudorange_sigma_m)  # one epoch's code
         tie_m = 1e-4
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
         atm = opt.range_bias_states
         new_arcs = []
         slipped = self._cycle_slips(k, r_ant, ids)
+
+        def arc_value(j):  # channel j's arc ambiguity (cycles): new this epoch, or from before
+            key = K.N(int(self.arc[j]))
+            return float((extra if extra.exists(key) else self.values).atDouble(key))
+
         ref = -1
         if used.size >= 2:  # the highest satellite is the double differences' reference
             el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
@@ -676,17 +680,13 @@ class GraphBuilder:
                 self._new(extra, K.N(int(self.arc[j])), sd_cmc / lam)
                 new_arcs.append((int(self.arc[j]), sd_cmc / lam))
             if atm:
-                n0 = float(self.values.atDouble(K.N(int(self.arc[j])))) if not extra.exists(K.N(int(self.arc[j]))) \
-                    else float(extra.atDouble(K.N(int(self.arc[j]))))
                 self._new(extra, K.I(k, j), 0.0)
-                self._new(extra, K.M(k, j), n0)
+                self._new(extra, K.M(k, j), arc_value(j))
                 self._new(extra, K.G(k, j), 0.0)
         if atm:
             self._new(extra, K.W(k), 0.0)
         elif ref >= 0:  # the reference's noise: a carrier bias on its arc, a code bias, a zero slot
-            n_ref = K.N(int(self.arc[ref]))
-            self._new(extra, K.M(k, ref), float(extra.atDouble(n_ref)) if extra.exists(n_ref)
-                      else float(self.values.atDouble(n_ref)))
+            self._new(extra, K.M(k, ref), arc_value(ref))
             if opt.dd_code:
                 self._new(extra, K.G(k, ref), 0.0)
                 self._new(extra, K.Z(k), 0.0)
@@ -700,7 +700,7 @@ class GraphBuilder:
         # is 2 I off) as independent of the ionosphere variables: measured 2026-12-16, cpgps
         # batch position NEES over 30 runs of 650 s (seeds 1-30) 3.57 -> 3.24. Carrier only
         # (dd_code off, the paper's): the code-minus-carrier prior is the code information.
-        sig_n = (AMBIGUITY_GAUGE_SIGMA_M if opt.dd_code else sig_code1) / lam
+        sig_n = new_arc_ambiguity_sigma_m(s, opt.dd_code) / lam
         for a, n0 in new_arcs:
             graph.add(linear.prior(K.N(a), [n0], [sig_n], at))
         if atm:
