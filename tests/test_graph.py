@@ -117,6 +117,26 @@ def test_fixed_lag_runs_and_agrees_with_isam2_online(scenario):
     assert e_fl < 1.5 * e_on + 0.05
 
 
+def test_fixed_lag_keeps_a_satellites_range_error_while_it_is_out_of_view(scenario):
+    """A satellite out of view for longer than the lag comes back with its range error (the
+    window holds its last variable, as the EKF holds its state): the same data give the fixed-lag
+    smoother iSAM2's online answer (sgps, 120 s, seed 43, channel 0 empty for 40 s against a 20 s
+    lag; 1 cm). Dropping the variable with the window restarted the error and put the two 1.8 m
+    apart on this mission (checked); on the U-2 mission after the satellite changes at 325-351 s, 0.65 m."""
+    import copy
+
+    m, _, _ = simulate(scenario.truncated(120.0), "sgps", 43)
+    m = copy.deepcopy(m)
+    gap = slice(30, 70)  # epochs (1 s apart)
+    m.gnss.sv_id[gap, 0] = 0
+    for arr in (m.gnss.rover.pseudorange_m, m.gnss.rover.carrier_phase_m, m.gnss.rover.sv_position_e_m):
+        arr[gap, 0] = np.nan
+    fl = graph.fixed_lag(m, graph.GraphOptions(lag_s=20.0))
+    on, _ = graph.isam2(m)
+    assert np.max(np.linalg.norm(fl.position_e_m - on.position_e_m, axis=1)) < 0.01
+    assert np.max(np.abs(fl.target_position_e_m[-1] - on.target_position_e_m[-1])) < 0.01
+
+
 def test_a_satellite_keeps_its_range_error_when_it_changes_channel(scenario):
     """As the EKF's: the range-error variables chain per satellite, so the same data with two
     satellites in each other's channel from epoch 30 on give the same batch solution."""

@@ -79,6 +79,10 @@ from fgsar.mission import Mission, validate_mission
 
 C_MPS = fgnss.C_MPS
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
+#: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
+#: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
+#: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
+FIXED_LAG_HOLD_TAUS = 3.0
 
 
 @dataclass(frozen=True)
@@ -248,9 +252,9 @@ class GraphBuilder:
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
-        # error): satellite id -> (last epoch, channel, budget variance). A gap longer than
-        # ``link_horizon_s`` starts the chain again (the fixed-lag smoother sets its lag: the
-        # old variable is gone from its window).
+        # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
+        # longer than ``link_horizon_s`` starts the chain again (the fixed-lag smoother holds a
+        # satellite's last variable in its window that long, see ``held_range_errors``).
         self.sat_last = {}
         self.link_horizon_s = np.inf
         self.arc = np.zeros(m, dtype=int)
@@ -584,11 +588,16 @@ class GraphBuilder:
         if last is None or self.t[k] - self.t[last[0]] > self.link_horizon_s:
             graph.add(linear.prior(key(k, j), [0.0], [sigma], at))
         else:
-            kl, jl, sig2_last = last
-            graph.add(linear.gauss_markov(key(kl, jl), key(k, j), self.t[k] - self.t[kl],
+            kl, _jl, sig2_last, key_last = last
+            graph.add(linear.gauss_markov(key_last, key(k, j), self.t[k] - self.t[kl],
                                           self.s.pseudorange_correlation_time_s, sigma, at=at,
                                           scale=float(np.sqrt(sig2 / sig2_last))))
-        self.sat_last[sat] = (k, j, float(sig2))
+        self.sat_last[sat] = (k, j, float(sig2), key(k, j))
+
+    def held_range_errors(self, k):
+        """Keys of the satellites' last range-error variables a chain may still link to after
+        epoch k (a satellite out of view for less than ``link_horizon_s``)."""
+        return [key for kl, _j, _s2, key in self.sat_last.values() if self.t[k] - self.t[kl] <= self.link_horizon_s]
 
     def _pseudoranges(self, k, r_ant, graph, extra):
         s, g, opt = self.s, self.m.gnss, self.opt
@@ -1267,8 +1276,11 @@ class _Tracker:
         self.nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
         if fixed_lag:
             self.solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
-            # A range-error chain may not reach back to a variable the window has dropped.
-            builder.link_horizon_s = options.lag_s - 1e-6
+            # A satellite out of view keeps its last range-error variable in the window (as the
+            # EKF keeps its state), so its error comes back with it, for as long as the error is
+            # still correlated: FIXED_LAG_HOLD_TAUS correlation times. One variable per
+            # satellite at most, so the window stays bounded.
+            builder.link_horizon_s = FIXED_LAG_HOLD_TAUS * builder.s.pseudorange_correlation_time_s
         else:
             self.solver = gtsam.ISAM2(_isam2_params(options))
         self.persistent = [K.S(), K.Q()] + [K.T(t) for t in self.tids]
@@ -1291,7 +1303,7 @@ class _Tracker:
             if self.fixed_lag:
                 # Variables that live on (target, SAR biases, the bias segment, the
                 # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
-                keep = self.persistent + [K.B(int(b.seg[k]))]
+                keep = self.persistent + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
                 if b.m.receiver == "cpgps":
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
