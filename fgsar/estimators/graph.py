@@ -118,15 +118,17 @@ class GraphOptions:
     relin_target_m: float = 10.0
     #: iSAM2 wildfire threshold for updating old variables' deltas (a CHOICE: effectively off.
     #: The online answer reads the newest keyframe and bias, which sit in the re-eliminated
-    #: top of the tree and are exact; the target and the smoothed answer use a full
-    #: back-substitution. With GTSAM's 0.001 the update of old deltas grew with the mission:
+    #: top of the tree and are exact; the target is re-eliminated into the root at its
+    #: refreshes (``target_every``), and the smoothed answer uses a full back-substitution.
+    #: With GTSAM's 0.001 the update of old deltas grew with the mission:
     #: 21 ms an epoch at 555 epochs against 6.5 ms.)
     wildfire: float = 1e6
     #: Online estimators: epochs between refreshes of the target estimate and covariance
-    #: (a CHOICE: a refresh costs a full back-substitution and a marginal deep in the
-    #: incremental tree, 1.5 s at 1,200 epochs (measured); always refreshed at each SAR look,
-    #: the epoch after it, and the last epoch; keeping the target at the root of the tree
-    #: instead made every update 20 times slower, measured).
+    #: (a CHOICE: iSAM2 re-eliminates the targets into the root of the tree at a refresh, at a
+    #: cost that grows with the epochs since the last one, not with the mission; always
+    #: refreshed at each SAR look, the epoch after it, and the last epoch. Keeping the target
+    #: at the root at every epoch made every update 20 times slower, measured; a marginal deep
+    #: in the tree instead, as until 2026-12-16, cost 0.6 s at 1,200 epochs and grew.)
     target_every: int = 100
     #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
     #: evaluated at a guess of the trajectory; when the solution is farther than these from
@@ -1292,7 +1294,7 @@ class _Tracker:
 
     def process(self, k):
         """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
-        b, solver, opt = self.b, self.solver, self.opt
+        b, solver = self.b, self.solver
         t0 = time.perf_counter()
         if k == 0:
             graph, vals = b.first(self.nav)
@@ -1308,6 +1310,14 @@ class _Tracker:
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
+            elif k > 0 and self.tids and self._target_fresh(k):
+                # Re-eliminate the targets last, into the root of the tree: the clique of a target
+                # sinks by one level an epoch after its last re-elimination, and its marginal and
+                # an exact estimate cost that depth (at 1,200 s 0.6 s a refresh, growing with the
+                # mission, measured); re-eliminated at each refresh, it is never deeper than the
+                # epochs since the last one.
+                res = solver.update(graph, vals, self._targets_to_root(vals))
+                self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
             else:
                 res = solver.update(graph, vals)
                 if k > 0:
@@ -1330,14 +1340,17 @@ class _Tracker:
             "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
         }
         # The target moves with every epoch's data (through its correlation with the aircraft
-        # at the looks); its marginal is costly in the incremental tree, so it is refreshed at
-        # each look and every ``target_every`` epochs, and carried between.
-        fresh = (self.last_target is None or k in b.sar_at or (k - 1) in b.sar_at or k % opt.target_every == 0
-                 or k == b.n_final - 1)
-        if fresh and self.tids:
-            best = (solver.getISAM2() if self.fixed_lag else solver).calculateBestEstimate()
-            self.last_target = (np.array([best.atPoint3(K.T(t)) for t in self.tids]),
-                                np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
+        # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
+        # carried between. iSAM2 re-eliminated it at the root in this update, so its delta is
+        # current (an update re-eliminates the root, and a fix's update after it the root's
+        # path); the fixed-lag smoother's tree cannot be told so, and takes a full solve.
+        if self._target_fresh(k) and self.tids:
+            if self.fixed_lag or k == 0:
+                best = (solver.getISAM2() if self.fixed_lag else solver).calculateBestEstimate()
+                pos = [best.atPoint3(K.T(t)) for t in self.tids]
+            else:
+                pos = [solver.calculateEstimatePoint3(K.T(t)) for t in self.tids]
+            self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
         out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
@@ -1348,6 +1361,27 @@ class _Tracker:
                                           else np.full(width, np.nan))
         out["compute_time_s"] = time.perf_counter() - t0
         return out
+
+    def _target_fresh(self, k):
+        b = self.b
+        return (self.last_target is None or k in b.sar_at or (k - 1) in b.sar_at or k % self.opt.target_every == 0
+                or k == b.n_final - 1)
+
+    def _targets_to_root(self, vals):
+        """iSAM2 update parameters that re-eliminate the targets after this epoch's new variables
+        (constraining all the new factors' variables last instead, as iSAM2's default ordering
+        does, ran out of memory on a 300 s mission: measured)."""
+        p = gtsam.ISAM2UpdateParams()
+        groups = gtsam.KeyGroupMap()
+        for key in vals.keys():  # the new variables last...
+            groups.insert2(key, 1)
+        reelim = gtsam.KeyList()
+        for t in self.tids:  # ...but for the targets
+            groups.insert2(K.T(t), 2)
+            reelim.push_back(K.T(t))
+        p.constrainedKeys = groups
+        p.extraReelimKeys = reelim
+        return p
 
     def _fix(self, k):
         """Try LAMBDA on the tracked arcs every ``fix_every`` epochs while some are float."""
