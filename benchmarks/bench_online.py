@@ -20,8 +20,10 @@ were computed:
   below 1, ``worse`` when the lower bound is above 1. The tighter 2 % margin is reported beside it.
   All six must pass.
 
-``--quick``: 3 runs per receiver of 160 s (set 1 only), a smoke run of the code path; its verdicts
-mean nothing.
+``--quick``: 3 runs per receiver, a smoke run of the code path; its verdicts mean nothing.
+
+The runs are kept in ``<temp>/fgsar-bench-online[-quick]`` (a study directory: a run that is
+stopped resumes there, keeping the runs already computed); delete it to start afresh.
 """
 
 from __future__ import annotations
@@ -53,24 +55,24 @@ def run(quick=False):
     from analysis.report import summarize
     from fgsar import montecarlo
 
-    runs, duration_s = (3, 160.0) if quick else (RUNS, DURATION_S)
+    runs, duration_s = (3, DURATION_S) if quick else (RUNS, DURATION_S)
     seeds = tuple(range(SEED0, SEED0 + runs))
-    with tempfile.TemporaryDirectory() as tmp:
-        st = montecarlo.Study(scenario=str(SCENARIO), out_dir=tmp, receivers=montecarlo.RECEIVERS,
-                              estimators=("ekf", "isam2"), seeds=seeds, duration_s=duration_s)
-        t0 = time.perf_counter()
-        done, failed = montecarlo.run_study(st)
-        wall = time.perf_counter() - t0
-        if failed:
-            raise RuntimeError(f"online benchmark: {len(failed)} runs failed: {failed[:3]}")
-        rows, _meta, _runs, _failures = summarize(tmp)
+    out = Path(tempfile.gettempdir()) / ("fgsar-bench-online" + ("-quick" if quick else ""))
+    st = montecarlo.Study(scenario=str(SCENARIO), out_dir=str(out), receivers=montecarlo.RECEIVERS,
+                          estimators=("ekf", "isam2"), seeds=seeds, duration_s=duration_s)
+    t0 = time.perf_counter()
+    done, failed = montecarlo.run_study(st)
+    wall = time.perf_counter() - t0
+    if failed:
+        raise RuntimeError(f"online benchmark: {len(failed)} runs failed: {failed[:3]}")
+    rows, _meta, _runs, _failures = summarize(out)
     cases, all_pass = [], True
     for receiver, ests in rows.items():
         paired = ests["isam2"]["paired"]
         for key in ("target_set1", "target_set2"):
             if key not in paired:
                 continue
-            ratio, lo, hi = paired[key]
+            ratio, lo, hi = (float(x) for x in paired[key])
             ok = hi <= MARGIN
             all_pass &= ok
             cases.append({"case": f"{receiver}: iSAM2 online / EKF, RMS 3-D target after {key[-4:]} "
@@ -78,13 +80,13 @@ def run(quick=False):
                           "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                           "ratio": ratio, "ci95": [lo, hi], "margin": MARGIN, "pass": bool(ok),
                           "verdict": _verdict(lo, hi, MARGIN), "verdict_2pct": _verdict(lo, hi, TIGHT_MARGIN),
-                          **{f"{name}_target_rms_ft": ests[name].get(rms_key) for name in ("ekf", "isam2")
+                          **{f"{name}_target_rms_ft": float(ests[name][rms_key]) for name in ("ekf", "isam2")
                              for rms_key in [RMS_KEYS[key]] if rms_key in ests[name]}})
-        pos = paired["position"]
+        pos = [float(x) for x in paired["position"]]
         cases.append({"case": f"{receiver}: iSAM2 online / EKF, RMS 3-D aircraft position over the window",
                       "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                       "ratio": pos[0], "ci95": [pos[1], pos[2]], "verdict": _verdict(pos[1], pos[2], MARGIN)})
-    cases.append({"case": f"study wall time ({len(done)} runs, 2 estimators, {duration_s:.0f} s)", "median_s": wall,
+    cases.append({"case": f"study wall time ({len(done)} runs computed now, 2 estimators, {duration_s:.0f} s)", "median_s": wall,
                   "min_s": wall, "max_s": wall, "all_pass": bool(all_pass) if not quick else None})
     return write("online" + ("-quick" if quick else ""), cases,
                  f"Pre-registered (see the module docstring): seeds {seeds[0]}-{seeds[-1]}, {runs} runs per receiver, "
