@@ -55,7 +55,7 @@ def run(quick=False):
     from analysis.report import summarize
     from fgsar import montecarlo
 
-    runs, duration_s = (3, DURATION_S) if quick else (RUNS, DURATION_S)
+    runs, duration_s = 3 if quick else RUNS, DURATION_S
     seeds = tuple(range(SEED0, SEED0 + runs))
     out = Path(tempfile.gettempdir()) / ("fgsar-bench-online" + ("-quick" if quick else ""))
     st = montecarlo.Study(scenario=str(SCENARIO), out_dir=str(out), receivers=montecarlo.RECEIVERS,
@@ -73,6 +73,7 @@ def run(quick=False):
             if key not in paired:
                 continue
             ratio, lo, hi = (float(x) for x in paired[key])
+            rms_key = RMS_KEYS[key]
             ok = hi <= MARGIN
             all_pass &= ok
             cases.append({"case": f"{receiver}: iSAM2 online / EKF, RMS 3-D target after {key[-4:]} "
@@ -80,8 +81,7 @@ def run(quick=False):
                           "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                           "ratio": ratio, "ci95": [lo, hi], "margin": MARGIN, "pass": bool(ok),
                           "verdict": _verdict(lo, hi, MARGIN), "verdict_2pct": _verdict(lo, hi, TIGHT_MARGIN),
-                          **{f"{name}_target_rms_ft": float(ests[name][rms_key]) for name in ("ekf", "isam2")
-                             for rms_key in [RMS_KEYS[key]] if rms_key in ests[name]}})
+                          **{f"{name}_target_rms_ft": float(ests[name][rms_key]) for name in ("ekf", "isam2")}})
         pos = [float(x) for x in paired["position"]]
         cases.append({"case": f"{receiver}: iSAM2 online / EKF, RMS 3-D aircraft position over the window",
                       "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),

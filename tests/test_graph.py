@@ -123,10 +123,7 @@ def test_fixed_lag_keeps_a_satellites_range_error_while_it_is_out_of_view(scenar
     smoother iSAM2's online answer (sgps, 120 s, seed 43, channel 0 empty for 40 s against a 20 s
     lag; 1 cm). Dropping the variable with the window restarted the error and put the two 1.8 m
     apart on this mission (checked); on the U-2 mission after the satellite changes at 325-351 s, 0.65 m."""
-    import copy
-
     m, _, _ = simulate(scenario.truncated(120.0), "sgps", 43)
-    m = copy.deepcopy(m)
     gap = slice(30, 70)  # epochs (1 s apart)
     m.gnss.sv_id[gap, 0] = 0
     for arr in (m.gnss.rover.pseudorange_m, m.gnss.rover.carrier_phase_m, m.gnss.rover.sv_position_e_m):

@@ -1310,16 +1310,16 @@ class _Tracker:
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
-            elif k > 0 and self.tids and self._target_fresh(k):
-                # Re-eliminate the targets last, into the root of the tree: the clique of a target
-                # sinks by one level an epoch after its last re-elimination, and its marginal and
-                # an exact estimate cost that depth (at 1,200 s 0.6 s a refresh, growing with the
-                # mission, measured); re-eliminated at each refresh, it is never deeper than the
-                # epochs since the last one.
-                res = solver.update(graph, vals, self._targets_to_root(vals))
-                self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
             else:
-                res = solver.update(graph, vals)
+                # At a target refresh, re-eliminate the targets last, into the root of the tree:
+                # the clique of a target sinks by one level an epoch after its last
+                # re-elimination, and its marginal and an exact estimate cost that depth (at
+                # 1,200 s 0.6 s a refresh, growing with the mission, measured); re-eliminated at
+                # each refresh, it is never deeper than the epochs since the last one.
+                if k > 0 and self.tids and self._target_fresh(k):
+                    res = solver.update(graph, vals, self._targets_to_root(vals))
+                else:
+                    res = solver.update(graph, vals)
                 if k > 0:
                     self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
         except RuntimeError as err:
