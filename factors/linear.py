@@ -186,6 +186,46 @@ def row_factor(terms, b, sigma, at):
     return gtsam.LinearContainerFactor(rest.at(0), at)
 
 
+def block_factor(terms, b, at):
+    """``sum_i A_i dx_i - b ~ N(0, I)`` (whitened) on any number of variables of any kind,
+    linearized at ``at`` (``dx_i`` the tangent-space delta of variable i at its value in ``at``).
+
+    Three or fewer variables: one ``JacobianFactor``. More: as :func:`row_factor`, a chain of
+    auxiliary vectors (one per row block) eliminated at once, so that the marginal on the
+    variables is exactly the given rows (tested).
+    """
+    mats = [np.atleast_2d(np.asarray(a, dtype=float)) for _, a in terms]
+    keys = [k for k, _ in terms]
+    b = np.atleast_1d(np.asarray(b, dtype=float))
+    m = b.size
+    unit = gtsam.noiseModel.Unit.Create(m)
+    if len(terms) == 1:
+        jf = gtsam.JacobianFactor(keys[0], mats[0], b, unit)
+    elif len(terms) == 2:
+        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], b, unit)
+    elif len(terms) == 3:
+        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], keys[2], mats[2], b, unit)
+    else:
+        n_mid = len(terms) - 4
+        rows = 2 + n_mid
+        w = np.sqrt(rows)
+        eye = np.eye(m) * w
+        aux = [gtsam.symbol("@", 1000 + i) for i in range(1 + n_mid)]
+        gfg = gtsam.GaussianFactorGraph()
+        gfg.add(gtsam.JacobianFactor(aux[0], eye, keys[0], -mats[0] * w, keys[1], -mats[1] * w, np.zeros(m), unit))
+        for i in range(n_mid):
+            gfg.add(gtsam.JacobianFactor(aux[i + 1], eye, aux[i], -eye, keys[2 + i], -mats[2 + i] * w, np.zeros(m), unit))
+        gfg.add(gtsam.JacobianFactor(aux[-1], eye, keys[-2], mats[-2] * w, keys[-1], mats[-1] * w, b * w, unit))
+        order = gtsam.Ordering()
+        for u in aux:
+            order.push_back(u)
+        _, rest = gfg.eliminatePartialSequential(order)
+        if rest.size() != 1:  # pragma: no cover - one factor on the original variables remains by construction
+            raise RuntimeError("block_factor: elimination left more than one factor")
+        jf = rest.at(0)
+    return gtsam.LinearContainerFactor(jf, at)
+
+
 def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None):
     """Exact two-state clock step ``[b, d]_j = F [b, d]_i + w``, ``w ~ N(0, Q)``.
 

@@ -93,6 +93,85 @@ def sar_range_rate(r_a_e, v_a_e, r_t_e, range_rate_bias_mps):
     return rdot + range_rate_bias_mps, d_ra, u, -d_ra
 
 
+#: Unit of the SAR scale-error variables (propagation speed dC, frequency dF): parts per million,
+#: so that their columns in the information matrix are of the order of the others.
+SAR_SCALE_UNIT = 1e-6
+
+
+def sar_bias_rows(rho_m, rhod_mps, bias, full=True):
+    """The SAR collection model on top of the geometric range and range rate.
+
+    ``full``: ``bias = [dr_CL (m), dC (ppm), dr_D (m/s), dF (ppm)]`` and the paper's truth model
+    ``r = rho (1 + dC) + dr_CL``, ``rdot = rhod (1 + dC + dF) + dr_D``; else ``bias = [b_r (m),
+    b_rr (m/s)]`` (the paper's filter) and ``r = rho + b_r``, ``rdot = rhod + b_rr``.
+
+    Parameters
+    ----------
+    rho_m, rhod_mps : (...)  geometric range and range rate
+    bias : (..., 4) or (..., 2)
+
+    Returns
+    -------
+    h : (..., 2)  predicted range and range rate
+    g_r, g_rr : (...)  d h_range / d rho and d h_rate / d rhod (the scale factors)
+    H_bias : (..., 2, nb)  d h / d bias
+    """
+    rho, rhod = np.asarray(rho_m, float), np.asarray(rhod_mps, float)
+    b = np.asarray(bias, float)
+    shape = np.broadcast_shapes(rho.shape, b.shape[:-1])
+    rho, rhod = np.broadcast_to(rho, shape), np.broadcast_to(rhod, shape)
+    if full:
+        g_r = 1.0 + SAR_SCALE_UNIT * b[..., 1]
+        g_rr = 1.0 + SAR_SCALE_UNIT * (b[..., 1] + b[..., 3])
+        h = np.stack([rho * g_r + b[..., 0], rhod * g_rr + b[..., 2]], -1)
+        H = np.zeros(shape + (2, 4))
+        H[..., 0, 0] = 1.0
+        H[..., 0, 1] = SAR_SCALE_UNIT * rho
+        H[..., 1, 1] = SAR_SCALE_UNIT * rhod
+        H[..., 1, 2] = 1.0
+        H[..., 1, 3] = SAR_SCALE_UNIT * rhod
+        return h, np.broadcast_to(g_r, shape), np.broadcast_to(g_rr, shape), H
+    h = np.stack([rho + b[..., 0], rhod + b[..., 1]], -1)
+    H = np.zeros(shape + (2, 2))
+    H[..., 0, 0] = H[..., 1, 1] = 1.0
+    return h, np.ones(shape), np.ones(shape), H
+
+
+def sar_bias_prior_var(spec, rho_m, rhod_mps, full=True):
+    """Prior variances of a collection's SAR bias variables (see :func:`sar_bias_rows`), (..., nb).
+
+    ``full``: the paper's four random biases (dC, dF in ppm^2). Lumped: the variance of
+    ``dr_CL + rho dC`` and ``dr_D + rhod (dC + dF)`` at the collection's first sample.
+    """
+    rho, rhod = np.asarray(rho_m, float), np.asarray(rhod_mps, float)
+    if full:
+        v = np.array([spec.sar_range_bias_sigma_m**2, (spec.sar_propagation_speed_sigma / SAR_SCALE_UNIT) ** 2,
+                      spec.sar_range_rate_bias_sigma_mps**2, (spec.sar_frequency_sigma / SAR_SCALE_UNIT) ** 2])
+        return np.broadcast_to(v, rho.shape + (4,)).copy()
+    return np.stack([spec.sar_range_bias_sigma_m**2 + (rho * spec.sar_propagation_speed_sigma) ** 2,
+                     spec.sar_range_rate_bias_sigma_mps**2
+                     + rhod**2 * (spec.sar_propagation_speed_sigma**2 + spec.sar_frequency_sigma**2)], -1)
+
+
+def target_height(r_t_e):
+    """Height above the WGS-84 ellipsoid of points (..., 3) and its gradient (the ellipsoid's
+    upward normal, (..., 3)): the model of the terrain-height constraint."""
+    lla = earth.ecef_to_geodetic(r_t_e)
+    c_en = earth.ned_to_ecef_matrix(lla[..., 0], lla[..., 1])
+    return lla[..., 2], -c_en[..., :, 2]
+
+
+def terrain_height(targets, j):
+    """``(height_m, sigma_m)`` of the terrain map at target ``j`` of a Mission's ``TargetPriors``,
+    or None when the Mission gives none there."""
+    if targets.terrain_height_m is None:
+        return None
+    sig = float(targets.terrain_height_sigma_m[j])
+    if not np.isfinite(sig):
+        return None
+    return float(targets.terrain_height_m[j]), sig
+
+
 def elevation(r_rx_e, r_sv_e):
     """Elevation (rad) of satellites (..., m, 3) seen from receivers (..., 3)."""
     lla = earth.ecef_to_geodetic(r_rx_e)

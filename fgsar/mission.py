@@ -79,21 +79,41 @@ class GnssData:
 
 @dataclass
 class SarData:
-    """SAR measurements: time_s, target_id (int), range_m, range_rate_mps, all (k,)."""
+    """SAR measurements: time_s, target_id (int), range_m, range_rate_mps, all (k,).
+
+    collection_id (k,) int, optional: the collection (measurement set) each sample belongs to;
+    the SAR's random biases are held over a collection and independent between collections.
+    Absent: all samples are one collection (biases held over the mission).
+    """
 
     time_s: np.ndarray
     target_id: np.ndarray
     range_m: np.ndarray
     range_rate_mps: np.ndarray
+    collection_id: np.ndarray | None = None
+
+    def collections(self) -> np.ndarray:
+        """The collection of each sample, (k,) int (zeros when the file gives none)."""
+        if self.collection_id is None:
+            return np.zeros(self.time_s.size, dtype=np.int64)
+        return np.asarray(self.collection_id, dtype=np.int64)
 
 
 @dataclass
 class TargetPriors:
-    """Prior knowledge of the targets: id (T,), position_e_m (T, 3), covariance_e_m2 (T, 3, 3)."""
+    """Prior knowledge of the targets: id (T,), position_e_m (T, 3), covariance_e_m2 (T, 3, 3).
+
+    Optional, (T,): terrain_height_m, the height above the WGS-84 ellipsoid that a terrain map
+    (DTED-class) gives at the target, and terrain_height_sigma_m its 1-sigma error; NaN for a
+    target the map does not cover. The estimators use it only when asked
+    (``height_constraint``).
+    """
 
     target_id: np.ndarray
     position_e_m: np.ndarray
     covariance_e_m2: np.ndarray
+    terrain_height_m: np.ndarray | None = None
+    terrain_height_sigma_m: np.ndarray | None = None
 
 
 @dataclass
@@ -490,6 +510,14 @@ def validate_mission(m: Mission, where: str = "mission"):
         _times(where, "/sar/time_s", s.time_s) if k > 1 else _finite(where, "/sar/time_s", s.time_s)
     for name in ("target_id", "range_m", "range_rate_mps"):
         _shape(where, f"/sar/{name}", getattr(s, name), (k,))
+    if s.collection_id is not None:
+        _shape(where, "/sar/collection_id", s.collection_id, (k,))
+        _check(np.asarray(s.collection_id).dtype.kind in "iu" and np.all(np.asarray(s.collection_id) >= 0), where,
+               "/sar/collection_id", "expected non-negative whole numbers")
+        cid = np.asarray(s.collection_id)
+        for c in np.unique(cid):
+            if np.unique(s.target_id[cid == c]).size > 1:
+                raise FgsarError(f"{where}: /sar/collection_id: collection {int(c)} holds samples of more than one target")
     _finite(where, "/sar/range_m", s.range_m)
     _finite(where, "/sar/range_rate_mps", s.range_rate_mps)
     _within(where, "/sar/range_m", s.range_m, 0.0, MAX_SAR_RANGE_M, "slant range (m)")
@@ -505,6 +533,16 @@ def validate_mission(m: Mission, where: str = "mission"):
         c = tp.covariance_e_m2[j]
         if not (np.allclose(c, c.T, rtol=0.0, atol=1e-9 * np.abs(c).max()) and np.all(np.linalg.eigvalsh(0.5 * (c + c.T)) > 0.0)):
             raise FgsarError(f"{where}: /targets/covariance_e_m2: record {j} is not a symmetric positive-definite matrix")
+    if (tp.terrain_height_m is None) != (tp.terrain_height_sigma_m is None):
+        raise FgsarError(f"{where}: /targets/terrain_height_m: give it together with /targets/terrain_height_sigma_m")
+    if tp.terrain_height_m is not None:
+        _shape(where, "/targets/terrain_height_m", tp.terrain_height_m, (nt,))
+        _shape(where, "/targets/terrain_height_sigma_m", tp.terrain_height_sigma_m, (nt,))
+        given = np.isfinite(tp.terrain_height_sigma_m)
+        _check(np.array_equal(given, np.isfinite(tp.terrain_height_m)), where, "/targets/terrain_height_m",
+               "NaN exactly where terrain_height_sigma_m is NaN")
+        _within(where, "/targets/terrain_height_m", tp.terrain_height_m[given], -1.0e3, 1.0e4, "height (m)")
+        _within(where, "/targets/terrain_height_sigma_m", tp.terrain_height_sigma_m[given], 1e-3, 1e3, "sigma (m)")
     unknown = ~np.isin(s.target_id, tp.target_id)
     if np.any(unknown):
         j = int(np.argmax(unknown))

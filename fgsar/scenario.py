@@ -122,21 +122,31 @@ class GpsConfig:
 
 @dataclass(frozen=True)
 class Target:
-    """A ground target: true position (truth) and the prior sigma per NED axis."""
+    """A ground target: true position (truth), the prior sigma per NED axis and, when the
+    scenario gives one, the 1-sigma error of the terrain height a map provides at the target
+    (a DTED-class elevation model; None: no terrain height in the Mission)."""
 
     target_id: int
     lla: tuple
     prior_sigma_m: float
+    terrain_sigma_m: float | None = None
 
 
 @dataclass(frozen=True)
 class Look:
-    """A SAR measurement set: ``count`` looks ``interval_s`` apart from ``time_s``."""
+    """A SAR collection: ``count`` range / range-rate samples ``interval_s`` apart from ``time_s``
+    (``[[sar.collection]]``: ``start_s``, ``dwell_s``, ``rate_hz``; ``[[sar.look]]``: ``time_s``,
+    ``count``, ``interval_s``). The SAR's random biases are held over a collection and drawn
+    afresh for the next (``fgsar.sensors.sar``)."""
 
     target_id: int
     time_s: float
     count: int = 1
     interval_s: float = 1.0
+
+    @property
+    def dwell_s(self) -> float:
+        return (self.count - 1) * self.interval_s
 
 
 @dataclass(frozen=True)
@@ -409,6 +419,12 @@ def _gps(t: Table) -> GpsConfig:
     return GpsConfig(errors, rate, mask, channels, start, base_lla, lever, tuple(outages))
 
 
+#: Bounds of a SAR collection (a CHOICE: 100 Hz, the IMU rate, is beyond any SAR measurement
+#: rate a target track needs; 100,000 samples bound the work of one collection).
+MIN_SAR_INTERVAL_S = 0.01
+MAX_SAR_SAMPLES_PER_COLLECTION = 100_000
+
+
 def _sar(t: Table, duration_s) -> SarConfig:
     errors = t.model(SarErrorModel, SAR_KEYS)
     lever = _vector(t, "lever_arm_b", "length", (0.0, 0.0, 0.0))
@@ -422,22 +438,43 @@ def _sar(t: Table, duration_s) -> SarConfig:
                 tt._fail("id", f"target {tid} is defined twice")
             lla = _lla(tt)
             sigma = tt.quantity("prior_sigma", "length", positive=True)
+            terrain = None
+            if tt.has("terrain_sigma", "length"):
+                terrain = tt.quantity("terrain_sigma", "length", positive=True, maximum=1e3)
             tt.finish()
-            targets.append(Target(tid, lla, sigma))
+            targets.append(Target(tid, lla, sigma, terrain))
     ids = {x.target_id for x in targets}
+    def target_of(lt):
+        tid = lt.raw("target")
+        if tid not in ids:
+            lt._fail("target", f"look at undefined target {tid!r} (defined: {sorted(ids)})")
+        return tid
+
+    def add(lt, tid, time_s, count, interval):
+        if count > MAX_SAR_SAMPLES_PER_COLLECTION:
+            lt._fail("count" if "count" in lt.data else "rate_hz",
+                     f"{count} samples in one collection; at most {MAX_SAR_SAMPLES_PER_COLLECTION}")
+        if time_s + (count - 1) * interval > duration_s + 1e-9:
+            lt._fail("count" if "count" in lt.data else "dwell_s", "the measurement set runs past the end of the profile")
+        lt.finish()
+        looks.append(Look(tid, time_s, count, interval))
+
     if "look" in t.data:
         for lt in t.array_of_tables("look"):
-            tid = lt.raw("target")
-            if tid not in ids:
-                lt._fail("target", f"look at undefined target {tid!r} (defined: {sorted(ids)})")
+            tid = target_of(lt)
             time_s = lt.quantity("time", "time", minimum=0.0, maximum=duration_s)
             count = lt.raw("count", 1)
             if isinstance(count, bool) or not isinstance(count, int) or count < 1:
                 lt._fail("count", f"expected a positive whole number, got {count!r}")
-            interval = lt.quantity("interval", "time", default=1.0, positive=True)
-            if time_s + (count - 1) * interval > duration_s:
-                lt._fail("count", "the measurement set runs past the end of the profile")
-            lt.finish()
-            looks.append(Look(tid, time_s, count, interval))
+            interval = lt.quantity("interval", "time", default=1.0, positive=True, minimum=MIN_SAR_INTERVAL_S)
+            add(lt, tid, time_s, count, interval)
+    if "collection" in t.data:
+        for lt in t.array_of_tables("collection"):
+            tid = target_of(lt)
+            start = lt.quantity("start", "time", minimum=0.0, maximum=duration_s)
+            dwell = lt.quantity("dwell", "time", minimum=0.0, maximum=duration_s)
+            rate = lt.quantity("rate", "frequency", positive=True, maximum=1.0 / MIN_SAR_INTERVAL_S)
+            count = math.floor(dwell * rate + 1e-9) + 1
+            add(lt, tid, start, count, 1.0 / rate)
     t.finish()
     return SarConfig(errors, lever, tuple(targets), tuple(looks))

@@ -37,7 +37,7 @@ from fgsar.sensors import imu as imu_mod
 from fgsar.sensors import sar as sar_mod
 
 # Append new streams at the end: a stream's index is part of its seed.
-_STREAMS = ("imu", "baro", "clock", "sv", "iono", "tropo", "code", "base", "phase", "ambiguity", "sar", "align", "target", "slip", "outlier")
+_STREAMS = ("imu", "baro", "clock", "sv", "iono", "tropo", "code", "base", "phase", "ambiguity", "sar", "align", "target", "slip", "outlier", "terrain")
 
 
 def _rngs(seed: int):
@@ -222,30 +222,36 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
 
     # ---------------------------------------------------------------- SAR
     s = scenario.sar
-    biases = sar_mod.draw_errors(s.errors, rngs["sar"])
     targets_e = {tg.target_id: earth.geodetic_to_ecef(np.array(tg.lla)) for tg in s.targets}
-    look_t, look_id, skipped = [], [], []
-    for lk in s.looks:
-        for j in range(lk.count):
-            look_t.append(lk.time_s + j * lk.interval_s)
-            look_id.append(lk.target_id)
+    # One draw of the random biases per collection, held over its samples (sensors/sar.py).
+    biases = sar_mod.draw_errors(s.errors, rngs["sar"], len(s.looks))
+    look_t, look_id, look_c, skipped = [], [], [], []
+    for c, lk in enumerate(s.looks):
+        look_t.extend(lk.time_s + np.arange(lk.count) * lk.interval_s)
+        look_id.extend([lk.target_id] * lk.count)
+        look_c.extend([c] * lk.count)
     look_t = np.array(look_t, dtype=float)
     look_id = np.array(look_id, dtype=np.int32)
+    look_c = np.array(look_c, dtype=np.int32)
+    order = np.argsort(look_t, kind="stable")  # collections may interleave (several targets)
+    look_t, look_id, look_c = look_t[order], look_id[order], look_c[order]
     keep = np.ones(look_t.size, bool)
     if look_t.size:
         kin_sar = profile.kinematics(look_t)
         r_sa, v_sa = _antenna(kin_sar, s.lever_arm_b_m)
-        for i in range(look_t.size):
-            why = sar_mod.coverage(s.errors, r_sa[i], kin_sar.C_eb[i], targets_e[int(look_id[i])])
-            if why is not None:
-                keep[i] = False
-                skipped.append(f"SAR look at target {int(look_id[i])} at {look_t[i]:g} s skipped: {why}")
         r_t = np.array([targets_e[int(i)] for i in look_id]).reshape(-1, 3)
+        keep = sar_mod.in_coverage(s.errors, r_sa, kin_sar.C_eb, r_t)
+        for c, lk in enumerate(s.looks):
+            out = (look_c == c) & ~keep
+            if out.any():
+                skipped.append(f"SAR collection {c} (target {lk.target_id}, {lk.time_s:g} s): {int(out.sum())} of "
+                               f"{lk.count} samples outside coverage and skipped (first at "
+                               f"{look_t[out][0]:g} s: {sar_mod.coverage(s.errors, r_sa[out][0], kin_sar.C_eb[out][0], r_t[out][0])})")
         geo_r, geo_rd = sar_mod.geometry(r_sa, v_sa, r_t)
     else:
         geo_r = geo_rd = np.zeros(0)
-    meas_r, meas_rd, v_r, v_rd = sar_mod.measure(s.errors, biases, rngs["sar"], geo_r, geo_rd)
-    sar = SarData(look_t[keep], look_id[keep], meas_r[keep], meas_rd[keep])
+    meas_r, meas_rd, v_r, v_rd = sar_mod.measure(s.errors, biases[look_c], rngs["sar"], geo_r, geo_rd)
+    sar = SarData(look_t[keep], look_id[keep], meas_r[keep], meas_rd[keep], look_c[keep])
 
     # Target priors: truth plus a draw from the prior, per NED axis.
     ids = np.array([tg.target_id for tg in s.targets], dtype=np.int32)
@@ -257,7 +263,16 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         true_pos.append(targets_e[tg.target_id])
         prior_pos.append(targets_e[tg.target_id] + c_en @ err_n)
         prior_cov.append(cov)
-    targets = TargetPriors(ids, np.array(prior_pos).reshape(-1, 3), np.array(prior_cov).reshape(-1, 3, 3))
+    # Terrain heights (a DTED-class map) where the scenario gives their error: the true height
+    # above the ellipsoid plus one draw of the map's error (its own stream, so adding a map
+    # changes no other draw).
+    terrain_h = terrain_sig = None
+    if any(tg.terrain_sigma_m is not None for tg in s.targets):
+        terrain_sig = np.array([np.nan if tg.terrain_sigma_m is None else tg.terrain_sigma_m for tg in s.targets])
+        terrain_h = np.array([tg.lla[2] for tg in s.targets]) + rngs["terrain"].standard_normal(ids.size) * np.nan_to_num(terrain_sig)
+        terrain_h[np.isnan(terrain_sig)] = np.nan
+    targets = TargetPriors(ids, np.array(prior_pos).reshape(-1, 3), np.array(prior_cov).reshape(-1, 3, 3),
+                           terrain_h, terrain_sig)
 
     # ---------------------------------------------------------- alignment
     al = scenario.alignment
@@ -372,7 +387,7 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         base_ephemeris_range_m=pick0(eph_range_b) if differential else None,
         gnss_cycle_slips=np.array([[k, sv + 1, j] for k, sv, j in slips], dtype=np.int64).reshape(-1, 3),
         gnss_outlier_m=pick0(outlier),
-        sar_biases=np.array(biases),
+        sar_biases=np.asarray(biases).reshape(-1, 4),
         sar_range_noise_m=v_r[keep] if np.ndim(v_r) else np.zeros(0),
         sar_range_rate_noise_mps=v_rd[keep] if np.ndim(v_rd) else np.zeros(0),
         sar_geometric_range_m=geo_r[keep],

@@ -143,26 +143,36 @@ def test_baro_factor_is_geodetic_height_plus_error():
     assert f.unwhitenedError(v)[0] == pytest.approx(h_shared - z, abs=1e-3)
 
 
-def test_sar_factor_matches_shared_model_and_jacobians():
+def test_block_factor_is_the_given_rows_on_four_and_five_variables():
+    """More than three variables from Python: the auxiliary chain leaves exactly the rows."""
+    rng = np.random.default_rng(3)
+    for dims in ((6, 3, 3, 4), (6, 3, 3, 4, 2)):
+        keys = [gtsam.symbol("a", i) for i in range(len(dims))]
+        m = 7
+        mats = [rng.standard_normal((m, d)) for d in dims]
+        b = rng.standard_normal(m)
+        at = gtsam.Values()
+        for key, d in zip(keys, dims):
+            at.insert(key, np.zeros(d))
+        f = linear.block_factor(list(zip(keys, mats)), b, at)
+        for _ in range(3):
+            x = [rng.standard_normal(d) for d in dims]
+            v = gtsam.Values()
+            for key, xi in zip(keys, x):
+                v.insert(key, xi)
+            r = sum(a_ @ xi for a_, xi in zip(mats, x)) - b
+            assert f.error(v) == pytest.approx(0.5 * r @ r, rel=1e-9)
+
+
+def test_height_factor_is_the_terrain_height():
     tgt = earth.geodetic_to_ecef([0.615, -2.063, 800.0])
-    vel = np.array([150.0, -60.0, 80.0])
-    w = np.array([0.01, -0.02, 0.03])
-    pred, *_ = sar.sar_prediction(POSE, vel, tgt, 0.2, 0.01, LEVER, w)
-    r_a = _ant(POSE)
-    v_a = vel + POSE.rotation().matrix() @ np.cross(w, LEVER)
-    assert pred[0] == pytest.approx(measurements.sar_range(r_a, tgt, 0.2)[0], abs=1e-9)
-    assert pred[1] == pytest.approx(measurements.sar_range_rate(r_a, v_a, tgt, 0.01)[0], abs=1e-12)
-    f = sar.sar_factor(K.X(0), K.V(0), K.T(1), K.S(), K.Q(), pred[0], pred[1], LEVER, w, 1.0, 0.03)
+    h0, up = measurements.target_height(tgt)
+    f = sar.height_factor(K.T(1), tgt, up, float(h0), 805.0, 10.0)
     v = gtsam.Values()
-    v.insert(K.X(0), POSE)
-    v.insert(K.V(0), vel)
-    v.insert(K.T(1), tgt)
-    v.insert(K.S(), 0.2)
-    v.insert(K.Q(), 0.01)
-    np.testing.assert_allclose(f.unwhitenedError(v), 0.0, atol=1e-9)
-    v.update(K.X(0), POSE.retract(np.array([1e-3, -2e-3, 1e-3, 20.0, -10.0, 5.0])))
-    v.update(K.T(1), tgt + np.array([30.0, -20.0, 10.0]))
-    _check_jacobians(f, v, tol=1e-5)
+    v.insert(K.T(1), tgt + 5.0 * up)
+    assert f.error(v) == pytest.approx(0.0, abs=1e-12)
+    v.update(K.T(1), tgt + 25.0 * up)
+    assert f.error(v) == pytest.approx(0.5 * 2.0**2, rel=1e-6)
 
 
 def test_linear_process_factors_are_exact():

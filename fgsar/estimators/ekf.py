@@ -71,8 +71,12 @@ from fgsar.measurements import (
     maneuver_imu_psd,
     new_arc_ambiguity_sigma_m,
     pseudorange,
+    sar_bias_prior_var,
+    sar_bias_rows,
     sar_range,
     sar_range_rate,
+    target_height,
+    terrain_height,
     tropo_mapping,
 )
 from fgsar.mission import Mission, validate_mission
@@ -114,6 +118,40 @@ class EkfOptions:
     #: channel's single-difference phase against the INS-predicted range change, less the median
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.
     slip_threshold_m: float | None = 0.1
+    #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
+    #: the next, ``fgsar.sensors.sar``): "full", the four random biases of the paper's truth model
+    #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
+    #: paper's filter: a range bias and a range-rate bias, started at each collection with the
+    #: variance of dr_CL + r dC and dr_D + rdot (dC + dF) at its first sample.
+    sar_bias: str = "full"
+    #: Use the Mission's terrain height at each target (``/targets/terrain_height_m``) as a
+    #: pseudo-measurement of the target's height (a DTED-class map; off by default, see
+    #: ``docs/sar.md``).
+    height_constraint: bool = False
+    #: Without range-error states: the correlated range-error budget's variance, times this, added
+    #: to the pseudorange (and double-difference) noise as white noise (None: not added). The
+    #: paper's reduced-order filter tuning (``paper_options``).
+    white_range_error_scale: float | None = None
+    #: Name written to the Estimate.
+    name: str = "ekf"
+
+
+#: The paper's reduced-order filter (Young 1999): 11 INS states, 2 clock states (sgps, dgps) or one
+#: float ambiguity per channel (cpgps, carrier only), 5 SAR states (range bias, range-rate bias,
+#: target x/y/z): 18 / 18 / 20 with 4 channels and one target. The correlated range errors it has
+#: no states for enter as white noise of their budget's variance times this factor, per receiver
+#: (a tuning CHOICE, made on tuning seeds 7001-7006 of the U-2 mission cut at 700 s, disjoint
+#: from every evaluation seed: grid 1 / 10 / 100, the value whose aircraft position NEES is
+#: nearest 3; measured sgps 71.8 / 13.2 / 2.75, dgps 6.86 / 3.26 / 1.22, cpgps 4.42 / 2.44 / 1.46).
+PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 10.0, "cpgps": 10.0}
+
+
+def paper_options(receiver, **overrides) -> EkfOptions:
+    """Options of the paper's reduced-order filter (``--estimator ekf-paper``) for ``receiver``."""
+    base = dict(range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
+                white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], name="ekf-paper")
+    base.update(overrides)
+    return EkfOptions(**base)
 
 
 def _skew(v):
@@ -151,10 +189,31 @@ def _expm(A, order=8):
     return out
 
 
+def _collection_slots(time_s, coll):
+    """A bias slot for each SAR sample's collection: collections whose time spans overlap get
+    different slots (interval colouring, greedy by start); returns (slot per sample, slot count)."""
+    if time_s.size == 0:
+        return np.zeros(0, dtype=int), 1
+    ids = np.unique(coll)
+    span = {int(c): (time_s[coll == c].min(), time_s[coll == c].max()) for c in ids}
+    free_at, slot_of = [], {}
+    for c in sorted(span, key=lambda c: span[c][0]):
+        t0, t1 = span[c]
+        for i, t_free in enumerate(free_at):
+            if t_free < t0:
+                slot_of[c], free_at[i] = i, t1
+                break
+        else:
+            slot_of[c] = len(free_at)
+            free_at.append(t1)
+    return np.array([slot_of[int(c)] for c in coll], dtype=int), max(1, len(free_at))
+
+
 class _Layout:
     """Indices of the state vector."""
 
-    def __init__(self, receiver, channels, n_targets, imu_bias, range_bias, station_tropo, n_sats):
+    def __init__(self, receiver, channels, n_targets, imu_bias, range_bias, station_tropo, n_sats, sar_bias=4,
+                 sar_slots=1):
         i = 0
 
         def take(k):
@@ -175,7 +234,9 @@ class _Layout:
         self.rbias = take(n_sats) if range_bias else None
         # Station troposphere zenith residual (dgps, cpgps): one state shared by all channels.
         self.trop = take(1) if receiver != "sgps" and station_tropo else None
-        self.sar = take(2)
+        # SAR biases: ``sar_bias`` states per slot; a slot serves one collection at a time.
+        self.sar_slots = [take(sar_bias) for _ in range(sar_slots)]
+        self.sar = self.sar_slots[0]
         self.targets = [take(3) for _ in range(n_targets)]
         self.n = i
         self.n_ins = 11 + (6 if imu_bias else 0)
@@ -192,6 +253,7 @@ def _check_batch(missions):
             and np.array_equal(m.baro.time_s, m0.baro.time_s)
             and np.array_equal(m.sar.time_s, m0.sar.time_s)
             and np.array_equal(m.sar.target_id, m0.sar.target_id)
+            and np.array_equal(m.sar.collections(), m0.sar.collections())
             and np.array_equal(m.targets.target_id, m0.targets.target_id)
         )
         if not same:
@@ -245,9 +307,15 @@ class _Filter:
         self.sat_slot = np.zeros(int(max(sats.max(initial=0), 0)) + 1, dtype=int)  # satellite id -> rbias slot
         self.sat_slot[sats] = np.arange(sats.size)
         self.n_sats = int(sats.size)
+        if options.sar_bias not in ("full", "lumped"):
+            raise FgsarError(f"ekf: sar_bias must be 'full' or 'lumped', got {options.sar_bias!r}")
+        self.sar_coll = m0.sar.collections()
+        self.coll_slot, n_slots = _collection_slots(m0.sar.time_s, self.sar_coll)
+        self.sar_first = np.zeros(self.sar_coll.size, dtype=bool)  # the first sample of each collection
+        self.sar_first[np.unique(self.sar_coll, return_index=True)[1]] = True
         self.L = _Layout(
             self.receiver, self.channels, len(self.target_ids), options.imu_bias_states, rb, options.station_tropo_state,
-            self.n_sats,
+            self.n_sats, 4 if options.sar_bias == "full" else 2, n_slots,
         )
         # Stacked data (runs first).
         self.dtheta = np.stack([m.imu.dtheta_b_rad for m in missions])
@@ -287,14 +355,31 @@ class _Filter:
         if L.clock is not None:
             k = 2.0 if self.receiver == "dgps" else 1.0  # rover minus station clock
             d[:, L.clock] = [k * s.clock_bias0_sigma_m**2, k * s.clock_drift0_sigma_mps**2]
-        d[:, L.sar] = [s.sar_range_bias_sigma_m**2, s.sar_range_rate_bias_sigma_mps**2]
         if L.trop is not None:
             d[:, L.trop] = self._station_tropo_sigma() ** 2
         P[:, np.arange(L.n), np.arange(L.n)] = d
         for j, sl in enumerate(L.targets):
             x[:, sl] = np.stack([m.targets.position_e_m[j] for m in self.missions])
             P[:, sl, sl] = np.stack([m.targets.covariance_e_m2[j] for m in self.missions])
+        if self.opt.height_constraint:
+            x, P = self._height_update(x, P)
         return nav, x, P
+
+    def _height_update(self, x, P):
+        """The terrain height at each target as a pseudo-measurement of its height (once: the
+        target is static, so where in the filter's time it enters does not matter)."""
+        L = self.L
+        for j, sl in enumerate(L.targets):
+            got = [terrain_height(m.targets, j) for m in self.missions]
+            if any(g is None for g in got):
+                continue
+            z = np.array([g[0] for g in got])
+            var = np.array([g[1] ** 2 for g in got])
+            h, up = target_height(x[:, sl])
+            H = np.zeros((self.R, 1, L.n))
+            H[:, 0, sl] = up
+            x, P = self._update(x, P, (z - h)[:, None], H, var[:, None, None])
+        return x, P
 
     # ------------------------------------------------------------ dynamics
     def _F_Q(self, nav, f_b_mean, w_ib_b_mean):
@@ -495,6 +580,18 @@ class _Filter:
             var = var + (self._station_tropo_sigma() * tropo_mapping(np.maximum(el_b, 0.05))) ** 2
         return var
 
+    def _white_range_error(self, r_ant, sv_r, sv_b, r_base, used):
+        """Without range-error states: ``white_range_error_scale`` times the budget's variance on the
+        used channels' diagonal, (R, u, u); 0 (or None for cpgps) when not asked for."""
+        scale = self.opt.white_range_error_scale
+        if self.L.rbias is not None or scale is None:
+            return 0.0 if self.receiver != "cpgps" else None
+        sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)[:, used]
+        out = np.zeros(sig2.shape + (sig2.shape[-1],))
+        i = np.arange(sig2.shape[-1])
+        out[:, i, i] = scale * sig2
+        return out
+
     def _pseudorange_rows(self, x, measured, r_ant, sv_r, l_n, c_ne, ids, used):
         """Innovations and H of (corrected) pseudoranges: geometry + clock + range bias."""
         L = self.L
@@ -522,6 +619,7 @@ class _Filter:
             self._channel_changes(ids, x, P, r_ant, sv_r, None, None)
             y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
             Rm = np.broadcast_to(np.eye(used.size) * code_sigma_m(s, False) ** 2, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(r_ant, sv_r, None, None, used)
             return self._update(x, P, y, H, Rm)
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
@@ -537,6 +635,7 @@ class _Filter:
                 H[:, :, L.trop.start] = mt[:, used]
             var = code_sigma_m(s, True) ** 2
             Rm = np.broadcast_to(np.eye(used.size) * var, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
             return self._update(x, P, y, H, Rm)
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
@@ -585,8 +684,14 @@ class _Filter:
         Rm = np.zeros((R, k, k))
         DDt = D @ D.T
         Rm[:, :nd, :nd] = DDt * 2 * s.carrier_phase_sigma_m**2  # rover and station phases
+        W = self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
+        if W is not None:
+            W = np.einsum("ij,rjk,lk->ril", D, W, D)
+            Rm[:, :nd, :nd] += W
         if self.opt.dd_code:
             Rm[:, nd:, nd:] = DDt * code_sigma_m(s, True) ** 2
+            if W is not None:
+                Rm[:, nd:, nd:] += W
             y = np.concatenate([y_phase, y_code], axis=1)
         else:
             y = y_phase
@@ -665,44 +770,54 @@ class _Filter:
     def _sar_update(self, js, nav, x, P):
         L, s, R = self.L, self.spec, self.R
         m0 = self.missions[0]
+        full = self.opt.sar_bias == "full"
         for j in js:
             tid = int(m0.sar.target_id[j])
             ts = L.targets[self.target_ids.index(tid)]
+            sb = L.sar_slots[self.coll_slot[j]]
             r_a, l_n, c_en, c_ne = self._antenna(nav, s.sar_lever_arm_b_m)
             # Antenna velocity: IMU velocity plus the lever-arm term from the last IMU rate.
             w_ib_b = nav.dtheta_prev_b * s.imu_rate_hz
             w_eb_b = w_ib_b - np.einsum("rji,j->ri", nav.C_eb, earth.OMEGA_IE_E)
             v_a = nav.v_e + np.einsum("rij,rj->ri", nav.C_eb, cross(w_eb_b, s.sar_lever_arm_b_m))
             r_t = x[:, ts]
-            hr, dra, drt = sar_range(r_a, r_t, x[:, L.sar.start])
-            hrr, drra, drva, drrt = sar_range_rate(r_a, v_a, r_t, x[:, L.sar.start + 1])
-            z = self.sar_z[:, j]
-            y = z - np.stack([hr, hrr], -1)
+            rho, dra, drt = sar_range(r_a, r_t, 0.0)
+            rhod, drra, drva, drrt = sar_range_rate(r_a, v_a, r_t, 0.0)
+            if self.sar_first[j]:
+                x, P = self._new_collection(x, P, sb, rho, rhod)
+            # h, dh/drho, dh/drhodot and the bias rows (sar_collection_model).
+            h, gr, grr, Hb = sar_bias_rows(rho, rhod, x[:, sb], full)
+            y = self.sar_z[:, j] - h
             H = np.zeros((R, 2, L.n))
-            Hp, Hpsi = self._H_position(np.stack([dra, drra], 1), l_n, c_ne)
+            Hp, Hpsi = self._H_position(np.stack([gr[:, None] * dra, grr[:, None] * drra], 1), l_n, c_ne)
             H[:, :, L.p], H[:, :, L.psi] = Hp, Hpsi
-            H[:, 1, L.v] = -np.einsum("rij,rj->ri", c_ne, drva)
-            H[:, 0, L.sar.start] = 1.0
-            H[:, 1, L.sar.start + 1] = 1.0
-            H[:, 0, ts] = drt
-            H[:, 1, ts] = drrt
-            # The scale errors (propagation speed, frequency) are not states: their
-            # variance at this range and range rate is added to the noise.
+            H[:, 1, L.v] = -np.einsum("rij,rj->ri", c_ne, grr[:, None] * drva)
+            H[:, :, sb] = Hb
+            H[:, 0, ts] = gr[:, None] * drt
+            H[:, 1, ts] = grr[:, None] * drrt
             Rm = np.zeros((R, 2, 2))
-            # r dC for the range; rdot (dC + dF) for the range rate (the paper's model).
-            Rm[:, 0, 0] = s.sar_range_sigma_m**2 + (hr * s.sar_propagation_speed_sigma) ** 2
-            rate_scale2 = s.sar_propagation_speed_sigma**2 + s.sar_frequency_sigma**2
-            Rm[:, 1, 1] = s.sar_range_rate_sigma_mps**2 + hrr**2 * rate_scale2
+            Rm[:, 0, 0] = s.sar_range_sigma_m**2
+            Rm[:, 1, 1] = s.sar_range_rate_sigma_mps**2
             x, P = self._update(x, P, y, H, Rm)
             nav, x = self._feedback(nav, x)
         return nav, x, P
+
+    def _new_collection(self, x, P, sb, rho, rhod):
+        """Start a collection's SAR bias states: zero, uncorrelated, at their prior variance."""
+        var = sar_bias_prior_var(self.spec, rho, rhod, self.opt.sar_bias == "full")
+        x[:, sb] = 0.0
+        P[:, sb, :] = 0.0
+        P[:, :, sb] = 0.0
+        i = np.arange(sb.start, sb.stop)
+        P[:, i, i] = var
+        return x, P
 
     # ---------------------------------------------------------------- run
     def run(self):
         L, R, s = self.L, self.R, self.spec
         m0 = self.missions[0]
-        nav, x, P = self._initial()
         self.innov = []
+        nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
         self.prev_ids = np.zeros(self.channels, dtype=m0.gnss.sv_id.dtype)
@@ -791,7 +906,7 @@ class _Filter:
         innov = [np.concatenate([w[r][np.isfinite(w[r])] for w in self.innov]) for r in range(R)] if self.innov else [np.zeros(0)] * R
         return [
             Estimate(
-                estimator="ekf" + ("-bias" if L.gb is not None else ""),
+                estimator=self.opt.name + ("-bias" if L.gb is not None else ""),
                 receiver=self.receiver,
                 smoothed=0,
                 time_s=m0.gnss.time_s.copy(),

@@ -73,6 +73,12 @@ from fgsar.measurements import (
     level_flight_accel_bias_sigma_mps2,
     maneuver_imu_psd,
     new_arc_ambiguity_sigma_m,
+    sar_bias_prior_var,
+    sar_bias_rows,
+    sar_range,
+    sar_range_rate,
+    target_height,
+    terrain_height,
     tropo_mapping,
 )
 from fgsar.mission import Mission, validate_mission
@@ -164,6 +170,12 @@ class GraphOptions:
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
     #: moves it by at least a wavelength, 0.19 m).
     slip_threshold_m: float | None = 0.1
+    #: Use the Mission's terrain height at each target as a factor on the target's height (the
+    #: EKF's ``height_constraint``; off by default, see ``docs/sar.md``).
+    height_constraint: bool = False
+    #: SAR factors are built again at the solution when the target moved farther than this from
+    #: the point they were linearized at (a CHOICE: 1 m moves a 30 km range's gradient by 3e-5).
+    relin_sar_target_m: float = 1.0
 
 
 @dataclass
@@ -189,6 +201,13 @@ class MissionGraph:
     builder: GraphBuilder = field(repr=False, default=None)
 
 
+def _skew3(v):
+    """Cross-product matrices of (n, 3) vectors, (n, 3, 3)."""
+    z = np.zeros(v.shape[0])
+    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
+                     np.stack([-v[:, 1], v[:, 0], z], -1)], -2)
+
+
 def _pose_prior_cov(c_nb, pos_sigma_n, att_sigma_n):
     """Pose3 prior covariance (tangent [rot_b, trans_b]) from NED sigmas."""
     c_bn = c_nb.T
@@ -211,7 +230,7 @@ class GraphBuilder:
     batch solve).
     """
 
-    def __init__(self, mission: Mission, options: GraphOptions = GraphOptions()):
+    def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None):
         self.m = mission
         self.opt = options
         self.s = s = mission.spec
@@ -243,7 +262,15 @@ class GraphBuilder:
         self.n_custom = 0
         # Measurements at each keyframe.
         self.baro_at = self._assign(mission.baro.time_s, "baro")
-        self.sar_at = self._assign(mission.sar.time_s, "sar")
+        self.sar_at = self._assign_sar(mission.sar.time_s)
+        self.sar_coll = mission.sar.collections()
+        self.sar_started = set()  # collections whose bias variable exists
+        #: Each SAR factor made: (epoch k, collection, sample indices); ``sar_local`` the indices of
+        #: those of the last first()/step() in the graph it returned.
+        self.sar_blocks = []
+        self.sar_local = []
+        self.sar_lin_targets = {}  # target id -> the point its newest SAR factors are linearized at
+        self.target_init = {} if target_init is None else dict(target_init)  # id -> initial value
         self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
         self._sar_seen = mission.sar.time_s.size
         # IMU noise.
@@ -302,8 +329,23 @@ class GraphBuilder:
                 at.setdefault(k, []).append(j)
             setattr(self, seen, times.size)
         self.m, self.t, self.n, self.t_imu = mission, mission.gnss.time_s, k + 1, t_imu
+        self.sar_coll = mission.sar.collections()
         self.idx = np.append(self.idx, i)
         self.seg = np.append(self.seg, int(np.floor((t_k - self.t[0]) / self.opt.bias_segment_s + 1e-9)))
+
+    def _assign_sar(self, times):
+        """Map each SAR sample to the epoch k with t_(k-1) < t <= t_k (k = 0: at t_0): its factor
+        is linearized at keyframe k-1, the samples placed by the IMU increments in between."""
+        out: dict[int, list[int]] = {}
+        k = np.searchsorted(self.t, times - 1e-9)
+        for j, (kk, tt) in enumerate(zip(k, times)):
+            if kk >= self.n:
+                raise FgsarError(f"mission: sar record {j} at {tt:.3f} s is after the last GNSS epoch "
+                                 f"({self.t[-1]:.3f} s); the graph places SAR samples between keyframes")
+            if kk == 0 and tt < self.t[0] - 1e-9:
+                raise FgsarError(f"mission: sar record {j} at {tt:.3f} s is before the first GNSS epoch")
+            out.setdefault(int(kk), []).append(j)
+        return out
 
     def _assign(self, times, what):
         """Map each sample time to its keyframe (the nearest epoch, within half an epoch)."""
@@ -342,9 +384,7 @@ class GraphBuilder:
         vals.insert(K.B(0), gtsam.imuBias.ConstantBias())
         self._new(vals, K.H(0), 0.0)
         for j, tid in enumerate(m.targets.target_id):
-            vals.insert(K.T(int(tid)), m.targets.position_e_m[j])
-        self._new(vals, K.S(), 0.0)
-        self._new(vals, K.Q(), 0.0)
+            vals.insert(K.T(int(tid)), np.asarray(self.target_init.get(int(tid), m.targets.position_e_m[j]), dtype=float))
         rcv = m.receiver
         if rcv in ("sgps", "dgps"):
             self._new(vals, K.C(0), 0.0)
@@ -373,8 +413,13 @@ class GraphBuilder:
         for j, tid in enumerate(m.targets.target_id):
             graph.add(gtsam.PriorFactorPoint3(K.T(int(tid)), m.targets.position_e_m[j],
                                               gtsam.noiseModel.Gaussian.Covariance(m.targets.covariance_e_m2[j])))
-        graph.add(linear.prior(K.S(), [0.0], [s.sar_range_bias_sigma_m], at))
-        graph.add(linear.prior(K.Q(), [0.0], [s.sar_range_rate_bias_sigma_mps], at))
+        if self.opt.height_constraint:
+            for j, tid in enumerate(m.targets.target_id):
+                got = terrain_height(m.targets, j)
+                if got is not None:
+                    t0 = m.targets.position_e_m[j]
+                    h0, up = target_height(t0)
+                    graph.add(sar.height_factor(K.T(int(tid)), t0, up, float(h0), got[0], got[1]))
         if rcv in ("sgps", "dgps"):
             graph.add(linear.prior(K.C(0), [0.0], [np.sqrt(self.k_clk) * s.clock_bias0_sigma_m / C_MPS], at))
             graph.add(linear.prior(K.D(0), [0.0], [np.sqrt(self.k_clk) * s.clock_drift0_sigma_mps / C_MPS], at))
@@ -383,6 +428,8 @@ class GraphBuilder:
         extra = self._measurements(0, nav0, graph)
         if extra.size():
             vals.insert(extra)
+        self.sar_local = []
+        self._sar(0, nav0, graph, vals)
         self._next = 1
         return graph, vals
 
@@ -467,7 +514,8 @@ class GraphBuilder:
         for k in range(1, self.n):
             yield k, self.imu_factor(k, navs[k - 1])
 
-    def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None):
+    def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None,
+             targets: dict | None = None):
         if k != self._next:
             raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
         s, m = self.s, self.m
@@ -517,6 +565,8 @@ class GraphBuilder:
         new_vals = self._measurements(k, nav_k, graph)
         if new_vals.size():
             vals.insert(new_vals)
+        self.sar_local = []
+        self._sar(k, nav_prev, graph, vals, targets)
         self._next = k + 1
         return graph, vals, nav_k
 
@@ -538,30 +588,143 @@ class GraphBuilder:
             self._pseudoranges(k, r_ant, graph, extra)
         else:
             self._double_differences(k, r_ant, graph, extra)
-        for j in self.sar_at.get(k, ()):
-            self._sar(k, j, nav_k, graph)
         return extra
 
-    def _sar(self, k, j, nav_k, graph):
+    def _sar(self, k, nav_prev, graph, vals, targets=None):
+        """The SAR factors of the samples assigned to epoch k (one per collection present),
+        linearized at ``nav_prev`` (keyframe k-1; k = 0: keyframe 0), the targets' values (or
+        ``targets``: id -> ECEF guess) and the collections' bias values."""
+        js = self.sar_at.get(k)
+        if not js:
+            return
+        js = np.asarray(js)
+        new = gtsam.Values()
+        for c in np.unique(self.sar_coll[js]):
+            c = int(c)
+            if c not in self.sar_started:
+                sig = np.sqrt(sar_bias_prior_var(self.s, 0.0, 0.0, True))
+                new.insert(K.S(c), np.zeros(sig.size))
+                self.values.insert(K.S(c), np.zeros(sig.size))
+                graph.add(linear.prior(K.S(c), np.zeros(sig.size), sig, self.values))
+                self.sar_started.add(c)
+        if new.size():
+            vals.insert(new)
+        for c in np.unique(self.sar_coll[js]):
+            sel = js[self.sar_coll[js] == c]
+            tid = int(self.m.sar.target_id[sel[0]])
+            t_lin = (targets or {}).get(tid)
+            if t_lin is None:
+                t_lin = self.values.atPoint3(K.T(tid))
+            self.sar_lin_targets[tid] = np.asarray(t_lin, dtype=float)
+            f = self.sar_factor(k, int(c), sel, nav_prev, np.asarray(t_lin), self.values.atVector(K.S(int(c))))
+            self.sar_local.append(graph.size())
+            self.sar_blocks.append((k, int(c), sel))
+            graph.add(f)
+
+    def sar_factor(self, k, c, js, nav_prev: Nav, t_lin, b_lin):
+        """The linear factor of SAR samples ``js`` (one collection, all in (t_(k-1), t_k]) at
+        keyframe ``max(k - 1, 0)``, linearized at ``nav_prev``, target ``t_lin``, biases ``b_lin``."""
+        terms, residual, sigmas, at = self.sar_rows(k, c, js, nav_prev, t_lin, b_lin)
+        return sar.collection_factor(terms, residual, sigmas, at)
+
+    def sar_rows(self, k, c, js, nav_prev: Nav, t_lin, b_lin):
+        """The linearized rows of :meth:`sar_factor`: ``(terms [(key, d h / d delta)], measured minus
+        predicted, sigmas, linearization point)``, rows ordered (range, range rate) per sample."""
         m, s = self.m, self.s
-        t = m.sar.time_s[j]
-        step = float(np.median(np.diff(self.t_imu)))
-        i_imu = int(np.clip(np.round((t - self.t_imu[0]) / step), 1, self.t_imu.size - 1))
-        w_ib = m.imu.dtheta_b_rad[i_imu - 1] / step
-        w_eb = w_ib - nav_k.C_eb.T @ earth.OMEGA_IE_E
-        rng, rr = float(m.sar.range_m[j]), float(m.sar.range_rate_mps[j])
-        dt = t - self.t[k]
-        if dt != 0.0:
-            # First-order move of the look to the keyframe: range by its rate, range rate by
-            # (|v|^2 - rr^2) / range (straight flight); the neglected term is the LOS
-            # acceleration times dt^2 / 2 (under 0.1 m for half a second of a 1.5 deg/s turn).
-            rr_dot = (float(nav_k.v_e @ nav_k.v_e) - rr**2) / rng
-            rng, rr = rng - rr * dt, rr - rr_dot * dt
-        r_sig = np.sqrt(s.sar_range_sigma_m**2 + (rng * s.sar_propagation_speed_sigma) ** 2)
-        rr_sig = np.sqrt(s.sar_range_rate_sigma_mps**2 + rr**2 * (s.sar_propagation_speed_sigma**2 + s.sar_frequency_sigma**2))
-        graph.add(sar.sar_factor(K.X(k), K.V(k), K.T(int(m.sar.target_id[j])), K.S(), K.Q(), rng, rr,
-                                 s.sar_lever_arm_b_m, w_eb, r_sig, rr_sig))
-        self.n_custom += 1
+        kk = max(k - 1, 0)
+        times = m.sar.time_s[js]
+        r_a, v_a, J_rw, J_vw, tau = self._sar_kinematics(k, nav_prev, times)
+        tid = int(m.sar.target_id[js[0]])
+        t_lin = np.asarray(t_lin, dtype=float)
+        rho, u, _ = sar_range(r_a, t_lin, 0.0)
+        rhod, d_ra, d_va, _ = sar_range_rate(r_a, v_a, t_lin, 0.0)
+        h, g_r, g_rr, Hb = sar_bias_rows(rho, rhod, np.broadcast_to(b_lin, (rho.size, np.size(b_lin))), True)
+        n = rho.size
+        R_prev = nav_prev.C_eb
+        # d r_a / d delta and d v_a / d delta of [omega_b, t_b] (pose), v (velocity).
+        dr_pose = np.concatenate([J_rw, np.broadcast_to(R_prev, (n, 3, 3))], axis=2)  # (n, 3, 6)
+        dv_pose = np.concatenate([J_vw, np.zeros((n, 3, 3))], axis=2)
+        # Velocity: d r / d v0 = tau (I - [w x] tau), d v / d v0 = I - 2 [w x] tau (the Coriolis term).
+        eye = np.eye(3)
+        w_x = _skew3(earth.OMEGA_IE_E[None])[0]
+        dr_vel = tau[:, None, None] * eye - tau[:, None, None] ** 2 * w_x
+        dv_vel = eye - 2.0 * tau[:, None, None] * w_x
+        A_pose = np.empty((n, 2, 6))
+        A_vel = np.empty((n, 2, 3))
+        A_pose[:, 0] = g_r[:, None] * np.einsum("ni,nij->nj", u, dr_pose)
+        A_pose[:, 1] = g_rr[:, None] * (np.einsum("ni,nij->nj", d_ra, dr_pose) + np.einsum("ni,nij->nj", u, dv_pose))
+        A_vel[:, 0] = g_r[:, None] * np.einsum("ni,nij->nj", u, dr_vel)
+        A_vel[:, 1] = g_rr[:, None] * (np.einsum("ni,nij->nj", d_ra, dr_vel) + np.einsum("ni,nij->nj", u, dv_vel))
+        A_tgt = np.stack([-g_r[:, None] * u, -g_rr[:, None] * d_ra], 1)
+        z = np.stack([m.sar.range_m[js], m.sar.range_rate_mps[js]], -1)
+        sig = np.broadcast_to([s.sar_range_sigma_m, s.sar_range_rate_sigma_mps], (n, 2))
+        at = gtsam.Values()
+        at.insert(K.X(kk), gtsam.Pose3(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e))
+        at.insert(K.V(kk), np.asarray(nav_prev.v_e, dtype=float))
+        at.insert(K.T(tid), gtsam.Point3(*t_lin))
+        at.insert(K.S(c), np.asarray(b_lin, dtype=float))
+        terms = [(K.X(kk), A_pose.reshape(2 * n, 6)), (K.V(kk), A_vel.reshape(2 * n, 3)),
+                 (K.T(tid), A_tgt.reshape(2 * n, 3)), (K.S(c), Hb.reshape(2 * n, -1))]
+        return terms, (z - h).reshape(-1), sig.reshape(-1), at
+
+    def _sar_kinematics(self, k, nav_prev: Nav, times):
+        """Antenna position and velocity at SAR sample ``times`` in (t_(k-1), t_k] from the guess
+        ``nav_prev`` at keyframe k-1 and the IMU increments between (the preintegration's
+        kinematics: Earth-rate and Coriolis compensated increments, gravity at the interval),
+        with their Jacobians wrt the attitude perturbation at k-1, and the time from it.
+
+        The attitude error's effect through the integrated specific force is kept (first order);
+        gravity's and the Coriolis term's change with the state over a second are neglected
+        (below 1e-6 m).
+        """
+        lever = np.asarray(self.s.sar_lever_arm_b_m, dtype=float)
+        C0, r0, v0 = nav_prev.C_eb, np.asarray(nav_prev.r_e, float), np.asarray(nav_prev.v_e, float)
+        n = times.size
+        if k == 0:
+            w_eb = self.m.imu.dtheta_b_rad[0] / (self.t_imu[1] - self.t_imu[0]) - C0.T @ earth.OMEGA_IE_E
+            rel = np.broadcast_to(np.eye(3), (n, 3, 3))
+            w = np.broadcast_to(w_eb, (n, 3))
+            dr_sf = dv_sf = np.zeros((n, 3))
+            r, v, tau = np.broadcast_to(r0, (n, 3)), np.broadcast_to(v0, (n, 3)), np.zeros(n)
+        else:
+            dth_e, dv_c, dt, g_e, _, _ = self._compensate([k], C0[None], r0[None], v0[None])[0]
+            cum = np.vstack([np.zeros(3), np.cumsum(dth_e, axis=0)])
+            rel_b = Rotation.from_rotvec(cum).as_matrix()  # (N+1, 3, 3): body at each boundary
+            dv_e = np.einsum("ij,njk,nk->ni", C0, rel_b[:-1], dv_c)  # specific-force increments, ECEF
+            tb = np.concatenate([[0.0], np.cumsum(dt)])
+            vsf = np.vstack([np.zeros(3), np.cumsum(dv_e, axis=0)])  # integrated specific force
+            rsf = np.vstack([np.zeros(3), np.cumsum(0.5 * (vsf[:-1] + vsf[1:]) * dt[:, None], axis=0)])
+            tau = times - self.t[k - 1]
+            i = np.clip(np.searchsorted(tb, tau - 1e-12) - 1, 0, dt.size - 1)  # the sample holding each time
+            frac = tau - tb[i]
+            a_sf = dv_e[i] / dt[i][:, None]
+            dv_sf = vsf[i] + a_sf * frac[:, None]
+            dr_sf = rsf[i] + vsf[i] * frac[:, None] + 0.5 * a_sf * frac[:, None] ** 2
+            rel = rel_b[i]
+            w = dth_e[i] / dt[i][:, None]
+            r = r0 + v0 * tau[:, None] + 0.5 * g_e * tau[:, None] ** 2 + dr_sf
+            v = v0 + g_e * tau[:, None] + dv_sf
+        l_b = np.einsum("nij,j->ni", rel, lever)  # lever arm in the body axes of k-1
+        wl_b = np.einsum("nij,nj->ni", rel, np.cross(w, lever))
+        r_a = r + l_b @ C0.T
+        v_a = v + wl_b @ C0.T
+        # What turns with the attitude is the specific force; the Coriolis part of the compensated
+        # increments (-2 omega_ie x v per second, removed in body axes of the same attitude) does not.
+        cor = 2.0 * np.cross(earth.OMEGA_IE_E, v0)
+        sf_v = dv_sf + cor * tau[:, None]
+        sf_r = dr_sf + 0.5 * cor * tau[:, None] ** 2
+        J_rw = -np.einsum("ij,njk->nik", C0, _skew3(l_b + sf_r @ C0))
+        J_vw = -np.einsum("ij,njk->nik", C0, _skew3(wl_b + sf_v @ C0))
+        return r_a, v_a, J_rw, J_vw, tau
+
+    def sar_factors_at(self, values):
+        """Every SAR factor built again at the solution in ``values``: yields (block number, factor)."""
+        for i, (k, c, js) in enumerate(self.sar_blocks):
+            tid = int(self.m.sar.target_id[js[0]])
+            nav = Nav.from_values(values, max(k - 1, 0))
+            t_lin = np.asarray(values.atPoint3(K.T(tid)))
+            self.sar_lin_targets[tid] = t_lin
+            yield i, self.sar_factor(k, c, js, nav, t_lin, values.atVector(K.S(c)))
 
     def _channel_sigma2(self, r_ant, k):
         """Per-channel correlated range-error variance (the EKF's budget) at epoch k."""
@@ -807,15 +970,22 @@ class GraphBuilder:
         navs = [guesses(k) for k in range(self.n)]
         self.prepare(navs.__getitem__)
         graph, _ = self.first(navs[0])
+        self.sar_index = list(self.sar_local)
         nav_prev = navs[0]
         self.imu_index = np.full(self.n, -1)
         for k in range(1, self.n):
             nav_k = navs[k]
             g_k, _, _ = self.step(k, nav_prev, nav_k)
             self.imu_index[k] = graph.size() + self.imu_local
+            self.sar_index += [graph.size() + i for i in self.sar_local]
             graph.push_back(g_k)
             nav_prev = nav_k
         return graph
+
+    def sar_offset(self, values):
+        """Largest distance (m) of a target in ``values`` from where its SAR factors were last linearized."""
+        return max((float(np.linalg.norm(values.atPoint3(K.T(t)) - p)) for t, p in self.sar_lin_targets.items()),
+                   default=0.0)
 
     def guess_offset(self, values):
         """Largest position (m) and velocity (m/s) difference between ``values`` and the guesses
@@ -833,7 +1003,9 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
     validate_mission(mission)
     if init.time_s.shape != mission.gnss.time_s.shape or np.any(np.abs(init.time_s - mission.gnss.time_s) > 1e-9):
         raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
-    b = GraphBuilder(mission, options)
+    # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
+    tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
+    b = GraphBuilder(mission, options, tinit)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]))
     return MissionGraph(graph, b.values, b.n, b.n_custom, b)
 
@@ -1108,10 +1280,14 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         values, tree, its = solve(values, ordering)
         iterations += its
         dp, dv = b.guess_offset(values)
-        if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps):
+        dt = b.sar_offset(values)
+        if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps
+                                          and dt <= options.relin_sar_target_m):
             break
         for k, f in b.imu_factors_at(values):
             mg.graph.replace(int(b.imu_index[k]), f)
+        for i, f in b.sar_factors_at(values):
+            mg.graph.replace(int(b.sar_index[i]), f)
     flags = None
     if options.fix_ambiguities and mission.receiver == "cpgps":
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
@@ -1285,8 +1461,9 @@ class _Tracker:
             builder.link_horizon_s = FIXED_LAG_HOLD_TAUS * builder.s.pseudorange_correlation_time_s
         else:
             self.solver = gtsam.ISAM2(_isam2_params(options))
-        self.persistent = [K.S(), K.Q()] + [K.T(t) for t in self.tids]
+        self.persistent = [K.T(t) for t in self.tids]
         self.imu_index = {}
+        self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
         self.last_target = None
         self.fixer = None
         if options.fix_ambiguities and m.receiver == "cpgps" and not fixed_lag:
@@ -1300,12 +1477,16 @@ class _Tracker:
             graph, vals = b.first(self.nav)
         else:
             bias = solver.calculateEstimateConstantBias(K.B(int(b.seg[k - 1])))
-            graph, vals, _ = b.step(k, self.nav, None, bias)
+            # SAR factors are linearized at the current target estimate.
+            targets = None
+            if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
+                targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
+            graph, vals, _ = b.step(k, self.nav, None, bias, targets)
         try:
             if self.fixed_lag:
                 # Variables that live on (target, SAR biases, the bias segment, the
                 # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
-                keep = self.persistent + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
+                keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
                 if b.m.receiver == "cpgps":
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
@@ -1320,8 +1501,12 @@ class _Tracker:
                     res = solver.update(graph, vals, self._targets_to_root(vals))
                 else:
                     res = solver.update(graph, vals)
+                new_idx = res.getNewFactorsIndices()
                 if k > 0:
-                    self.imu_index[k] = res.getNewFactorsIndices()[b.imu_local]
+                    self.imu_index[k] = new_idx[b.imu_local]
+                first_block = len(b.sar_blocks) - len(b.sar_local)
+                for i, loc in enumerate(b.sar_local):
+                    self.sar_index[first_block + i] = new_idx[loc]
         except RuntimeError as err:
             raise FgsarError(_unconstrained_message(err)) from None
         fixed = False
@@ -1451,8 +1636,10 @@ def _online(mission, options, fixed_lag, progress=None):
     whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
         dp, dv = b.guess_offset(values)
-        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps:
+        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps and b.sar_offset(values) <= options.relin_sar_target_m:
             break
+        for i, f in b.sar_factors_at(values):
+            graph.replace(slot[int(tr.sar_index[i])], f)
         # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
         # set at once: swapping 1,200 factors inside the incremental tree costs 80 s a swap at
         # 600 epochs (measured).
@@ -1548,6 +1735,7 @@ class OnlineEstimator:
         self.dth, self.dv = _Grow((3,)), _Grow((3,))
         self.baro_t, self.baro_h = _Grow(()), _Grow(())
         self.sar_t, self.sar_id, self.sar_r, self.sar_rr = _Grow(()), _Grow((), np.int64), _Grow(()), _Grow(())
+        self.sar_c = _Grow((), np.int64)
         self.g_t, self.g_id = _Grow(()), _Grow((channels,), np.int64)
         self.obs = {side: {"pseudorange_m": _Grow((channels,)), "carrier_phase_m": _Grow((channels,)),
                            "sv_position_e_m": _Grow((channels, 3))} for side in ("rover", "base")}
@@ -1574,13 +1762,14 @@ class OnlineEstimator:
         self.baro_t.extend([time_s])
         self.baro_h.extend([altitude_m])
 
-    def add_sar(self, time_s, target_id, range_m, range_rate_mps):
+    def add_sar(self, time_s, target_id, range_m, range_rate_mps, collection_id=0):
         if int(target_id) not in set(int(x) for x in self.targets.target_id):
             raise FgsarError(f"online: SAR look at {time_s:.3f} s is at target {target_id}, which has no prior")
         self.sar_t.extend([time_s])
         self.sar_id.extend([int(target_id)])
         self.sar_r.extend([range_m])
         self.sar_rr.extend([range_rate_mps])
+        self.sar_c.extend([int(collection_id)])
 
     def add_gnss(self, time_s, sv_id, pseudorange_m, carrier_phase_m, sv_position_e_m,
                  base_pseudorange_m=None, base_carrier_phase_m=None, base_sv_position_e_m=None):
@@ -1615,6 +1804,6 @@ class OnlineEstimator:
             baro=BaroData(self.baro_t.view(), self.baro_h.view()),
             gnss=GnssData(self.g_t.view(), self.g_id.view(), obs["rover"], obs["base"] if self.base is not None else None,
                           self.base),
-            sar=SarData(self.sar_t.view(), self.sar_id.view(), self.sar_r.view(), self.sar_rr.view()),
+            sar=SarData(self.sar_t.view(), self.sar_id.view(), self.sar_r.view(), self.sar_rr.view(), self.sar_c.view()),
             targets=self.targets, alignment=self.alignment, spec=self.spec,
         )

@@ -7,8 +7,12 @@ Measurement model (the paper, Young 1999)::
 
 ``r`` and ``rdot`` are the geometric range and range rate from the SAR
 antenna phase centre to the target (ECEF, target fixed on the Earth). The
-error states are random biases (random constants per run) with the paper's
-sigmas: range clock ``dr_CL`` 0.01 ft, propagation-speed error ``dC`` 10 ppm,
+error states are random biases with the paper's sigmas, held over one
+collection (a SAR measurement set: samples at a rate over a dwell) and drawn
+afresh for the next (a CHOICE: the paper calls them random biases and says no
+more; between two sets hundreds of seconds apart the SAR is re-tasked, and an
+estimator that assumed a calibration carried over would claim information it
+does not have): range clock ``dr_CL`` 0.01 ft, propagation-speed error ``dC`` 10 ppm,
 Doppler shift ``dr_D`` 0.001 ft/s, frequency error ``dF`` 20 ppm; target
 position errors: 100 ft per axis (the prior the estimators are given). The
 paper gives no measurement noise: range 3 ft and range rate 0.1 ft/s are the
@@ -89,20 +93,42 @@ def coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
     return None
 
 
-def draw_errors(model: SarErrorModel, rng: np.random.Generator):
-    """One run's random biases: dr_CL (m), dC (-), dr_D (m/s), dF (-)."""
-    z = rng.standard_normal(4)
-    return (
-        z[0] * model.range_clock_sigma_m,
-        z[1] * model.propagation_speed_sigma,
-        z[2] * model.doppler_sigma_mps,
-        z[3] * model.frequency_sigma,
-    )
+def in_coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
+    """Whether each sample is inside coverage (vectorized :func:`coverage`), shape (n,).
+
+    Parameters
+    ----------
+    r_a_e : (n, 3)  antenna positions; C_eb : (n, 3, 3)  attitudes; r_t_e : (n, 3)  targets
+    """
+    r_a_e, r_t_e = np.asarray(r_a_e, float).reshape(-1, 3), np.asarray(r_t_e, float).reshape(-1, 3)
+    los_e = r_t_e - r_a_e
+    rng = np.linalg.norm(los_e, axis=-1)
+    lla = earth.ecef_to_geodetic(r_a_e)
+    c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+    los_n = np.einsum("nji,nj->ni", c_en, los_e) / rng[:, None]
+    depression = np.arcsin(np.clip(los_n[:, 2], -1.0, 1.0))
+    los_b = np.einsum("nji,nj->ni", np.asarray(C_eb, float).reshape(-1, 3, 3), los_e)
+    squint = np.abs(np.arctan2(los_b[:, 0], np.abs(los_b[:, 1])))
+    return ((model.min_range_m <= rng) & (rng <= model.max_range_m)
+            & (model.min_depression_rad <= depression) & (depression <= model.max_depression_rad)
+            & (squint <= model.max_squint_rad))
+
+
+def draw_errors(model: SarErrorModel, rng: np.random.Generator, n_collections: int = 1):
+    """The random biases of each collection, shape (n_collections, 4): dr_CL (m), dC (-),
+    dr_D (m/s), dF (-)."""
+    z = rng.standard_normal((n_collections, 4))
+    return z * np.array([model.range_clock_sigma_m, model.propagation_speed_sigma, model.doppler_sigma_mps,
+                         model.frequency_sigma])
 
 
 def measure(model, biases, rng, range_m, range_rate_mps, noise=True):
-    """Apply the paper's SAR error model to geometric range and range rate."""
-    dr_cl, dc, dr_d, df = biases
+    """Apply the paper's SAR error model to geometric range and range rate.
+
+    ``biases`` (4,) or (k, 4): dr_CL (m), dC, dr_D (m/s), dF, for all samples or per sample.
+    """
+    b = np.asarray(biases, dtype=float)
+    dr_cl, dc, dr_d, df = (b[..., i] for i in range(4))
     v_r = rng.standard_normal(np.shape(range_m)) * model.range_noise_sigma_m if noise else 0.0
     v_rd = rng.standard_normal(np.shape(range_m)) * model.range_rate_noise_sigma_mps if noise else 0.0
     r = range_m + dr_cl + range_m * dc + v_r
