@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online")
+BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online", "targeting")
 
 
 def main(argv=None):

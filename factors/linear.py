@@ -219,7 +219,9 @@ def block_factor(terms, b, at):
         order = gtsam.Ordering()
         for u in aux:
             order.push_back(u)
-        _, rest = gfg.eliminatePartialSequential(order)
+        # QR keeps the rows a JacobianFactor (the default, Cholesky, makes a Hessian, which a
+        # rank-deficient block - few samples, near-collinear bias columns - cannot turn back).
+        _, rest = gfg.eliminatePartialSequential(order, gtsam.EliminateQR)
         if rest.size() != 1:  # pragma: no cover - one factor on the original variables remains by construction
             raise RuntimeError("block_factor: elimination left more than one factor")
         jf = rest.at(0)
