@@ -31,7 +31,7 @@ from analysis.paper_tables import (  # noqa: E402
 from fgsar.io import atomic_path  # noqa: E402
 from fgsar.montecarlo import load_study  # noqa: E402
 
-ORDER = ("ekf", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
+ORDER = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
 
 
@@ -84,21 +84,23 @@ def summarize(out_dir):
             if fixed:
                 row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
-        if "ekf" in names:
-            for name in names[1:]:
-                rows[receiver][name]["paired"] = _paired_with_ekf(items, name, window, looks)
+        for base, key in (("ekf", "paired"), ("ekf-paper", "paired_paper")):
+            if base in names:
+                for name in names:
+                    if name not in ("ekf", "ekf-paper"):
+                        rows[receiver][name][key] = _paired_with_ekf(items, name, window, looks, base)
     return rows, meta0, runs, failures
 
 
-def _paired_with_ekf(items, name, window, looks):
+def _paired_with_ekf(items, name, window, looks, base="ekf"):
     """RMS of ``name`` over the EKF's on the runs that have both, with paired 95 % intervals:
     aircraft 3-D position over the analysed window, 3-D target after each of the first two SAR
     sets (a smoother after the second only, when there are two)."""
-    both = [res for res, _ in items if name in res and "ekf" in res]
+    both = [res for res, _ in items if name in res and base in res]
     out = {"runs": len(both)}
     if not both:
         return out
-    t = both[0]["ekf"]["time_s"]
+    t = both[0][base]["time_s"]
     w = (t >= window[0]) & (t <= window[1])
 
     def per_run(est, f):
@@ -107,8 +109,8 @@ def _paired_with_ekf(items, name, window, looks):
     def air(r):
         return float(np.mean(np.sum(r["position_n_m"][w] ** 2, axis=-1)))
 
-    out["position"] = paired_rms_ratio(per_run(name, air), per_run("ekf", air))
-    if both[0]["ekf"]["target_n_m"].shape[1]:
+    out["position"] = paired_rms_ratio(per_run(name, air), per_run(base, air))
+    if both[0][base]["target_n_m"].shape[1]:
         for i, key in list(enumerate(("target_set1", "target_set2")))[: len(looks)]:
             k = int(np.searchsorted(t, looks[i]))
             if (name in SMOOTHED and i == 0 and len(looks) > 1) or k >= t.size:
@@ -117,7 +119,7 @@ def _paired_with_ekf(items, name, window, looks):
             def tgt(r, k=k):
                 return float(np.sum(r["target_n_m"][k, 0] ** 2))
 
-            out[key] = paired_rms_ratio(per_run(name, tgt), per_run("ekf", tgt))
+            out[key] = paired_rms_ratio(per_run(name, tgt), per_run(base, tgt))
     return out
 
 
@@ -186,9 +188,10 @@ def _tables(rows):
             cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
                          _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
-    paired = [[receiver, name, str(r["paired"]["runs"]), _ratio(r["paired"].get("position")),
-               _ratio(r["paired"].get("target_set1")), _ratio(r["paired"].get("target_set2"))]
-              for receiver, ests in rows.items() for name, r in ests.items() if "paired" in r]
+    paired = [[receiver, name, base, str(r[key]["runs"]), _ratio(r[key].get("position")),
+               _ratio(r[key].get("target_set1")), _ratio(r[key].get("target_set2"))]
+              for receiver, ests in rows.items() for name, r in ests.items()
+              for key, base in (("paired", "ekf"), ("paired_paper", "ekf-paper")) if key in r]
     tables = [
         _state_table(rows),
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
@@ -204,10 +207,11 @@ def _tables(rows):
     ]
     if paired:  # a study with the EKF and another estimator
         tables.append((
-            "Paired with the EKF on the same runs: RMS error over the EKF's, with the 95 % paired bootstrap "
+            "Paired with the EKFs on the same runs (ekf: full order; ekf-paper: the paper's reduced-order filter): "
+            "RMS error over the EKF's, with the 95 % paired bootstrap "
             "interval (an interval that holds 1 is a tie on these runs); aircraft 3-D position over the window, "
             "3-D target after each SAR set",
-            ["receiver", "estimator", "runs", "aircraft position", "target after set 1", "target after set 2"],
+            ["receiver", "estimator", "against", "runs", "aircraft position", "target after set 1", "target after set 2"],
             paired,
         ))
     return tables
@@ -479,8 +483,12 @@ def write_report(out_dir):
             parts.append(f"<li>{key}: {html.escape(str(manifest[key]))}</li>")
     counts = ", ".join(f"{r} {len(items)}" for r, items in runs.items())
     parts.append(f"<li>finished runs per receiver: {html.escape(counts)}</li>")
-    parts.append(f"<li>mission length: {meta['duration_s']:.0f} s, SAR looks at {meta['look_times_s']} s, "
+    parts.append(f"<li>mission length: {meta['duration_s']:.0f} s, SAR collections ending at {meta['look_times_s']} s "
+                 f"({meta.get('sar_samples', '?')} samples; targets scored after each collection's last sample), "
                  f"analysed window {meta['analysis_window_s']} s</li>")
+    parts.append("<li>terrain-height constraint: "
+                 + ("used by every estimator" if meta.get("height_constraint") else "not used (off, the default)")
+                 + "</li>")
     if failures:
         parts.append(f"<li>failed runs (not in the tables): {html.escape(str(failures))}</li>")
     if manifest.get("scenario") and not any(p.name == "ground_track.png" for _, p in figs):

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online", "targeting")
+BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online", "targeting", "sar")
 
 
 def main(argv=None):

@@ -54,7 +54,7 @@ def run(quick=False):
         # averaged over the runs, then over the epochs.
         w = np.linspace(0, pos.shape[1] - 1, 20).round().astype(int)
         pos_nees = nees(pos[:, w], np.stack([r.position_cov_n_m2 for r in errs])[:, w]).mean(axis=0)
-        looks = [lk.time_s for lk in scen.sar.looks]
+        looks = [lk.time_s + lk.dwell_s for lk in scen.sar.looks]  # after each collection's last sample
         air = aircraft_table(errs, scen.analysis_window_s)
         tgt = targeting_table(errs, looks[0], looks[1])
         p = PAPER_AIRCRAFT[receiver]

@@ -166,3 +166,29 @@ def run(quick=False, only=None):
     cases.append({"case": "paper", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, **study["paper"]})
     return write("targeting" + ("-quick" if quick else "") + ("" if only is None else "-" + "-".join(names)), cases,
                  notes=__doc__)
+
+
+def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h")):
+    """Combine result files of :func:`run` with ``only`` (the geometries run in two processes, one
+    per core) into ``targeting.json`` with the decision."""
+    import json
+
+    from benchmarks.harness import RESULTS
+
+    study = {"geometries": {}}
+    paper = None
+    for name in names:
+        doc = json.loads((RESULTS / f"{name}.json").read_text())
+        for case in doc["cases"]:
+            if case["case"] in ("decision",):
+                continue
+            if case["case"] == "paper":
+                paper = case
+                continue
+            geo, rcv, est = case["case"].split("/")
+            study["geometries"].setdefault(geo, {}).setdefault(rcv, {})[est] = case
+    cases = [c for g in study["geometries"].values() for r in g.values() for c in r.values()]
+    cases.append({"case": "decision", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, **decide(study)})
+    if paper is not None:
+        cases.append(paper)
+    return write("targeting", cases, notes=__doc__)

@@ -156,14 +156,21 @@ def _cmd_estimate(args) -> int:
     from fgsar.mission import read_mission
 
     mission = read_mission(args.mission)
-    if args.estimator == "ekf":
+    if args.estimator in ("ekf", "ekf-paper"):
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities:
             raise FgsarError("--fix-ambiguities: the EKF keeps the paper's float ambiguities; use batch or isam2")
         if args.huber:
             raise FgsarError("--huber: a graph option; the EKF rejects outliers with --gate-sigma")
-        options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma)
+        if args.estimator == "ekf-paper":
+            if args.imu_bias_states:
+                raise FgsarError("--imu-bias-states: the paper's reduced-order filter has no IMU-bias states")
+            options = ekf.paper_options(mission.receiver, gate_sigma=args.gate_sigma,
+                                        height_constraint=args.height_constraint)
+        else:
+            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma,
+                                     height_constraint=args.height_constraint)
         est = ekf.run(mission, options)
         outs = [(args.out, est)]
     else:
@@ -176,7 +183,8 @@ def _cmd_estimate(args) -> int:
         if args.fix_ambiguities and (mission.receiver != "cpgps" or args.estimator == "fixed-lag"):
             raise FgsarError(f"--fix-ambiguities: needs a cpgps Mission ({args.mission} is {mission.receiver}) "
                              "and the batch or isam2 estimator")
-        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, pseudorange_huber_k=args.huber)
+        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, pseudorange_huber_k=args.huber,
+                                  height_constraint=args.height_constraint)
         update, bar = _progress(args.estimator)
         try:
             if args.estimator == "batch":
@@ -307,8 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
-    p.add_argument("--estimator", default="ekf", choices=("ekf", "batch", "isam2", "fixed-lag"),
-                   help="estimator (default ekf)")
+    p.add_argument("--estimator", default="ekf", choices=("ekf", "ekf-paper", "batch", "isam2", "fixed-lag"),
+                   help="estimator (default ekf; ekf-paper: the paper's reduced-order filter)")
+    p.add_argument("--height-constraint", action="store_true",
+                   help="use the Mission's terrain height at each target (/targets/terrain_height_m)")
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
@@ -327,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--receivers", type=lambda t: _names(t, RECEIVERS, "receiver"), default=RECEIVERS,
                    help="comma-separated (default sgps,dgps,cpgps)")
     p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
-                   help="comma-separated from ekf,batch,batch-fixed,isam2,fixed-lag (default ekf,batch,isam2; batch-fixed: cpgps only)")
+                   help="comma-separated from ekf,ekf-paper,batch,batch-fixed,isam2,fixed-lag (default ekf,batch,isam2; batch-fixed: cpgps only)")
     p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
     p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
     p.add_argument("--duration", type=_positive_float, metavar="S", help="mission length (default: the analysed window)")

@@ -40,7 +40,7 @@ from fgsar.io import atomic_path
 
 RECEIVERS = ("sgps", "dgps", "cpgps")
 #: "batch-fixed": the batch smoother with integer ambiguity resolution (cpgps runs only).
-ESTIMATORS = ("ekf", "batch", "batch-fixed", "isam2", "fixed-lag")
+ESTIMATORS = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "fixed-lag")
 RUN_FORMAT = 1
 
 
@@ -93,6 +93,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     ests = {}
     if "ekf" in estimators:
         ests["ekf"] = e_ekf
+    if "ekf-paper" in estimators:
+        ests["ekf-paper"] = ekf.run(mission, ekf.paper_options(receiver))
     opts = graph.GraphOptions(lag_s=lag_s)
     if "batch" in estimators:
         ests["batch"] = graph.batch(mission, opts, init=e_ekf)
@@ -126,7 +128,10 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
         "receiver": receiver,
         "seed": int(seed),
         "duration_s": float(duration),
-        "look_times_s": [float(lk.time_s) for lk in scen.sar.looks],
+        # "After a SAR set" is after its collection's last sample.
+        "look_times_s": [float(lk.time_s + lk.dwell_s) for lk in scen.sar.looks],
+        "sar_samples": int(mission.sar.time_s.size),
+        "height_constraint": False,
         "analysis_window_s": [float(x) for x in scen.analysis_window_s],
         "skipped_looks": list(report.skipped_looks),
         "fgsar": __version__,

@@ -76,10 +76,10 @@ def test_target_consistency_and_nees(mc, receiver):
 def test_target_error_decreases_at_each_look(mc, receiver, window_scenario):
     errs, ests = mc(receiver)
     t = ests[0].time_s
-    looks = [lk.time_s for lk in window_scenario.sar.looks]
-    k_before = int(np.searchsorted(t, looks[0])) - 1
-    k1 = int(np.searchsorted(t, looks[0]))
-    k2 = int(np.searchsorted(t, looks[1]))
+    looks = window_scenario.sar.looks
+    k_before = int(np.searchsorted(t, looks[0].time_s)) - 1
+    k1 = int(np.searchsorted(t, looks[0].time_s + looks[0].dwell_s))  # after each collection's last sample
+    k2 = int(np.searchsorted(t, looks[1].time_s + looks[1].dwell_s))
     rms = [np.sqrt(np.mean([np.sum(r.target_n_m[k, 0] ** 2) for r in errs])) for k in (k_before, k1, k2)]
     assert rms[0] > rms[1] > rms[2], rms
 
@@ -93,10 +93,11 @@ def test_batch_equals_single_runs(window_scenario):
     one = ekf.run(ms[1])
     np.testing.assert_allclose(both[1].position_e_m, one.position_e_m, atol=1e-6)
     np.testing.assert_allclose(both[1].position_cov_n_m2, one.position_cov_n_m2, rtol=1e-9, atol=1e-12)
-    # INS 11, clock 2, one range-error state per satellite tracked, station troposphere, SAR 2 + 3.
+    # INS 11, clock 2, one range-error state per satellite tracked, station troposphere, SAR biases
+    # 4 (dr_CL, dC, dr_D, dF: one slot, reset per collection) + target 3.
     n_sats = np.unique(ms[1].gnss.sv_id[ms[1].gnss.sv_id > 0]).size
     assert n_sats > 4  # this window's 4 channels see more satellites than 4
-    assert one.state_count == 11 + 2 + n_sats + 1 + 2 + 3
+    assert one.state_count == 11 + 2 + n_sats + 1 + 4 + 3
 
 
 @pytest.mark.parametrize("receiver", ["sgps", "dgps"])
@@ -141,7 +142,7 @@ def test_bad_missions_are_rejected_with_the_record(window_scenario):
     with pytest.raises(FgsarError, match="/gnss/time_s: times must increase strictly; record 5"):
         ekf.run(dataclasses.replace(m, gnss=dataclasses.replace(m.gnss, time_s=t)))
     sar = dataclasses.replace(m.sar, time_s=np.array([50.0]), target_id=np.array([3], np.int32),
-                              range_m=np.array([4e4]), range_rate_mps=np.array([1.0]))
+                              range_m=np.array([4e4]), range_rate_mps=np.array([1.0]), collection_id=None)
     with pytest.raises(FgsarError, match="record 0 looks at target 3"):
         ekf.run(dataclasses.replace(m, sar=sar))
 
@@ -171,7 +172,9 @@ def test_estimate_command(tmp_path, capsys, window_scenario):
             rover=dataclasses.replace(m.gnss.rover, **{f.name: getattr(m.gnss.rover, f.name)[:201] for f in dataclasses.fields(m.gnss.rover)}),
             base=dataclasses.replace(m.gnss.base, **{f.name: getattr(m.gnss.base, f.name)[:201] for f in dataclasses.fields(m.gnss.base)}),
         ),
-        sar=dataclasses.replace(m.sar, **{f.name: getattr(m.sar, f.name)[:1] for f in dataclasses.fields(m.sar)}),
+        # The SAR samples inside the 200 s (none: the collections start at 375 s).
+        sar=dataclasses.replace(m.sar, **{f.name: getattr(m.sar, f.name)[m.sar.time_s <= 200.0]
+                                          for f in dataclasses.fields(m.sar)}),
     )
     write_mission(mfile, cut)
     assert main(["estimate", str(mfile), "--estimator", "ekf", "--out", str(efile)]) == 0
@@ -186,8 +189,7 @@ def test_paper_configuration_has_the_papers_state_counts(window_scenario, receiv
     from fgsar.simulate import simulate
 
     m, t, _ = simulate(window_scenario.truncated(60.0), receiver, 2)
-    paper = ekf.EkfOptions(range_bias_states=False, station_tropo_state=False, dd_code=False)
-    est = ekf.run(m, paper)
+    est = ekf.run(m, ekf.paper_options(receiver))  # 11 INS + 2 clock / 4 ambiguities + 5 SAR
     assert est.state_count == states
     err = run_errors(est, t)
     assert np.all(np.isfinite(err.position_n_m))

@@ -19,6 +19,7 @@ from fgsar.simulate import simulate
 
 DURATION_S = 300.0
 LOOKS_S = (120.0, 280.0)
+LOOK_ENDS_S = (130.0, 290.0)  # the collections' last samples (10 s at 2 Hz)
 SEEDS = (31, 32)  # 2 runs per receiver (statistical checks state their slack below)
 ISAM2_ONLINE_SLACK = 1.15  # iSAM2 online target error at a look <= 1.15 x the EKF's (2-run RMS)
 # Batch target error after the second set <= 1.05 x the EKF's: with cpgps the aircraft is known
@@ -33,7 +34,9 @@ SMOOTHED_MATCH_RAD = 1e-6
 def scenario(u2_scenario):
     s = u2_scenario.truncated(DURATION_S)
     tid = u2_scenario.sar.looks[0].target_id
-    looks = tuple(dataclasses.replace(u2_scenario.sar.looks[0], time_s=t, target_id=tid) for t in LOOKS_S)
+    # Collections of 10 s at 2 Hz (the scenario's 60 s at 10 Hz would run past 300 s).
+    looks = tuple(dataclasses.replace(u2_scenario.sar.looks[0], time_s=t, target_id=tid, count=21, interval_s=0.5)
+                  for t in LOOKS_S)
     return dataclasses.replace(s, sar=dataclasses.replace(s.sar, looks=looks))
 
 
@@ -83,8 +86,8 @@ def test_batch_beats_the_ekf_and_isam2_online_keeps_up(results, receiver):
     truths = [r[1] for r in rows]
     ekfs, batches, onlines = [r[2] for r in rows], [r[3] for r in rows], [r[4] for r in rows]
     assert _rms_pos(batches, truths) < _rms_pos(ekfs, truths)
-    assert _target_rms(batches, truths, LOOKS_S[1]) <= BATCH_TARGET_SLACK * _target_rms(ekfs, truths, LOOKS_S[1])
-    for t_look in LOOKS_S:
+    assert _target_rms(batches, truths, LOOK_ENDS_S[1]) <= BATCH_TARGET_SLACK * _target_rms(ekfs, truths, LOOK_ENDS_S[1])
+    for t_look in LOOK_ENDS_S:
         assert _target_rms(onlines, truths, t_look) <= ISAM2_ONLINE_SLACK * _target_rms(ekfs, truths, t_look)
 
 

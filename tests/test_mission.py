@@ -78,7 +78,9 @@ def test_content_errors_name_the_record(simulated):
     t[10] = t[9]
     with pytest.raises(FgsarError, match="/baro/time_s: times must increase strictly; record 10"):
         validate_mission(dataclasses.replace(m, baro=dataclasses.replace(m.baro, time_s=t)))
-    sar = dataclasses.replace(m.sar, target_id=np.array([1, 9], dtype=np.int32))
+    tid = m.sar.target_id.copy()
+    tid[1] = 9
+    sar = dataclasses.replace(m.sar, target_id=tid, collection_id=None)
     with pytest.raises(FgsarError, match="record 1 looks at target 9"):
         validate_mission(dataclasses.replace(m, sar=sar))
     ids = m.gnss.sv_id.copy()

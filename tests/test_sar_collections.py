@@ -158,3 +158,23 @@ def test_height_constraint_tightens_the_target_height(u2_scenario):
         var[hc] = (up @ e.target_cov_e_m2[-1, 0] @ up, up @ bb.target_cov_e_m2[-1, 0] @ up)
     assert var[True][0] < 0.5 * var[False][0]
     assert var[True][1] == pytest.approx(var[True][0], rel=0.1)
+
+
+def test_overlapping_collections_get_their_own_bias_slots():
+    from fgsar.estimators.ekf import _collection_slots
+
+    t = np.array([0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 10.0, 11.0])
+    c = np.array([0, 0, 1, 0, 1, 1, 2, 2])
+    slot, n = _collection_slots(t, c)
+    assert n == 2
+    assert slot[0] != slot[2] and slot[6] in (0, 1)
+    assert np.all(slot[c == 0] == slot[0]) and np.all(slot[c == 1] == slot[2])
+
+
+def test_fighter_scenario_keeps_every_sample_on_two_targets():
+    sc = load_scenario(SCENARIOS / "fighter_targeting.toml")
+    mission, _, report = simulate(sc, "dgps", SEED)
+    assert report.skipped_looks == []
+    assert mission.sar.time_s.size > 2000
+    assert set(np.unique(mission.sar.target_id)) == {1, 2}
+    assert np.unique(mission.sar.collection_id).size == 4

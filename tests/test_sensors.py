@@ -8,7 +8,9 @@ from fgsar.sensors import sar as sar_mod
 from fgsar.simulate import simulate
 
 SAR_RANGE_TOL_M = 1e-3
-SAR_RATE_TOL_MPS = 1e-3
+# The independent range rate is a central difference over +/- 0.1 s of the truth: in the first
+# collection's 1.5 deg/s turn its own error reaches 1e-3 m/s (measured 1.01e-3), so 2e-3.
+SAR_RATE_TOL_MPS = 2e-3
 
 
 def _errorless_sar(scenario):
@@ -24,7 +26,7 @@ def test_noiseless_sar_equals_geometry_from_truth(u2_scenario):
     scen = _errorless_sar(u2_scenario)
     mission, truth, report = simulate(scen, "sgps", 5)
     assert report.skipped_looks == []
-    assert mission.sar.time_s.size == 2
+    assert mission.sar.time_s.size == sum(lk.count for lk in scen.sar.looks)
     lever = mission.spec.sar_lever_arm_b_m
     r_t = truth.target_position_e_m[0]
     for t, r_meas, rd_meas in zip(mission.sar.time_s, mission.sar.range_m, mission.sar.range_rate_mps):

@@ -849,6 +849,7 @@ class _Filter:
         out_tP = np.zeros((R, n_out, T, 3, 3))
         epoch_time = np.zeros(n_out)
         i_prev = 0
+        sub = None  # (event index, F, Q, {dt: (Phi, Qd)}) while sub-steps of an interval follow
         for i in order:
             t0 = time.perf_counter()
             if i > i_prev:
@@ -864,10 +865,24 @@ class _Filter:
                 if L.gb is not None:
                     dth = dth - x[:, None, L.gb] * dt_col
                     dvv = dvv - x[:, None, L.ab] * dt_col
-                f_mean = dvv.sum(axis=1) / (self.t_imu[i] - self.t_imu[i_prev])
-                w_mean = dth.sum(axis=1) / (self.t_imu[i] - self.t_imu[i_prev])
-                F, q = self._F_Q(nav, f_mean, w_mean)
-                phi, Qd = self._discretize(F, q, self.t_imu[i] - self.t_imu[i_prev])
+                dt_prop = self.t_imu[i] - self.t_imu[i_prev]
+                if sub is not None and sub[0] == i_prev:
+                    # A sub-step that a SAR sample makes inside a GNSS interval: F and Q of the
+                    # interval's first step, and the transition of a step of this length, are
+                    # reused (a CHOICE: F moves with the nominal state by under 1e-3 relative in a
+                    # second; a 10 Hz collection would otherwise cost ten discretizations a second).
+                    _, F, q, cache = sub
+                    key = round(float(dt_prop), 9)
+                    if key not in cache:
+                        cache[key] = self._discretize(F, q, dt_prop)
+                    phi, Qd = cache[key]
+                else:
+                    f_mean = dvv.sum(axis=1) / dt_prop
+                    w_mean = dth.sum(axis=1) / dt_prop
+                    F, q = self._F_Q(nav, f_mean, w_mean)
+                    phi, Qd = self._discretize(F, q, dt_prop)
+                    cache = {round(float(dt_prop), 9): (phi, Qd)}
+                sub = (i, F, q, cache) if not ({"gnss", "baro"} & set(events[i])) else None
                 nav = strapdown.integrate(nav, self.t_imu[i_prev : i + 1], dth, dvv)
                 # The mechanization is compensated with the bias estimates, so the
                 # predicted navigation errors stay zero; only total states evolve.

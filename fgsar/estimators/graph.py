@@ -1434,8 +1434,9 @@ def _isam2_params(options):
     tm.insert(("v", np.full(3, o.relin_velocity_threshold_mps)))
     tm.insert(("b", np.array([1e-3] * 3 + [1e-5] * 3)))  # 4 times the accel bias sigma; 2 deg/h
     tm.insert(("t", np.full(3, o.relin_target_m)))
-    for c in "cdhwrnzsqimg":  # linear variables: never relinearized
+    for c in "cdhwrnzimg":  # linear variables: never relinearized
         tm.insert((c, np.full(1, 1e12)))
+    tm.insert(("s", np.full(4, 1e12)))  # SAR collection biases: in pre-linearized factors only
     p.setRelinearizeThreshold(tm)
     p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(o.wildfire))
     return p
