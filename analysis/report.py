@@ -487,7 +487,8 @@ def write_report(out_dir):
                  f"({meta.get('sar_samples', '?')} samples; targets scored after each collection's last sample), "
                  f"analysed window {meta['analysis_window_s']} s</li>")
     parts.append("<li>terrain-height constraint: "
-                 + ("used by every estimator" if meta.get("height_constraint") else "not used (off, the default)")
+                 + ("used by every estimator (the default, where the Mission gives terrain heights)"
+                    if meta.get("height_constraint") else "not used (the Missions give no terrain height)")
                  + "</li>")
     if failures:
         parts.append(f"<li>failed runs (not in the tables): {html.escape(str(failures))}</li>")

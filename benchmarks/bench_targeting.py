@@ -140,8 +140,13 @@ def decide(study):
     imp = [e[r]["improvement_pct"] for r in ("sgps", "dgps", "cpgps")]
     out = {"checks": checks, "default_kept": all(checks.values()), "improvement_ordered_like_paper": imp[0] < imp[1] < imp[2]}
     if "turn10-h" in study["geometries"]:
+        # On the same seeds: turn10-h ran on 90001-90030, so turn10 on those 30 ("turn10-first30",
+        # computed for this comparison after the first merge had compared 30 runs with 100).
+        same = study["geometries"].get("turn10-first30", study["geometries"][DEFAULT])
         h = study["geometries"]["turn10-h"]["cpgps"]["ekf"]["set2"]["rms_3d_ft"]
-        out["height_constraint_default"] = h < 0.95 * e["cpgps"]["set2"]["rms_3d_ft"]
+        ref = same["cpgps"]["ekf"]["set2"]["rms_3d_ft"]
+        out["height_constraint_default"] = h < 0.95 * ref
+        out["height_constraint_cpgps_set2_ft"] = [h, ref]
     return out
 
 
@@ -168,7 +173,7 @@ def run(quick=False, only=None):
                  notes=__doc__)
 
 
-def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h")):
+def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h", "targeting-turn10-first30")):
     """Combine result files of :func:`run` with ``only`` (the geometries run in two processes, one
     per core) into ``targeting.json`` with the decision."""
     import json
@@ -186,6 +191,8 @@ def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h"))
                 paper = case
                 continue
             geo, rcv, est = case["case"].split("/")
+            if name.endswith("-first30"):
+                geo = "turn10-first30"
             study["geometries"].setdefault(geo, {}).setdefault(rcv, {})[est] = case
     cases = [c for g in study["geometries"].values() for r in g.values() for c in r.values()]
     cases.append({"case": "decision", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, **decide(study)})

@@ -281,7 +281,7 @@ def _cmd_demo(args) -> int:
     if not scenario.is_file():
         raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
     study = montecarlo.Study(
-        scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "batch", "isam2"),
+        scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "ekf-paper", "batch", "isam2"),
         seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
     )
     _, failed = _run_study(study, args.workers, None)
@@ -317,8 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
     p.add_argument("--estimator", default="ekf", choices=("ekf", "ekf-paper", "batch", "isam2", "fixed-lag"),
                    help="estimator (default ekf; ekf-paper: the paper's reduced-order filter)")
-    p.add_argument("--height-constraint", action="store_true",
-                   help="use the Mission's terrain height at each target (/targets/terrain_height_m)")
+    p.add_argument("--no-height-constraint", dest="height_constraint", action="store_false",
+                   help="ignore the Mission's terrain height at the targets (/targets/terrain_height_m), used by default")
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")

@@ -124,10 +124,11 @@ class EkfOptions:
     #: paper's filter: a range bias and a range-rate bias, started at each collection with the
     #: variance of dr_CL + r dC and dr_D + rdot (dC + dF) at its first sample.
     sar_bias: str = "full"
-    #: Use the Mission's terrain height at each target (``/targets/terrain_height_m``) as a
-    #: pseudo-measurement of the target's height (a DTED-class map; off by default, see
-    #: ``docs/sar.md``).
-    height_constraint: bool = False
+    #: Use the Mission's terrain height at each target (``/targets/terrain_height_m``, where the
+    #: Mission gives one) as a pseudo-measurement of the target's height (a DTED-class map). On by
+    #: default: the pre-registered design study's rule (``benchmarks/bench_targeting.py``,
+    #: ``docs/sar.md``) made it the default.
+    height_constraint: bool = True
     #: Without range-error states: the correlated range-error budget's variance, times this, added
     #: to the pseudorange (and double-difference) noise as white noise (None: not added). The
     #: paper's reduced-order filter tuning (``paper_options``).

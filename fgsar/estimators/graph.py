@@ -170,9 +170,9 @@ class GraphOptions:
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
     #: moves it by at least a wavelength, 0.19 m).
     slip_threshold_m: float | None = 0.1
-    #: Use the Mission's terrain height at each target as a factor on the target's height (the
-    #: EKF's ``height_constraint``; off by default, see ``docs/sar.md``).
-    height_constraint: bool = False
+    #: Use the Mission's terrain height at each target (where it gives one) as a factor on the
+    #: target's height (the EKF's ``height_constraint``; on by default, see ``docs/sar.md``).
+    height_constraint: bool = True
     #: SAR factors are built again at the solution when the target moved farther than this from
     #: the point they were linearized at (a CHOICE: 1 m moves a 30 km range's gradient by 3e-5).
     relin_sar_target_m: float = 1.0
