@@ -173,7 +173,8 @@ def run(quick=False, only=None):
                  notes=__doc__)
 
 
-def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h", "targeting-turn10-first30")):
+def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h", "targeting-turn10-first30",
+                 "targeting-turn10-h-100")):
     """Combine result files of :func:`run` with ``only`` (the geometries run in two processes, one
     per core) into ``targeting.json`` with the decision."""
     import json
@@ -193,9 +194,18 @@ def merge(names=("targeting-turn10", "targeting-single-straight-turn-turn10-h", 
             geo, rcv, est = case["case"].split("/")
             if name.endswith("-first30"):
                 geo = "turn10-first30"
+            if name.endswith("-h-100"):
+                geo = "turn10-h-100"
             study["geometries"].setdefault(geo, {}).setdefault(rcv, {})[est] = case
-    cases = [c for g in study["geometries"].values() for r in g.values() for c in r.values()]
+    cases = [dict(c, case=f"{geo}/{rcv}/{est}") for geo, g in study["geometries"].items() for rcv, r in g.items()
+             for est, c in r.items()]
     cases.append({"case": "decision", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, **decide(study)})
+    if "turn10-h-100" in study["geometries"]:  # the default after the decision, at 100 runs
+        d = dict(study)
+        d["geometries"] = dict(study["geometries"], **{DEFAULT: study["geometries"]["turn10-h-100"]})
+        d["geometries"].pop("turn10-h", None)
+        cases.append({"case": "acceptance-on-the-new-default", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0,
+                      **decide(d)})
     if paper is not None:
         cases.append(paper)
     return write("targeting", cases, notes=__doc__)
