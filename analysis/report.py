@@ -53,7 +53,17 @@ def summarize(out_dir):
     for receiver, items in runs.items():
         meta0 = items[0][1]
         window = meta0["analysis_window_s"]
-        looks = meta0["look_times_s"]
+        all_looks = meta0["look_times_s"]
+        tids = meta0.get("target_ids", [None])
+        look_tids = meta0.get("look_target_ids")
+
+        def looks_of(j, all_looks=all_looks, tids=tids, look_tids=look_tids):
+            """End times of target j's collections (every collection, for older run files)."""
+            if look_tids is None:
+                return list(all_looks)
+            return [t for t, i in zip(all_looks, look_tids) if i == tids[j]]
+
+        looks = looks_of(0)
         names = [n for n in ORDER if n in items[0][0]]
         rows[receiver] = {}
         for name in names:
@@ -68,6 +78,16 @@ def summarize(out_dir):
                 te = np.stack([r.target_n_m[k2, 0] for r in errs])
                 tc = np.stack([r.target_cov_n_m2[k2, 0] for r in errs])
                 row["target_nees"] = float(nees(te[:, None], tc[:, None]).mean())
+            row["more_targets"] = {}
+            for j in range(1, len(tids)):  # further targets: their own collections
+                lj = looks_of(j)
+                if len(lj) >= 2 and errs[0].target_n_m.shape[1] > j:
+                    tj = {k: np.asarray(v) for k, v in targeting_table(errs, lj[0], lj[1], target=j).items()}
+                    k2 = int(np.searchsorted(errs[0].time_s, lj[1]))
+                    te = np.stack([r.target_n_m[k2, j] for r in errs])
+                    tc = np.stack([r.target_cov_n_m2[k2, j] for r in errs])
+                    tj["target_nees"] = float(nees(te[:, None], tc[:, None]).mean())
+                    row["more_targets"][int(tids[j])] = tj
             t = errs[0].time_s
             w = np.flatnonzero((t >= window[0]) & (t <= window[1]))
             sample = w[:: max(1, w.size // 20)]  # 20 epochs across the window (the epochs are correlated)
@@ -184,6 +204,11 @@ def _tables(rows):
                 smoothed = name in SMOOTHED
                 tgt.append([receiver, name, "—" if smoothed else _f(r["initial_ft"]), _f(r["final_ft"]),
                             _f(r["rms_final_ft"]), "—" if smoothed else _f(r["improvement_pct"])])
+            for tid, tj in r.get("more_targets", {}).items():
+                smoothed = name in SMOOTHED
+                tgt.append([receiver, f"{name}, target {tid} (NEES {tj['target_nees']:.2f})",
+                            "—" if smoothed else _f(tj["initial_ft"]), _f(tj["final_ft"]), _f(tj["rms_final_ft"]),
+                            "—" if smoothed else _f(tj["improvement_pct"])])
             lo, hi = r["nees_band"]
             cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
@@ -197,8 +222,9 @@ def _tables(rows):
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
          ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
           "attitude N/E/D (rad)"], air),
-        ("Target errors: RMS per axis N/E/D after the first and the second SAR set (ft); smoothers have one "
-         "whole-mission answer", ["receiver", "estimator", "after set 1 (ft)", "after set 2 (ft)",
+        ("Target errors: RMS per axis N/E/D after the first and the second SAR set (ft), each set scored after "
+         "its collection's last sample; smoothers have one whole-mission answer. With several targets, the "
+         "first target's rows carry the estimator's name alone, the others name the target and its NEES", ["receiver", "estimator", "after set 1 (ft)", "after set 2 (ft)",
                                   "RMS 3-D after set 2 (ft)", "improvement (%)"], tgt),
         ("Consistency and cost: mean NEES (3 dof) of the aircraft position (20 epochs of the window) and of the "
          "target after set 2, against the 95 % band; median compute time per run and per epoch",

@@ -60,16 +60,16 @@ def linear_factor(terms, b, sigmas, at=None):
             b = b - a @ np.atleast_1d(x0)
     b = b * w
     mats = [a * w[:, None] for a in mats]
-    model = gtsam.noiseModel.Unit.Create(b.size)
-    if len(terms) == 1:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], b, model)
-    elif len(terms) == 2:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], b, model)
-    elif len(terms) == 3:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], keys[2], mats[2], b, model)
-    else:
+    if len(terms) > 3:
         raise ValueError("at most three variables per linear factor from Python")
-    return gtsam.LinearContainerFactor(jf, at)
+    return gtsam.LinearContainerFactor(_jacobian(keys, mats, b), at)
+
+
+def _jacobian(keys, mats, b):
+    """A unit-noise ``JacobianFactor`` on one to three variables (Python's constructors)."""
+    model = gtsam.noiseModel.Unit.Create(b.size)
+    args = [x for pair in zip(keys, mats) for x in pair]
+    return gtsam.JacobianFactor(*args, b, model)
 
 
 _UNIT1 = gtsam.noiseModel.Unit.Create(1)
@@ -199,12 +199,8 @@ def block_factor(terms, b, at):
     b = np.atleast_1d(np.asarray(b, dtype=float))
     m = b.size
     unit = gtsam.noiseModel.Unit.Create(m)
-    if len(terms) == 1:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], b, unit)
-    elif len(terms) == 2:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], b, unit)
-    elif len(terms) == 3:
-        jf = gtsam.JacobianFactor(keys[0], mats[0], keys[1], mats[1], keys[2], mats[2], b, unit)
+    if len(terms) <= 3:
+        jf = _jacobian(keys, mats, b)
     else:
         n_mid = len(terms) - 4
         rows = 2 + n_mid

@@ -131,6 +131,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
         # "After a SAR set" is after its collection's last sample.
         "look_times_s": [float(lk.time_s + lk.dwell_s) for lk in scen.sar.looks],
         "sar_samples": int(mission.sar.time_s.size),
+        "look_target_ids": [int(lk.target_id) for lk in scen.sar.looks],
+        "target_ids": [int(t) for t in mission.targets.target_id],
         # The estimators' default: the terrain height is used wherever the Mission gives one.
         "height_constraint": mission.targets.terrain_height_m is not None,
         "analysis_window_s": [float(x) for x in scen.analysis_window_s],

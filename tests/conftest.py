@@ -10,11 +10,25 @@ REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
 
 
+#: The suite's U-2 scenario thins the scenario's 10 Hz collections to 2 Hz (the same dwells and
+#: geometry, 121 samples a collection instead of 601): a CHOICE for the suite's time; the 10 Hz
+#: figures are the targeting benchmark's (``benchmarks/bench_targeting.py``).
+SUITE_SAR_THINNING = 5
+
+
+def thinned(scenario, factor=SUITE_SAR_THINNING):
+    import dataclasses
+
+    looks = tuple(dataclasses.replace(lk, count=(lk.count - 1) // factor + 1, interval_s=lk.interval_s * factor)
+                  for lk in scenario.sar.looks)
+    return dataclasses.replace(scenario, sar=dataclasses.replace(scenario.sar, looks=looks))
+
+
 @pytest.fixture(scope="session")
 def u2_scenario():
     from fgsar.scenario import load_scenario
 
-    return load_scenario(SCENARIOS / "u2_racetrack.toml")
+    return thinned(load_scenario(SCENARIOS / "u2_racetrack.toml"))
 
 
 @pytest.fixture(scope="session")

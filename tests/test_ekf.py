@@ -25,13 +25,8 @@ WINDOW_S = 1200.0
 
 @pytest.fixture(scope="module")
 def window_scenario(u2_scenario):
-    """The analysed window with the scenario's collections thinned to 2 Hz (the same dwells and
-    geometry, 121 samples each instead of 601: a CHOICE for the suite's time; the 10 Hz figures
-    are the targeting benchmark's)."""
-    s = u2_scenario.truncated(WINDOW_S)
-    looks = tuple(dataclasses.replace(lk, count=(lk.count - 1) // 5 + 1, interval_s=lk.interval_s * 5)
-                  for lk in s.sar.looks)
-    return dataclasses.replace(s, sar=dataclasses.replace(s.sar, looks=looks))
+    """The analysed window (the suite's scenario: collections at 2 Hz, ``conftest.thinned``)."""
+    return u2_scenario.truncated(WINDOW_S)
 
 
 @pytest.fixture(scope="module")
