@@ -17,7 +17,7 @@ from fgsar.estimators import ekf, graph
 from fgsar.scenario import load_scenario
 from fgsar.simulate import simulate
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, thinned
 from .test_ambiguity import _correct
 
 U2 = SCENARIOS / "u2_racetrack.toml"
@@ -56,7 +56,7 @@ def test_outages_are_read_from_the_scenario_file(tmp_path):
 @pytest.fixture(scope="module")
 def outage_runs():
     """sgps, seed 31, 700 s: no outage, a 60 s outage from 300 s, a 300 s outage from 200 s."""
-    scen = load_scenario(U2).truncated(MISSION_S)
+    scen = thinned(load_scenario(U2)).truncated(MISSION_S)  # the suite's 2 Hz collections
     out = {}
     for label, outages in (("none", ()), ("60", ((300.0, 60.0),)), ("300", ((200.0, 300.0),))):
         mission, truth, _ = simulate(_with_gps(scen, outages=outages), "sgps", 31)
@@ -95,7 +95,7 @@ def test_satellite_set_changes_keep_the_estimate_consistent(outage_runs):
     """Seed 31, no outage: within 10 s of each change of the tracked set (satellites setting and
     rising), every estimator's position error is inside 3 sigma per axis at 99 % of the epochs."""
     _, truth, ests = outage_runs["none"]
-    mission_ids = simulate(load_scenario(U2).truncated(MISSION_S), "sgps", 31)[0].gnss.sv_id
+    mission_ids = simulate(thinned(load_scenario(U2)).truncated(MISSION_S), "sgps", 31)[0].gnss.sv_id
     changes = np.flatnonzero(np.any(mission_ids[1:] != mission_ids[:-1], axis=1)) + 1
     assert changes.size >= 1
     for name, est in ests.items():
