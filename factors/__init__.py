@@ -7,7 +7,8 @@ expect) and ``D(k)`` its drift (s/s), ``R(k, j)`` per-channel correlated range
 error (m), ``W(k)`` station troposphere zenith residual (m), ``H(k)`` baro
 error (s, in a clock slot), ``N(a)`` float single-difference ambiguity of tracking arc
 ``a`` (cycles: the C++ factor multiplies by the wavelength, measured), ``T(id)``
-target position (Point3), ``S(0)`` / ``Q(0)`` SAR range / range-rate bias;
+target position (Point3), ``S(c)`` the SAR biases of collection c (vector: dr_CL m, dC ppm,
+dr_D m/s, dF ppm);
 ``Z(k)`` a variable held at zero for an unused factor slot at epoch k; cpgps:
 ``I(k, j)`` single-difference ionosphere (m), ``M(k, j)`` carrier bias (ambiguity
 plus atmosphere, cycles) and ``G(k, j)`` code atmosphere (m) of channel j.
@@ -24,6 +25,7 @@ call, so per-epoch factors are built-in C++ factors):
   vertical (``factors.baro``);
 - process models: exact linear factors (``JacobianFactor`` in a
   ``LinearContainerFactor``), evaluated in C++;
-- SAR range and range rate: a Python ``CustomFactor``, the one documented
-  exception: a mission has a handful of SAR looks.
+- SAR range and range rate: the samples of a collection between two keyframes as one
+  pre-linearized linear factor (``factors.sar``), evaluated in C++; no ``CustomFactor``
+  is left in the graph.
 """

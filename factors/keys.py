@@ -51,10 +51,6 @@ def S(k=0):  # noqa: N802
     return gtsam.symbol("s", k)
 
 
-def Q(k=0):  # noqa: N802
-    return gtsam.symbol("q", k)
-
-
 def Z(k):  # noqa: N802 - a variable held at zero by a tight prior, for an unused factor slot at epoch k
     return gtsam.symbol("z", k)
 

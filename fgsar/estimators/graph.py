@@ -16,7 +16,9 @@ the batch smoother and the online estimators hold the same factors:
   the station troposphere; cpgps: double-difference carrier phase with one
   float ambiguity per tracking arc (cycles) and double-difference
   pseudorange;
-- SAR range / range-rate factors on the target and SAR bias variables;
+- SAR collections: the samples between two keyframes as one pre-linearized linear factor
+  (``factors/sar.py``) on the keyframe before them, the target and the collection's bias vector
+  (one per collection); optionally the terrain height at each target;
 - priors equal to the EKF's initial covariance (the Mission's alignment and
   sensor spec), so both start from the same information.
 
