@@ -79,7 +79,7 @@ def run(quick=False):
         n = mg.n_epochs
         lin = float(np.median(full[i]))
         cases.append({
-            "case": f"{duration:.0f} s, {receiver}: {n} epochs, {mg.graph.size()} factors, {mg.n_custom_factors} Python",
+            "case": f"{duration:.0f} s, {receiver}: {n} epochs, {mg.graph.size()} factors, no Python factor",
             "median_s": lin, "min_s": min(full[i]), "max_s": max(full[i]), "repeat": rounds,
             "calls_per_round": calls[i],
             "epochs": n,

@@ -199,7 +199,6 @@ class MissionGraph:
     graph: gtsam.NonlinearFactorGraph
     initial: gtsam.Values
     n_epochs: int
-    n_custom_factors: int
     builder: GraphBuilder = field(repr=False, default=None)
 
 
@@ -261,7 +260,6 @@ class GraphBuilder:
             )
         self.seg = np.floor((self.t - self.t[0]) / options.bias_segment_s + 1e-9).astype(int)
         self.values = gtsam.Values()
-        self.n_custom = 0
         # Measurements at each keyframe.
         self.baro_at = self._assign(mission.baro.time_s, "baro")
         self.sar_at = self._assign_sar(mission.sar.time_s)
@@ -1009,7 +1007,7 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
     b = GraphBuilder(mission, options, tinit)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]))
-    return MissionGraph(graph, b.values, b.n, b.n_custom, b)
+    return MissionGraph(graph, b.values, b.n, b)
 
 
 # ------------------------------------------------------------------ solving

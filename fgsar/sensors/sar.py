@@ -67,34 +67,9 @@ def geometry(r_a_e, v_a_e, r_t_e):
     return rng, np.sum(d * np.asarray(v_a_e), axis=-1) / rng
 
 
-def coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
-    """Why a look is outside coverage, or ``None`` when it is inside.
-
-    Parameters
-    ----------
-    r_a_e : (3,)  antenna position; C_eb : (3, 3)  attitude; r_t_e : (3,)  target
-    """
-    los_e = np.asarray(r_t_e) - np.asarray(r_a_e)
-    rng = float(np.linalg.norm(los_e))
-    if not model.min_range_m <= rng <= model.max_range_m:
-        return f"slant range {rng / 1e3:.1f} km outside {model.min_range_m / 1e3:g}-{model.max_range_m / 1e3:g} km"
-    lla = earth.ecef_to_geodetic(r_a_e)
-    los_n = earth.ned_to_ecef_matrix(lla[0], lla[1]).T @ los_e / rng
-    depression = np.arcsin(np.clip(los_n[2], -1.0, 1.0))
-    if not model.min_depression_rad <= depression <= model.max_depression_rad:
-        return (
-            f"depression {np.degrees(depression):.1f} deg outside "
-            f"{np.degrees(model.min_depression_rad):g}-{np.degrees(model.max_depression_rad):g} deg"
-        )
-    los_b = np.asarray(C_eb).T @ los_e
-    squint = abs(np.arctan2(los_b[0], abs(los_b[1])))  # 0 at broadside on either side
-    if squint > model.max_squint_rad:
-        return f"squint {np.degrees(squint):.1f} deg beyond {np.degrees(model.max_squint_rad):g} deg"
-    return None
-
-
-def in_coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
-    """Whether each sample is inside coverage (vectorized :func:`coverage`), shape (n,).
+def look_geometry(r_a_e, C_eb, r_t_e):
+    """Slant range (m), depression (rad) and squint from broadside (rad, either side) of
+    samples, each shape (n,).
 
     Parameters
     ----------
@@ -108,10 +83,36 @@ def in_coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
     los_n = np.einsum("nji,nj->ni", c_en, los_e) / rng[:, None]
     depression = np.arcsin(np.clip(los_n[:, 2], -1.0, 1.0))
     los_b = np.einsum("nji,nj->ni", np.asarray(C_eb, float).reshape(-1, 3, 3), los_e)
-    squint = np.abs(np.arctan2(los_b[:, 0], np.abs(los_b[:, 1])))
+    squint = np.abs(np.arctan2(los_b[:, 0], np.abs(los_b[:, 1])))  # 0 at broadside on either side
+    return rng, depression, squint
+
+
+def in_coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
+    """Whether each sample is inside coverage, shape (n,) (arguments as :func:`look_geometry`)."""
+    rng, depression, squint = look_geometry(r_a_e, C_eb, r_t_e)
     return ((model.min_range_m <= rng) & (rng <= model.max_range_m)
             & (model.min_depression_rad <= depression) & (depression <= model.max_depression_rad)
             & (squint <= model.max_squint_rad))
+
+
+def coverage(model: SarErrorModel, r_a_e, C_eb, r_t_e):
+    """Why one look is outside coverage, or ``None`` when it is inside.
+
+    Parameters
+    ----------
+    r_a_e : (3,)  antenna position; C_eb : (3, 3)  attitude; r_t_e : (3,)  target
+    """
+    (rng,), (depression,), (squint,) = look_geometry(r_a_e, C_eb, r_t_e)
+    if not model.min_range_m <= rng <= model.max_range_m:
+        return f"slant range {rng / 1e3:.1f} km outside {model.min_range_m / 1e3:g}-{model.max_range_m / 1e3:g} km"
+    if not model.min_depression_rad <= depression <= model.max_depression_rad:
+        return (
+            f"depression {np.degrees(depression):.1f} deg outside "
+            f"{np.degrees(model.min_depression_rad):g}-{np.degrees(model.max_depression_rad):g} deg"
+        )
+    if squint > model.max_squint_rad:
+        return f"squint {np.degrees(squint):.1f} deg beyond {np.degrees(model.max_squint_rad):g} deg"
+    return None
 
 
 def draw_errors(model: SarErrorModel, rng: np.random.Generator, n_collections: int = 1):
