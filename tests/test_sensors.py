@@ -8,9 +8,7 @@ from fgsar.sensors import sar as sar_mod
 from fgsar.simulate import simulate
 
 SAR_RANGE_TOL_M = 1e-3
-# The independent range rate is a central difference over +/- 0.1 s of the truth: in the first
-# collection's 1.5 deg/s turn its own error reaches 1e-3 m/s (measured 1.01e-3), so 2e-3.
-SAR_RATE_TOL_MPS = 2e-3
+SAR_RATE_TOL_MPS = 1e-3
 
 
 def _errorless_sar(scenario):
@@ -30,11 +28,13 @@ def test_noiseless_sar_equals_geometry_from_truth(u2_scenario):
     lever = mission.spec.sar_lever_arm_b_m
     r_t = truth.target_position_e_m[0]
     for t, r_meas, rd_meas in zip(mission.sar.time_s, mission.sar.range_m, mission.sar.range_rate_mps):
-        # Independent geometry: antenna positions from the truth file, velocity by
-        # central differences of the antenna position (10 Hz truth, +/- 0.1 s).
+        # Independent geometry: antenna position from the truth file; its velocity as the truth
+        # velocity plus the lever arm's rotation by central differences (10 Hz truth, +/- 0.1 s;
+        # differencing the whole antenna position errs by 1e-3 m/s in the first collection's turn).
         k = int(round(t * scen.truth_rate_hz))
         ant = truth.nav_position_e_m[k - 1 : k + 2] + np.einsum("nij,j->ni", truth.nav_C_eb[k - 1 : k + 2], lever)
-        v_ant = (ant[2] - ant[0]) / 0.2
+        lev = np.einsum("nij,j->ni", truth.nav_C_eb[[k - 1, k + 1]], lever)
+        v_ant = truth.nav_velocity_e_mps[k] + (lev[1] - lev[0]) / 0.2
         d = ant[1] - r_t
         assert abs(r_meas - np.linalg.norm(d)) < SAR_RANGE_TOL_M
         assert abs(rd_meas - d @ v_ant / np.linalg.norm(d)) < SAR_RATE_TOL_MPS
