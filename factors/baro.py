@@ -18,11 +18,9 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from factors.gnss import C_MPS
-
-_A_M = 6378137.0
-_F = 1.0 / 298.257223563
-_E2 = _F * (2.0 - _F)
+from fgsar.constants import C_MPS
+from fgsar.constants import WGS84_A_M as _A_M
+from fgsar.constants import WGS84_E2 as _E2
 
 
 def centre_of_normal(lat_rad):

@@ -16,7 +16,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-C_MPS = 299792458.0
+from fgsar.constants import C_MPS
+
 #: Earth rate that GTSAM uses in its Sagnac term (WGS-84 value with more digits).
 GTSAM_OMEGA_IE_RPS = 7.2921151467e-5
 

@@ -12,18 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Semi-major axis (m), TR8350.2 Table 3.1.
-A_M = 6378137.0
-#: Flattening (-), TR8350.2 Table 3.1 (1/f = 298.257223563).
-F = 1.0 / 298.257223563
+from fgsar.constants import GM_M3PS2, OMEGA_IE_RPS, WGS84_A_M, WGS84_E2, WGS84_F
+
+#: Semi-major axis (m) and flattening (-) (``fgsar.constants``).
+A_M = WGS84_A_M
+F = WGS84_F
 #: Semi-minor axis (m).
 B_M = A_M * (1.0 - F)
 #: First eccentricity squared (-).
-E2 = F * (2.0 - F)
-#: Earth's gravitational constant GM including the atmosphere (m^3/s^2), TR8350.2 Table 3.1.
-GM_M3PS2 = 3.986004418e14
-#: Earth rotation rate (rad/s), TR8350.2 Table 3.1.
-OMEGA_IE_RPS = 7.292115e-5
+E2 = WGS84_E2
 #: Second zonal harmonic J2 (-), from the WGS-84 C20 of TR8350.2 Table 3.1
 #: (C20 = -0.484166774985e-3 normalised, J2 = -sqrt(5) C20).
 J2 = 1.082629989052e-3

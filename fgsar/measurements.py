@@ -137,22 +137,6 @@ def sar_bias_rows(rho_m, rhod_mps, bias, full=True):
     return h, np.ones(shape), np.ones(shape), H
 
 
-def sar_bias_prior_var(spec, rho_m, rhod_mps, full=True):
-    """Prior variances of a collection's SAR bias variables (see :func:`sar_bias_rows`), (..., nb).
-
-    ``full``: the paper's four random biases (dC, dF in ppm^2). Lumped: the variance of
-    ``dr_CL + rho dC`` and ``dr_D + rhod (dC + dF)`` at the collection's first sample.
-    """
-    rho, rhod = np.asarray(rho_m, float), np.asarray(rhod_mps, float)
-    if full:
-        v = np.array([spec.sar_range_bias_sigma_m**2, (spec.sar_propagation_speed_sigma / SAR_SCALE_UNIT) ** 2,
-                      spec.sar_range_rate_bias_sigma_mps**2, (spec.sar_frequency_sigma / SAR_SCALE_UNIT) ** 2])
-        return np.broadcast_to(v, rho.shape + (4,)).copy()
-    return np.stack([spec.sar_range_bias_sigma_m**2 + (rho * spec.sar_propagation_speed_sigma) ** 2,
-                     spec.sar_range_rate_bias_sigma_mps**2
-                     + rhod**2 * (spec.sar_propagation_speed_sigma**2 + spec.sar_frequency_sigma**2)], -1)
-
-
 def target_height(r_t_e):
     """Height above the WGS-84 ellipsoid of points (..., 3) and its gradient (the ellipsoid's
     upward normal, (..., 3)): the model of the terrain-height constraint."""
@@ -192,73 +176,3 @@ def iono_obliquity(el_rad, height_m=0.0):
 def tropo_mapping(el_rad):
     """Tropospheric mapping ``1 / sin(el)`` (adequate above a 5-10 deg mask)."""
     return 1.0 / np.sin(el_rad)
-
-
-def white_equivalent_sigma(sigma, correlation_time_s, interval_s):
-    """Sigma of the white noise equivalent to a first-order Gauss-Markov error sampled every
-    ``interval_s``: the one with the same long-run (zero-frequency) variance,
-    ``sigma * sqrt((1 + rho) / (1 - rho))`` with ``rho = exp(-interval / tau)``.
-
-    An estimator that models a correlated error as white over-trusts the average of its
-    samples by ``(1 + rho) / (1 - rho)``; the position solution of an INS-aided filter or
-    smoother is such an average (the inertial chain ties the epochs together). For the code
-    loop of the U-2 scenario (0.5 s at 1 Hz) the factor is 1.15 in sigma.
-    """
-    if correlation_time_s <= 0.0:
-        return float(sigma)
-    rho = np.exp(-interval_s / correlation_time_s)
-    return float(sigma * np.sqrt((1.0 + rho) / (1.0 - rho)))
-
-
-#: Prior sigma (m) of a tracking arc's single-difference ambiguity (cpgps) when double-difference
-#: code measurements carry the code information: a gauge for the part no double difference sees
-#: (a CHOICE, 100 times a single-difference code sigma: information-free, well inside the
-#: solvers' range). A prior at the arc's first code-minus-carrier with one epoch's code sigma
-#: would count that epoch's code twice and take its ionosphere (code minus carrier is 2 I off)
-#: as independent of the ionosphere states. Used by the EKF and the graph.
-AMBIGUITY_GAUGE_SIGMA_M = 100.0
-
-
-def new_arc_ambiguity_sigma_m(spec, dd_code):
-    """Prior sigma (m) of a new tracking arc's single-difference ambiguity, started at the arc's
-    code minus carrier: the gauge when double-difference code measurements carry the code
-    (``dd_code``), else one epoch's single-difference code sigma (the carrier-only filter's only
-    code information)."""
-    if dd_code:
-        return AMBIGUITY_GAUGE_SIGMA_M
-    return float(np.hypot(spec.pseudorange_sigma_m, spec.base_pseudorange_sigma_m))
-
-
-def code_sigma_m(spec, differential):
-    """Per-epoch sigma (m) of the pseudorange noise an estimator should assume (white equivalent
-    of the rover code noise; with the station's white code noise when ``differential``)."""
-    rover = white_equivalent_sigma(spec.pseudorange_sigma_m, spec.pseudorange_noise_correlation_s,
-                                   1.0 / spec.gps_rate_hz)
-    return float(np.hypot(rover, spec.base_pseudorange_sigma_m)) if differential else rover
-
-
-def level_flight_accel_bias_sigma_mps2(spec):
-    """Per body axis (x, y, z), the sigma (m/s^2) of the accelerometer error that acts as a bias
-    in level flight (specific force (0, 0, -g)): the bias, with the misalignment times g on x and
-    y and the scale factor times g on z (the estimators' prior of a body-frame accel bias)."""
-    g = earth.G0_MPS2
-    xy = np.hypot(spec.accel_bias_sigma_mps2, spec.accel_misalignment_sigma_rad * g)
-    return np.array([xy, xy, np.hypot(spec.accel_bias_sigma_mps2, spec.accel_scale_factor_sigma * g)])
-
-
-def maneuver_imu_psd(spec, f_b, w_ib_b, down_b, horizon_s):
-    """White-noise PSDs per body axis, ``(accel (..., 3) m^2/s^3, gyro (..., 3) rad^2/s)``, that
-    stand in for the IMU scale-factor and misalignment errors beyond what acts in level flight.
-
-    Each error is a random constant; over the horizon ``horizon_s`` it acts as a bias (an
-    estimator's CHOICE, as for the bias itself): the scale factor times the axis's own
-    specific force beyond level flight's (``f_b + g down_b``) or body rate, the misalignment
-    times the other two axes'. ``f_b``, ``w_ib_b`` (..., 3): mean specific force (m/s^2) and
-    body rate (rad/s) over the interval; ``down_b`` (..., 3): the local down direction in body
-    axes.
-    """
-    df2 = (np.asarray(f_b) + earth.G0_MPS2 * np.asarray(down_b)) ** 2
-    w2 = np.asarray(w_ib_b) ** 2
-    acc = spec.accel_scale_factor_sigma**2 * df2 + spec.accel_misalignment_sigma_rad**2 * (df2.sum(-1, keepdims=True) - df2)
-    gyr = spec.gyro_scale_factor_sigma**2 * w2 + spec.gyro_misalignment_sigma_rad**2 * (w2.sum(-1, keepdims=True) - w2)
-    return acc * horizon_s, gyr * horizon_s

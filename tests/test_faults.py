@@ -165,7 +165,9 @@ def test_the_ekf_detects_cycle_slips_and_restarts_the_ambiguity():
     clean, truth0, _ = simulate(scen, "cpgps", 33)
     slipped, truth1, _ = simulate(_with_gps(scen, cycle_slip_rate_per_s=0.002), "cpgps", 33)
     assert truth1.gnss_cycle_slips.shape[0] == 2
-    filt = ekf._Filter([slipped], ekf.EkfOptions())
+    from fgsar.estimators.ekf.filter import _Filter
+
+    filt = _Filter([slipped], ekf.EkfOptions())
     est = filt.run()[0]
     found = {(k, j) for k, j, _ in filt.slips}
     for k, sv, _jump in truth1.gnss_cycle_slips:

@@ -241,7 +241,7 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     double difference with the single-difference sigma (the graph before 2026-12-16) gives
     J^T J / sigma^2, for 4 channels 4 times too much along 1."""
     from factors import keys as K
-    from fgsar.measurements import code_sigma_m
+    from fgsar.noise import code_sigma_m
 
     m, _, _ = simulate(scenario.truncated(8.0), "cpgps", 5)
     opts = graph.GraphOptions(range_bias_states=atmosphere)

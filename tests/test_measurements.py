@@ -3,14 +3,13 @@ import numpy as np
 from fgsar import earth, processes
 from fgsar.measurements import (
     baro_altitude,
-    code_sigma_m,
     double_difference,
     double_difference_matrix,
     pseudorange,
     sar_range,
     sar_range_rate,
-    white_equivalent_sigma,
 )
+from fgsar.noise import code_sigma_m, white_equivalent_sigma
 
 JACOBIAN_TOL = 1e-6  # relative to the Jacobian's scale; central differences, step below
 STEP_M = 1e-3

@@ -161,7 +161,7 @@ def test_height_constraint_tightens_the_target_height(u2_scenario):
 
 
 def test_overlapping_collections_get_their_own_bias_slots():
-    from fgsar.estimators.ekf import _collection_slots
+    from fgsar.estimators.ekf.layout import _collection_slots
 
     t = np.array([0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 10.0, 11.0])
     c = np.array([0, 0, 1, 0, 1, 1, 2, 2])

@@ -54,10 +54,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from fgsar import earth
-
-C_MPS = 299792458.0
-L1_HZ = 1575.42e6
-L1_WAVELENGTH_M = C_MPS / L1_HZ
+from fgsar.constants import C_MPS, L1_HZ, L1_WAVELENGTH_M  # noqa: F401  (re-exported)
 
 ALMANAC_EPOCH = datetime(1993, 7, 1, tzinfo=UTC)
 ORBIT_RADIUS_M = 26_559_700.0

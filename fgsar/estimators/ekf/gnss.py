@@ -1,0 +1,215 @@
+"""The EKF's GNSS rows: pseudoranges (sgps, dgps) and double differences (cpgps), with the shared noise."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fgsar import noise
+from fgsar.measurements import double_difference_matrix, elevation, pseudorange
+from fgsar.noise import code_sigma_m, new_arc_ambiguity_sigma_m
+
+
+class GnssUpdates:
+    """The GNSS rows and channel bookkeeping (a mixin of the filter)."""
+
+    # ---------------------------------------------------------- GNSS model
+    def _station_tropo_sigma(self):
+        return noise.station_tropo_sigma_m(self.spec, self.missions[0].gnss.base_position_e_m)
+
+    def _station_tropo_mapping(self, sv_b):
+        """d(station-corrected measurement)/d(station zenith tropo) = -m(el_b), (R, m)."""
+        return noise.station_tropo_partial(self.missions[0].gnss.base_position_e_m, sv_b)
+
+    def _rb(self, ids):
+        """State index of each channel's satellite range error (empty channels: the first slot)."""
+        return self.L.rbias.start + self.sat_slot[np.maximum(ids, 0)]
+
+    def _rbias_sigma2(self, r_ant, sv_r, sv_b, r_base):
+        """Prior variance of each channel's correlated pseudorange error (R, m): the shared budget
+        (``noise.range_error_var_m2``); without a station-troposphere state its variance goes to
+        the channels."""
+        return noise.range_error_var_m2(self.spec, self.rx, r_ant, sv_r, r_base, sv_b,
+                                        station_in_channels=self.L.trop is None)
+
+    def _white_range_error(self, r_ant, sv_r, sv_b, r_base, used):
+        """Without range-error states: ``white_range_error_scale`` times the budget's variance on the
+        used channels' diagonal, (R, u, u); 0 (or None for cpgps) when not asked for."""
+        scale = self.opt.white_range_error_scale
+        if self.L.rbias is not None or scale is None:
+            return None if self.rx.carrier else 0.0
+        sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)[:, used]
+        out = np.zeros(sig2.shape + (sig2.shape[-1],))
+        i = np.arange(sig2.shape[-1])
+        out[:, i, i] = scale * sig2
+        return out
+
+    def _pseudorange_rows(self, x, measured, r_ant, sv_r, l_n, c_ne, ids, used):
+        """Innovations and H of (corrected) pseudoranges: geometry + clock + range bias."""
+        L = self.L
+        h, d = pseudorange(r_ant[:, None, :], sv_r, x[:, L.clock.start][:, None])
+        if L.rbias is not None:
+            h = h + x[:, self._rb(ids)]
+        y = (measured - h)[:, used]
+        Hp, Hpsi = self._H_position(d[:, used], l_n, c_ne)
+        H = np.zeros((self.R, used.size, L.n))
+        H[:, :, L.p], H[:, :, L.psi] = Hp, Hpsi
+        H[:, :, L.clock.start] = 1.0
+        if L.rbias is not None:
+            H[:, np.arange(used.size), self._rb(ids)[used]] = 1.0
+        return y, H
+
+    def _gnss_update(self, k, nav, x, P):
+        L, s, R = self.L, self.spec, self.R
+        g0 = self.missions[0].gnss
+        ids = g0.sv_id[k]
+        used = np.flatnonzero(ids > 0)
+        r_ant, l_n, c_en, c_ne = self._antenna(nav, s.gps_lever_arm_b_m)
+        sv_r = self.obs["rover", "sv_position_e_m"][:, k]  # (R, m, 3)
+        pr_r = self.obs["rover", "pseudorange_m"][:, k]
+        if not self.rx.differential:
+            self._channel_changes(ids, x, P, r_ant, sv_r, None, None)
+            y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
+            Rm = np.broadcast_to(np.eye(used.size) * code_sigma_m(s, False) ** 2, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(r_ant, sv_r, None, None, used)
+            return self._update(x, P, y, H, Rm)
+        r_base = g0.base_position_e_m
+        sv_b = self.obs["base", "sv_position_e_m"][:, k]
+        pr_b = self.obs["base", "pseudorange_m"][:, k]
+        if self.rx.station_corrected:
+            self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base)
+            corrected = noise.dgps_corrected(pr_r, pr_b, sv_b, r_base)
+            y, H = self._pseudorange_rows(x, corrected, r_ant, sv_r, l_n, c_ne, ids, used)
+            if L.trop is not None:
+                mt = self._station_tropo_mapping(sv_b)
+                y = y - (mt * x[:, L.trop])[:, used]
+                H[:, :, L.trop.start] = mt[:, used]
+            var = code_sigma_m(s, True) ** 2
+            Rm = np.broadcast_to(np.eye(used.size) * var, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
+            return self._update(x, P, y, H, Rm)
+        # cpgps: double differences against the highest satellite of the epoch.
+        cp_r = self.obs["rover", "carrier_phase_m"][:, k]
+        cp_b = self.obs["base", "carrier_phase_m"][:, k]
+        epoch = k  # (k is reused below for the row count)
+        cmc = cp_r - cp_b - (pr_r - pr_b)
+        slipped = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
+        self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base, cmc)
+        for r, j in zip(*np.nonzero(slipped)):  # restart the ambiguity, keep the ionosphere
+            i = L.amb.start + j
+            P[r, i, :] = 0.0
+            P[r, :, i] = 0.0
+            x[r, i] = cmc[r, j]
+            P[r, i, i] = self._new_ambiguity_var()
+        self.slips.extend((int(epoch), int(j), int(r)) for r, j in zip(*np.nonzero(slipped)))
+        if used.size < 2:  # no double difference (an outage, or one satellite left): coast
+            self._slip_prev = None
+            return x, P
+        el = elevation(r_ant[:1], sv_r[:1, used])[0]
+        ref = int(np.argmax(el))
+        D = double_difference_matrix(used.size, ref)
+        geom_r = np.linalg.norm(r_ant[:, None, :] - sv_r, axis=-1)
+        geom_b = np.linalg.norm(sv_b - r_base, axis=-1)
+        _, d = pseudorange(r_ant[:, None, :], sv_r, 0.0)
+        sd_geom = (geom_r - geom_b)[:, used]
+        Hp1, Hpsi1 = self._H_position(d[:, used], l_n, c_ne)
+        Hp, Hpsi = np.einsum("ij,rjk->rik", D, Hp1), np.einsum("ij,rjk->rik", D, Hpsi1)
+        iono = x[:, self._rb(ids)[used]] if L.rbias is not None else 0.0
+        trop = self._station_tropo_mapping(sv_b)[:, used] * x[:, L.trop] if L.trop is not None else 0.0
+        amb = x[:, L.amb][:, used] - iono + trop
+        y_phase = np.einsum("ij,rj->ri", D, (cp_r - cp_b)[:, used] - sd_geom - amb)
+        y_code = np.einsum("ij,rj->ri", D, (pr_r - pr_b)[:, used] - sd_geom - trop - iono)
+        nd = used.size - 1
+        k = 2 * nd if self.opt.dd_code else nd
+        H = np.zeros((R, k, L.n))
+        H[:, :, L.p] = np.concatenate([Hp, Hp], 1)[:, :k]
+        H[:, :, L.psi] = np.concatenate([Hpsi, Hpsi], 1)[:, :k]
+        H[:, :nd, L.amb.start + used] = D
+        if L.rbias is not None:
+            # Single-difference ionosphere (code delay): advances the phase, delays the code.
+            H[:, :nd, self._rb(ids)[used]] = -D
+            if self.opt.dd_code:
+                H[:, nd:, self._rb(ids)[used]] = D
+        if L.trop is not None:
+            mt = self._station_tropo_mapping(sv_b)[:, used]
+            H[:, :, L.trop.start] = np.tile(np.einsum("ij,rj->ri", D, mt), (1, k // nd))
+        Rm = np.zeros((R, k, k))
+        DDt = D @ D.T
+        Rm[:, :nd, :nd] = DDt * noise.sd_phase_sigma_m(s) ** 2  # rover and station phases
+        W = self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
+        if W is not None:
+            W = np.einsum("ij,rjk,lk->ril", D, W, D)
+            Rm[:, :nd, :nd] += W
+        if self.opt.dd_code:
+            Rm[:, nd:, nd:] = DDt * code_sigma_m(s, True) ** 2
+            if W is not None:
+                Rm[:, nd:, nd:] += W
+            y = np.concatenate([y_phase, y_code], axis=1)
+        else:
+            y = y_phase
+        x, P = self._update(x, P, y, H, Rm)
+        # The corrected antenna position (the error state's position part is fed back next).
+        self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
+        return x, P
+
+    def _cycle_slips(self, k, ids, r_ant, sv_r, sv_b, r_base, sd_phase):
+        """(R, m) bool: channels whose carrier phase jumped since the previous epoch."""
+        out = np.zeros(sd_phase.shape, dtype=bool)
+        prev = self._slip_prev
+        if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
+            return out
+        _, ids0, phase0, r0 = prev
+        cont = np.flatnonzero((ids > 0) & (ids == ids0))
+        if cont.size < 2:
+            return out
+        sv_r0 = self.obs["rover", "sv_position_e_m"][:, k - 1]
+        sv_b0 = self.obs["base", "sv_position_e_m"][:, k - 1]
+
+        def sd_range(sv_rover, sv_base, r):
+            return (np.linalg.norm(sv_rover[:, cont] - r[:, None, :], axis=-1)
+                    - np.linalg.norm(sv_base[:, cont] - r_base, axis=-1))
+
+        d = (sd_phase[:, cont] - phase0[:, cont]) - (sd_range(sv_r, sv_b, r_ant) - sd_range(sv_r0, sv_b0, r0))
+        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m)
+        out[:, cont] = hit
+        return out
+
+    def _channel_changes(self, ids, x, P, r_ant, sv_r, sv_b, r_base, code_minus_carrier=None):
+        """Per-satellite range errors and per-channel ambiguities at this epoch's channels (in place)."""
+        L = self.L
+        prev = self.prev_ids
+        changed = np.flatnonzero(ids != prev)
+        if L.rbias is not None:
+            # Each satellite's error is a unit Gauss-Markov process scaled by its budget, which
+            # changes with elevation and baseline: a satellite tracked before (at the last epoch
+            # or earlier) keeps its state, which with its covariance rows scales with the
+            # budget's sigma; a satellite seen for the first time starts from its budget.
+            sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)
+            used = np.flatnonzero(ids > 0)
+            slots = self.sat_slot[ids[used]]
+            seen = self.sat_seen[slots]
+            old, new = slots[seen], slots[~seen]
+            ratio = np.sqrt(sig2[:, used[seen]] / self.rbias_sigma2[:, old])  # (R, c)
+            i = L.rbias.start + old
+            x[:, i] *= ratio
+            P[:, i, :] *= ratio[:, :, None]
+            P[:, :, i] *= ratio[:, None, :]
+            i = L.rbias.start + new
+            x[:, i] = 0.0
+            P[:, i, :] = 0.0
+            P[:, :, i] = 0.0
+            P[:, i, i] = sig2[:, used[~seen]]
+            self.rbias_sigma2[:, slots] = sig2[:, used]
+            self.sat_seen[slots] = True
+        if L.amb is not None:
+            for j in changed:  # a new arc: a new ambiguity
+                i = L.amb.start + j
+                P[:, i, :] = 0.0
+                P[:, :, i] = 0.0
+                if ids[j] > 0:
+                    x[:, i] = code_minus_carrier[:, j]  # SD carrier minus SD code
+                P[:, i, i] = self._new_ambiguity_var()
+        self.prev_ids = ids.copy()
+
+    def _new_ambiguity_var(self):
+        """Prior variance (m^2) of a new arc's ambiguity (``noise.new_arc_ambiguity_sigma_m``)."""
+        return new_arc_ambiguity_sigma_m(self.spec, self.opt.dd_code) ** 2

@@ -1,0 +1,78 @@
+"""Structure and tuning of the EKF, and the paper's reduced-order filter's options."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EkfOptions:
+    """Structure and tuning of the EKF.
+
+    Tuning: the filter omits the IMU bias states (unless ``imu_bias_states``)
+    and treats their effect as white noise of PSD ``sigma_bias^2 *
+    bias_noise_time_s`` on velocity and attitude. ``bias_noise_time_s`` = 40 s
+    is a CHOICE: the error-growth horizon over which a bias acts before the
+    GPS updates absorb it into the attitude and velocity estimates. It was
+    chosen on tuning seeds 1000-1011 of the 1,200 s U-2 mission (separate
+    from the test seeds): 60 s left the CPGPS velocity error at 0.70-0.75 of
+    its filter sigma, 30 s put the SGPS north velocity at 1.22; 40 s lies
+    between. (That was before the filter knew the scale-factor and misalignment errors.)
+    The same horizon sets the white noise of what acts only in manoeuvres
+    (:meth:`_Filter._maneuver_psd`): scale factor and misalignment times the
+    specific force beyond level flight's and times the body rate, and, without
+    IMU-bias states, the move of a body-frame bias held as an apparent tilt
+    when the aircraft turns. In level flight the z scale factor times g acts
+    as a vertical-accel bias: the vertical-accel state's sigma includes it.
+    The float ambiguities are random constants with a random-walk floor
+    ``ambiguity_psd_m2ps`` = 1e-6 m^2/s (a CHOICE: a millimetre per
+    quarter hour, for what the atmosphere budget of the range-bias states
+    misses, such as the elevation change of the mapping functions).
+    """
+
+    imu_bias_states: bool = False
+    range_bias_states: bool = True
+    station_tropo_state: bool = True  # dgps, cpgps
+    bias_noise_time_s: float = 40.0
+    ambiguity_psd_m2ps: float = 1e-6
+    dd_code: bool = True  # cpgps: also use double-difference pseudoranges (the paper uses carrier only)
+    gate_sigma: float | None = None  # e.g. 5.0: reject updates whose NIS exceeds the 5-sigma chi-square gate
+    #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
+    #: channel's single-difference phase against the INS-predicted range change, less the median
+    #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.
+    slip_threshold_m: float | None = 0.1
+    #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
+    #: the next, ``fgsar.sensors.sar``): "full", the four random biases of the paper's truth model
+    #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
+    #: paper's filter: a range bias and a range-rate bias, started at each collection with the
+    #: variance of dr_CL + r dC and dr_D + rdot (dC + dF) at its first sample.
+    sar_bias: str = "full"
+    #: Use the Mission's terrain height at each target (``/targets/terrain_height_m``, where the
+    #: Mission gives one) as a pseudo-measurement of the target's height (a DTED-class map). On by
+    #: default: the pre-registered design study's rule (``benchmarks/bench_targeting.py``,
+    #: ``docs/sar.md``) made it the default.
+    height_constraint: bool = True
+    #: Without range-error states: the correlated range-error budget's variance, times this, added
+    #: to the pseudorange (and double-difference) noise as white noise (None: not added). The
+    #: paper's reduced-order filter tuning (``paper_options``).
+    white_range_error_scale: float | None = None
+    #: Name written to the Estimate.
+    name: str = "ekf"
+
+
+#: The paper's reduced-order filter (Young 1999): 11 INS states, 2 clock states (sgps, dgps) or one
+#: float ambiguity per channel (cpgps, carrier only), 5 SAR states (range bias, range-rate bias,
+#: target x/y/z): 18 / 18 / 20 with 4 channels and one target. The correlated range errors it has
+#: no states for enter as white noise of their budget's variance times this factor, per receiver
+#: (a tuning CHOICE, made on tuning seeds 7001-7006 of the U-2 mission cut at 700 s, disjoint
+#: from every evaluation seed: grid 1 / 10 / 100, the value whose aircraft position NEES is
+#: nearest 3; measured sgps 71.8 / 13.2 / 2.75, dgps 6.86 / 3.26 / 1.22, cpgps 4.42 / 2.44 / 1.46).
+PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 10.0, "cpgps": 10.0}
+
+
+def paper_options(receiver, **overrides) -> EkfOptions:
+    """Options of the paper's reduced-order filter (``--estimator ekf-paper``) for ``receiver``."""
+    base = dict(range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
+                white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], name="ekf-paper")
+    base.update(overrides)
+    return EkfOptions(**base)

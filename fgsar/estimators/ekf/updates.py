@@ -1,0 +1,132 @@
+"""The EKF's measurement update (Joseph form), feedback, the height pseudo-measurement and SAR."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from fgsar import earth, strapdown
+from fgsar.attitude import cross
+from fgsar.estimators.ekf.dynamics import _skew
+from fgsar.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
+from fgsar.noise import sar_bias_prior_var, sar_sigmas
+
+
+class Updates:
+    """Updates and feedback (a mixin of the filter)."""
+
+    def _height_update(self, x, P):
+        """The terrain height at each target as a pseudo-measurement of its height (once: the
+        target is static, so where in the filter's time it enters does not matter)."""
+        L = self.L
+        for j, sl in enumerate(L.targets):
+            got = [terrain_height(m.targets, j) for m in self.missions]
+            if any(g is None for g in got):
+                continue
+            z = np.array([g[0] for g in got])
+            var = np.array([g[1] ** 2 for g in got])
+            h, up = target_height(x[:, sl])
+            H = np.zeros((self.R, 1, L.n))
+            H[:, 0, sl] = up
+            x, P = self._update(x, P, (z - h)[:, None], H, var[:, None, None])
+        return x, P
+
+    def _update(self, x, P, y, H, Rm):
+        """Joseph-form update of all runs. y (R, k), H (R, k, n), Rm (R, k, k)."""
+        S = H @ P @ np.swapaxes(H, -1, -2) + Rm
+        Lc = np.linalg.cholesky(S)
+        w = np.linalg.solve(Lc, y[..., None])[..., 0]  # whitened innovations
+        accept = np.ones(self.R, bool)
+        if self.opt.gate_sigma is not None:
+            from scipy.stats import chi2, norm
+
+            thr = chi2.ppf(1.0 - 2.0 * norm.sf(self.opt.gate_sigma), df=y.shape[1])
+            accept = np.sum(w**2, axis=1) <= thr
+        PHt = P @ np.swapaxes(H, -1, -2)
+        K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H' S^-1
+        K[~accept] = 0.0
+        x = x + np.einsum("rnk,rk->rn", K, y)
+        IKH = np.eye(self.L.n) - K @ H
+        # P = (I - K H) P (I - K H)' + K R K'
+        P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ Rm @ np.swapaxes(K, -1, -2)
+        P = 0.5 * (P + np.swapaxes(P, -1, -2))
+        self.innov.append(np.where(accept[:, None], w, np.nan))
+        return x, P
+
+    def _feedback(self, nav, x):
+        """Correct the strapdown with the estimated navigation errors and reset them."""
+        L = self.L
+        lla = earth.ecef_to_geodetic(nav.r_e)
+        c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+        r_e = nav.r_e - np.einsum("rij,rj->ri", c_en, x[:, L.p])
+        v_e = nav.v_e - np.einsum("rij,rj->ri", c_en, x[:, L.v])
+        corr_n = Rotation.from_rotvec(x[:, L.psi]).as_matrix()  # C_nb_true = (I + [psi x]) C_nb_ins
+        C_eb = c_en @ corr_n @ np.swapaxes(c_en, -1, -2) @ nav.C_eb
+        x = x.copy()
+        x[:, L.p] = 0.0
+        x[:, L.v] = 0.0
+        x[:, L.psi] = 0.0
+        return strapdown.NavState(nav.t_s, r_e, v_e, C_eb, nav.dtheta_prev_b, nav.dv_prev_b), x
+
+    def _antenna(self, nav, lever_b):
+        """Antenna position, NED lever arm, C_en, C_ne at the nominal state."""
+        lla = earth.ecef_to_geodetic(nav.r_e)
+        c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+        c_ne = np.swapaxes(c_en, -1, -2)
+        l_e = np.einsum("rij,j->ri", nav.C_eb, lever_b)
+        l_n = np.einsum("rij,rj->ri", c_ne, l_e)
+        return nav.r_e + l_e, l_n, c_en, c_ne
+
+    def _H_position(self, d_r_e, l_n, c_ne):
+        """Rows for the nav errors of a measurement with dh/dr_ant = d_r_e (R, k, 3)."""
+        d_n = np.einsum("rij,rkj->rki", c_ne, d_r_e)
+        Hp = -d_n
+        Hpsi = -np.einsum("rki,rij->rkj", d_n, _skew(l_n))
+        return Hp, Hpsi
+
+    # ---------------------------------------------------------------- SAR
+    def _sar_update(self, js, nav, x, P):
+        L, s, R = self.L, self.spec, self.R
+        m0 = self.missions[0]
+        full = self.opt.sar_bias == "full"
+        for j in js:
+            tid = int(m0.sar.target_id[j])
+            ts = L.targets[self.target_ids.index(tid)]
+            sb = L.sar_slots[self.coll_slot[j]]
+            r_a, l_n, c_en, c_ne = self._antenna(nav, s.sar_lever_arm_b_m)
+            # Antenna velocity: IMU velocity plus the lever-arm term from the last IMU rate.
+            w_ib_b = nav.dtheta_prev_b * s.imu_rate_hz
+            w_eb_b = w_ib_b - np.einsum("rji,j->ri", nav.C_eb, earth.OMEGA_IE_E)
+            v_a = nav.v_e + np.einsum("rij,rj->ri", nav.C_eb, cross(w_eb_b, s.sar_lever_arm_b_m))
+            r_t = x[:, ts]
+            rho, dra, drt = sar_range(r_a, r_t, 0.0)
+            rhod, drra, drva, drrt = sar_range_rate(r_a, v_a, r_t, 0.0)
+            if self.sar_first[j]:
+                x, P = self._new_collection(x, P, sb, rho, rhod)
+            # h, dh/drho, dh/drhodot and the bias rows (sar_collection_model).
+            h, gr, grr, Hb = sar_bias_rows(rho, rhod, x[:, sb], full)
+            y = self.sar_z[:, j] - h
+            H = np.zeros((R, 2, L.n))
+            Hp, Hpsi = self._H_position(np.stack([gr[:, None] * dra, grr[:, None] * drra], 1), l_n, c_ne)
+            H[:, :, L.p], H[:, :, L.psi] = Hp, Hpsi
+            H[:, 1, L.v] = -np.einsum("rij,rj->ri", c_ne, grr[:, None] * drva)
+            H[:, :, sb] = Hb
+            H[:, 0, ts] = gr[:, None] * drt
+            H[:, 1, ts] = grr[:, None] * drrt
+            sig_r, sig_rr = sar_sigmas(s)
+            Rm = np.zeros((R, 2, 2))
+            Rm[:, 0, 0] = sig_r**2
+            Rm[:, 1, 1] = sig_rr**2
+            x, P = self._update(x, P, y, H, Rm)
+            nav, x = self._feedback(nav, x)
+        return nav, x, P
+
+    def _new_collection(self, x, P, sb, rho, rhod):
+        """Start a collection's SAR bias states: zero, uncorrelated, at their prior variance."""
+        var = sar_bias_prior_var(self.spec, rho, rhod, self.opt.sar_bias == "full")
+        x[:, sb] = 0.0
+        P[:, sb, :] = 0.0
+        P[:, :, sb] = 0.0
+        i = np.arange(sb.start, sb.stop)
+        P[:, i, i] = var
+        return x, P

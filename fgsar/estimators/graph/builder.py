@@ -1,0 +1,385 @@
+"""The mission graph, built one epoch at a time (:class:`GraphBuilder`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from factors import baro as fbaro
+from factors import keys as K
+from factors import linear, sar
+from fgsar import earth, noise
+from fgsar.constants import C_MPS
+from fgsar.errors import FgsarError
+from fgsar.estimate import Estimate
+from fgsar.estimators.graph.gnss_rows import GnssRows
+from fgsar.estimators.graph.imu_rows import ImuRows
+from fgsar.estimators.graph.nav import Nav
+from fgsar.estimators.graph.options import GraphOptions
+from fgsar.estimators.graph.sar_rows import SarRows
+from fgsar.measurements import target_height, terrain_height
+from fgsar.mission import Mission, validate_mission
+from fgsar.noise import level_flight_accel_bias_sigma_mps2
+
+
+@dataclass
+class MissionGraph:
+    graph: gtsam.NonlinearFactorGraph
+    initial: gtsam.Values
+    n_epochs: int
+    builder: GraphBuilder = field(repr=False, default=None)
+
+
+def _pose_prior_cov(c_nb, pos_sigma_n, att_sigma_n):
+    """Pose3 prior covariance (tangent [rot_b, trans_b]) from NED sigmas."""
+    c_bn = c_nb.T
+    cov = np.zeros((6, 6))
+    cov[:3, :3] = c_bn @ np.diag(att_sigma_n**2) @ c_nb
+    cov[3:, 3:] = c_bn @ np.diag(pos_sigma_n**2) @ c_nb
+    return cov
+
+
+class GraphBuilder(ImuRows, SarRows, GnssRows):
+    """Builds the mission graph one epoch at a time.
+
+    ``first(nav0)`` returns the factors and new values of epoch 0 (priors
+    included); ``step(k, nav_prev, nav_k=None, bias=None)`` those of epoch
+    ``k``: the IMU factor from ``k - 1``, the process-model steps, and the
+    measurements at ``k``. ``nav_prev`` is the guess of the state at ``k - 1``
+    used to compensate the increments; ``nav_k`` the guess at ``k`` (None:
+    predicted by the preintegration from ``nav_prev`` and ``bias``). Every
+    value ever inserted is kept in ``self.values`` (the initial values of a
+    batch solve).
+    """
+
+    def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None,
+                 link_horizon_s: float = np.inf, complete: bool = False):
+        self.m = mission
+        self.rx = noise.receiver(mission.receiver)
+        self.opt = options
+        self.s = s = mission.spec
+        g = mission.gnss
+        self.t = g.time_s
+        self.n = self.t.size
+        t_imu = mission.imu.time_s
+        if self.t[0] < t_imu[0] - 1e-9 or self.t[-1] > t_imu[-1] + 1e-9:
+            raise FgsarError(
+                f"mission: GNSS epochs span {self.t[0]:.3f}..{self.t[-1]:.3f} s but the IMU only "
+                f"{t_imu[0]:.3f}..{t_imu[-1]:.3f} s; the graph needs IMU data between all keyframes"
+            )
+        self.t_imu = t_imu
+        self.idx = np.searchsorted(t_imu, self.t - 1e-9)
+        off = np.abs(t_imu[np.clip(self.idx, 0, t_imu.size - 1)] - self.t)
+        if np.any(off > 1e-6):
+            k = int(np.argmax(off))
+            raise FgsarError(
+                f"mission: GNSS epoch {k} at {self.t[k]:.6f} s falls between IMU samples; the graph keyframes "
+                f"at IMU sample times (resample the GNSS epochs, or the IMU, so they coincide)"
+            )
+        if abs(mission.alignment.time_s - self.t[0]) > 1e-6:
+            raise FgsarError(
+                f"mission: the alignment is at {mission.alignment.time_s:.6f} s but the first GNSS epoch at "
+                f"{self.t[0]:.6f} s; the graph's priors sit on the first keyframe"
+            )
+        self.seg = np.floor((self.t - self.t[0]) / options.bias_segment_s + 1e-9).astype(int)
+        self.values = gtsam.Values()
+        # Measurements at each keyframe.
+        self.baro_at = self._assign(mission.baro.time_s, "baro")
+        self.sar_at = self._assign_sar(mission.sar.time_s)
+        self.sar_coll = mission.sar.collections()
+        self.sar_started = set()  # collections whose bias variable exists
+        #: Each SAR factor made: (epoch k, collection, sample indices); ``sar_local`` the indices of
+        #: those of the last first()/step() in the graph it returned.
+        self.sar_blocks = []
+        self.sar_local = []
+        self.sar_lin_targets = {}  # target id -> the point its newest SAR factors are linearized at
+        self.target_init = {} if target_init is None else dict(target_init)  # id -> initial value
+        self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
+        self._sar_seen = mission.sar.time_s.size
+        # IMU noise.
+        self.gyro_rw_psd = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
+        self.acc_rw_psd = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
+        # GNSS bookkeeping (channel arcs), advanced by the steps in order.
+        m = g.sv_id.shape[1]
+        self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
+        # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
+        # epochs, through channel changes and gaps (a satellite that comes back brings back its
+        # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
+        # longer than ``link_horizon_s`` starts the chain again (the fixed-lag smoother holds a
+        # satellite's last variable in its window that long, see ``held_range_errors``).
+        self.sat_last = {}
+        self.link_horizon_s = float(link_horizon_s)
+        self.arc = np.zeros(m, dtype=int)
+        self.next_arc = 0
+        self.arcs_at = {}  # cpgps: epoch -> ambiguity arcs of its double differences
+        self.arc_start = {}  # cpgps: arc -> (first epoch, channel)
+        self.channels_at = {}  # cpgps: epoch -> channels of arcs_at
+        self.slips = []  # cpgps: detected cycle slips (epoch, channel, size in cycles)
+        self.k_clk = self.rx.clock_scale  # dgps: the rover-minus-station clock
+        if self.rx.station_corrected:
+            self.trop_sigma_m = self._station_trop_sigma()
+        self._prev_phase = None  # cpgps: (epoch, channel ids, SD carrier phases) for the slip test
+        self._next = 0
+        #: The mission's epoch count when the Mission is complete (batch and replay), else -1 (live).
+        self.n_final = self.n if complete else -1
+        #: Index in the whole graph of each epoch's IMU factor and of each SAR block (``build_all``).
+        self.imu_index = np.full(self.n, -1)
+        self.sar_index = []
+        self.imu_local = -1  # index of the IMU factor in the graph returned by the last step()
+        self.guess: dict[int, Nav] = {}  # the state guess each IMU factor k+1 was compensated with
+        self._prepared: dict = {}
+
+    def extend(self, mission: Mission):
+        """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
+
+        Baro and SAR samples received since the last epoch are attached to the new epoch
+        (a live feed cannot wait for the nearest one), moved to it as in :meth:`_measurements`.
+        """
+        k = mission.gnss.time_s.size - 1
+        if k != self.n:
+            raise RuntimeError(f"extend(): expected {self.n + 1} epochs, got {k + 1}")
+        t_k = float(mission.gnss.time_s[k])
+        if t_k <= self.t[-1]:
+            raise FgsarError(f"online: GNSS epoch at {t_k:.6f} s does not follow the last one ({self.t[-1]:.6f} s)")
+        t_imu = mission.imu.time_s
+        i = int(np.searchsorted(t_imu, t_k - 1e-9))
+        if i >= t_imu.size or abs(t_imu[i] - t_k) > 1e-6:
+            raise FgsarError(f"online: GNSS epoch at {t_k:.6f} s has no IMU sample at its time (IMU up to "
+                             f"{t_imu[-1]:.6f} s); feed the IMU up to each epoch first")
+        spacing = t_k - self.t[-1]
+        for what, times, seen, at in (("baro", mission.baro.time_s, "_baro_seen", self.baro_at),
+                                      ("sar", mission.sar.time_s, "_sar_seen", self.sar_at)):
+            for j in range(getattr(self, seen), times.size):
+                if not (t_k - spacing - 1e-9 < times[j] <= t_k + 1e-9):
+                    raise FgsarError(f"online: {what} sample at {times[j]:.3f} s is not between the last epoch "
+                                     f"and the one at {t_k:.3f} s")
+                at.setdefault(k, []).append(j)
+            setattr(self, seen, times.size)
+        self.m, self.t, self.n, self.t_imu = mission, mission.gnss.time_s, k + 1, t_imu
+        self.sar_coll = mission.sar.collections()
+        self.idx = np.append(self.idx, i)
+        self.seg = np.append(self.seg, int(np.floor((t_k - self.t[0]) / self.opt.bias_segment_s + 1e-9)))
+
+    def _assign_sar(self, times):
+        """Map each SAR sample to the epoch k with t_(k-1) < t <= t_k (k = 0: at t_0): its factor
+        is linearized at keyframe k-1, the samples placed by the IMU increments in between."""
+        out: dict[int, list[int]] = {}
+        k = np.searchsorted(self.t, times - 1e-9)
+        for j, (kk, tt) in enumerate(zip(k, times)):
+            if kk >= self.n:
+                raise FgsarError(f"mission: sar record {j} at {tt:.3f} s is after the last GNSS epoch "
+                                 f"({self.t[-1]:.3f} s); the graph places SAR samples between keyframes")
+            if kk == 0 and tt < self.t[0] - 1e-9:
+                raise FgsarError(f"mission: sar record {j} at {tt:.3f} s is before the first GNSS epoch")
+            out.setdefault(int(kk), []).append(j)
+        return out
+
+    def _assign(self, times, what):
+        """Map each sample time to its keyframe (the nearest epoch, within half an epoch)."""
+        out: dict[int, list[int]] = {}
+        if times.size == 0:
+            return out
+        k = np.clip(np.searchsorted(self.t, times), 1, self.n - 1) if self.n > 1 else np.zeros(times.size, int)
+        if self.n > 1:
+            k = np.where(np.abs(self.t[k - 1] - times) <= np.abs(self.t[k] - times), k - 1, k)
+        spacing = np.median(np.diff(self.t)) if self.n > 1 else 1.0
+        for j, (kk, tt) in enumerate(zip(k, times)):
+            if abs(self.t[kk] - tt) > 0.5 * spacing + 1e-9:
+                raise FgsarError(
+                    f"mission: {what} record {j} at {tt:.3f} s is more than half an epoch from any GNSS epoch; "
+                    f"the graph places {what} measurements at keyframes"
+                )
+            out.setdefault(int(kk), []).append(j)
+        return out
+
+    # ------------------------------------------------------------ helpers
+    def _new(self, values, key, x):
+        linear.insert_double(values, key, x)
+
+    def _commit(self, values):
+        self.values.insert(values)
+
+    # -------------------------------------------------------------- epoch 0
+    def first(self, nav0: Nav):
+        if self._next != 0:
+            raise RuntimeError("first() must be called once, before step()")
+        s, m = self.s, self.m
+        graph = gtsam.NonlinearFactorGraph()
+        vals = gtsam.Values()
+        vals.insert(K.X(0), gtsam.Pose3(gtsam.Rot3(nav0.C_eb), nav0.r_e))
+        vals.insert(K.V(0), np.asarray(nav0.v_e, dtype=float))
+        vals.insert(K.B(0), gtsam.imuBias.ConstantBias())
+        self._new(vals, K.H(0), 0.0)
+        for j, tid in enumerate(m.targets.target_id):
+            vals.insert(K.T(int(tid)), np.asarray(self.target_init.get(int(tid), m.targets.position_e_m[j]), dtype=float))
+        rx = self.rx
+        if rx.has_clock:
+            self._new(vals, K.C(0), 0.0)
+            self._new(vals, K.D(0), 0.0)
+            if rx.station_corrected:
+                self._new(vals, K.W(0), 0.0)
+        self._commit(vals)
+        at = self.values
+        # The priors are the Mission's alignment (the EKF's initial state and covariance),
+        # whatever guess ``nav0`` the values start from.
+        al = m.alignment
+        lla0 = earth.ecef_to_geodetic(al.position_e_m)
+        c_en0 = earth.ned_to_ecef_matrix(lla0[0], lla0[1])
+        c_nb0 = c_en0.T @ al.C_eb
+        graph.add(gtsam.PriorFactorPose3(K.X(0), gtsam.Pose3(gtsam.Rot3(al.C_eb), al.position_e_m),
+                                         gtsam.noiseModel.Gaussian.Covariance(
+                                             _pose_prior_cov(c_nb0, al.position_sigma_m, al.attitude_sigma_rad))))
+        vcov = c_en0 @ np.diag(al.velocity_sigma_mps**2) @ c_en0.T
+        graph.add(gtsam.PriorFactorVector(K.V(0), np.asarray(al.velocity_e_mps, float),
+                                          gtsam.noiseModel.Gaussian.Covariance(vcov)))
+        # Body-frame accel prior: the bias with what acts as one in level flight (scale factor x g on
+        # z, misalignment x g on x, y); these are random constants, so the random walk stays the bias's.
+        bias_sig = np.concatenate([level_flight_accel_bias_sigma_mps2(s), np.full(3, s.gyro_bias_sigma_rps)])
+        graph.add(gtsam.PriorFactorConstantBias(K.B(0), gtsam.imuBias.ConstantBias(), linear.diagonal(bias_sig)))
+        graph.add(linear.prior(K.H(0), [0.0], [s.baro_gm_sigma_m / C_MPS], at))
+        for j, tid in enumerate(m.targets.target_id):
+            graph.add(gtsam.PriorFactorPoint3(K.T(int(tid)), m.targets.position_e_m[j],
+                                              gtsam.noiseModel.Gaussian.Covariance(m.targets.covariance_e_m2[j])))
+        if self.opt.height_constraint:
+            for j, tid in enumerate(m.targets.target_id):
+                got = terrain_height(m.targets, j)
+                if got is not None:
+                    t0 = m.targets.position_e_m[j]
+                    h0, up = target_height(t0)
+                    graph.add(sar.height_factor(K.T(int(tid)), t0, up, float(h0), got[0], got[1]))
+        if rx.has_clock:
+            graph.add(linear.prior(K.C(0), [0.0], [np.sqrt(self.k_clk) * s.clock_bias0_sigma_m / C_MPS], at))
+            graph.add(linear.prior(K.D(0), [0.0], [np.sqrt(self.k_clk) * s.clock_drift0_sigma_mps / C_MPS], at))
+            if rx.station_corrected:
+                graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
+        extra = self._measurements(0, nav0, graph, None)
+        if extra.size():
+            vals.insert(extra)
+        self.sar_local = []
+        self._sar(0, nav0, graph, vals)
+        self._next = 1
+        return graph, vals
+
+    def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None,
+             targets: dict | None = None):
+        if k != self._next:
+            raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
+        s = self.s
+        graph = gtsam.NonlinearFactorGraph()
+        vals = gtsam.Values()
+        pim = self.preintegrate(k, nav_prev)
+        self.guess[k - 1] = nav_prev
+        pred = None
+        rx = self.rx
+        if nav_k is None or rx.carrier:
+            pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e),
+                               gtsam.imuBias.ConstantBias() if bias is None else bias)
+        if nav_k is None:
+            nav_k = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
+        slip_geometry = None
+        if rx.carrier:  # the antenna one epoch apart, as the INS moves it (cycle-slip detection)
+            lever = s.gps_lever_arm_b_m
+            slip_geometry = (nav_prev.r_e + nav_prev.C_eb @ lever,
+                                   pred.position() + pred.attitude().matrix() @ lever)
+        vals.insert(K.X(k), gtsam.Pose3(gtsam.Rot3(nav_k.C_eb), nav_k.r_e))
+        vals.insert(K.V(k), np.asarray(nav_k.v_e, dtype=float))
+        new_seg = self.seg[k] != self.seg[k - 1]
+        if new_seg:
+            vals.insert(K.B(int(self.seg[k])), gtsam.imuBias.ConstantBias() if bias is None else bias)
+        self._new(vals, K.H(k), 0.0)
+        if rx.has_clock:
+            self._new(vals, K.C(k), 0.0)
+            self._new(vals, K.D(k), 0.0)
+            if rx.station_corrected:
+                self._new(vals, K.W(k), 0.0)
+        self._commit(vals)
+        at = self.values
+        dtk = float(self.t[k] - self.t[k - 1])
+        if new_seg:
+            rw = np.sqrt(np.concatenate([np.full(3, self.acc_rw_psd), np.full(3, self.gyro_rw_psd)])
+                         * self.opt.bias_segment_s)
+            graph.add(gtsam.BetweenFactorConstantBias(K.B(int(self.seg[k - 1])), K.B(int(self.seg[k])),
+                                                      gtsam.imuBias.ConstantBias(), linear.diagonal(rw)))
+        self.imu_local = graph.size()
+        graph.add(self._imu(k, pim))
+        graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at))
+        if rx.has_clock:
+            for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dtk, self.k_clk * s.clock_bias_psd_m2ps / C_MPS**2,
+                                  self.k_clk * s.clock_drift_psd_m2ps3 / C_MPS**2, at):
+                graph.add(f)
+            if rx.station_corrected:
+                graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
+        new_vals = self._measurements(k, nav_k, graph, slip_geometry)
+        if new_vals.size():
+            vals.insert(new_vals)
+        self.sar_local = []
+        self._sar(k, nav_prev, graph, vals, targets)
+        self._next = k + 1
+        return graph, vals, nav_k
+
+    # --------------------------------------------------------- measurements
+    def _measurements(self, k, nav_k: Nav, graph, slip_geometry):
+        """Baro, GNSS and SAR factors of epoch k; returns the values of variables they add."""
+        m, s = self.m, self.s
+        extra = gtsam.Values()
+        lla = earth.ecef_to_geodetic(nav_k.r_e)
+        for j in self.baro_at.get(k, ()):
+            alt = m.baro.altitude_m[j]
+            dt = m.baro.time_s[j] - self.t[k]
+            if dt != 0.0:  # move the sample to the keyframe with the guessed vertical speed
+                up = np.array([np.cos(lla[0]) * np.cos(lla[1]), np.cos(lla[0]) * np.sin(lla[1]), np.sin(lla[0])])
+                alt = alt - float(up @ nav_k.v_e) * dt
+            graph.add(fbaro.baro_factor(K.X(k), K.H(k), alt, lla[0], s.baro_noise_sigma_m))
+        r_ant = nav_k.r_e + nav_k.C_eb @ s.gps_lever_arm_b_m
+        if self.rx.carrier:
+            self._double_differences(k, r_ant, graph, extra, slip_geometry)
+        else:
+            self._pseudoranges(k, r_ant, graph, extra)
+        return extra
+
+    # ----------------------------------------------------------- whole graph
+    def build_all(self, guesses):
+        """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe."""
+        navs = [guesses(k) for k in range(self.n)]
+        self.prepare(navs.__getitem__)
+        graph, _ = self.first(navs[0])
+        self.sar_index = list(self.sar_local)
+        nav_prev = navs[0]
+        self.imu_index = np.full(self.n, -1)
+        for k in range(1, self.n):
+            nav_k = navs[k]
+            g_k, _, _ = self.step(k, nav_prev, nav_k)
+            self.imu_index[k] = graph.size() + self.imu_local
+            self.sar_index += [graph.size() + i for i in self.sar_local]
+            graph.push_back(g_k)
+            nav_prev = nav_k
+        return graph
+
+    def sar_offset(self, values):
+        """Largest distance (m) of a target in ``values`` from where its SAR factors were last linearized."""
+        return max((float(np.linalg.norm(values.atPoint3(K.T(t)) - p)) for t, p in self.sar_lin_targets.items()),
+                   default=0.0)
+
+    def guess_offset(self, values):
+        """Largest position (m) and velocity (m/s) difference between ``values`` and the guesses
+        the IMU factors were compensated with."""
+        dp = dv = 0.0
+        for k, nav in self.guess.items():
+            sol = Nav.from_values(values, k)
+            dp = max(dp, float(np.linalg.norm(sol.r_e - nav.r_e)))
+            dv = max(dv, float(np.linalg.norm(sol.v_e - nav.v_e)))
+        return dp, dv
+
+
+def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions()) -> MissionGraph:
+    """Build the whole-mission graph with initial values from ``init`` (an Estimate at the epochs)."""
+    validate_mission(mission)
+    if init.time_s.shape != mission.gnss.time_s.shape or np.any(np.abs(init.time_s - mission.gnss.time_s) > 1e-9):
+        raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
+    # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
+    tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
+    b = GraphBuilder(mission, options, tinit, complete=True)
+    graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]))
+    return MissionGraph(graph, b.values, b.n, b)

@@ -1,0 +1,243 @@
+"""The GNSS factors: pseudoranges with range errors (sgps, dgps), double differences (cpgps)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factors import gnss as fgnss
+from factors import keys as K
+from factors import linear
+from fgsar import noise
+from fgsar.estimators.graph.options import ZERO_SIGMA
+from fgsar.measurements import elevation
+from fgsar.noise import code_sigma_m, new_arc_ambiguity_sigma_m
+
+
+class GnssRows:
+    """The builder's GNSS part (a mixin of :class:`GraphBuilder`)."""
+
+    def _channel_sigma2(self, r_ant, k):
+        """Per-channel correlated range-error variance at epoch k (``noise.range_error_var_m2``,
+        the EKF's budget; the graph always has the station troposphere as a variable)."""
+        g = self.m.gnss
+        if not self.rx.differential:
+            return noise.range_error_var_m2(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None])[0]
+        return noise.range_error_var_m2(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None],
+                                        g.base_position_e_m, g.base.sv_position_e_m[k][None])[0]
+
+    def _range_error_link(self, k, j, key, sig2, graph, at):
+        """The factor of channel j's range-error variable at epoch k: a prior at the satellite's
+        budget when it is new, else the scaled Gauss-Markov step from its last variable."""
+        sat = int(self.m.gnss.sv_id[k, j])
+        last = self.sat_last.get(sat)
+        sigma = float(np.sqrt(sig2))
+        if last is None or self.t[k] - self.t[last[0]] > self.link_horizon_s:
+            graph.add(linear.prior(key(k, j), [0.0], [sigma], at))
+        else:
+            kl, _jl, sig2_last, key_last = last
+            graph.add(linear.gauss_markov(key_last, key(k, j), self.t[k] - self.t[kl],
+                                          self.s.pseudorange_correlation_time_s, sigma, at=at,
+                                          scale=float(np.sqrt(sig2 / sig2_last))))
+        self.sat_last[sat] = (k, j, float(sig2), key(k, j))
+
+    def held_range_errors(self, k):
+        """Keys of the satellites' last range-error variables a chain may still link to after
+        epoch k (a satellite out of view for less than ``link_horizon_s``)."""
+        return [key for kl, _j, _s2, key in self.sat_last.values() if self.t[k] - self.t[kl] <= self.link_horizon_s]
+
+    def _pseudoranges(self, k, r_ant, graph, extra):
+        s, g, opt = self.s, self.m.gnss, self.opt
+        rx = self.rx
+        sig_pr = code_sigma_m(s, rx.differential)  # white equivalent of the correlated code noise
+        ids = g.sv_id[k]
+        used = np.flatnonzero(ids > 0)
+        sig2 = self._channel_sigma2(r_ant, k)
+        # An unused slot (troposphere for sgps, range error when off) takes a variable held at
+        # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
+        # update touch the whole tree).
+        need_zero = not rx.differential or not opt.range_bias_states
+        if need_zero and used.size:
+            self._new(extra, K.Z(k), 0.0)
+        if opt.range_bias_states:
+            for j in used:
+                self._new(extra, K.R(k, j), 0.0)
+        if extra.size():
+            self.values.insert(extra)
+        at = self.values
+        if need_zero and used.size:
+            graph.add(linear.prior(K.Z(k), [0.0], [ZERO_SIGMA], at))
+        for j in used:
+            pr = g.rover.pseudorange_m[k, j]
+            sv = g.rover.sv_position_e_m[k, j]
+            mapping = 0.0
+            if rx.station_corrected:
+                pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, j], g.base.sv_position_e_m[k, j], g.base_position_e_m)
+                mapping = float(noise.station_tropo_partial(g.base_position_e_m, g.base.sv_position_e_m[k, j][None])[0])
+            rb_key = K.Z(k)
+            if opt.range_bias_states:
+                rb_key = K.R(k, j)
+                self._range_error_link(k, j, K.R, sig2[j], graph, at)
+            trop_key = K.W(k) if rx.station_corrected else K.Z(k)
+            graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
+                                        opt.pseudorange_huber_k))
+        self.prev_ids = ids.copy()
+
+    def _double_differences(self, k, r_ant, graph, extra, slip_geometry):
+        """cpgps: double differences with the EKF's atmosphere model.
+
+        Per channel, the single-difference ionosphere ``I(k, j)`` (m; Gauss-Markov with
+        the channel budget and the pseudorange correlation time, restarted with the
+        satellite) and, for all channels, the station troposphere ``W(k)`` (m, zenith;
+        mapping ``m_j`` at the station) enter the code as ``I + m_j W`` and the carrier
+        as ``-I + m_j W``, as in the EKF. The built-in double-difference factors have no
+        slot for them, so each channel has a carrier bias ``M(k, j) = N_a + (-I + m_j W) /
+        lambda`` (cycles) and a code bias ``G(k, j) = I + m_j W`` (m), each tied to its
+        parts by a linear factor of sigma 0.1 mm (a CHOICE: 40 times below the carrier
+        noise, loose enough for the QR solvers), and the factors read ``M`` and ``G``.
+        ``N_a`` stays one constant float ambiguity per tracking arc.
+
+        The double differences of an epoch share the reference channel's single-difference
+        noise (covariance ``sigma^2 (I + 1 1^T)``), while GTSAM's double-difference factors are
+        one row each. The reference channel's carrier and code biases therefore carry that
+        noise: their ties (or, without atmosphere variables, a per-epoch reference bias tied
+        to the arc ambiguity) have the single-difference sigma, which, marginalized, gives
+        each factor's row exactly the shared-reference covariance (the EKF's ``D D^T``).
+        """
+        s, g, opt = self.s, self.m.gnss, self.opt
+        lam = s.wavelength_m
+        base = g.base_position_e_m
+        sig_phase = noise.sd_phase_sigma_m(s)  # single difference: rover and station phases
+        sig_code = code_sigma_m(s, True)  # single difference, white equivalent of the correlated code noise
+        tie_m = 1e-4
+        ids = g.sv_id[k]
+        used = np.flatnonzero(ids > 0)
+        atm = opt.range_bias_states
+        new_arcs = []
+        slipped = self._cycle_slips(k, r_ant, ids, slip_geometry)
+
+        def arc_value(j):  # channel j's arc ambiguity (cycles): new this epoch, or from before
+            key = K.N(int(self.arc[j]))
+            return float((extra if extra.exists(key) else self.values).atDouble(key))
+
+        ref = -1
+        if used.size >= 2:  # the highest satellite is the double differences' reference
+            el = elevation(r_ant[None], g.rover.sv_position_e_m[k, used][None])[0]
+            ref = int(used[int(np.argmax(el))])
+        for j in used:
+            if k == 0 or ids[j] != self.prev_ids[j] or j in slipped:
+                self.arc[j] = self.next_arc
+                self.arc_start[self.next_arc] = (k, int(j))
+                self.next_arc += 1
+                sd_cmc = (g.rover.carrier_phase_m[k, j] - g.base.carrier_phase_m[k, j]) - (
+                    g.rover.pseudorange_m[k, j] - g.base.pseudorange_m[k, j]
+                )
+                self._new(extra, K.N(int(self.arc[j])), sd_cmc / lam)
+                new_arcs.append((int(self.arc[j]), sd_cmc / lam))
+            if atm:
+                self._new(extra, K.I(k, j), 0.0)
+                self._new(extra, K.M(k, j), arc_value(j))
+                self._new(extra, K.G(k, j), 0.0)
+        if atm:
+            self._new(extra, K.W(k), 0.0)
+        elif ref >= 0:  # the reference's noise: a carrier bias on its arc, a code bias, a zero slot
+            self._new(extra, K.M(k, ref), arc_value(ref))
+            if opt.dd_code:
+                self._new(extra, K.G(k, ref), 0.0)
+                self._new(extra, K.Z(k), 0.0)
+        if extra.size():
+            self.values.insert(extra)
+        at = self.values
+        # With double-difference code factors, the arc's prior only fixes the common part of the
+        # single differences that no double difference sees (a gauge, AMBIGUITY_GAUGE_SIGMA_M);
+        # the code information comes from the code factors. A prior at one epoch's code sigma
+        # counted that epoch's code twice and took the arc start's ionosphere (code minus carrier
+        # is 2 I off) as independent of the ionosphere variables: measured 2026-12-16, cpgps
+        # batch position NEES over 30 runs of 650 s (seeds 1-30) 3.57 -> 3.24. Carrier only
+        # (dd_code off, the paper's): the code-minus-carrier prior is the code information.
+        sig_n = new_arc_ambiguity_sigma_m(s, opt.dd_code) / lam
+        for a, n0 in new_arcs:
+            graph.add(linear.prior(K.N(a), [n0], [sig_n], at))
+        if atm:
+            m_trop = noise.station_tropo_partial(base, g.base.sv_position_e_m[k])  # d(SD)/d(station zenith), as the EKF
+            sig2 = self._channel_sigma2(r_ant, k)
+            if k == 0:
+                graph.add(linear.prior(K.W(0), [0.0], [self._station_trop_sigma()], at))
+            else:
+                graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), self.t[k] - self.t[k - 1], s.tropo_tau_s,
+                                              self._station_trop_sigma(), at=at))
+            for j in used:
+                self._range_error_link(k, j, K.I, sig2[j], graph, at)
+                mj = float(m_trop[j])
+                tie_phase, tie_code = (sig_phase, sig_code) if j == ref else (tie_m, tie_m)
+                graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
+                                                  (K.W(k), -mj)], 0.0, tie_phase, at))
+                graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
+                                               [0.0], [tie_code], at))
+        elif ref >= 0:
+            graph.add(linear.linear_factor([(K.M(k, ref), [[lam]], 1), (K.N(int(self.arc[ref])), [[-lam]], 1)],
+                                           [0.0], [sig_phase], at))
+            if opt.dd_code:
+                graph.add(linear.prior(K.G(k, ref), [0.0], [sig_code], at))
+                graph.add(linear.prior(K.Z(k), [0.0], [ZERO_SIGMA], at))
+        if used.size >= 2:
+            self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
+            self.channels_at[k] = tuple(int(j) for j in used)
+            for j in used:
+                if j == ref:
+                    continue
+                args = (
+                    g.rover.sv_position_e_m[k, ref], g.rover.sv_position_e_m[k, j],
+                    g.base.sv_position_e_m[k, ref], g.base.sv_position_e_m[k, j], base,
+                )
+                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.M(k, ref), K.N(int(self.arc[j])))
+                graph.add(fgnss.dd_carrier_phase(
+                    K.X(k), *amb, g.rover.carrier_phase_m[k, ref],
+                    g.base.carrier_phase_m[k, ref], g.rover.carrier_phase_m[k, j], g.base.carrier_phase_m[k, j], *args,
+                    lam, s.gps_lever_arm_b_m, sig_phase, r_ant))
+                if opt.dd_code:
+                    code = (g.rover.pseudorange_m[k, ref], g.base.pseudorange_m[k, ref], g.rover.pseudorange_m[k, j],
+                            g.base.pseudorange_m[k, j])
+                    bias_j = K.G(k, j) if atm else K.Z(k)
+                    graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), bias_j, *code, *args,
+                                                          s.gps_lever_arm_b_m, sig_code, r_ant,
+                                                          opt.pseudorange_huber_k))
+        self.prev_ids = ids.copy()
+
+    def _cycle_slips(self, k, r_ant, ids, slip_geometry):
+        """Channels whose carrier phase jumped since the previous epoch (cpgps).
+
+        The test statistic of channel j is the epoch-to-epoch change of its
+        single-difference carrier phase minus the change of its single-difference range
+        over the antenna motion the INS predicts from the previous keyframe's guess (the
+        previous estimate online, the initial trajectory in batch), less the median over
+        the continuing channels (which removes the receivers' clock drift difference). A
+        slip of one cycle moves it by a wavelength; carrier noise and the prediction error
+        over one epoch by a few centimetres at most.
+        Channels beyond ``options.slip_threshold_m`` restart their ambiguity arc
+        (``noise.slipped_channels``). ``slip_geometry``: the antenna at the previous keyframe and
+        as the INS predicts it at this one.
+        """
+        g = self.m.gnss
+        prev = self._prev_phase
+        lam = self.s.wavelength_m
+        sd_phase = g.rover.carrier_phase_m[k] - g.base.carrier_phase_m[k]
+        self._prev_phase = (k, ids.copy(), sd_phase)
+        if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
+            return set()
+        _, ids0, phase0 = prev
+        cont = np.flatnonzero((ids > 0) & (ids == ids0))
+        if cont.size < 2:
+            return set()
+        r0, r1 = slip_geometry
+        rb = g.base_position_e_m
+        sd_range = lambda i, r: (np.linalg.norm(g.rover.sv_position_e_m[i, cont] - r, axis=1)  # noqa: E731
+                                 - np.linalg.norm(g.base.sv_position_e_m[i, cont] - rb, axis=1))
+        d = (sd_phase[cont] - phase0[cont]) - (sd_range(k, r1) - sd_range(k - 1, r0))
+        hit, d = noise.slipped_channels(d, self.opt.slip_threshold_m)
+        hit = cont[hit]
+        for j in hit:
+            self.slips.append((k, int(j), float(d[list(cont).index(j)] / lam)))
+        return set(int(j) for j in hit)
+
+    def _station_trop_sigma(self):
+        return noise.station_tropo_sigma_m(self.s, self.m.gnss.base_position_e_m)

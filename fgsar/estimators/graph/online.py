@@ -1,0 +1,277 @@
+"""The online estimators: iSAM2 (with its final smoothed solution) and the fixed-lag smoother."""
+
+from __future__ import annotations
+
+import time
+
+import gtsam
+import numpy as np
+
+from factors import keys as K
+from factors import linear
+from fgsar import earth
+from fgsar.errors import FgsarError
+from fgsar.estimate import Estimate
+from fgsar.estimators.graph.builder import GraphBuilder
+from fgsar.estimators.graph.covariance import _estimate, _smoothed_estimate
+from fgsar.estimators.graph.fixing import AmbiguityFixer, _ambiguity_table, _fixed_dd, resolve_ambiguities
+from fgsar.estimators.graph.nav import Nav
+from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, GraphOptions
+from fgsar.estimators.graph.solve import _isam2_params, _solve_whole, _unconstrained_message, check_determined
+from fgsar.mission import Mission, validate_mission
+
+
+def link_horizon_s(spec, fixed_lag):
+    """How long (s) a satellite's range-error chain may link back across a gap.
+
+    Fixed-lag: a satellite out of view keeps its last range-error variable in the window (as the
+    EKF keeps its state), so its error comes back with it, for as long as the error is still
+    correlated: ``FIXED_LAG_HOLD_TAUS`` correlation times. One variable per satellite at most, so
+    the window stays bounded. iSAM2 and batch: always.
+    """
+    return FIXED_LAG_HOLD_TAUS * spec.pseudorange_correlation_time_s if fixed_lag else np.inf
+
+
+class _Tracker:
+    """The online solver: one iSAM2 (or fixed-lag smoother) fed epoch by epoch by a builder."""
+
+    def __init__(self, builder: GraphBuilder, options: GraphOptions, fixed_lag: bool):
+        self.b = builder
+        self.opt = options
+        self.fixed_lag = fixed_lag
+        m = builder.m
+        self.tids = [int(t) for t in m.targets.target_id]
+        al = m.alignment
+        self.nav = Nav(al.C_eb, al.position_e_m, al.velocity_e_mps)
+        if fixed_lag:
+            self.solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
+            if builder.link_horizon_s != link_horizon_s(builder.s, True):
+                raise ValueError("fixed-lag: the builder needs link_horizon_s(spec, True)")
+        else:
+            self.solver = gtsam.ISAM2(_isam2_params(options))
+        self.persistent = [K.T(t) for t in self.tids]
+        self.imu_index = {}
+        self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
+        self.last_target = None
+        self.fixer = None
+        if options.fix_ambiguities and builder.rx.carrier and not fixed_lag:
+            self.fixer = AmbiguityFixer(options)
+
+    def process(self, k):
+        """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
+        b, solver = self.b, self.solver
+        t0 = time.perf_counter()
+        if k == 0:
+            graph, vals = b.first(self.nav)
+        else:
+            bias = solver.calculateEstimateConstantBias(K.B(int(b.seg[k - 1])))
+            # SAR factors are linearized at the current target estimate.
+            targets = None
+            if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
+                targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
+            graph, vals, _ = b.step(k, self.nav, None, bias, targets)
+        try:
+            if self.fixed_lag:
+                # Variables that live on (target, SAR biases, the bias segment, the
+                # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
+                keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
+                if b.rx.carrier:
+                    keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
+                stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
+                solver.update(graph, vals, stamps)
+            else:
+                # At a target refresh, re-eliminate the targets last, into the root of the tree:
+                # the clique of a target sinks by one level an epoch after its last
+                # re-elimination, and its marginal and an exact estimate cost that depth (at
+                # 1,200 s 0.6 s a refresh, growing with the mission, measured); re-eliminated at
+                # each refresh, it is never deeper than the epochs since the last one.
+                if k > 0 and self.tids and self._target_fresh(k):
+                    res = solver.update(graph, vals, self._targets_to_root(vals))
+                else:
+                    res = solver.update(graph, vals)
+                new_idx = res.getNewFactorsIndices()
+                if k > 0:
+                    self.imu_index[k] = new_idx[b.imu_local]
+                first_block = len(b.sar_blocks) - len(b.sar_local)
+                for i, loc in enumerate(b.sar_local):
+                    self.sar_index[first_block + i] = new_idx[loc]
+        except RuntimeError as err:
+            raise FgsarError(_unconstrained_message(err)) from None
+        fixed = False
+        if self.fixer is not None:
+            fixed = self._fix(k)
+        pose = solver.calculateEstimatePose3(K.X(k))
+        nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        self.nav = nav
+        lla = earth.ecef_to_geodetic(nav.r_e)
+        c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
+        c_nb = c_en.T @ nav.C_eb
+        cov = solver.marginalCovariance(K.X(k))
+        out = {
+            "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
+            "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
+            "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
+        }
+        # The target moves with every epoch's data (through its correlation with the aircraft
+        # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
+        # carried between. iSAM2 re-eliminated it at the root in this update, so its delta is
+        # current (an update re-eliminates the root, and a fix's update after it the root's
+        # path); the fixed-lag smoother's tree cannot be told so, and takes a full solve.
+        if self._target_fresh(k) and self.tids:
+            if self.fixed_lag or k == 0:
+                best = (solver.getISAM2() if self.fixed_lag else solver).calculateBestEstimate()
+                pos = [best.atPoint3(K.T(t)) for t in self.tids]
+            else:
+                pos = [solver.calculateEstimatePoint3(K.T(t)) for t in self.tids]
+            self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
+        elif not self.tids:
+            self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
+        out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
+        out["ambiguity_fixed"] = fixed
+        if self.fixer is not None:
+            width = b.m.gnss.sv_id.shape[1]
+            out["ambiguity_dd_cycles"] = (_fixed_dd(b, k, solver.calculateEstimateDouble, width) if fixed
+                                          else np.full(width, np.nan))
+        out["compute_time_s"] = time.perf_counter() - t0
+        return out
+
+    def _target_fresh(self, k):
+        b = self.b
+        return (self.last_target is None or k in b.sar_at or (k - 1) in b.sar_at or k % self.opt.target_every == 0
+                or k == b.n_final - 1)
+
+    def _targets_to_root(self, vals):
+        """iSAM2 update parameters that re-eliminate the targets after this epoch's new variables
+        (constraining all the new factors' variables last instead, as iSAM2's default ordering
+        does, ran out of memory on a 300 s mission: measured)."""
+        p = gtsam.ISAM2UpdateParams()
+        groups = gtsam.KeyGroupMap()
+        for key in vals.keys():  # the new variables last...
+            groups.insert2(key, 1)
+        reelim = gtsam.KeyList()
+        for t in self.tids:  # ...but for the targets
+            groups.insert2(K.T(t), 2)
+            reelim.push_back(K.T(t))
+        p.constrainedKeys = groups
+        p.extraReelimKeys = reelim
+        return p
+
+    def _fix(self, k):
+        """Try LAMBDA on the tracked arcs every ``fix_every`` epochs while some are float."""
+        arcs = self.b.arcs_at.get(k)
+        if not arcs:
+            return False
+        arcs = sorted(arcs)
+        if self.fixer.is_fixed(arcs):
+            return True
+        if k % self.opt.fix_every:
+            return False
+        # The tracked arcs' ambiguities sit in the re-eliminated top of the tree (the newest
+        # factors involve them), so their deltas are current without a full back-substitution.
+        n_sd = np.array([self.solver.calculateEstimateDouble(K.N(a)) for a in arcs])
+        Q = self.solver.jointMarginalCovariance(gtsam.KeyVector([K.N(a) for a in arcs])).fullMatrix()
+        at = gtsam.Values()  # the fixing rows are linear: any point serves, and a copy of the whole
+        for a, x in zip(arcs, n_sd):  # linearization point would cost time growing with the mission
+            linear.insert_double(at, K.N(a), x)
+        fixes = self.fixer.resolve(arcs, n_sd, Q, at)
+        if fixes.size():
+            self.solver.update(fixes, gtsam.Values())
+        return self.fixer.is_fixed(arcs)
+
+
+def _online(mission, options, fixed_lag, progress=None):
+    validate_mission(mission)
+    check_determined(mission)
+    t_start = time.perf_counter()
+    b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, fixed_lag), complete=True)
+    n = b.n
+    tr = _Tracker(b, options, fixed_lag)
+    solver = tr.solver
+    snaps = []
+    for k in range(n):
+        snaps.append(tr.process(k))
+        if progress is not None:
+            progress(k + 1, n)
+    stack = lambda key: np.stack([sn[key] for sn in snaps])  # noqa: E731
+    pos, vel, att = stack("position_e_m"), stack("velocity_e_mps"), stack("C_eb")
+    Pp, Pv, Pa = stack("position_cov_n_m2"), stack("velocity_cov_n_m2ps2"), stack("attitude_cov_n_rad2")
+    tp, tc = stack("target_position_e_m"), stack("target_cov_e_m2")
+    times = np.array([sn["compute_time_s"] for sn in snaps])
+    imu_index = np.full(n, -1)
+    for k, i in tr.imu_index.items():
+        imu_index[k] = i
+    elapsed = time.perf_counter() - t_start
+    name = "fixed-lag" if fixed_lag else "isam2"
+    online = _estimate(mission, name, 0, pos, vel, att, (Pp, Pv, Pa), tp, tc, elapsed, times,
+                       solver.getLinearizationPoint().dim())
+    if tr.fixer is not None:
+        online.ambiguity_fixed = np.array([sn["ambiguity_fixed"] for sn in snaps], dtype=bool)
+        online.ambiguity_dd_cycles = stack("ambiguity_dd_cycles")
+    if fixed_lag:
+        return online, None
+    # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
+    t0 = time.perf_counter()
+    values = _converge(solver, n, options)
+    factors = solver.getFactorsUnsafe()
+    graph = gtsam.NonlinearFactorGraph()
+    slot = {}
+    for i in range(factors.size()):
+        if factors.exists(i):
+            slot[i] = graph.size()
+            graph.add(factors.at(i))
+    tree, iterations = None, 0
+    whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
+    for _ in range(options.isam2_max_outer):
+        dp, dv = b.guess_offset(values)
+        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps and b.sar_offset(values) <= options.relin_sar_target_m:
+            break
+        for i, f in b.sar_factors_at(values):
+            graph.replace(slot[int(tr.sar_index[i])], f)
+        # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
+        # set at once: swapping 1,200 factors inside the incremental tree costs 80 s a swap at
+        # 600 epochs (measured).
+        for k, f in b.imu_factors_at(values):
+            graph.replace(slot[int(imu_index[k])], f)
+        values, tree, its = whole(values)
+        iterations += its
+    flags = None
+    if tr.fixer is not None:  # what the whole mission fixes beyond the online fixes
+        fixes, flags, _ = resolve_ambiguities(graph, values, b, options, tr.fixer)
+        if fixes.size():
+            graph.push_back(fixes)
+            values, tree, its = whole(values)
+            iterations += its
+    smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
+                                  times, tree)
+    smoothed.solver_iterations = iterations
+    if flags is not None:
+        smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
+    return online, smoothed
+
+
+def _converge(solver, n, options):
+    """Run iSAM2 updates (relinearizing) until the trajectory moves less than 0.1 mm."""
+    values = solver.calculateBestEstimate()
+    for _ in range(options.max_iterations):
+        solver.update()
+        new = solver.calculateBestEstimate()
+        moved = max(float(np.linalg.norm(new.atPose3(K.X(k)).translation() - values.atPose3(K.X(k)).translation()))
+                    for k in range(n))
+        values = new
+        if moved < 1e-4:
+            break
+    return values
+
+
+def isam2(mission: Mission, options: GraphOptions = GraphOptions(), progress=None):
+    """Incremental estimation, epoch by epoch as the data would arrive in flight.
+
+    Returns ``(online, smoothed)``: the estimate available at each epoch (with
+    its covariance) and the final whole-mission solution.
+    """
+    return _online(mission, options, False, progress)
+
+
+def fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None) -> Estimate:
+    """Bounded-memory online smoothing over the last ``options.lag_s`` seconds."""
+    return _online(mission, options, True, progress)[0]

@@ -1,0 +1,100 @@
+"""Options of the graph estimators: the graph's structure and its solvers' settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fgsar.constants import C_MPS  # noqa: F401  (re-exported for the builder's clock and baro units)
+
+ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
+#: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
+#: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
+#: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
+FIXED_LAG_HOLD_TAUS = 3.0
+
+
+@dataclass(frozen=True)
+class GraphOptions:
+    """Structure of the graph and settings of its solvers."""
+
+    range_bias_states: bool = True
+    dd_code: bool = True
+    #: IMU bias held constant over segments of this length, linked by random-walk
+    #: factors (a CHOICE: a bias per keyframe adds 6 variables per epoch for a
+    #: quantity that drifts over an hour. Measured, cpgps, 20 runs of 650 s, seeds 1-20:
+    #: 300 s segments left the smoother over-confident (the accelerometer bias drifts by
+    #: about 10 ug within 300 s, half a metre of position over 100 s), 60 s cut the
+    #: position NEES and error by 10-15 %, 20 s changed nothing more.)
+    bias_segment_s: float = 60.0
+    #: Horizon (s) over which the IMU scale-factor and misalignment errors act as a bias while the
+    #: aircraft manoeuvres: white noise of PSD error^2 x horizon added to the preintegration
+    #: (``noise.maneuver_imu_psd``; a CHOICE, the EKF's ``bias_noise_time_s``).
+    maneuver_noise_time_s: float = 40.0
+    max_iterations: int = 30
+    #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
+    #: 0.5 s pseudorange correlation many times over).
+    lag_s: float = 60.0
+    #: iSAM2 relinearization thresholds on the tangent-space delta, by variable type (a CHOICE,
+    #: measured on the U-2 mission: the models are nonlinear in attitude, almost linear in
+    #: position and velocity (pseudorange curvature 1/(2 x 20,000 km), the IMU factor through
+    #: the attitude only) and exactly linear in the clock, baro, range-error, ambiguity and SAR
+    #: bias variables; GTSAM's single 0.1 relinearized hundreds of variables every tenth epoch,
+    #: p99 update 270 ms, against 16-23 ms with these).
+    relin_rotation_rad: float = 0.002
+    relin_translation_m: float = 10.0
+    relin_velocity_threshold_mps: float = 1.0
+    relin_target_m: float = 10.0
+    #: iSAM2 wildfire threshold for updating old variables' deltas (a CHOICE: effectively off.
+    #: The online answer reads the newest keyframe and bias, which sit in the re-eliminated
+    #: top of the tree and are exact; the target is re-eliminated into the root at its
+    #: refreshes (``target_every``), and the smoothed answer uses a full back-substitution.
+    #: With GTSAM's 0.001 the update of old deltas grew with the mission:
+    #: 21 ms an epoch at 555 epochs against 6.5 ms.)
+    wildfire: float = 1e6
+    #: Online estimators: epochs between refreshes of the target estimate and covariance
+    #: (a CHOICE: iSAM2 re-eliminates the targets into the root of the tree at a refresh, at a
+    #: cost that grows with the epochs since the last one, not with the mission; always
+    #: refreshed at each SAR look, the epoch after it, and the last epoch. Keeping the target
+    #: at the root at every epoch made every update 20 times slower, measured; a marginal deep
+    #: in the tree instead, as until 2026-12-16, cost 0.6 s at 1,200 epochs and grew.)
+    target_every: int = 100
+    #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
+    #: evaluated at a guess of the trajectory; when the solution is farther than these from
+    #: the guess, the IMU factors are rebuilt at the solution and the solve repeated (a CHOICE:
+    #: 0.25 m moves gravity by 8e-7 m/s^2 and 0.02 m/s the Coriolis term by 3e-6 m/s^2, against
+    #: an accelerometer bias sigma of 2.5e-4 m/s^2; measured, the batch and iSAM2 smoothed
+    #: solutions then agree to well under a centimetre).
+    relin_position_m: float = 0.25
+    relin_velocity_mps: float = 0.02
+    max_outer: int = 4
+    isam2_max_outer: int = 4
+    #: Marginal covariances of the aircraft at every epoch (batch, and the final
+    #: smoothed iSAM2 solution). Off: NaN covariances, faster.
+    covariances: bool = True
+    #: cpgps: resolve the integer ambiguities (LAMBDA, ratio test and success rate, partial
+    #: fixing) on the float solution and feed the fixed integers back. False: the paper's
+    #: float solution.
+    fix_ambiguities: bool = False
+    #: Sigma (cycles) of the factors that hold a fixed integer combination (a CHOICE: 1e-3
+    #: cycles, 0.2 mm, a tenth of the carrier noise: effectively a constraint, yet not so
+    #: tight that the QR solvers see a rank-deficient system).
+    fixed_ambiguity_sigma_cycles: float = 1e-3
+    #: iSAM2 online: epochs between resolution attempts while some tracked double
+    #: difference is still float (a CHOICE: 10 s; each attempt costs a joint marginal of
+    #: the tracked arcs' ambiguities).
+    fix_every: int = 10
+    #: Robust pseudorange noise: Huber with this threshold in sigmas, or None for the Gaussian
+    #: model of the paper (a CHOICE when used: 3 sigmas leaves the Gaussian core untouched and
+    #: bounds what a pseudorange outlier can pull).
+    pseudorange_huber_k: float | None = None
+    #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
+    #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
+    #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
+    #: moves it by at least a wavelength, 0.19 m).
+    slip_threshold_m: float | None = 0.1
+    #: Use the Mission's terrain height at each target (where it gives one) as a factor on the
+    #: target's height (the EKF's ``height_constraint``; on by default, see ``docs/sar.md``).
+    height_constraint: bool = True
+    #: SAR factors are built again at the solution when the target moved farther than this from
+    #: the point they were linearized at (a CHOICE: 1 m moves a 30 km range's gradient by 3e-5).
+    relin_sar_target_m: float = 1.0
