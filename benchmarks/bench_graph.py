@@ -57,7 +57,7 @@ def _median_of(dicts):
 
 def _case(args):
     receiver, duration, with_fixed_lag, with_isam2, all_in_view, reps = args
-    from fgsar.estimators import ekf, graph
+    from fgsar.estimators import estimate
     from fgsar.simulate import simulate
 
     m, _, _ = simulate(_scenario(duration), receiver, SEED, all_in_view=all_in_view)
@@ -67,15 +67,15 @@ def _case(args):
     t_ekf, t_batch, its, t_isam, t_smooth, t_online, ep_isam, diff, t_fl, ep_fl, fl_online = ([] for _ in range(11))
     for _ in range(reps):  # the same mission each time: the spread is the machine's
         t0 = time.perf_counter()
-        e = ekf.run(m)
+        (e,) = estimate(m, "ekf")
         t_ekf.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        b = graph.batch(m, init=e)
+        (b,) = estimate(m, "batch", init=e)
         t_batch.append(time.perf_counter() - t0)
         its.append(b.solver_iterations)
         if with_isam2:
             t0 = time.perf_counter()
-            on, sm = graph.isam2(m)
+            on, sm = estimate(m, "isam2")
             t_isam.append(time.perf_counter() - t0)
             t_smooth.append(float(sm.compute_time_s - on.compute_time_s))
             diff.append(float(np.max(np.linalg.norm(sm.position_e_m - b.position_e_m, axis=1))))
@@ -83,7 +83,7 @@ def _case(args):
             ep_isam.append(_percentiles(on.epoch_compute_time_s))
         if with_fixed_lag:
             t0 = time.perf_counter()
-            fl = graph.fixed_lag(m)
+            (fl,) = estimate(m, "fixed-lag")
             t_fl.append(time.perf_counter() - t0)
             ep_fl.append(_percentiles(fl.epoch_compute_time_s))
             fl_online.append(float(fl.epoch_compute_time_s.sum()))

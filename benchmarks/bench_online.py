@@ -52,6 +52,7 @@ def _verdict(lo, hi, margin):
 
 
 def run(quick=False):
+    from analysis.metrics import run_errors
     from analysis.report import summarize
     from fgsar import montecarlo
 
@@ -61,7 +62,7 @@ def run(quick=False):
     st = montecarlo.Study(scenario=str(SCENARIO), out_dir=str(out), receivers=montecarlo.RECEIVERS,
                           estimators=("ekf", "isam2"), seeds=seeds, duration_s=duration_s)
     t0 = time.perf_counter()
-    done, failed = montecarlo.run_study(st)
+    done, failed = montecarlo.run_study(st, score=run_errors)
     wall = time.perf_counter() - t0
     if failed:
         raise RuntimeError(f"online benchmark: {len(failed)} runs failed: {failed[:3]}")

@@ -35,7 +35,7 @@ def _time(f, reps):
 
 
 def run(quick=False):
-    from fgsar.estimators import ekf, graph
+    from fgsar.estimators import ESTIMATORS, ekf, estimate, graph
     from fgsar.scenario import load_scenario
     from fgsar.simulate import simulate
 
@@ -54,10 +54,8 @@ def run(quick=False):
     cases[0]["isam2_over_no_sar"] = float(np.median(cases[0]["isam2_total_s"]) / np.median(cases[1]["isam2_total_s"]))
     fighter = load_scenario(SCENARIOS / "fighter_targeting.toml")
     mf, _, _ = simulate(fighter, "dgps", 1)
-    for name, f in (("ekf", lambda: ekf.run(mf)), ("ekf-paper", lambda: ekf.run(mf, ekf.paper_options("dgps"))),
-                    ("batch", lambda: graph.batch(mf)), ("isam2", lambda: graph.isam2(mf)),
-                    ("fixed-lag", lambda: graph.fixed_lag(mf))):
-        t = _time(f, 1)
+    for name in ESTIMATORS:
+        t = _time(lambda name=name: estimate(mf, name), 1)
         cases.append({"case": f"fighter-600s-{name}", "sar_samples": int(mf.sar.time_s.size), "median_s": t[0],
                       "min_s": t[0], "max_s": t[0]})
     return write("sar" + ("-quick" if quick else ""), cases, notes=__doc__)

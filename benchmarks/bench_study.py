@@ -23,6 +23,7 @@ def _study(out, seeds, duration_s):
 
 
 def run(quick=False):
+    from analysis.metrics import run_errors
     from fgsar import montecarlo
 
     duration_s, per_receiver = (60.0, 1) if quick else (1200.0, 1)  # the analysed window, as the study's default
@@ -37,7 +38,7 @@ def run(quick=False):
                 seed0 = 1000 + 10 * rep
                 st = _study(tmp, range(seed0, seed0 + n_seeds), duration_s)
                 t0 = time.perf_counter()
-                done, failed = montecarlo.run_study(st, workers=workers)
+                done, failed = montecarlo.run_study(st, score=run_errors, workers=workers)
                 wall = time.perf_counter() - t0
             if failed:
                 raise RuntimeError(f"study benchmark: {len(failed)} runs failed")

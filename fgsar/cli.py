@@ -152,7 +152,7 @@ def _progress(label):
 
 def _cmd_estimate(args) -> int:
     from fgsar.estimate import write_estimate
-    from fgsar.estimators import ekf
+    from fgsar.estimators import ekf, estimate
     from fgsar.mission import read_mission
 
     mission = read_mission(args.mission)
@@ -171,7 +171,7 @@ def _cmd_estimate(args) -> int:
         else:
             options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma,
                                      height_constraint=args.height_constraint)
-        est = ekf.run(mission, options)
+        (est,) = estimate(mission, args.estimator, options)
         outs = [(args.out, est)]
     else:
         from fgsar.estimators import graph
@@ -187,15 +187,9 @@ def _cmd_estimate(args) -> int:
                                   height_constraint=args.height_constraint)
         update, bar = _progress(args.estimator)
         try:
-            if args.estimator == "batch":
-                est = graph.batch(mission, opts)
-                outs = [(args.out, est)]
-            elif args.estimator == "isam2":
-                est, smoothed = graph.isam2(mission, opts, progress=update)
-                outs = [(args.out, est)] + ([(args.smoothed_out, smoothed)] if args.smoothed_out else [])
-            else:
-                est = graph.fixed_lag(mission, opts, progress=update)
-                outs = [(args.out, est)]
+            got = estimate(mission, args.estimator, opts, progress=update if args.estimator != "batch" else None)
+            est = got[0]
+            outs = [(args.out, est)] + ([(args.smoothed_out, got[1])] if args.smoothed_out else [])
         finally:
             if bar is not None:
                 bar.close()
@@ -220,6 +214,7 @@ def _names(text, allowed, what):
 
 
 def _run_study(study, workers, dask):
+    from analysis.metrics import run_errors
     from fgsar import montecarlo
 
     try:
@@ -238,7 +233,7 @@ def _run_study(study, workers, dask):
             print(f"fgsar: warning: a run failed: {err}", file=sys.stderr)
 
     try:
-        done, failed = montecarlo.run_study(study, workers=workers, dask=dask, progress=progress)
+        done, failed = montecarlo.run_study(study, score=run_errors, workers=workers, dask=dask, progress=progress)
     finally:
         if bar is not None:
             bar.close()

@@ -6,9 +6,9 @@ independently and stored in its own HDF5 file, written atomically
 stopped and a finished run is never recomputed. A run that fails is recorded
 (``run-<seed>.error.txt``, with its error) and does not stop the others.
 
-The run file holds, per estimator, the errors against the truth (this module
-is part of the analysis side: it reads the simulator's truth, never passes it
-to an estimator) at the estimator's epochs, the estimator's own sigmas, the
+The run file holds, per estimator, the errors against the truth (scored by the
+function the caller passes, ``analysis.metrics.run_errors`` from the CLI; the
+simulator's truth goes to it, never to an estimator) at the estimator's epochs, the estimator's own sigmas, the
 target errors and covariances, and the compute times. Statistics are computed
 from the stored files (:func:`load_study`), so a report can be re-rendered
 without recomputing anything.
@@ -77,10 +77,15 @@ def _error_path(out_dir, receiver, seed) -> Path:
     return run_path(out_dir, receiver, seed).with_suffix(".error.txt")
 
 
-def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_s=60.0):
-    """Simulate one mission and run the estimators on it; returns {name: arrays} and meta."""
-    from analysis.metrics import run_errors
-    from fgsar.estimators import ekf, graph
+def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_s=60.0, *, score):
+    """Simulate one mission and run the estimators on it; returns {name: arrays} and meta.
+
+    ``score(estimate, truth)`` gives the errors stored per estimator (``analysis.metrics.run_errors``:
+    the study runs estimators and stores their errors, the scoring is the analysis side's, passed
+    in by the caller; no estimator sees the truth).
+    """
+    from fgsar.estimators import estimate
+    from fgsar.estimators.graph import GraphOptions
     from fgsar.scenario import load_scenario
     from fgsar.simulate import simulate
 
@@ -89,23 +94,23 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     scen = scen.truncated(float(duration))
     mission, truth, report = simulate(scen, receiver, seed)
     results = {}
-    e_ekf = ekf.run(mission)
+    (e_ekf,) = estimate(mission, "ekf")  # the smoother's starting point, and the study's baseline
     ests = {}
     if "ekf" in estimators:
         ests["ekf"] = e_ekf
     if "ekf-paper" in estimators:
-        ests["ekf-paper"] = ekf.run(mission, ekf.paper_options(receiver))
-    opts = graph.GraphOptions(lag_s=lag_s)
+        (ests["ekf-paper"],) = estimate(mission, "ekf-paper")
+    opts = GraphOptions(lag_s=lag_s)
     if "batch" in estimators:
-        ests["batch"] = graph.batch(mission, opts, init=e_ekf)
+        (ests["batch"],) = estimate(mission, "batch", opts, init=e_ekf)
     if "batch-fixed" in estimators and receiver == "cpgps":
-        ests["batch-fixed"] = graph.batch(mission, dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
+        (ests["batch-fixed"],) = estimate(mission, "batch", dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
     if "isam2" in estimators:
-        ests["isam2"], ests["isam2-smoothed"] = graph.isam2(mission, opts)
+        ests["isam2"], ests["isam2-smoothed"] = estimate(mission, "isam2", opts)
     if "fixed-lag" in estimators:
-        ests["fixed-lag"] = graph.fixed_lag(mission, opts)
+        (ests["fixed-lag"],) = estimate(mission, "fixed-lag", opts)
     for name, est in ests.items():
-        r = run_errors(est, truth)
+        r = score(est, truth)
         results[name] = {
             "time_s": r.time_s,
             "position_n_m": r.position_n_m,
@@ -169,10 +174,10 @@ def read_run(path):
 
 def _task(args):
     """One run in a worker: compute and write, or record the failure. Returns a status line."""
-    scenario, out_dir, receiver, seed, estimators, duration_s, lag_s = args
+    scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score = args
     t0 = time.perf_counter()
     try:
-        results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s)
+        results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s, score=score)
         meta["wall_s"] = time.perf_counter() - t0
         write_run(run_path(out_dir, receiver, seed), results, meta)
         err = _error_path(out_dir, receiver, seed)
@@ -201,8 +206,11 @@ def pending(study: Study):
     return [(r, s) for r in study.receivers for s in study.seeds if not run_path(study.out_dir, r, s).exists()]
 
 
-def run_study(study: Study, workers=None, dask=None, progress=None):
-    """Compute the missing runs of ``study``; returns (computed, failed) lists."""
+def run_study(study: Study, *, score, workers=None, dask=None, progress=None):
+    """Compute the missing runs of ``study``; returns (computed, failed) lists.
+
+    ``score(estimate, truth)``: the errors stored per estimator (see :func:`compute_run`; a
+    module-level function, so that pool and Dask workers can take it)."""
     study.validate()
     out = Path(study.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -212,7 +220,8 @@ def run_study(study: Study, workers=None, dask=None, progress=None):
     for stale in (out / "runs").glob("*/.run-*.part"):
         stale.unlink(missing_ok=True)
     todo = pending(study)
-    tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s) for r, s in todo]
+    tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s, score)
+             for r, s in todo]
     _write_manifest(study, workers, dask)
     done, failed = [], []
 

@@ -116,6 +116,34 @@ def range_error_var_m2(spec, rx: Receiver, r_ant_e_m, sv_r_e_m, r_base_e_m=None,
     return var
 
 
+@dataclass(frozen=True)
+class GnssNoise:
+    """The GNSS noise of one epoch, as both estimators assume it (:func:`gnss_noise`).
+
+    ``code_sigma_m``: white sigma of a pseudorange (sgps), a station-corrected one (dgps) or a
+    single-difference one (cpgps); ``phase_sd_sigma_m``: a single-difference carrier phase
+    (cpgps, else None); ``range_error_var_m2`` (..., m): each channel's correlated range-error
+    budget; ``station_tropo_sigma_m`` and ``station_tropo_partial`` (..., m): the station
+    troposphere's sigma and each channel's partial (differential receivers, else None).
+    """
+
+    code_sigma_m: float
+    phase_sd_sigma_m: float | None
+    range_error_var_m2: np.ndarray
+    station_tropo_sigma_m: float | None
+    station_tropo_partial: np.ndarray | None
+
+
+def gnss_noise(spec, rx: Receiver, r_ant_e_m, sv_r_e_m, r_base_e_m=None, sv_b_e_m=None, station_in_channels=False):
+    """The :class:`GnssNoise` of an epoch: antenna (..., 3), satellites (..., m, 3) seen by the
+    rover and (differential) by the station at ``r_base_e_m``."""
+    var = range_error_var_m2(spec, rx, r_ant_e_m, sv_r_e_m, r_base_e_m, sv_b_e_m, station_in_channels)
+    if not rx.differential:
+        return GnssNoise(code_sigma_m(spec, False), None, var, None, None)
+    return GnssNoise(code_sigma_m(spec, True), sd_phase_sigma_m(spec) if rx.carrier else None, var,
+                     float(station_tropo_sigma_m(spec, r_base_e_m)), station_tropo_partial(r_base_e_m, sv_b_e_m))
+
+
 def dgps_corrected(pr_rover_m, pr_base_m, sv_b_e_m, r_base_e_m):
     """Station-corrected pseudoranges: the rover's minus the station's range error (its
     pseudorange minus its known geometric range)."""

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from analysis.metrics import run_errors
 from fgsar import montecarlo
 from fgsar.cli import main
 
@@ -27,14 +28,14 @@ def _numbers(path):
 
 def test_resume_recomputes_only_missing_runs(tmp_path):
     st = _study(tmp_path, (1, 2))
-    done, failed = montecarlo.run_study(st, workers=1)
+    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
     assert len(done) == 4 and not failed
     kept = montecarlo.run_path(tmp_path, "sgps", 1)
     lost = montecarlo.run_path(tmp_path, "cpgps", 2)
     before = kept.stat().st_mtime_ns
     lost.unlink()  # as if the study had been killed before this run finished
     assert montecarlo.pending(st) == [("cpgps", 2)]
-    done, failed = montecarlo.run_study(st, workers=1)
+    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
     assert [(r, s) for r, s, _ in done] == [("cpgps", 2)] and not failed
     assert kept.stat().st_mtime_ns == before and lost.exists()
     assert not list(tmp_path.rglob("*.part"))
@@ -43,13 +44,13 @@ def test_resume_recomputes_only_missing_runs(tmp_path):
 def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
     real = montecarlo.compute_run
 
-    def flaky(scenario, receiver, seed, *args):
+    def flaky(scenario, receiver, seed, *args, **kw):
         if seed == 2:
             raise RuntimeError("simulated crash")
-        return real(scenario, receiver, seed, *args)
+        return real(scenario, receiver, seed, *args, **kw)
 
     monkeypatch.setattr(montecarlo, "compute_run", flaky)
-    done, failed = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), workers=1)
+    done, failed = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), score=run_errors, workers=1)
     assert len(done) == 2 and len(failed) == 2
     err = montecarlo.run_path(tmp_path, "sgps", 2).with_suffix(".error.txt")
     assert err.read_text().startswith("RuntimeError: simulated crash")
@@ -58,8 +59,8 @@ def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
 
 def test_process_pool_and_dask_local_cluster_give_identical_runs(tmp_path):
     a, b = tmp_path / "pool", tmp_path / "dask"
-    montecarlo.run_study(_study(a, (3, 4)), workers=2)
-    montecarlo.run_study(_study(b, (3, 4)), dask="local")
+    montecarlo.run_study(_study(a, (3, 4)), score=run_errors, workers=2)
+    montecarlo.run_study(_study(b, (3, 4)), score=run_errors, dask="local")
     for receiver in ("sgps", "cpgps"):
         for seed in (3, 4):
             x = _numbers(montecarlo.run_path(a, receiver, seed))
@@ -94,12 +95,12 @@ def test_cli_study_bad_input(tmp_path, capsys):
 
 
 def test_a_study_directory_holds_one_study(tmp_path):
-    montecarlo.run_study(_study(tmp_path, (1,), ("ekf",)), workers=1)
+    montecarlo.run_study(_study(tmp_path, (1,), ("ekf",)), score=run_errors, workers=1)
     other = _study(tmp_path, (1, 2), ("ekf",))
     other.duration_s = 25.0
     with pytest.raises(montecarlo.FgsarError, match="duration_s 20.0, not 25.0"):
-        montecarlo.run_study(other, workers=1)
-    done, _ = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), workers=1)  # more seeds: fine
+        montecarlo.run_study(other, score=run_errors, workers=1)
+    done, _ = montecarlo.run_study(_study(tmp_path, (1, 2), ("ekf",)), score=run_errors, workers=1)  # more seeds: fine
     assert [(r, s) for r, s, _ in done] == [("sgps", 2), ("cpgps", 2)]
 
 

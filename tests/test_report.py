@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from analysis.metrics import paired_rms_ratio
+from analysis.metrics import paired_rms_ratio, run_errors
 from analysis.report import summarize, write_report
 from fgsar import montecarlo
 
@@ -34,7 +34,7 @@ def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     st = montecarlo.Study(scenario=str(SCENARIOS / "u2_racetrack.toml"), out_dir=str(out), receivers=("sgps", "cpgps"),
                           estimators=("ekf", "batch"), seeds=(1, 2), duration_s=20.0)
-    montecarlo.run_study(st, workers=1)
+    montecarlo.run_study(st, score=run_errors, workers=1)
     write_report(out)
     return out
 

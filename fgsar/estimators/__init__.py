@@ -1,0 +1,61 @@
+"""Estimators: the EKF baseline (:mod:`.ekf`) and the factor-graph estimators (:mod:`.graph`).
+
+:func:`estimate` is the one dispatch (the CLI, the study and the benchmarks call it): an
+estimator's name and its options in, a tuple of :class:`~fgsar.estimate.Estimate` out, the
+estimator's answer first; ``isam2`` adds its final smoothed solution second.
+"""
+
+from __future__ import annotations
+
+from fgsar.errors import FgsarError
+
+#: The estimators :func:`estimate` runs, with the options type each takes.
+ESTIMATORS = ("ekf", "ekf-paper", "batch", "isam2", "fixed-lag")
+_GRAPH = ("batch", "isam2", "fixed-lag")
+
+
+def options_type(name):
+    """The options class of estimator ``name`` (``EkfOptions`` or ``GraphOptions``)."""
+    _check_name(name)
+    if name in _GRAPH:
+        from fgsar.estimators.graph import GraphOptions
+
+        return GraphOptions
+    from fgsar.estimators.ekf import EkfOptions
+
+    return EkfOptions
+
+
+def _check_name(name):
+    if name not in ESTIMATORS:
+        raise FgsarError(f"estimator {name!r}: expected one of {', '.join(ESTIMATORS)}")
+
+
+def estimate(mission, name, options=None, *, init=None, progress=None):
+    """Run estimator ``name`` on ``mission``; returns a tuple of Estimates.
+
+    ``options``: the estimator's options (:func:`options_type`), None for its defaults (for
+    ``ekf-paper``, the paper's reduced-order filter for the Mission's receiver,
+    :func:`fgsar.estimators.ekf.paper_options`). ``init``: batch only, the Estimate the smoother
+    starts from (None: the EKF's). ``progress(done, total)``: online estimators, per epoch.
+    """
+    _check_name(name)
+    kind = options_type(name)
+    if options is not None and not isinstance(options, kind):
+        raise FgsarError(f"estimator {name}: options must be {kind.__name__}, got {type(options).__name__}")
+    if init is not None and name != "batch":
+        raise FgsarError(f"estimator {name}: only batch starts from an initial estimate")
+    if name in ("ekf", "ekf-paper"):
+        from fgsar.estimators import ekf
+
+        if options is None:
+            options = ekf.paper_options(mission.receiver) if name == "ekf-paper" else ekf.EkfOptions()
+        return (ekf.run(mission, options),)
+    from fgsar.estimators import graph
+
+    options = graph.GraphOptions() if options is None else options
+    if name == "batch":
+        return (graph.batch(mission, options, init=init),)
+    if name == "isam2":
+        return tuple(graph.isam2(mission, options, progress=progress))
+    return (graph.fixed_lag(mission, options, progress=progress),)

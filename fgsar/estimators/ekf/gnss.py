@@ -6,7 +6,7 @@ import numpy as np
 
 from fgsar import noise
 from fgsar.measurements import double_difference_matrix, elevation, pseudorange
-from fgsar.noise import code_sigma_m, new_arc_ambiguity_sigma_m
+from fgsar.noise import new_arc_ambiguity_sigma_m
 
 
 class GnssUpdates:
@@ -16,28 +16,29 @@ class GnssUpdates:
     def _station_tropo_sigma(self):
         return noise.station_tropo_sigma_m(self.spec, self.missions[0].gnss.base_position_e_m)
 
-    def _station_tropo_mapping(self, sv_b):
-        """d(station-corrected measurement)/d(station zenith tropo) = -m(el_b), (R, m)."""
-        return noise.station_tropo_partial(self.missions[0].gnss.base_position_e_m, sv_b)
-
     def _rb(self, ids):
         """State index of each channel's satellite range error (empty channels: the first slot)."""
         return self.L.rbias.start + self.sat_slot[np.maximum(ids, 0)]
 
-    def _rbias_sigma2(self, r_ant, sv_r, sv_b, r_base):
-        """Prior variance of each channel's correlated pseudorange error (R, m): the shared budget
-        (``noise.range_error_var_m2``); without a station-troposphere state its variance goes to
-        the channels."""
-        return noise.range_error_var_m2(self.spec, self.rx, r_ant, sv_r, r_base, sv_b,
-                                        station_in_channels=self.L.trop is None)
+    def gnss_noise(self, k, r_ant):
+        """The GNSS noise the filter assumes at epoch ``k`` for antenna positions ``r_ant`` (R, 3):
+        ``noise.gnss_noise``, the graph's function; without a station-troposphere state its
+        variance goes to the channels' range-error budget."""
+        g0 = self.missions[0].gnss
+        if not self.rx.differential:
+            return noise.gnss_noise(self.spec, self.rx, r_ant, self.obs["rover", "sv_position_e_m"][:, k])
+        return noise.gnss_noise(self.spec, self.rx, r_ant, self.obs["rover", "sv_position_e_m"][:, k],
+                                g0.base_position_e_m, self.obs["base", "sv_position_e_m"][:, k],
+                                station_in_channels=self.L.trop is None)
 
-    def _white_range_error(self, r_ant, sv_r, sv_b, r_base, used):
-        """Without range-error states: ``white_range_error_scale`` times the budget's variance on the
-        used channels' diagonal, (R, u, u); 0 (or None for cpgps) when not asked for."""
+    def _white_range_error(self, var, used):
+        """Without range-error states: ``white_range_error_scale`` times the budget's variance
+        ``var`` (R, m) on the used channels' diagonal, (R, u, u); 0 (or None for cpgps) when not
+        asked for."""
         scale = self.opt.white_range_error_scale
         if self.L.rbias is not None or scale is None:
             return None if self.rx.carrier else 0.0
-        sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)[:, used]
+        sig2 = var[:, used]
         out = np.zeros(sig2.shape + (sig2.shape[-1],))
         i = np.arange(sig2.shape[-1])
         out[:, i, i] = scale * sig2
@@ -66,26 +67,26 @@ class GnssUpdates:
         r_ant, l_n, c_en, c_ne = self._antenna(nav, s.gps_lever_arm_b_m)
         sv_r = self.obs["rover", "sv_position_e_m"][:, k]  # (R, m, 3)
         pr_r = self.obs["rover", "pseudorange_m"][:, k]
+        nz = self.gnss_noise(k, r_ant)
         if not self.rx.differential:
-            self._channel_changes(ids, x, P, r_ant, sv_r, None, None)
+            self._channel_changes(ids, x, P, nz.range_error_var_m2)
             y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
-            Rm = np.broadcast_to(np.eye(used.size) * code_sigma_m(s, False) ** 2, (R, used.size, used.size)).copy()
-            Rm = Rm + self._white_range_error(r_ant, sv_r, None, None, used)
+            Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             return self._update(x, P, y, H, Rm)
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
         pr_b = self.obs["base", "pseudorange_m"][:, k]
         if self.rx.station_corrected:
-            self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base)
+            self._channel_changes(ids, x, P, nz.range_error_var_m2)
             corrected = noise.dgps_corrected(pr_r, pr_b, sv_b, r_base)
             y, H = self._pseudorange_rows(x, corrected, r_ant, sv_r, l_n, c_ne, ids, used)
             if L.trop is not None:
-                mt = self._station_tropo_mapping(sv_b)
+                mt = nz.station_tropo_partial
                 y = y - (mt * x[:, L.trop])[:, used]
                 H[:, :, L.trop.start] = mt[:, used]
-            var = code_sigma_m(s, True) ** 2
-            Rm = np.broadcast_to(np.eye(used.size) * var, (R, used.size, used.size)).copy()
-            Rm = Rm + self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
+            Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
+            Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             return self._update(x, P, y, H, Rm)
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
@@ -93,7 +94,7 @@ class GnssUpdates:
         epoch = k  # (k is reused below for the row count)
         cmc = cp_r - cp_b - (pr_r - pr_b)
         slipped = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
-        self._channel_changes(ids, x, P, r_ant, sv_r, sv_b, r_base, cmc)
+        self._channel_changes(ids, x, P, nz.range_error_var_m2, cmc)
         for r, j in zip(*np.nonzero(slipped)):  # restart the ambiguity, keep the ionosphere
             i = L.amb.start + j
             P[r, i, :] = 0.0
@@ -114,7 +115,7 @@ class GnssUpdates:
         Hp1, Hpsi1 = self._H_position(d[:, used], l_n, c_ne)
         Hp, Hpsi = np.einsum("ij,rjk->rik", D, Hp1), np.einsum("ij,rjk->rik", D, Hpsi1)
         iono = x[:, self._rb(ids)[used]] if L.rbias is not None else 0.0
-        trop = self._station_tropo_mapping(sv_b)[:, used] * x[:, L.trop] if L.trop is not None else 0.0
+        trop = nz.station_tropo_partial[:, used] * x[:, L.trop] if L.trop is not None else 0.0
         amb = x[:, L.amb][:, used] - iono + trop
         y_phase = np.einsum("ij,rj->ri", D, (cp_r - cp_b)[:, used] - sd_geom - amb)
         y_code = np.einsum("ij,rj->ri", D, (pr_r - pr_b)[:, used] - sd_geom - trop - iono)
@@ -130,17 +131,17 @@ class GnssUpdates:
             if self.opt.dd_code:
                 H[:, nd:, self._rb(ids)[used]] = D
         if L.trop is not None:
-            mt = self._station_tropo_mapping(sv_b)[:, used]
+            mt = nz.station_tropo_partial[:, used]
             H[:, :, L.trop.start] = np.tile(np.einsum("ij,rj->ri", D, mt), (1, k // nd))
         Rm = np.zeros((R, k, k))
         DDt = D @ D.T
-        Rm[:, :nd, :nd] = DDt * noise.sd_phase_sigma_m(s) ** 2  # rover and station phases
-        W = self._white_range_error(r_ant, sv_r, sv_b, r_base, used)
+        Rm[:, :nd, :nd] = DDt * nz.phase_sd_sigma_m**2  # rover and station phases
+        W = self._white_range_error(nz.range_error_var_m2, used)
         if W is not None:
             W = np.einsum("ij,rjk,lk->ril", D, W, D)
             Rm[:, :nd, :nd] += W
         if self.opt.dd_code:
-            Rm[:, nd:, nd:] = DDt * code_sigma_m(s, True) ** 2
+            Rm[:, nd:, nd:] = DDt * nz.code_sigma_m**2
             if W is not None:
                 Rm[:, nd:, nd:] += W
             y = np.concatenate([y_phase, y_code], axis=1)
@@ -173,8 +174,9 @@ class GnssUpdates:
         out[:, cont] = hit
         return out
 
-    def _channel_changes(self, ids, x, P, r_ant, sv_r, sv_b, r_base, code_minus_carrier=None):
-        """Per-satellite range errors and per-channel ambiguities at this epoch's channels (in place)."""
+    def _channel_changes(self, ids, x, P, range_error_var, code_minus_carrier=None):
+        """Per-satellite range errors and per-channel ambiguities at this epoch's channels (in place);
+        ``range_error_var`` (R, m): the channels' budgets (``gnss_noise``)."""
         L = self.L
         prev = self.prev_ids
         changed = np.flatnonzero(ids != prev)
@@ -183,7 +185,7 @@ class GnssUpdates:
             # changes with elevation and baseline: a satellite tracked before (at the last epoch
             # or earlier) keeps its state, which with its covariance rows scales with the
             # budget's sigma; a satellite seen for the first time starts from its budget.
-            sig2 = self._rbias_sigma2(r_ant, sv_r, sv_b, r_base)
+            sig2 = range_error_var
             used = np.flatnonzero(ids > 0)
             slots = self.sat_slot[ids[used]]
             seen = self.sat_seen[slots]

@@ -10,20 +10,21 @@ from factors import linear
 from fgsar import noise
 from fgsar.estimators.graph.options import ZERO_SIGMA
 from fgsar.measurements import elevation
-from fgsar.noise import code_sigma_m, new_arc_ambiguity_sigma_m
+from fgsar.noise import new_arc_ambiguity_sigma_m
 
 
 class GnssRows:
     """The builder's GNSS part (a mixin of :class:`GraphBuilder`)."""
 
-    def _channel_sigma2(self, r_ant, k):
-        """Per-channel correlated range-error variance at epoch k (``noise.range_error_var_m2``,
-        the EKF's budget; the graph always has the station troposphere as a variable)."""
+    def gnss_noise(self, k, r_ant):
+        """The GNSS noise the graph assumes at epoch ``k`` for the antenna at ``r_ant`` (3,):
+        ``noise.gnss_noise``, the EKF's function, on a runs axis of one (the graph always has the
+        station troposphere as a variable)."""
         g = self.m.gnss
         if not self.rx.differential:
-            return noise.range_error_var_m2(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None])[0]
-        return noise.range_error_var_m2(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None],
-                                        g.base_position_e_m, g.base.sv_position_e_m[k][None])[0]
+            return noise.gnss_noise(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None])
+        return noise.gnss_noise(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None],
+                                g.base_position_e_m, g.base.sv_position_e_m[k][None])
 
     def _range_error_link(self, k, j, key, sig2, graph, at):
         """The factor of channel j's range-error variable at epoch k: a prior at the satellite's
@@ -48,10 +49,11 @@ class GnssRows:
     def _pseudoranges(self, k, r_ant, graph, extra):
         s, g, opt = self.s, self.m.gnss, self.opt
         rx = self.rx
-        sig_pr = code_sigma_m(s, rx.differential)  # white equivalent of the correlated code noise
+        nz = self.gnss_noise(k, r_ant)
+        sig_pr = nz.code_sigma_m  # white equivalent of the correlated code noise
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
-        sig2 = self._channel_sigma2(r_ant, k)
+        sig2 = nz.range_error_var_m2[0]
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).
@@ -72,7 +74,7 @@ class GnssRows:
             mapping = 0.0
             if rx.station_corrected:
                 pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, j], g.base.sv_position_e_m[k, j], g.base_position_e_m)
-                mapping = float(noise.station_tropo_partial(g.base_position_e_m, g.base.sv_position_e_m[k, j][None])[0])
+                mapping = float(nz.station_tropo_partial[0, j])
             rb_key = K.Z(k)
             if opt.range_bias_states:
                 rb_key = K.R(k, j)
@@ -106,8 +108,9 @@ class GnssRows:
         s, g, opt = self.s, self.m.gnss, self.opt
         lam = s.wavelength_m
         base = g.base_position_e_m
-        sig_phase = noise.sd_phase_sigma_m(s)  # single difference: rover and station phases
-        sig_code = code_sigma_m(s, True)  # single difference, white equivalent of the correlated code noise
+        nz = self.gnss_noise(k, r_ant)
+        sig_phase = nz.phase_sd_sigma_m  # single difference: rover and station phases
+        sig_code = nz.code_sigma_m  # single difference, white equivalent of the correlated code noise
         tie_m = 1e-4
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
@@ -158,13 +161,13 @@ class GnssRows:
         for a, n0 in new_arcs:
             graph.add(linear.prior(K.N(a), [n0], [sig_n], at))
         if atm:
-            m_trop = noise.station_tropo_partial(base, g.base.sv_position_e_m[k])  # d(SD)/d(station zenith), as the EKF
-            sig2 = self._channel_sigma2(r_ant, k)
+            m_trop = nz.station_tropo_partial[0]  # d(SD measurement)/d(station zenith), as the EKF
+            sig2 = nz.range_error_var_m2[0]
             if k == 0:
-                graph.add(linear.prior(K.W(0), [0.0], [self._station_trop_sigma()], at))
+                graph.add(linear.prior(K.W(0), [0.0], [nz.station_tropo_sigma_m], at))
             else:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), self.t[k] - self.t[k - 1], s.tropo_tau_s,
-                                              self._station_trop_sigma(), at=at))
+                                              nz.station_tropo_sigma_m, at=at))
             for j in used:
                 self._range_error_link(k, j, K.I, sig2[j], graph, at)
                 mj = float(m_trop[j])
