@@ -69,20 +69,6 @@ def dd_carrier_phase(pose_key, amb_ref_key, amb_key, phase_rover_ref_m, phase_ba
     )
 
 
-def dd_pseudorange(pose_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m, sv_ref_rover_e, sv_rover_e,
-                   sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m, r_ant_prior_e, huber_k=None):
-    """Double-difference pseudorange (no clock, no ambiguity)."""
-    corr = (sagnac_m(sv_rover_e, r_ant_prior_e) - sagnac_m(sv_base_e, base_e)) - (
-        sagnac_m(sv_ref_rover_e, r_ant_prior_e) - sagnac_m(sv_ref_base_e, base_e)
-    )
-    return gtsam.DoubleDifferencePseudorangeFactorArm(
-        pose_key, float(pr_rover_ref_m), float(pr_base_ref_m), float(pr_rover_m + corr), float(pr_base_m),
-        np.asarray(sv_ref_rover_e, float), np.asarray(sv_rover_e, float), np.asarray(sv_ref_base_e, float),
-        np.asarray(sv_base_e, float), np.asarray(base_e, float), np.asarray(lever_arm_b_m, float),
-        noise(sigma_m, huber_k),
-    )
-
-
 def dd_pseudorange_biased(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
                           sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, lever_arm_b_m, sigma_m,
                           r_ant_prior_e, huber_k=None):
@@ -91,7 +77,7 @@ def dd_pseudorange_biased(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_b
     The built-in double-difference carrier-phase factor with a wavelength of 1 m:
     its "ambiguity" slots then hold single-difference code biases in metres (the
     atmosphere), which the built-in double-difference pseudorange factor has no
-    slot for. Tested equal to :func:`dd_pseudorange` at zero biases.
+    slot for (tested: zero at the true state, Jacobians against central differences).
     """
     return dd_carrier_phase(pose_key, bias_ref_key, bias_key, pr_rover_ref_m, pr_base_ref_m, pr_rover_m, pr_base_m,
                             sv_ref_rover_e, sv_rover_e, sv_ref_base_e, sv_base_e, base_e, 1.0, lever_arm_b_m, sigma_m,

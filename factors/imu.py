@@ -29,27 +29,6 @@ import gtsam
 import numpy as np
 
 
-def combined_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, gyro_bias_rw_psd, accel_bias_rw_psd,
-                    integration_sigma_m=1e-6):
-    """Preintegration parameters for one interval.
-
-    Parameters
-    ----------
-    gravity_e : (3,)  gravity (gravitation plus centrifugal) in ECEF at the interval's mid-point (m/s^2)
-    gyro_arw_rad_per_rts, accel_vrw_mps_per_rts : white-noise root PSDs
-    gyro_bias_rw_psd, accel_bias_rw_psd : bias random-walk PSDs ((rad/s)^2/s, (m/s^2)^2/s)
-    integration_sigma_m : position integration noise root PSD; a CHOICE of
-        1e-6 m/sqrt(s), far below the sensor noise, for numerical regularity.
-    """
-    p = gtsam.PreintegrationCombinedParams(np.asarray(gravity_e, dtype=float))
-    p.setGyroscopeCovariance(np.eye(3) * gyro_arw_rad_per_rts**2)
-    p.setAccelerometerCovariance(np.eye(3) * accel_vrw_mps_per_rts**2)
-    p.setIntegrationCovariance(np.eye(3) * integration_sigma_m**2)
-    p.setBiasOmegaCovariance(np.eye(3) * gyro_bias_rw_psd)
-    p.setBiasAccCovariance(np.eye(3) * accel_bias_rw_psd)
-    return p
-
-
 def plain_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, integration_sigma_m=1e-6,
                  gyro_extra_psd=None, accel_extra_psd=None):
     """Parameters for ``ImuFactor`` (bias held by a separate variable, no bias random walk).
@@ -94,21 +73,13 @@ def preintegrate(params, dtheta_b, dv_b, dt_s, bias=None):
     over ``dt`` (about 8 us per sample from Python).
     """
     bias = gtsam.imuBias.ConstantBias() if bias is None else bias
-    if isinstance(params, gtsam.PreintegrationCombinedParams):
-        pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
-    else:
-        pim = gtsam.PreintegratedImuMeasurements(params, bias)
+    pim = gtsam.PreintegratedImuMeasurements(params, bias)
     dt = np.asarray(dt_s, dtype=float)
     acc = np.asarray(dv_b, dtype=float) / dt[:, None]
     gyro = np.asarray(dtheta_b, dtype=float) / dt[:, None]
     for a, w, h in zip(acc, gyro, dt):
         pim.integrateMeasurement(a, w, float(h))
     return pim
-
-
-def imu_factor(x_i, v_i, x_j, v_j, b_i, b_j, pim):
-    """The CombinedImuFactor between two keyframes."""
-    return gtsam.CombinedImuFactor(x_i, v_i, x_j, v_j, b_i, b_j, pim)
 
 
 def imu_factor_shared_bias(x_i, v_i, x_j, v_j, b, pim):

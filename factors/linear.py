@@ -117,12 +117,6 @@ def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1, at=None, scale=1.0):
     return linear_factor([(key_j, eye, dim), (key_i, -phi * eye, dim)], np.zeros(dim), np.full(dim, q), at)
 
 
-def random_walk(key_i, key_j, dt_s, psd, dim=1, at=None):
-    """Random-walk step ``x_j - x_i ~ N(0, psd dt)``."""
-    eye = np.eye(dim)
-    return linear_factor([(key_j, eye, dim), (key_i, -eye, dim)], np.zeros(dim), np.full(dim, np.sqrt(psd * dt_s)), at)
-
-
 _AUX = gtsam.symbol("@", 0)  # eliminated inside :func:`four_key_factor`, never in a mission graph
 
 

@@ -39,33 +39,13 @@ def pseudorange(r_ant_e, r_sv_e, clock_m):
     return rng + clock_m, d / rng[..., None]
 
 
-def double_difference(values, ref_index):
-    """Double differences of single-differenced values against channel ``ref_index``.
-
-    ``values`` (..., m) -> (..., m - 1), the reference channel removed.
-    """
-    values = np.asarray(values)
-    keep = [j for j in range(values.shape[-1]) if j != ref_index]
-    return values[..., keep] - values[..., ref_index : ref_index + 1]
-
-
 def double_difference_matrix(m, ref_index):
-    """The (m - 1, m) matrix D with ``D @ sd = double_difference(sd, ref_index)``."""
+    """The (m - 1, m) matrix D of double differences ``sd_j - sd_ref`` (j != ref) of single differences ``sd``."""
     d = np.zeros((m - 1, m))
     keep = [j for j in range(m) if j != ref_index]
     d[np.arange(m - 1), keep] = 1.0
     d[:, ref_index] = -1.0
     return d
-
-
-def baro_altitude(r_e, baro_error_m):
-    """Baro altitude: geodetic height of ``r_e`` plus the baro error.
-
-    Returns h (...), dh/dr_e (..., 3) (minus the local down direction).
-    """
-    lla = earth.ecef_to_geodetic(r_e)
-    c_en = earth.ned_to_ecef_matrix(lla[..., 0], lla[..., 1])
-    return lla[..., 2] + baro_error_m, -c_en[..., :, 2]
 
 
 def sar_range(r_a_e, r_t_e, range_bias_m):

@@ -165,7 +165,6 @@ class SensorSpec:
     clock_drift_psd_m2ps3: float
     clock_bias0_sigma_m: float
     clock_drift0_sigma_mps: float
-    ambiguity0_sigma_m: float
     sar_range_sigma_m: float
     sar_range_rate_sigma_mps: float
     sar_range_bias_sigma_m: float

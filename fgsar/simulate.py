@@ -324,7 +324,6 @@ def simulate(scenario: Scenario, receiver: str, seed: int, all_in_view: bool = F
         clock_drift_psd_m2ps3=e.clock_drift_psd_m2ps3,
         clock_bias0_sigma_m=e.clock_bias0_sigma_m,
         clock_drift0_sigma_mps=e.clock_drift0_sigma_mps,
-        ambiguity0_sigma_m=float(np.sqrt(13.0) * 0.3048),  # paper: initial variance 13 ft^2
         sar_range_sigma_m=s.errors.range_noise_sigma_m,
         sar_range_rate_sigma_mps=s.errors.range_rate_noise_sigma_mps,
         sar_range_bias_sigma_m=s.errors.range_clock_sigma_m,

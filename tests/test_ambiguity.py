@@ -155,8 +155,8 @@ def test_batch_fixes_right_integers_and_beats_the_float_solution(rtk_runs):
 
 
 def test_isam2_fixes_online_and_its_smoothed_fix_equals_batch(rtk_runs):
-    """Seed 32: iSAM2's online fixes are right in at least 99 % of fixed epochs, and its smoothed
-    fixed solution equals the batch fixed one within 1 cm when both fix every epoch."""
+    """Seed 32: iSAM2's online fixes are right in at least 99 % of fixed epochs; its smoothed
+    solution and the batch smoother both fix every epoch, and agree within 1 cm."""
     from fgsar.estimators import graph
 
     mission, truth, _, batch_fixed = rtk_runs[1]
@@ -164,21 +164,35 @@ def test_isam2_fixes_online_and_its_smoothed_fix_equals_batch(rtk_runs):
     f, r = _correct(online, mission, truth)
     assert f > 0 and r >= 0.99 * f
     assert not online.ambiguity_fixed[0]  # the first epoch cannot be fixed: the floats start at code level
-    if smoothed.ambiguity_fixed.all() and batch_fixed.ambiguity_fixed.all():
-        assert np.max(np.linalg.norm(smoothed.position_e_m - batch_fixed.position_e_m, axis=1)) < 0.01
+    # Both whole-mission solutions fix every epoch (measured: all 301), so they hold the same
+    # integer constraints and must agree.
+    assert smoothed.ambiguity_fixed.all() and batch_fixed.ambiguity_fixed.all()
+    assert np.max(np.linalg.norm(smoothed.position_e_m - batch_fixed.position_e_m, axis=1)) < 0.01
 
 
 def test_paper_receiver_does_not_fix_wrong_integers():
     """Seed 31, the paper's four-channel receiver and atmosphere, 300 s: the float double
-    differences have sigmas of cycles, and whatever the tests accept (usually nothing) is right."""
-    from fgsar.estimators import graph
+    differences have sigmas of cycles, so LAMBDA's success rate is below the acceptance floor
+    and nothing is fixed; what the batch smoother accepts (nothing) is right. The test fails if
+    LAMBDA was never tried, if it reports a success rate at the floor or above, or if anything
+    is fixed on the whole-mission solution."""
+    from fgsar import ambiguity
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.graph.solve import _solve_whole
     from fgsar.scenario import load_scenario
     from fgsar.simulate import simulate
 
     mission, truth, _ = simulate(load_scenario(SCENARIOS / "u2_racetrack.toml").truncated(300.0), "cpgps", 31)
-    est = graph.batch(mission, dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True))
+    opts = dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True)
+    mg = graph.build(mission, ekf.run(mission), opts)
+    values, _, _ = _solve_whole(mg.graph, mg.initial, opts)
+    _, flags, fixer = graph.resolve_ambiguities(mg.graph, values, mg.builder, opts)
+    assert fixer.last is not None
+    assert fixer.last.success_rate < ambiguity.MIN_SUCCESS_RATE and not fixer.last.fixed
+    assert not flags.any()
+    est = graph.batch(mission, opts)
     f, r = _correct(est, mission, truth)
-    assert r == f
+    assert f == 0 and r == f
 
 
 def test_fixed_estimate_file_round_trip_and_cli(rtk_runs, tmp_path, capsys):

@@ -25,7 +25,8 @@ def _ant(pose, lever=LEVER):
 
 def _kind(values, key):
     """('pose', Pose3) | ('double', float) | ('vector', ndarray) of a stored variable."""
-    for kind, getter in (("pose", values.atPose3), ("double", values.atDouble), ("vector", values.atVector)):
+    for kind, getter in (("pose", values.atPose3), ("bias", values.atConstantBias), ("double", values.atDouble),
+                         ("vector", values.atVector)):
         try:
             return kind, getter(key)
         except RuntimeError:
@@ -37,6 +38,8 @@ def _perturbed(values, key, kind, x, d):
     out = gtsam.Values(values)
     if kind == "pose":
         out.update(key, x.retract(d))
+    elif kind == "bias":
+        out.update(key, gtsam.imuBias.ConstantBias(x.accelerometer() + d[:3], x.gyroscope() + d[3:]))
     elif kind == "double":
         out.update(key, float(x + d[0]))
     else:
@@ -45,7 +48,7 @@ def _perturbed(values, key, kind, x, d):
 
 
 def _dim(kind, x):
-    return 6 if kind == "pose" else 1 if kind == "double" else x.size
+    return 6 if kind in ("pose", "bias") else 1 if kind == "double" else x.size
 
 
 def _numerical_jacobians(factor, values):
@@ -119,9 +122,26 @@ def test_double_difference_factors_zero_at_truth():
     assert abs(f.unwhitenedError(v)[0]) < ZERO_ERROR_TOL_M
     v.update(K.X(0), POSE.retract(np.array([1e-3, 2e-3, -1e-3, 3.0, 2.0, -1.0])))
     _check_jacobians(f, v)
-    g = gnss.dd_pseudorange(K.X(0), rov[0], bas[0], rov[1], bas[1], svs[0], svs[1], svs[0], svs[1], BASE, LEVER, 1.0, ant)
-    v.update(K.X(0), POSE)
-    assert abs(g.unwhitenedError(v)[0]) < ZERO_ERROR_TOL_M
+
+
+def test_biased_double_difference_pseudorange_zero_at_truth_with_jacobians():
+    """The production cpgps code factor: DD(range) + (b_j - b_ref) with per-channel code biases (m)."""
+    ant = _ant(POSE)
+    svs = [ant + np.array(d) for d in ([1e7, -5e6, 1.8e7], [-8e6, 1.2e7, 1.6e7])]
+    b_ref, b_j = 0.8, -1.3
+    rov = [np.linalg.norm(svs[0] - ant) + b_ref, np.linalg.norm(svs[1] - ant) + b_j]
+    bas = [np.linalg.norm(s - BASE) for s in svs]
+    f = gnss.dd_pseudorange_biased(K.X(0), K.G(0, 0), K.G(0, 1), rov[0], bas[0], rov[1], bas[1],
+                                   svs[0], svs[1], svs[0], svs[1], BASE, LEVER, 0.5, ant)
+    v = gtsam.Values()
+    v.insert(K.X(0), POSE)
+    v.insert(K.G(0, 0), b_ref)
+    v.insert(K.G(0, 1), b_j)
+    assert abs(f.unwhitenedError(v)[0]) < ZERO_ERROR_TOL_M
+    v.update(K.G(0, 1), b_j + 0.25)  # a bias change moves the double difference one for one
+    assert f.unwhitenedError(v)[0] == pytest.approx(-0.25, abs=1e-6)  # this factor's error: measured - predicted
+    v.update(K.X(0), POSE.retract(np.array([1e-3, 2e-3, -1e-3, 3.0, 2.0, -1.0])))
+    _check_jacobians(f, v)
 
 
 def test_baro_factor_is_geodetic_height_plus_error():
@@ -139,8 +159,26 @@ def test_baro_factor_is_geodetic_height_plus_error():
     up = -earth.ned_to_ecef_matrix(lla[0], lla[1])[:, 2]
     v.update(K.X(0), gtsam.Pose3(POSE.rotation(), POSE.translation() + 5.0 * up))
     assert f.unwhitenedError(v)[0] == pytest.approx(5.0, abs=1e-3)
-    h_shared, _ = measurements.baro_altitude(POSE.translation() + 5.0 * up, b_m)
-    assert f.unwhitenedError(v)[0] == pytest.approx(h_shared - z, abs=1e-3)
+    h_moved = earth.ecef_to_geodetic(POSE.translation() + 5.0 * up)[2] + b_m
+    assert f.unwhitenedError(v)[0] == pytest.approx(h_moved - z, abs=1e-3)
+    # Jacobians at a point 30 m and a few mrad off, with another baro error.
+    v.update(K.X(0), POSE.retract(np.array([2e-3, -1e-3, 3e-3, 20.0, -30.0, 10.0])))
+    v.update(K.H(0), float(baro.metres_to_clock_units(-3.0)))
+    _check_jacobians(f, v, tol=1e-6)
+
+
+def test_row_factor_is_its_row_on_two_and_five_variables():
+    """The fixed-ambiguity rows: sum a_i x_i - b ~ N(0, sigma^2), whatever the linearization point."""
+    for n in (2, 5):
+        keys = [K.N(i) for i in range(n)]
+        a = np.arange(1.0, n + 1.0) * np.where(np.arange(n) % 2, -1.0, 1.0)
+        at, v = gtsam.Values(), gtsam.Values()
+        for i, key in enumerate(keys):
+            linear.insert_double(at, key, 0.3 * i - 1.0)
+            linear.insert_double(v, key, 2.0 - 0.7 * i)
+        f = linear.row_factor(list(zip(keys, a)), 1.5, 0.01, at)
+        r = float(a @ (2.0 - 0.7 * np.arange(n))) - 1.5
+        assert f.error(v) == pytest.approx(0.5 * (r / 0.01) ** 2, rel=1e-9)
 
 
 def test_block_factor_is_the_given_rows_on_four_and_five_variables():
@@ -228,21 +266,25 @@ def test_preintegrated_imu_factor_zero_at_truth(u2_profile, t0):
     mid = u2_profile.kinematics(0.5 * (ts[1:] + ts[:-1]))
     dth, dv = imu.earth_frame_increments(imu_inc.dtheta_b[sl], imu_inc.dv_b[sl], np.full(n, 1 / rate),
                                          mid.C_eb, mid.v_e, earth.OMEGA_IE_E)
-    p = imu.combined_params(earth.gravity_ecef(k.r_e[1]), 1e-6, 1e-4, 1e-12, 1e-10)
+    p = imu.plain_params(earth.gravity_ecef(k.r_e[1]), 1e-6, 1e-4)
     pim = imu.preintegrate(p, dth, dv, np.full(n, 1 / rate))
-    f = imu.imu_factor(K.X(0), K.V(0), K.X(1), K.V(1), K.B(0), K.B(1), pim)
+    f = imu.imu_factor_shared_bias(K.X(0), K.V(0), K.X(1), K.V(1), K.B(0), pim)
     v = gtsam.Values()
     v.insert(K.X(0), gtsam.Pose3(gtsam.Rot3(k.C_eb[0]), k.r_e[0]))
     v.insert(K.V(0), k.v_e[0])
     v.insert(K.X(1), gtsam.Pose3(gtsam.Rot3(k.C_eb[2]), k.r_e[2]))
     v.insert(K.V(1), k.v_e[2])
     v.insert(K.B(0), gtsam.imuBias.ConstantBias())
-    v.insert(K.B(1), gtsam.imuBias.ConstantBias())
     err = f.unwhitenedError(v)
     # Measured: 2.4e-5 m and 3e-7 m/s in both cases (constant gravity over the second).
     assert np.max(np.abs(err[:3])) < 1e-8  # rotation (rad)
     assert np.max(np.abs(err[3:6])) < 1e-4  # position (m)
     assert np.max(np.abs(err[6:9])) < 1e-5  # velocity (m/s)
+    # Jacobians at a non-trivial point: both poses, velocities and the bias moved.
+    v.update(K.X(0), v.atPose3(K.X(0)).retract(np.array([1e-3, -2e-3, 1e-3, 2.0, -1.0, 0.5])))
+    v.update(K.V(1), k.v_e[2] + np.array([0.3, -0.2, 0.1]))
+    v.update(K.B(0), gtsam.imuBias.ConstantBias(np.array([1e-3, -2e-3, 5e-4]), np.array([1e-5, -2e-5, 3e-5])))
+    _check_jacobians(f, v, tol=1e-4)
 
 
 def test_preintegration_chained_over_a_60_s_coast(u2_profile):
@@ -260,7 +302,7 @@ def test_preintegration_chained_over_a_60_s_coast(u2_profile):
         sl = slice(int(s * rate), int((s + 1) * rate))
         dth, dv = imu.earth_frame_increments(inc.dtheta_b[sl], inc.dv_b[sl], np.full(100, 0.01), mid.C_eb, mid.v_e, earth.OMEGA_IE_E)
         g_mid = earth.gravity_ecef(u2_profile.kinematics([s + 0.5]).r_e[0])
-        pim = imu.preintegrate(imu.combined_params(g_mid, 1e-6, 1e-4, 1e-12, 1e-10), dth, dv, np.full(100, 0.01))
+        pim = imu.preintegrate(imu.plain_params(g_mid, 1e-6, 1e-4), dth, dv, np.full(100, 0.01))
         state = pim.predict(state, zero)
     k1 = u2_profile.kinematics([t1])
     assert np.linalg.norm(state.position() - k1.r_e[0]) < 0.1

@@ -2,8 +2,6 @@ import numpy as np
 
 from fgsar import earth, processes
 from fgsar.measurements import (
-    baro_altitude,
-    double_difference,
     double_difference_matrix,
     pseudorange,
     sar_range,
@@ -49,14 +47,9 @@ def test_sar_jacobians():
     assert sar_range_rate(ra, (ra - rt) / np.linalg.norm(ra - rt), rt, 0.0)[0] > 0.99
 
 
-def test_baro_jacobian_and_double_difference():
-    r = earth.geodetic_to_ecef([0.6, 0.3, 19812.0])
-    h, d = baro_altitude(r, 2.0)
-    assert abs(h - 19814.0) < 1e-6
-    np.testing.assert_allclose(d, _num_jac(lambda x: baro_altitude(x, 2.0)[0], r, 1e-2), atol=1e-7)
+def test_double_difference_matrix():
     sd = np.array([3.0, 5.0, 11.0, 7.0])
-    np.testing.assert_allclose(double_difference(sd, 2), [-8.0, -6.0, -4.0])
-    np.testing.assert_allclose(double_difference_matrix(4, 2) @ sd, double_difference(sd, 2))
+    np.testing.assert_allclose(double_difference_matrix(4, 2) @ sd, [-8.0, -6.0, -4.0])
 
 
 def test_white_equivalent_sigma_matches_the_variance_of_averages():
