@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import bootstrap, chi2
 
-from fgsar import earth
+from fgsar.models import earth
 
 
 @dataclass

@@ -12,7 +12,7 @@ from fgsar.units import FT_M  # noqa: E402
 
 
 def plot_profile(kin, title, path, window_s=None):
-    """Write a three-panel PNG of ``kin`` (a :class:`fgsar.profile.Kinematics`).
+    """Write a three-panel PNG of ``kin`` (a :class:`fgsar.scenario.profile.Kinematics`).
 
     Parameters
     ----------
@@ -25,7 +25,7 @@ def plot_profile(kin, title, path, window_s=None):
         The analysed window, shaded on the time plots and drawn on the track.
     """
     lat0, lon0 = kin.lla[0, 0], kin.lla[0, 1]
-    from fgsar import earth
+    from fgsar.models import earth
 
     r_n, r_e = earth.radii_of_curvature(lat0)
     north_km = (kin.lla[:, 0] - lat0) * (r_n + kin.lla[0, 2]) / 1e3

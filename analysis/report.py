@@ -1,6 +1,6 @@
 """The comparison report of a Monte Carlo study (HTML, Markdown and CSV tables, PNG figures).
 
-Everything is computed from the stored run files (``fgsar.montecarlo``), so
+Everything is computed from the stored run files (``fgsar.study.montecarlo``), so
 ``fgsar report DIR`` re-renders it without recomputing. Statistics as the
 paper computes them (``analysis.paper_tables``), plus consistency: the mean
 NEES of the aircraft position (3 dof) and of the target (3 dof) over the runs
@@ -28,8 +28,8 @@ from analysis.paper_tables import (  # noqa: E402
     aircraft_table,
     targeting_table,
 )
-from fgsar.io import atomic_path  # noqa: E402
-from fgsar.montecarlo import load_study  # noqa: E402
+from fgsar.data.io import atomic_path  # noqa: E402
+from fgsar.study.montecarlo import load_study  # noqa: E402
 
 ORDER = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
@@ -163,7 +163,7 @@ PAPER_FILTER_STATES = {"sgps": 18, "dgps": 18, "cpgps": 20}  # paper.md
 
 
 def _state_table(rows):
-    from fgsar.sensors import PAPER_TRUTH_STATES, truth_state_counts
+    from fgsar.simulation.sensors import PAPER_TRUTH_STATES, truth_state_counts
 
     body = []
     for receiver, ests in rows.items():
@@ -333,8 +333,8 @@ def _compute_time_figure(receiver, items, names, fig_dir):
 
 def _ground_track_figure(scenario_path, duration_s, fig_dir):
     """The scenario's ground track with each SAR look's line of sight to its target."""
-    from fgsar import earth
     from fgsar.errors import FgsarError
+    from fgsar.models import earth
     from fgsar.scenario import load_scenario
 
     try:

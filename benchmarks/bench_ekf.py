@@ -18,7 +18,7 @@ from analysis.paper_tables import (
 from benchmarks.harness import measure, write
 from fgsar.estimators import ekf
 from fgsar.scenario import load_scenario
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 SEED0 = 5000  # Monte Carlo seeds 5000.. (tests use 1..48, tuning used 1000-1011)

@@ -12,7 +12,7 @@ import numpy as np
 from benchmarks.harness import measure, write
 from fgsar.estimators import ekf, graph
 from fgsar.scenario import load_scenario
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 ROUNDS = 9  # interleaved timing rounds (a CHOICE: about 20 s of linearizing in all)

@@ -58,7 +58,7 @@ def _median_of(dicts):
 def _case(args):
     receiver, duration, with_fixed_lag, with_isam2, all_in_view, reps = args
     from fgsar.estimators import estimate
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     m, _, _ = simulate(_scenario(duration), receiver, SEED, all_in_view=all_in_view)
     view = ", all in view" if all_in_view else ""

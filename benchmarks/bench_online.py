@@ -54,7 +54,7 @@ def _verdict(lo, hi, margin):
 def run(quick=False):
     from analysis.metrics import run_errors
     from analysis.report import summarize
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     runs, duration_s = 3 if quick else RUNS, DURATION_S
     seeds = tuple(range(SEED0, SEED0 + runs))

@@ -37,7 +37,7 @@ def _time(f, reps):
 def run(quick=False):
     from fgsar.estimators import ESTIMATORS, ekf, estimate, graph
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     reps = 1 if quick else 3
     cases = []

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from benchmarks.harness import measure, write
 from fgsar.scenario import load_scenario
-from fgsar.simulate import _ideal_cached, simulate
+from fgsar.simulation.simulate import _ideal_cached, simulate
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 

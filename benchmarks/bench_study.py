@@ -16,7 +16,7 @@ ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of th
 
 
 def _study(out, seeds, duration_s):
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     return montecarlo.Study(scenario=str(SCENARIO), out_dir=str(out), receivers=montecarlo.RECEIVERS,
                             estimators=ESTIMATORS, seeds=tuple(seeds), duration_s=duration_s)
@@ -24,7 +24,7 @@ def _study(out, seeds, duration_s):
 
 def run(quick=False):
     from analysis.metrics import run_errors
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     duration_s, per_receiver = (60.0, 1) if quick else (1200.0, 1)  # the analysed window, as the study's default
     reps = 1 if quick else REPEAT

@@ -70,7 +70,7 @@ def _scenario(looks):
 
 
 def _figures(ests, truths, ends):
-    from fgsar import earth
+    from fgsar.models import earth
 
     out = {}
     t_true = truths[0].target_position_e_m[0]
@@ -103,7 +103,7 @@ def _figures(ests, truths, ends):
 
 def run_geometry(name, runs, graph_runs=0):
     from fgsar.estimators import ekf, graph
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     looks, hc = geometries()[name]
     sc = _scenario(looks)

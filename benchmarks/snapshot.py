@@ -32,7 +32,7 @@ def _thinned(scenario, factor=5):
 def outputs(receiver):
     """{estimator/array: ndarray} for every estimator on one mission."""
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     try:
         from fgsar.estimators import estimate

@@ -3,7 +3,7 @@
 A SAR collection brings hundreds of range / range-rate samples. A Python ``CustomFactor`` per
 sample would cost time proportional to the whole graph at every call inside GTSAM's optimizers
 (``shared/reference/gtsam.md``), so the samples between two keyframes become one linear factor:
-the builder linearizes the measurement model (``fgsar.measurements``: the same functions as the
+the builder linearizes the measurement model (``fgsar.models.measurements``: the same functions as the
 EKF's) at its guess of the state, and :func:`collection_factor` whitens, compresses (QR: at most
 as many rows as the factor has unknowns) and wraps the rows in a ``LinearContainerFactor`` at
 that guess. The graph re-linearizes these factors where it re-linearizes the IMU factors (the

@@ -17,8 +17,8 @@ import sys
 import numpy as np
 
 from fgsar import __version__
+from fgsar.data.io import atomic_path
 from fgsar.errors import FgsarError
-from fgsar.io import atomic_path
 from fgsar.units import FT_M
 
 #: CSV columns of ``fgsar profile --out``: ``<quantity>_<frame>_<unit>``.
@@ -111,9 +111,9 @@ _count = _whole(1, "at least 1")
 def _cmd_simulate(args) -> int:
     import time
 
-    from fgsar.mission import write_mission, write_truth
+    from fgsar.data.mission import write_mission, write_truth
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     scen = load_scenario(args.scenario)
     t0 = time.perf_counter()
@@ -151,9 +151,9 @@ def _progress(label):
 
 
 def _cmd_estimate(args) -> int:
-    from fgsar.estimate import write_estimate
+    from fgsar.data.estimate import write_estimate
+    from fgsar.data.mission import read_mission
     from fgsar.estimators import ekf, estimate
-    from fgsar.mission import read_mission
 
     mission = read_mission(args.mission)
     if args.estimator in ("ekf", "ekf-paper"):
@@ -215,7 +215,7 @@ def _names(text, allowed, what):
 
 def _run_study(study, workers, dask):
     from analysis.metrics import run_errors
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     try:
         from tqdm import tqdm
@@ -241,7 +241,7 @@ def _run_study(study, workers, dask):
 
 
 def _cmd_study(args) -> int:
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     study = montecarlo.Study(
         scenario=args.scenario, out_dir=args.out, receivers=args.receivers, estimators=args.estimators,
@@ -270,7 +270,7 @@ def _cmd_report(args) -> int:
 def _cmd_demo(args) -> int:
     from pathlib import Path
 
-    from fgsar import montecarlo
+    from fgsar.study import montecarlo
 
     scenario = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
     if not scenario.is_file():
@@ -284,6 +284,9 @@ def _cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from fgsar import estimators
+    from fgsar.models.noise import RECEIVERS
+
     parser = _Parser(
         prog="fgsar",
         description="Factor-graph SAR/GPS/INS integration for target geolocation.",
@@ -301,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate a mission (what the aircraft records) and its truth")
     p.add_argument("scenario", help="scenario TOML file")
-    p.add_argument("--receiver", required=True, choices=("sgps", "dgps", "cpgps"), help="GPS receiver")
+    p.add_argument("--receiver", required=True, choices=tuple(RECEIVERS), help="GPS receiver")
     p.add_argument("--seed", required=True, type=_seed, help="random seed (the same seed gives the same files)")
     p.add_argument("--out", required=True, metavar="MISSION.h5", help="Mission file to write")
     p.add_argument("--truth", metavar="TRUTH.h5", help="also write the Truth file (for analysis only)")
@@ -310,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
-    p.add_argument("--estimator", default="ekf", choices=("ekf", "ekf-paper", "batch", "isam2", "fixed-lag"),
+    p.add_argument("--estimator", default="ekf", choices=estimators.ESTIMATORS,
                    help="estimator (default ekf; ekf-paper: the paper's reduced-order filter)")
     p.add_argument("--no-height-constraint", dest="height_constraint", action="store_false",
                    help="ignore the Mission's terrain height at the targets (/targets/terrain_height_m), used by default")
@@ -325,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")
     p.set_defaults(func=_cmd_estimate)
 
-    from fgsar.montecarlo import ESTIMATORS, RECEIVERS
+    from fgsar.study.montecarlo import ESTIMATORS, RECEIVERS
 
     p = sub.add_parser("study", help="Monte Carlo study: receivers x estimators x runs, stored per run, and its report")
     p.add_argument("scenario", help="scenario TOML file")

@@ -46,7 +46,7 @@ def fighter_profile():
 @pytest.fixture(scope="session")
 def simulated(u2_scenario):
     """One simulated run per receiver (seed 11), shared by the sensor and file tests."""
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     return {rcv: simulate(u2_scenario, rcv, 11) for rcv in ("sgps", "dgps", "cpgps")}
 

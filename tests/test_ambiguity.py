@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from fgsar import ambiguity as A
+from fgsar.estimators import ambiguity as A
 
 from .conftest import SCENARIOS
 
@@ -119,7 +119,7 @@ def rtk_runs():
     """The favourable scenario (all in view, quiet atmosphere), 300 s, seeds 31 and 32."""
     from fgsar.estimators import ekf, graph
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     scen = load_scenario(SCENARIOS / "u2_racetrack_rtk.toml").truncated(300.0)
     fix = dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True)
@@ -176,11 +176,10 @@ def test_paper_receiver_does_not_fix_wrong_integers():
     and nothing is fixed; what the batch smoother accepts (nothing) is right. The test fails if
     LAMBDA was never tried, if it reports a success rate at the floor or above, or if anything
     is fixed on the whole-mission solution."""
-    from fgsar import ambiguity
-    from fgsar.estimators import ekf, graph
+    from fgsar.estimators import ambiguity, ekf, graph
     from fgsar.estimators.graph.solve import _solve_whole
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     mission, truth, _ = simulate(load_scenario(SCENARIOS / "u2_racetrack.toml").truncated(300.0), "cpgps", 31)
     opts = dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True)
@@ -199,9 +198,9 @@ def test_fixed_estimate_file_round_trip_and_cli(rtk_runs, tmp_path, capsys):
     """The per-epoch fixed flags and double differences survive the Estimate file; the CLI
     refuses --fix-ambiguities where it has no meaning, with one clear line."""
     from fgsar.cli import main
-    from fgsar.estimate import read_estimate, write_estimate
+    from fgsar.data.estimate import read_estimate, write_estimate
+    from fgsar.data.mission import write_mission
     from fgsar.estimators import ekf
-    from fgsar.mission import write_mission
 
     mission, _, _, fixed = rtk_runs[0]
     write_estimate(tmp_path / "e.h5", fixed)

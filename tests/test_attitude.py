@@ -3,7 +3,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from fgsar.attitude import dcm_to_euler, euler_to_dcm
+from fgsar.models.attitude import dcm_to_euler, euler_to_dcm
 
 
 @settings(max_examples=200, deadline=None)

@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fgsar import earth
+from fgsar.models import earth
 
 ROUND_TRIP_POS_TOL_M = 1e-3
 ROUND_TRIP_ANGLE_TOL_RAD = 1e-10

@@ -31,7 +31,7 @@ def window_scenario(u2_scenario):
 
 @pytest.fixture(scope="module")
 def mc(window_scenario):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     cache = {}
 
@@ -86,7 +86,7 @@ def test_target_error_decreases_at_each_look(mc, receiver, window_scenario):
 
 
 def test_batch_equals_single_runs(window_scenario):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     short = window_scenario.truncated(200.0)
     ms = [simulate(short, "dgps", s)[0] for s in (7, 8)]
@@ -106,7 +106,7 @@ def test_a_satellite_keeps_its_range_error_when_it_changes_channel(window_scenar
     """The correlated range errors belong to satellites, not channels: the same data with two
     satellites tracked in each other's channel from epoch 60 on give the same estimate (a
     per-channel state would restart both errors and move the solution by metres)."""
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
     from tests.conftest import swap_channels
 
     m, _, _ = simulate(window_scenario.truncated(120.0), receiver, 11)
@@ -117,7 +117,7 @@ def test_a_satellite_keeps_its_range_error_when_it_changes_channel(window_scenar
 
 def test_imu_bias_variant(window_scenario):
     from analysis.metrics import run_errors
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     short = window_scenario.truncated(300.0)
     m, t, _ = simulate(short, "sgps", 3)
@@ -131,7 +131,7 @@ def test_imu_bias_variant(window_scenario):
 
 
 def test_bad_missions_are_rejected_with_the_record(window_scenario):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     m, _, _ = simulate(window_scenario.truncated(100.0), "sgps", 1)
     dv = m.imu.dv_b_mps.copy()
@@ -150,7 +150,7 @@ def test_bad_missions_are_rejected_with_the_record(window_scenario):
 
 def test_estimate_command(tmp_path, capsys, window_scenario):
     from fgsar.cli import main
-    from fgsar.estimate import read_estimate
+    from fgsar.data.estimate import read_estimate
 
     scen = tmp_path / "short.toml"
     from .conftest import SCENARIOS
@@ -160,7 +160,7 @@ def test_estimate_command(tmp_path, capsys, window_scenario):
     mfile, efile = tmp_path / "m.h5", tmp_path / "e.h5"
     assert main(["simulate", str(scen), "--receiver", "cpgps", "--seed", "4", "--out", str(mfile)]) == 0
     # A short recorded mission: cut the file's mission to 200 s through the API, as a user would write one.
-    from fgsar.mission import read_mission, write_mission
+    from fgsar.data.mission import read_mission, write_mission
 
     m = read_mission(mfile)
     n_imu = 20000
@@ -187,7 +187,7 @@ def test_estimate_command(tmp_path, capsys, window_scenario):
 
 @pytest.mark.parametrize("receiver, states", [("sgps", 18), ("dgps", 18), ("cpgps", 20)])
 def test_paper_configuration_has_the_papers_state_counts(window_scenario, receiver, states):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     m, t, _ = simulate(window_scenario.truncated(60.0), receiver, 2)
     est = ekf.run(m, ekf.paper_options(receiver))  # 11 INS + 2 clock / 4 ambiguities + 5 SAR

@@ -7,7 +7,7 @@ import pytest
 
 from factors import baro, gnss, imu, linear, sar
 from factors import keys as K
-from fgsar import earth, measurements
+from fgsar.models import earth, measurements
 
 C = gnss.C_MPS
 ZERO_ERROR_TOL_M = 1e-6

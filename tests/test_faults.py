@@ -15,7 +15,7 @@ from analysis.metrics import run_errors
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf, graph
 from fgsar.scenario import load_scenario
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 from .conftest import SCENARIOS, thinned
 from .test_ambiguity import _correct

@@ -3,8 +3,8 @@ import itertools
 import numpy as np
 import pytest
 
-from fgsar import earth
-from fgsar.sensors import gps
+from fgsar.models import earth
+from fgsar.simulation.sensors import gps
 
 RANGE_DECOMPOSITION_TOL_M = 1e-3
 HALF_SIDEREAL_DAY_S = 86164.0905 / 2
@@ -43,7 +43,7 @@ def test_signal_geometry_satisfies_light_time_equation():
 
 
 def test_at_least_four_satellites_above_mask_all_along_u2_profile(u2_scenario):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     mission, _, _ = simulate(u2_scenario, "sgps", 0, all_in_view=True)
     tracked = np.sum(mission.gnss.sv_id > 0, axis=1)
@@ -119,7 +119,7 @@ def test_double_difference_carrier_phase_decomposition(simulated):
 def test_cycle_slips_are_off_by_default_and_integer_when_on(simulated, u2_scenario):
     import dataclasses
 
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     assert simulated["cpgps"][1].gnss_cycle_slips.shape == (0, 3)
     errors = dataclasses.replace(u2_scenario.gps.errors, cycle_slip_rate_per_s=30.0 / 3600.0)

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from analysis.metrics import nees, nees_band, run_errors
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf, graph
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 DURATION_S = 300.0
 LOOKS_S = (120.0, 280.0)
@@ -158,8 +158,8 @@ def test_a_target_without_information_is_named(scenario):
 
 def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
     from fgsar.cli import main
-    from fgsar.estimate import read_estimate
-    from fgsar.mission import write_mission
+    from fgsar.data.estimate import read_estimate
+    from fgsar.data.mission import write_mission
 
     m, _, _ = simulate(scenario.truncated(40.0), "dgps", 43)
     mfile = tmp_path / "m.h5"
@@ -241,7 +241,7 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     double difference with the single-difference sigma (the graph before 2026-12-16) gives
     J^T J / sigma^2, for 4 channels 4 times too much along 1."""
     from factors import keys as K
-    from fgsar.noise import code_sigma_m
+    from fgsar.models.noise import code_sigma_m
 
     m, _, _ = simulate(scenario.truncated(8.0), "cpgps", 5)
     opts = graph.GraphOptions(range_bias_states=atmosphere)

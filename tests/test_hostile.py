@@ -15,11 +15,11 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from fgsar.data.mission import read_mission, validate_mission, write_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf, graph
-from fgsar.mission import read_mission, validate_mission, write_mission
 from fgsar.scenario import load_scenario
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 from .conftest import SCENARIOS
 

@@ -1,13 +1,13 @@
 import numpy as np
 
-from fgsar import earth, processes
-from fgsar.measurements import (
+from fgsar.models import earth, processes
+from fgsar.models.measurements import (
     double_difference_matrix,
     pseudorange,
     sar_range,
     sar_range_rate,
 )
-from fgsar.noise import code_sigma_m, white_equivalent_sigma
+from fgsar.models.noise import code_sigma_m, white_equivalent_sigma
 
 JACOBIAN_TOL = 1e-6  # relative to the Jacobian's scale; central differences, step below
 STEP_M = 1e-3

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from fgsar.cli import main
+from fgsar.data.mission import read_mission, read_truth, validate_mission, write_mission, write_truth
 from fgsar.errors import FgsarError
-from fgsar.mission import read_mission, read_truth, validate_mission, write_mission, write_truth
 
 from .conftest import SCENARIOS
 

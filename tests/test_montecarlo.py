@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from analysis.metrics import run_errors
-from fgsar import montecarlo
 from fgsar.cli import main
+from fgsar.study import montecarlo
 
 SCENARIO = str(Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml")
 DURATION_S = 20.0  # a short mission: these tests are about the runner, not the estimators

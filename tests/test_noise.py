@@ -1,16 +1,16 @@
-"""The noise model both estimators assume (``fgsar.noise``): one function, the same numbers."""
+"""The noise model both estimators assume (``fgsar.models.noise``): one function, the same numbers."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from fgsar import noise
+from fgsar.models import noise
 
 
 @pytest.fixture(scope="module")
 def missions(u2_scenario):
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     scen = u2_scenario.truncated(40.0)
     return {rx: simulate(scen, rx, 5)[0] for rx in noise.RECEIVERS}

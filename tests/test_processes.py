@@ -9,7 +9,7 @@ time (by 10 % or more) fails essentially always.
 import numpy as np
 import pytest
 
-from fgsar import processes
+from fgsar.models import processes
 
 SEED = 20261213
 

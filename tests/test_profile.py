@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fgsar import earth
-from fgsar.profile import FlightProfile, InitialState, Segment
+from fgsar.models import earth
+from fgsar.scenario.profile import FlightProfile, InitialState, Segment
 
 # Finite-difference tolerances: 4th-order central differences of the
 # dense-output position with a 0.05 s step (truncation inside the 3 s fighter

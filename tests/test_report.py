@@ -12,7 +12,7 @@ import pytest
 
 from analysis.metrics import paired_rms_ratio, run_errors
 from analysis.report import summarize, write_report
-from fgsar import montecarlo
+from fgsar.study import montecarlo
 
 from .conftest import SCENARIOS
 

@@ -8,10 +8,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fgsar import earth
 from fgsar.errors import FgsarError
+from fgsar.models import earth
 from fgsar.scenario import Look, load_scenario
-from fgsar.simulate import simulate
+from fgsar.simulation.simulate import simulate
 
 from .conftest import SCENARIOS
 

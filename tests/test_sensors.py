@@ -3,9 +3,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fgsar import earth
-from fgsar.sensors import sar as sar_mod
-from fgsar.simulate import simulate
+from fgsar.models import earth
+from fgsar.simulation.sensors import sar as sar_mod
+from fgsar.simulation.simulate import simulate
 
 SAR_RANGE_TOL_M = 1e-3
 SAR_RATE_TOL_MPS = 1e-3
@@ -58,7 +58,7 @@ def test_look_outside_coverage_is_reported_and_skipped(u2_scenario):
 
 
 def test_imu_measurement_decomposition(simulated, u2_scenario):
-    from fgsar.simulate import _ideal
+    from fgsar.simulation.simulate import _ideal
 
     mission, truth, _ = simulated["sgps"]
     _, ideal = _ideal(u2_scenario)

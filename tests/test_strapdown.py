@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fgsar import strapdown
+from fgsar.models import strapdown
 
 # Acceptance (issue 2): ideal 100 Hz IMU, true initial state, whole 3,700 s.
 POS_TOL_M = 1.0

@@ -1,7 +1,7 @@
 """Estimators: the EKF baseline (:mod:`.ekf`) and the factor-graph estimators (:mod:`.graph`).
 
 :func:`estimate` is the one dispatch (the CLI, the study and the benchmarks call it): an
-estimator's name and its options in, a tuple of :class:`~fgsar.estimate.Estimate` out, the
+estimator's name and its options in, a tuple of :class:`~fgsar.data.estimate.Estimate` out, the
 estimator's answer first; ``isam2`` adds its final smoothed solution second.
 """
 

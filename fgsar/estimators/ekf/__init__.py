@@ -1,7 +1,7 @@
 """The classic baseline: the reference study's reduced-order error-state EKF.
 
 Closed-loop (feedback) error-state extended Kalman filter driven by the
-Mission's IMU increments through :mod:`fgsar.strapdown`. Navigation error
+Mission's IMU increments through :mod:`fgsar.models.strapdown`. Navigation error
 states are kept in the local-level NED frame, as the paper does (psi-angle
 attitude error, ``C_nb_ins = (I - [psi x]) C_nb``, position error ``r_ins -
 r_true = C_en dp_n``); after every update they are fed back into the
@@ -32,7 +32,7 @@ SAR         range bias, range-rate bias (2) and the position of each target (3 T
 ==========  ====================================================================
 
 Measurements, by the paper's difference technique, through
-:mod:`fgsar.measurements`: baro (INS height minus baro altitude), GPS (INS range
+:mod:`fgsar.models.measurements`: baro (INS height minus baro altitude), GPS (INS range
 plus clock minus pseudorange; for dgps the station-corrected pseudorange; for
 cpgps double-difference carrier phase and, beyond the paper's carrier-only
 filter (option ``dd_code``, on by default), double-difference pseudorange; the
@@ -53,7 +53,7 @@ leading runs axis.
 The package, by job: :mod:`.options` (tuning, the paper's reduced-order options), :mod:`.layout`
 (the state vector), :mod:`.dynamics` (F, Q, van Loan), :mod:`.updates` (the Joseph update,
 feedback, baro-free rows and SAR), :mod:`.gnss` (the GNSS rows), :mod:`.filter` (the loop and
-:func:`run`). The noise it assumes is :mod:`fgsar.noise`'s, shared with the graph.
+:func:`run`). The noise it assumes is :mod:`fgsar.models.noise`'s, shared with the graph.
 """
 
 from fgsar.estimators.ekf.filter import run

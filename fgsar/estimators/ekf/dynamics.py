@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgsar import earth
-from fgsar.attitude import cross
-from fgsar.noise import maneuver_imu_psd
+from fgsar.models import earth
+from fgsar.models.attitude import cross
+from fgsar.models.noise import maneuver_imu_psd
 
 
 def _skew(v):

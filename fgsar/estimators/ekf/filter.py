@@ -6,16 +6,16 @@ import time
 
 import numpy as np
 
-from fgsar import earth, noise, strapdown
+from fgsar.data.estimate import Estimate
+from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
-from fgsar.estimate import Estimate
 from fgsar.estimators.ekf.dynamics import Dynamics
 from fgsar.estimators.ekf.gnss import GnssUpdates
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
 from fgsar.estimators.ekf.options import EkfOptions
 from fgsar.estimators.ekf.updates import Updates
-from fgsar.mission import Mission, validate_mission
-from fgsar.noise import level_flight_accel_bias_sigma_mps2
+from fgsar.models import earth, noise, strapdown
+from fgsar.models.noise import level_flight_accel_bias_sigma_mps2
 
 
 def _check_batch(missions):
@@ -39,7 +39,7 @@ def _check_batch(missions):
 def run(missions, options: EkfOptions = EkfOptions()):
     """Run the EKF on one Mission or a batch of Missions of the same structure.
 
-    Returns an :class:`~fgsar.estimate.Estimate` (or a list, for a list input).
+    Returns an :class:`~fgsar.data.estimate.Estimate` (or a list, for a list input).
     """
     single = isinstance(missions, Mission)
     missions = [missions] if single else list(missions)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgsar import noise
-from fgsar.measurements import double_difference_matrix, elevation, pseudorange
-from fgsar.noise import new_arc_ambiguity_sigma_m
+from fgsar.models import noise
+from fgsar.models.measurements import double_difference_matrix, elevation, pseudorange
+from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
 
 class GnssUpdates:

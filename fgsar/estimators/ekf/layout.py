@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgsar.noise import Receiver
+from fgsar.models.noise import Receiver
 
 
 def _collection_slots(time_s, coll):

@@ -42,7 +42,7 @@ class EkfOptions:
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.
     slip_threshold_m: float | None = 0.1
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
-    #: the next, ``fgsar.sensors.sar``): "full", the four random biases of the paper's truth model
+    #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
     #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
     #: paper's filter: a range bias and a range-rate bias, started at each collection with the
     #: variance of dr_CL + r dC and dr_D + rdot (dC + dF) at its first sample.

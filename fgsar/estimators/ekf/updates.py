@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fgsar import earth, strapdown
-from fgsar.attitude import cross
 from fgsar.estimators.ekf.dynamics import _skew
-from fgsar.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
-from fgsar.noise import sar_bias_prior_var, sar_sigmas
+from fgsar.models import earth, strapdown
+from fgsar.models.attitude import cross
+from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
+from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
 
 class Updates:

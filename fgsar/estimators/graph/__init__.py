@@ -41,7 +41,7 @@ metres) that the Cholesky factorization of the information matrix, which
 ``gtsam.Marginals`` uses, reports an indeterminate system on missions of a few
 hundred seconds (measured).
 
-The models are the EKF's (``fgsar.measurements``, tested against the
+The models are the EKF's (``fgsar.models.measurements``, tested against the
 factors), including its cpgps atmosphere (per-channel single-difference
 ionosphere, station troposphere) through tie variables; the one structural
 difference is the IMU bias, a random walk held constant over 60 s segments.

@@ -7,14 +7,14 @@ import time
 import gtsam
 import numpy as np
 
-from fgsar.estimate import Estimate
+from fgsar.data.estimate import Estimate
+from fgsar.data.mission import Mission, validate_mission
 from fgsar.estimators import ekf
 from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.solve import _solve_whole, check_determined
-from fgsar.mission import Mission, validate_mission
 
 
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:

@@ -10,18 +10,18 @@ import numpy as np
 from factors import baro as fbaro
 from factors import keys as K
 from factors import linear, sar
-from fgsar import earth, noise
 from fgsar.constants import C_MPS
+from fgsar.data.estimate import Estimate
+from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
-from fgsar.estimate import Estimate
 from fgsar.estimators.graph.gnss_rows import GnssRows
 from fgsar.estimators.graph.imu_rows import ImuRows
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.sar_rows import SarRows
-from fgsar.measurements import target_height, terrain_height
-from fgsar.mission import Mission, validate_mission
-from fgsar.noise import level_flight_accel_bias_sigma_mps2
+from fgsar.models import earth, noise
+from fgsar.models.measurements import target_height, terrain_height
+from fgsar.models.noise import level_flight_accel_bias_sigma_mps2
 
 
 @dataclass

@@ -10,10 +10,10 @@ from scipy.linalg.lapack import dgeqrf, dtrtri
 from threadpoolctl import threadpool_limits
 
 from factors import keys as K
-from fgsar import earth
+from fgsar.data.estimate import Estimate
 from fgsar.errors import FgsarError
-from fgsar.estimate import Estimate
 from fgsar.estimators.graph.solve import _unconstrained_message
+from fgsar.models import earth
 
 
 def marginals(tree, dims, keys):

@@ -7,15 +7,15 @@ import numpy as np
 
 from factors import keys as K
 from factors import linear
-from fgsar import ambiguity
 from fgsar.errors import FgsarError
+from fgsar.estimators import ambiguity
 from fgsar.estimators.graph.solve import _isam2_params, _unconstrained_message
 
 
 class AmbiguityFixer:
     """The integer combinations of single-difference ambiguities held fixed so far.
 
-    Resolution is LAMBDA (:mod:`fgsar.ambiguity`) on the double differences of a set
+    Resolution is LAMBDA (:mod:`fgsar.estimators.ambiguity`) on the double differences of a set
     of arcs against its first arc (any reference gives the same integer lattice);
     each accepted combination that is not already implied by the fixed ones becomes
     a linear factor on the ``N`` variables with sigma

@@ -7,10 +7,10 @@ import numpy as np
 from factors import gnss as fgnss
 from factors import keys as K
 from factors import linear
-from fgsar import noise
 from fgsar.estimators.graph.options import ZERO_SIGMA
-from fgsar.measurements import elevation
-from fgsar.noise import new_arc_ambiguity_sigma_m
+from fgsar.models import noise
+from fgsar.models.measurements import elevation
+from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
 
 class GnssRows:

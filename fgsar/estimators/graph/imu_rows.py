@@ -7,9 +7,9 @@ from scipy.spatial.transform import Rotation
 
 from factors import imu as fimu
 from factors import keys as K
-from fgsar import earth
 from fgsar.estimators.graph.nav import Nav
-from fgsar.noise import maneuver_imu_psd
+from fgsar.models import earth
+from fgsar.models.noise import maneuver_imu_psd
 
 
 class ImuRows:

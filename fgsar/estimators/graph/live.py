@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgsar.data.mission import Mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.builder import GraphBuilder
 from fgsar.estimators.graph.online import _Tracker, link_horizon_s
 from fgsar.estimators.graph.options import GraphOptions
-from fgsar.mission import Mission
 
 
 class _Grow:
@@ -117,7 +117,7 @@ class OnlineEstimator:
         return self.last
 
     def _mission(self):
-        from fgsar.mission import BaroData, GnssData, ImuData, ReceiverObs, SarData
+        from fgsar.data.mission import BaroData, GnssData, ImuData, ReceiverObs, SarData
 
         obs = {side: ReceiverObs(**{k: g.view() for k, g in d.items()}) for side, d in self.obs.items()}
         return Mission(

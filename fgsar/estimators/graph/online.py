@@ -9,16 +9,16 @@ import numpy as np
 
 from factors import keys as K
 from factors import linear
-from fgsar import earth
+from fgsar.data.estimate import Estimate
+from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
-from fgsar.estimate import Estimate
 from fgsar.estimators.graph.builder import GraphBuilder
 from fgsar.estimators.graph.covariance import _estimate, _smoothed_estimate
 from fgsar.estimators.graph.fixing import AmbiguityFixer, _ambiguity_table, _fixed_dd, resolve_ambiguities
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, GraphOptions
 from fgsar.estimators.graph.solve import _isam2_params, _solve_whole, _unconstrained_message, check_determined
-from fgsar.mission import Mission, validate_mission
+from fgsar.models import earth
 
 
 def link_horizon_s(spec, fixed_lag):

@@ -8,10 +8,10 @@ from scipy.spatial.transform import Rotation
 
 from factors import keys as K
 from factors import linear, sar
-from fgsar import earth
 from fgsar.estimators.graph.nav import Nav
-from fgsar.measurements import sar_bias_rows, sar_range, sar_range_rate
-from fgsar.noise import sar_bias_prior_var, sar_sigmas
+from fgsar.models import earth
+from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate
+from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
 
 def _skew3(v):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from fgsar.data.mission import Mission
 from fgsar.errors import FgsarError
-from fgsar.mission import Mission
 
 # ------------------------------------------------------------------ solving
 NO_INFORMATION_SIGMA_M = 1e7  # a prior looser than the Earth carries no information

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgsar.mission import _load, _save
+from fgsar.data.mission import _load, _save
 
 
 @dataclass

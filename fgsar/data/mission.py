@@ -23,8 +23,8 @@ from dataclasses import dataclass, fields
 import h5py
 import numpy as np
 
+from fgsar.data.io import atomic_path
 from fgsar.errors import FgsarError
-from fgsar.io import atomic_path
 
 FORMAT_VERSION = 1
 RECEIVERS = ("sgps", "dgps", "cpgps")

@@ -1,4 +1,4 @@
-"""Dask distributed executor for :mod:`fgsar.montecarlo` (optional: ``pip install fgsar[dask]``)."""
+"""Dask distributed executor for :mod:`fgsar.study.montecarlo` (optional: ``pip install fgsar[dask]``)."""
 
 from __future__ import annotations
 

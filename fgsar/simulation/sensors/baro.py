@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgsar import processes
+from fgsar.models import processes
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from fgsar.sensors.baro import BaroErrorModel
-from fgsar.sensors.imu import ImuErrorModel
-from fgsar.sensors.sar import SarErrorModel
+from fgsar.simulation.sensors.baro import BaroErrorModel
+from fgsar.simulation.sensors.imu import ImuErrorModel
+from fgsar.simulation.sensors.sar import SarErrorModel
 
 #: The reference study's truth-model state counts (paper.md): INS / GPS / SAR / total.
 PAPER_TRUTH_STATES = {"sgps": (39, 30, 6, 75), "dgps": (39, 22, 6, 67), "cpgps": (39, 24, 6, 69)}

@@ -35,7 +35,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from fgsar import processes
+from fgsar.models import processes
 from fgsar.units import G0_MPS2
 
 DPH_RPS = np.pi / 180.0 / 3600.0

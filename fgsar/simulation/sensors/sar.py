@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgsar import earth
+from fgsar.models import earth
 from fgsar.units import FT_M
 
 

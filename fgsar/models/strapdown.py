@@ -36,8 +36,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fgsar import earth
-from fgsar.attitude import cross
+from fgsar.models import earth
+from fgsar.models.attitude import cross
 
 #: Convergence threshold of the gravitation fixed point (m): far below the
 #: round-off of an ECEF position (about 1e-9 m at 6,400 km).

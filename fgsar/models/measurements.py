@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgsar import earth
+from fgsar.models import earth
 
 IONO_SHELL_HEIGHT_M = 350e3
 

@@ -7,7 +7,7 @@ station's troposphere (:func:`station_tropo_sigma_m`, :func:`station_tropo_parti
 code and single-difference carrier noise, the DGPS correction, the cycle-slip test
 (:func:`slipped_channels`), the SAR noise and bias priors, the elevation clamp of the mapping
 functions, and the IMU terms that stand in for unmodelled errors. The measurement functions
-``h(x)`` are in :mod:`fgsar.measurements`.
+``h(x)`` are in :mod:`fgsar.models.measurements`.
 
 All functions are vectorized over leading axes (the EKF's runs axis; the graph passes one).
 """
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fgsar import earth
 from fgsar.errors import FgsarError
-from fgsar.measurements import SAR_SCALE_UNIT, elevation, iono_obliquity, tropo_mapping
+from fgsar.models import earth
+from fgsar.models.measurements import SAR_SCALE_UNIT, elevation, iono_obliquity, tropo_mapping
 
 #: Floor (rad) of the elevation in the mapping functions of the estimators' noise (a CHOICE:
 #: 2.9 deg, below any tracking mask in the scenarios; it only keeps 1/sin(el) finite for a

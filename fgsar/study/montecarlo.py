@@ -35,12 +35,15 @@ import h5py
 import numpy as np
 
 from fgsar import __version__
+from fgsar.data.io import atomic_path
 from fgsar.errors import FgsarError
-from fgsar.io import atomic_path
+from fgsar.estimators import ESTIMATORS as _ESTIMATOR_NAMES
+from fgsar.models.noise import RECEIVERS as _RECEIVER_KINDS
 
-RECEIVERS = ("sgps", "dgps", "cpgps")
-#: "batch-fixed": the batch smoother with integer ambiguity resolution (cpgps runs only).
-ESTIMATORS = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "fixed-lag")
+RECEIVERS = tuple(_RECEIVER_KINDS)
+#: The estimators of ``fgsar.estimators.estimate``, and "batch-fixed": the batch smoother with
+#: integer ambiguity resolution (cpgps runs only).
+ESTIMATORS = _ESTIMATOR_NAMES[:3] + ("batch-fixed",) + _ESTIMATOR_NAMES[3:]
 RUN_FORMAT = 1
 
 
@@ -87,7 +90,7 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     from fgsar.estimators import estimate
     from fgsar.estimators.graph import GraphOptions
     from fgsar.scenario import load_scenario
-    from fgsar.simulate import simulate
+    from fgsar.simulation.simulate import simulate
 
     scen = load_scenario(scenario_path)
     duration = scen.analysis_window_s[1] if duration_s is None else duration_s
@@ -234,7 +237,7 @@ def run_study(study: Study, *, score, workers=None, dask=None, progress=None):
     if not tasks:
         return done, failed
     if dask is not None:
-        from fgsar.montecarlo_dask import map_tasks
+        from fgsar.study.dask_executor import map_tasks
 
         for res in map_tasks(_task, tasks, dask):
             record(res)

@@ -27,19 +27,19 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from fgsar import earth
 from fgsar.errors import FgsarError
-from fgsar.profile import (
+from fgsar.models import earth
+from fgsar.scenario.profile import (
     SEGMENT_KINDS,
     FlightProfile,
     InitialState,
     Segment,
     climb_angle_for_height_change,
 )
-from fgsar.sensors.baro import BaroErrorModel
-from fgsar.sensors.gps import GpsErrorModel
-from fgsar.sensors.imu import ImuErrorModel
-from fgsar.sensors.sar import SarErrorModel
+from fgsar.simulation.sensors.baro import BaroErrorModel
+from fgsar.simulation.sensors.gps import GpsErrorModel
+from fgsar.simulation.sensors.imu import ImuErrorModel
+from fgsar.simulation.sensors.sar import SarErrorModel
 from fgsar.units import Table
 
 FORMAT_VERSION = 1
@@ -137,7 +137,7 @@ class Look:
     """A SAR collection: ``count`` range / range-rate samples ``interval_s`` apart from ``time_s``
     (``[[sar.collection]]``: ``start_s``, ``dwell_s``, ``rate_hz``; ``[[sar.look]]``: ``time_s``,
     ``count``, ``interval_s``). The SAR's random biases are held over a collection and drawn
-    afresh for the next (``fgsar.sensors.sar``)."""
+    afresh for the next (``fgsar.simulation.sensors.sar``)."""
 
     target_id: int
     time_s: float

@@ -53,8 +53,8 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from fgsar import earth
 from fgsar.constants import C_MPS, L1_HZ, L1_WAVELENGTH_M  # noqa: F401  (re-exported)
+from fgsar.models import earth
 
 ALMANAC_EPOCH = datetime(1993, 7, 1, tzinfo=UTC)
 ORBIT_RADIUS_M = 26_559_700.0

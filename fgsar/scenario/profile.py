@@ -20,7 +20,7 @@ piece between the breakpoints of the controls, with dense output so the truth
 can be evaluated at any time. Velocity, acceleration and rates are analytic.
 
 The ideal IMU outputs follow exactly from the kinematics and the WGS-84 model
-of :mod:`fgsar.earth`::
+of :mod:`fgsar.models.earth`::
 
     f_ib_b     = C_be (a_e + 2 Omega_ie x v_e - g_e(r_e))
     omega_ib_b = C_bn (omega_ie_n + omega_en_n) + omega_nb_b
@@ -38,8 +38,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from fgsar import earth
-from fgsar.attitude import euler_to_dcm
+from fgsar.models import earth
+from fgsar.models.attitude import euler_to_dcm
 
 SEGMENT_KINDS = ("straight", "turn", "climb", "speed")
 

@@ -15,10 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fgsar import earth, processes
-from fgsar.errors import FgsarError
-from fgsar.measurements import iono_obliquity, tropo_mapping
-from fgsar.mission import (
+from fgsar.data.mission import (
     Alignment,
     BaroData,
     GnssData,
@@ -30,11 +27,14 @@ from fgsar.mission import (
     TargetPriors,
     Truth,
 )
+from fgsar.errors import FgsarError
+from fgsar.models import earth, processes
+from fgsar.models.measurements import iono_obliquity, tropo_mapping
 from fgsar.scenario import Scenario
-from fgsar.sensors import baro as baro_mod
-from fgsar.sensors import gps as gps_mod
-from fgsar.sensors import imu as imu_mod
-from fgsar.sensors import sar as sar_mod
+from fgsar.simulation.sensors import baro as baro_mod
+from fgsar.simulation.sensors import gps as gps_mod
+from fgsar.simulation.sensors import imu as imu_mod
+from fgsar.simulation.sensors import sar as sar_mod
 
 # Append new streams at the end: a stream's index is part of its seed.
 _STREAMS = ("imu", "baro", "clock", "sv", "iono", "tropo", "code", "base", "phase", "ambiguity", "sar", "align", "target", "slip", "outlier", "terrain")
@@ -51,7 +51,7 @@ def _ideal(scenario: Scenario):
 
 @functools.lru_cache(maxsize=4)
 def _ideal_cached(initial, segments, imu_rate_hz):
-    from fgsar.profile import FlightProfile
+    from fgsar.scenario.profile import FlightProfile
 
     profile = FlightProfile(initial, segments)
     return profile, profile.ideal_imu(imu_rate_hz)
