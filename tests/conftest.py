@@ -68,3 +68,14 @@ def swap_channels(mission, k0, a, b):
             for arr in (obs.pseudorange_m, obs.carrier_phase_m, obs.sv_position_e_m):
                 swap(arr)
     return m
+
+
+def pytest_configure(config):
+    """Under pytest-xdist each worker is one process on one core: BLAS threads on top of the
+    workers would only contend (measured for the study's pool: the covariance sweep twice as slow)."""
+    import os
+
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)

@@ -131,6 +131,7 @@ def rtk_runs():
     return runs
 
 
+@pytest.mark.xdist_group("ambiguity-rtk")  # shares the module fixture rtk_runs
 def test_batch_fixes_right_integers_and_beats_the_float_solution(rtk_runs):
     """Seeds 31-32, 300 s each, u2_racetrack_rtk: at least half the epochs fixed, at least 99 % of
     fixed epochs with every integer right, and the fixed solution's pooled aircraft position RMS
@@ -154,6 +155,7 @@ def test_batch_fixes_right_integers_and_beats_the_float_solution(rtk_runs):
     assert rms_fixed * 3.0 <= rms_float, (rms_fixed, rms_float)
 
 
+@pytest.mark.xdist_group("ambiguity-rtk")  # shares the module fixture rtk_runs
 def test_isam2_fixes_online_and_its_smoothed_fix_equals_batch(rtk_runs):
     """Seed 32: iSAM2's online fixes are right in at least 99 % of fixed epochs; its smoothed
     solution and the batch smoother both fix every epoch, and agree within 1 cm."""
@@ -194,6 +196,7 @@ def test_paper_receiver_does_not_fix_wrong_integers():
     assert f == 0 and r == f
 
 
+@pytest.mark.xdist_group("ambiguity-rtk")  # shares the module fixture rtk_runs
 def test_fixed_estimate_file_round_trip_and_cli(rtk_runs, tmp_path, capsys):
     """The per-epoch fixed flags and double differences survive the Estimate file; the CLI
     refuses --fix-ambiguities where it has no meaning, with one clear line."""

@@ -45,7 +45,8 @@ def mc(window_scenario):
     return get
 
 
-RECEIVERS = ["sgps", "dgps", "cpgps"]
+# One xdist group per receiver: its Monte Carlo fixture is computed once, by one worker.
+RECEIVERS = [pytest.param(r, marks=pytest.mark.xdist_group(f"ekf-mc-{r}")) for r in ("sgps", "dgps", "cpgps")]
 
 
 @pytest.mark.statistical

@@ -67,6 +67,7 @@ def outage_runs():
     return out
 
 
+@pytest.mark.xdist_group("faults-outage")  # shares the module fixture outage_runs
 @pytest.mark.parametrize("label", ["60", "300"])
 def test_estimators_coast_through_an_outage_and_recover(outage_runs, label):
     """Seed 31. During the outage every estimator's position error stays inside 3 sigma
@@ -91,6 +92,7 @@ def test_estimators_coast_through_an_outage_and_recover(outage_runs, label):
         assert _rms_m(est, truth, after) <= 2.0 * _rms_m(ests0[name], truth0, after), name
 
 
+@pytest.mark.xdist_group("faults-outage")  # shares the module fixture outage_runs
 def test_satellite_set_changes_keep_the_estimate_consistent(outage_runs):
     """Seed 31, no outage: within 10 s of each change of the tracked set (satellites setting and
     rising), every estimator's position error is inside 3 sigma per axis at 99 % of the epochs."""

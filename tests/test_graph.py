@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 from analysis.metrics import nees, nees_band, run_errors
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf, graph
+from fgsar.estimators.graph.solve import _isam2_params
 from fgsar.simulation.simulate import simulate
 
 DURATION_S = 300.0
@@ -66,6 +67,7 @@ def _target_rms(ests, truths, time_s):
     return float(np.sqrt(np.mean(np.sum(np.square(errs), axis=-1))))
 
 
+@pytest.mark.xdist_group("graph-results")  # shares the module fixture results
 @pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])
 def test_isam2_smoothed_equals_batch(results, receiver):
     for seed in SEEDS:
@@ -79,6 +81,7 @@ def test_isam2_smoothed_equals_batch(results, receiver):
         assert on.smoothed == 0 and sm.smoothed == 1 and on.epoch_compute_time_s.shape == on.time_s.shape
 
 
+@pytest.mark.xdist_group("graph-results")  # shares the module fixture results
 @pytest.mark.statistical
 @pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])
 def test_batch_beats_the_ekf_and_isam2_online_keeps_up(results, receiver):
@@ -91,6 +94,7 @@ def test_batch_beats_the_ekf_and_isam2_online_keeps_up(results, receiver):
         assert _target_rms(onlines, truths, t_look) <= ISAM2_ONLINE_SLACK * _target_rms(ekfs, truths, t_look)
 
 
+@pytest.mark.xdist_group("graph-results")  # shares the module fixture results
 @pytest.mark.statistical
 def test_batch_nees_in_band(results):
     """Mean NEES (3 dof) of the batch aircraft position at 10 epochs and of the target, 6 runs pooled."""
@@ -223,7 +227,7 @@ def test_marginal_sweep_equals_isam2_marginals(scenario, receiver):
     tree = gfg.eliminateMultifrontal(gtsam.Ordering.ColamdGaussianFactorGraph(gfg), gtsam.EliminateQR)
     keys = [K.X(k) for k in range(mg.n_epochs)] + [K.V(k) for k in range(mg.n_epochs)] + [K.T(1)]
     ours = graph.marginals(tree, mg.initial.dims(), keys)
-    isam = gtsam.ISAM2(graph._isam2_params(graph.GraphOptions()))
+    isam = gtsam.ISAM2(_isam2_params(graph.GraphOptions()))
     isam.update(mg.graph, mg.initial)
     assert set(ours) == set(keys)
     for key in keys:
