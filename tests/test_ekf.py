@@ -1,11 +1,14 @@
 """EKF baseline: Monte Carlo consistency, target convergence, bad input, CLI.
 
-Statistical checks: seeds 1..RUNS (the tuning used seeds 1000-1011), RUNS = 48
-by default (environment FGSAR_EKF_RUNS), the 1,200 s analysed window of the
+Statistical checks: seeds 1..RUNS (the tuning used seeds 1000-1011), RUNS = 24
+by default (environment FGSAR_EKF_RUNS; 48 until 2026-12-16, halved for the suite's
+five-minute budget: both pass at 24 and 48), the 1,200 s analysed window of the
 U-2 mission. Acceptance band for the ratio of the ensemble RMS error to the
-RMS filter sigma: [0.7, 1.4] per axis (issue 4). With 48 runs the sampling
-spread of a per-axis RMS from one epoch is about 10 %, so the band is a real
-test: a filter whose sigma is off by a factor 1.5 fails it.
+RMS filter sigma: [0.7, 1.4] per axis (issue 4). The navigation ratio pools 24 runs
+over 1,200 epochs (errors correlated over minutes: a few hundred independent
+samples, a sampling spread of about 5 %), so a filter whose sigma is off by 1.5x
+fails it; the target's, from one epoch per run, has a spread of about 14 %, and
+its NEES is held to the chi-square 95 % band for 24 x 3 degrees of freedom.
 """
 
 import dataclasses
@@ -18,7 +21,7 @@ from analysis.metrics import consistency_ratio, nees, nees_band, run_errors
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf
 
-RUNS = int(os.environ.get("FGSAR_EKF_RUNS", "48"))
+RUNS = int(os.environ.get("FGSAR_EKF_RUNS", "24"))
 RATIO_BAND = (0.7, 1.4)
 WINDOW_S = 1200.0
 
