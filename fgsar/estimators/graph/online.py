@@ -77,7 +77,8 @@ class _Tracker:
                 keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
                 if b.rx.carrier:
                     keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
-                stamps = {int(key): float(b.t[k]) for key in list(vals.keys()) + keep}
+                stamp = self._stamp(float(b.t[k]))
+                stamps = {int(key): stamp for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
             else:
                 # At a target refresh, re-eliminate the targets last, into the root of the tree:
@@ -134,6 +135,16 @@ class _Tracker:
                                           else np.full(width, np.nan))
         out["compute_time_s"] = time.perf_counter() - t0
         return out
+
+    def _stamp(self, t_s):
+        """Fixed-lag timestamp of the variables of an epoch at ``t_s``: the start of its block of
+        ``lag_marginalize_every_s`` (the smoother's clock then advances, and marginalizes, once
+        a block), or ``t_s`` itself when blocks are off."""
+        every = self.opt.lag_marginalize_every_s
+        if every <= 0.0:
+            return t_s
+        t0 = float(self.b.t[0])
+        return t0 + np.floor((t_s - t0) / every + 1e-9) * every
 
     def _target_fresh(self, k):
         b = self.b

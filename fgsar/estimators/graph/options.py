@@ -34,6 +34,15 @@ class GraphOptions:
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
     #: 0.5 s pseudorange correlation many times over).
     lag_s: float = 60.0
+    #: Fixed-lag: the smoother marginalizes the variables older than the lag in blocks of this
+    #: many seconds, so its window holds between ``lag_s`` and ``lag_s`` plus this (0: every
+    #: epoch, a window of exactly ``lag_s``). GTSAM's IncrementalFixedLagSmoother re-orders every
+    #: variable of the window at each update that marginalizes anything (it constrains the
+    #: marginalized ones first), so marginalizing every epoch re-eliminates the whole window every
+    #: epoch; a block costs that once per block. A CHOICE of 10 s, measured on the U-2 sgps
+    #: mission of 600 s, seed 1: total 40.3 s -> 8.6 s, median epoch 67 -> 9 ms, positions
+    #: within 5e-9 m of the every-epoch window's (marginalization keeps the information).
+    lag_marginalize_every_s: float = 10.0
     #: iSAM2 relinearization thresholds on the tangent-space delta, by variable type (a CHOICE,
     #: measured on the U-2 mission: the models are nonlinear in attitude, almost linear in
     #: position and velocity (pseudorange curvature 1/(2 x 20,000 km), the IMU factor through
