@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +40,35 @@ class _Parser(argparse.ArgumentParser):
         raise FgsarError(message)
 
 
+def _same_file(a, b):
+    a, b = Path(a), Path(b)
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
+
+
+def _check_paths(inputs, outputs):
+    """Refuse, before any work, an output that would destroy an input or another output, or
+    that cannot be written: ``inputs`` and ``outputs`` map an option name to a path (None: not
+    given). One line naming the option; nothing is written."""
+    given = [(k, v) for k, v in outputs.items() if v]
+    for i, (name, path) in enumerate(given):
+        out = Path(path)
+        if out.is_dir():
+            raise FgsarError(f"{name} {path}: is a directory; expected a file name")
+        for in_name, in_path in inputs.items():
+            if in_path and _same_file(out, in_path):
+                raise FgsarError(f"{name} {path}: is the input {in_name}; writing it would destroy the input")
+        for other, other_path in given[:i]:
+            if _same_file(out, other_path):
+                raise FgsarError(f"{name} {path}: is also {other}; give each output its own file")
+        parent = out.parent if str(out.parent) else Path(".")
+        if not parent.is_dir():
+            raise FgsarError(f"{name} {path}: folder {parent} does not exist")
+        if not os.access(parent, os.W_OK):
+            raise FgsarError(f"{name} {path}: folder {parent} is not writable")
+
+
 def _positive_float(text):
     try:
         value = float(text)
@@ -51,6 +82,7 @@ def _positive_float(text):
 def _cmd_profile(args) -> int:
     from fgsar.scenario import load_scenario
 
+    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--plot": args.plot})
     scen = load_scenario(args.scenario)
     profile = scen.profile()
     n = int(np.floor(profile.duration_s * args.rate + 1e-9))
@@ -115,6 +147,8 @@ def _cmd_simulate(args) -> int:
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
+    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--truth": args.truth})
+
     scen = load_scenario(args.scenario)
     t0 = time.perf_counter()
     mission, truth, report = simulate(scen, args.receiver, args.seed, all_in_view=args.all_in_view)
@@ -155,6 +189,7 @@ def _cmd_estimate(args) -> int:
     from fgsar.data.mission import read_mission
     from fgsar.estimators import ekf, estimate
 
+    _check_paths({"mission": args.mission}, {"--out": args.out, "--smoothed-out": args.smoothed_out})
     mission = read_mission(args.mission)
     if args.estimator in ("ekf", "ekf-paper"):
         if args.smoothed_out:
@@ -375,6 +410,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("fgsar: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # permissions, a full disk, a vanished folder: one line, no traceback
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"fgsar: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 def main_exit():  # pragma: no cover - the console-script wrapper

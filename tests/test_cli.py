@@ -99,3 +99,39 @@ def test_console_script_exit_status(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.count("\n") == 1
+
+
+def _short_scenario(tmp_path):
+    """A copy of the U-2 scenario in tmp_path (the tests try to overwrite it)."""
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD)
+    return path
+
+
+@pytest.mark.parametrize("case", ["estimate-out-is-mission", "estimate-two-outs-same", "simulate-truth-is-out",
+                                  "profile-out-is-scenario", "out-is-a-directory", "out-folder-missing"])
+def test_an_output_cannot_destroy_an_input_or_another_output(tmp_path, capsys, case):
+    """Each case: status 2, one line naming the option, the inputs byte-for-byte unchanged and
+    no output file written."""
+    scen = _short_scenario(tmp_path)
+    mission = tmp_path / "m.h5"
+    mission.write_bytes(b"not read: the paths are checked before any input is")
+    before = {p: p.read_bytes() for p in (scen, mission)}
+    (tmp_path / "dir").mkdir()
+    argv, option = {
+        "estimate-out-is-mission": (["estimate", str(mission), "--out", str(mission)], "--out"),
+        "estimate-two-outs-same": (["estimate", str(mission), "--estimator", "isam2", "--out", str(tmp_path / "e.h5"),
+                                    "--smoothed-out", str(tmp_path / "e.h5")], "--smoothed-out"),
+        "simulate-truth-is-out": (["simulate", str(scen), "--receiver", "sgps", "--seed", "1",
+                                   "--out", str(tmp_path / "x.h5"), "--truth", str(tmp_path / "x.h5")], "--truth"),
+        "profile-out-is-scenario": (["profile", str(scen), "--out", str(scen)], "--out"),
+        "out-is-a-directory": (["estimate", str(mission), "--out", str(tmp_path / "dir")], "--out"),
+        "out-folder-missing": (["estimate", str(mission), "--out", str(tmp_path / "no" / "e.h5")], "--out"),
+    }[case]
+    code, out, err = _run(argv, capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"fgsar: error: {option} "), err
+    assert "Traceback" not in err
+    assert {p: p.read_bytes() for p in (scen, mission)} == before
+    assert not (tmp_path / "e.h5").exists() and not (tmp_path / "x.h5").exists()
