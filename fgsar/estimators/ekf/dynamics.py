@@ -143,13 +143,44 @@ class Dynamics:
 
     @staticmethod
     def _discretize(F, q, dt):
-        """Van Loan: Phi = expm(F dt), Qd = integral of Phi Q Phi' (batched)."""
+        """Phi = expm(F dt) and Qd = integral of Phi Q Phi' (batched; Q = diag(q)).
+
+        The states whose F row and column have no off-diagonal entry (Gauss-Markov and constant
+        states: baro, range errors, station troposphere, ambiguities, SAR biases, targets) are
+        discretized in closed form, ``exp(f dt)`` and ``q (exp(2 f dt) - 1) / (2 f)`` (``q dt``
+        for ``f = 0``); van Loan's method runs on the coupled rest only (the navigation errors,
+        vertical aiding, IMU biases, clock). Exact either way; the van Loan matrix of a 30-state
+        filter shrinks from 60 x 60 to about 24 x 24 (measured: the EKF's discretization was a
+        sixth of its time with the whole matrix).
+        """
         R, n, _ = F.shape
-        A = np.zeros((R, 2 * n, 2 * n))
-        A[:, :n, :n] = -F * dt
-        A[:, :n, n:] = np.einsum("ri,ij->rij", q, np.eye(n)) * dt
-        A[:, n:, n:] = np.swapaxes(F, -1, -2) * dt
-        B = _expm(A)
-        phi = np.swapaxes(B[:, n:, n:], -1, -2)
-        Qd = phi @ B[:, :n, n:]
-        return phi, 0.5 * (Qd + np.swapaxes(Qd, -1, -2))
+        off = F != 0.0
+        diag = np.arange(n)
+        off[:, diag, diag] = False
+        coupled = np.any(off, axis=(0, 1)) | np.any(off, axis=(0, 2))
+        c, d = np.flatnonzero(coupled), np.flatnonzero(~coupled)
+        phi = np.zeros((R, n, n))
+        Qd = np.zeros((R, n, n))
+        if d.size:
+            f = F[:, d, d]
+            phi[:, d, d] = np.exp(f * dt)
+            rate = np.divide(np.expm1(2.0 * f * dt), 2.0 * f, out=np.full(f.shape, float(dt)), where=f != 0.0)
+            Qd[:, d, d] = q[:, d] * rate
+        if c.size:
+            phi_c, Qd_c = _van_loan(F[:, c[:, None], c], q[:, c], dt)
+            phi[:, c[:, None], c] = phi_c
+            Qd[:, c[:, None], c] = Qd_c
+        return phi, Qd
+
+
+def _van_loan(F, q, dt):
+    """Van Loan: Phi = expm(F dt), Qd = integral of Phi Q Phi' (batched)."""
+    R, n, _ = F.shape
+    A = np.zeros((R, 2 * n, 2 * n))
+    A[:, :n, :n] = -F * dt
+    A[:, :n, n:] = np.einsum("ri,ij->rij", q, np.eye(n)) * dt
+    A[:, n:, n:] = np.swapaxes(F, -1, -2) * dt
+    B = _expm(A)
+    phi = np.swapaxes(B[:, n:, n:], -1, -2)
+    Qd = phi @ B[:, :n, n:]
+    return phi, 0.5 * (Qd + np.swapaxes(Qd, -1, -2))
