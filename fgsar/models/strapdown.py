@@ -93,11 +93,14 @@ class NavHistory:
 
 def _quat_mul(p, q):
     """Hamilton product of scalar-last quaternions (scipy's order), broadcast."""
-    pv, pw = p[..., :3], p[..., 3:]
-    qv, qw = q[..., :3], q[..., 3:]
-    w = pw * qw - np.sum(pv * qv, axis=-1, keepdims=True)
-    v = pw * qv + qw * pv + cross(pv, qv)
-    return np.concatenate([v, w], axis=-1)
+    px, py, pz, pw = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qx, qy, qz, qw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
+    out[..., 0] = pw * qx + qw * px + (py * qz - pz * qy)
+    out[..., 1] = pw * qy + qw * py + (pz * qx - px * qz)
+    out[..., 2] = pw * qz + qw * pz + (px * qy - py * qx)
+    out[..., 3] = pw * qw - (px * qx + py * qy + pz * qz)
+    return out
 
 
 def _prefix_product(q):
@@ -207,11 +210,11 @@ def _integrate_block(state, t_s, dtheta, dv, history):
     q_rel = _prefix_product(q_inc)
     C_ib0 = state.C_eb  # the inertial frame coincides with ECEF at t_0
     C_rel = Rotation.from_quat(q_rel.reshape(-1, 4)).as_matrix().reshape(runs, n, 3, 3)
-    C_ib = np.einsum("rij,rnjk->rnik", C_ib0, C_rel)  # at t_1 .. t_n
+    C_ib = C_ib0[:, None] @ C_rel  # at t_1 .. t_n
     C_ib_start = np.concatenate([C_ib0[:, None], C_ib[:, :-1]], axis=1)  # at t_0 .. t_{n-1}
 
     dv_sf_b = _body_velocity_increment(dtheta, dv, dtheta_prev, dv_prev)
-    dv_sf_i = np.einsum("rnij,rnj->rni", C_ib_start, dv_sf_b)
+    dv_sf_i = (C_ib_start @ dv_sf_b[..., None])[..., 0]
     cum_dv_sf = np.cumsum(dv_sf_i, axis=1)
 
     r0 = state.r_e
@@ -233,11 +236,15 @@ def _integrate_block(state, t_s, dtheta, dv, history):
     else:  # pragma: no cover - only for pathological inputs
         raise RuntimeError("strapdown gravitation fixed point did not converge")
 
-    # Back to ECEF.
-    C_ei = _rot_z(-earth.OMEGA_IE_RPS * (t_s[1:] - t_s[0]))  # (n, 3, 3)
-    r_e = np.einsum("nij,rnj->rni", C_ei, r)
-    v_e = np.einsum("nij,rnj->rni", C_ei, v - cross(earth.OMEGA_IE_E, r))
-    C_eb = np.einsum("nij,rnjk->rnik", C_ei, C_ib)
+    # Back to ECEF (at every sample for a history, else at the last).
+    if not history:
+        r, v, C_ib = r[:, -1:], v[:, -1:], C_ib[:, -1:]
+        C_ei = _rot_z(-earth.OMEGA_IE_RPS * (t_s[-1:] - t_s[0]))  # (1, 3, 3)
+    else:
+        C_ei = _rot_z(-earth.OMEGA_IE_RPS * (t_s[1:] - t_s[0]))  # (n, 3, 3)
+    r_e = (C_ei @ r[..., None])[..., 0]
+    v_e = (C_ei @ (v - cross(earth.OMEGA_IE_E, r))[..., None])[..., 0]
+    C_eb = C_ei @ C_ib
     new_state = replace(
         state,
         t_s=float(t_s[-1]),
