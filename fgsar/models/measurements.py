@@ -136,9 +136,10 @@ def terrain_height(targets, j):
     return float(targets.terrain_height_m[j]), sig
 
 
-def elevation(r_rx_e, r_sv_e):
-    """Elevation (rad) of satellites (..., m, 3) seen from receivers (..., 3)."""
-    lla = earth.ecef_to_geodetic(r_rx_e)
+def elevation(r_rx_e, r_sv_e, lla=None):
+    """Elevation (rad) of satellites (..., m, 3) seen from receivers (..., 3); ``lla``: the
+    receivers' geodetic coordinates when the caller has them."""
+    lla = earth.ecef_to_geodetic(r_rx_e) if lla is None else lla
     c_en = earth.ned_to_ecef_matrix(lla[..., 0], lla[..., 1])
     los = np.asarray(r_sv_e) - np.asarray(r_rx_e)[..., None, :]
     los = los / np.linalg.norm(los, axis=-1, keepdims=True)

@@ -14,6 +14,7 @@ All functions are vectorized over leading axes (the EKF's runs axis; the graph p
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,17 +76,36 @@ def mapping(el_rad):
     return tropo_mapping(np.maximum(el_rad, ELEVATION_FLOOR_RAD))
 
 
+@functools.lru_cache(maxsize=16)
+def _site_lla(x_m, y_m, z_m):
+    """Geodetic coordinates of a fixed site (the reference station), computed once."""
+    lla = earth.ecef_to_geodetic(np.array([x_m, y_m, z_m]))
+    lla.setflags(write=False)
+    return lla
+
+
+def _site(r_e_m):
+    r = np.asarray(r_e_m, float)
+    return _site_lla(float(r[0]), float(r[1]), float(r[2]))
+
+
+def _station_elevation(r_base_e_m, sv_b_e_m):
+    """Elevations (rad) of satellites (..., m, 3) seen from the station at ``r_base_e_m`` (3,)."""
+    lead = np.shape(sv_b_e_m)[:-2]
+    r_base = np.broadcast_to(np.asarray(r_base_e_m, float), lead + (3,))
+    return elevation(r_base, sv_b_e_m, np.broadcast_to(_site(r_base_e_m), lead + (3,)))
+
+
 def station_tropo_sigma_m(spec, r_base_e_m):
     """Sigma (m) of the reference station's zenith troposphere residual (scaled to its height)."""
-    h_b = earth.ecef_to_geodetic(r_base_e_m)[2]
+    h_b = _site(r_base_e_m)[2]
     return spec.tropo_zenith_sigma_m * np.exp(-max(h_b, 0.0) / spec.tropo_scale_height_m)
 
 
 def station_tropo_partial(r_base_e_m, sv_b_e_m):
     """d(station-corrected or single-difference measurement) / d(station zenith troposphere),
     ``-m(el_b)``, for satellites (..., m, 3) seen from the station."""
-    r_base = np.broadcast_to(np.asarray(r_base_e_m, float), np.shape(sv_b_e_m)[:-2] + (3,))
-    return -mapping(elevation(r_base, sv_b_e_m))
+    return -mapping(_station_elevation(r_base_e_m, sv_b_e_m))
 
 
 def range_error_var_m2(spec, rx: Receiver, r_ant_e_m, sv_r_e_m, r_base_e_m=None, sv_b_e_m=None,
@@ -98,22 +118,28 @@ def range_error_var_m2(spec, rx: Receiver, r_ant_e_m, sv_r_e_m, r_base_e_m=None,
     the station troposphere's mapped variance (for an estimator without a station-troposphere
     state). ``r_ant_e_m`` (..., 3), ``sv_r_e_m`` / ``sv_b_e_m`` (..., m, 3), ``r_base_e_m`` (3,).
     """
+    return _budget(spec, rx, r_ant_e_m, sv_r_e_m, r_base_e_m, sv_b_e_m, station_in_channels)[0]
+
+
+def _budget(spec, rx, r_ant_e_m, sv_r_e_m, r_base_e_m, sv_b_e_m, station_in_channels):
+    """:func:`range_error_var_m2` and the station elevations it used (None for sgps)."""
     s = spec
     r_ant = np.asarray(r_ant_e_m, float)
-    el = elevation(r_ant, sv_r_e_m)
-    h_r = earth.ecef_to_geodetic(r_ant)[..., 2]
+    lla_r = earth.ecef_to_geodetic(r_ant)
+    el = elevation(r_ant, sv_r_e_m, lla_r)
+    h_r = lla_r[..., 2]
     f_r = iono_obliquity(el, h_r[..., None])
     trop_r = s.tropo_zenith_sigma_m * np.exp(-np.maximum(h_r, 0) / s.tropo_scale_height_m)[..., None] * mapping(el)
     if not rx.differential:
-        return s.sv_clock_sigma_m**2 + s.ephemeris_sigma_m**2 + (f_r * s.iono_zenith_sigma_m) ** 2 + trop_r**2
+        return s.sv_clock_sigma_m**2 + s.ephemeris_sigma_m**2 + (f_r * s.iono_zenith_sigma_m) ** 2 + trop_r**2, None
     r_base = np.asarray(r_base_e_m, float)
-    el_b = elevation(np.broadcast_to(r_base, r_ant.shape), sv_b_e_m)
-    f_b = iono_obliquity(el_b, earth.ecef_to_geodetic(r_base)[2])
+    el_b = _station_elevation(r_base, sv_b_e_m)
+    f_b = iono_obliquity(el_b, _site(r_base)[2])
     base_line = np.linalg.norm(r_ant - r_base, axis=-1)[..., None]
     var = ((f_r - f_b) * s.iono_zenith_sigma_m) ** 2 + (f_b * s.iono_gradient_sigma * base_line) ** 2 + trop_r**2
     if station_in_channels:
         var = var + (station_tropo_sigma_m(s, r_base) * mapping(el_b)) ** 2
-    return var
+    return var, el_b
 
 
 @dataclass(frozen=True)
@@ -137,11 +163,11 @@ class GnssNoise:
 def gnss_noise(spec, rx: Receiver, r_ant_e_m, sv_r_e_m, r_base_e_m=None, sv_b_e_m=None, station_in_channels=False):
     """The :class:`GnssNoise` of an epoch: antenna (..., 3), satellites (..., m, 3) seen by the
     rover and (differential) by the station at ``r_base_e_m``."""
-    var = range_error_var_m2(spec, rx, r_ant_e_m, sv_r_e_m, r_base_e_m, sv_b_e_m, station_in_channels)
+    var, el_b = _budget(spec, rx, r_ant_e_m, sv_r_e_m, r_base_e_m, sv_b_e_m, station_in_channels)
     if not rx.differential:
         return GnssNoise(code_sigma_m(spec, False), None, var, None, None)
     return GnssNoise(code_sigma_m(spec, True), sd_phase_sigma_m(spec) if rx.carrier else None, var,
-                     float(station_tropo_sigma_m(spec, r_base_e_m)), station_tropo_partial(r_base_e_m, sv_b_e_m))
+                     float(station_tropo_sigma_m(spec, r_base_e_m)), -mapping(el_b))
 
 
 def dgps_corrected(pr_rover_m, pr_base_m, sv_b_e_m, r_base_e_m):
