@@ -9,12 +9,13 @@ import numpy as np
 
 from fgsar.data.estimate import Estimate
 from fgsar.data.mission import Mission, validate_mission
+from fgsar.errors import FgsarError
 from fgsar.estimators import ekf
 from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.options import GraphOptions
-from fgsar.estimators.graph.solve import _solve_whole, check_determined
+from fgsar.estimators.graph.solve import _solve_whole, _unconstrained_message, check_determined
 
 
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
@@ -29,19 +30,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     b = mg.builder
     solve = lambda values, ordering=None: _solve_whole(mg.graph, values, options, ordering)  # noqa: E731
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
-    values, iterations = mg.initial, 0
-    for outer in range(options.max_outer + 1):
-        values, tree, its = solve(values, ordering)
-        iterations += its
-        dp, dv = b.guess_offset(values)
-        dt = b.sar_offset(values)
-        if outer == options.max_outer or (dp <= options.relin_position_m and dv <= options.relin_velocity_mps
-                                          and dt <= options.relin_sar_target_m):
-            break
-        for k, f in b.imu_factors_at(values):
-            mg.graph.replace(int(b.imu_index[k]), f)
-        for i, f in b.sar_factors_at(values):
-            mg.graph.replace(int(b.sar_index[i]), f)
+    values, tree, iterations = _relinearizing_gauss_newton(mg, options, ordering)
     flags = None
     if options.fix_ambiguities and b.rx.carrier:
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
@@ -55,3 +44,50 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
+
+
+def _relinearizing_gauss_newton(mg, options, ordering):
+    """Gauss-Newton (QR) on the whole graph with the outer relinearization inside it.
+
+    After each step, when the solution has moved farther than ``relin_position_m`` /
+    ``relin_velocity_mps`` from the guesses the IMU factors were compensated with (or a target
+    farther than ``relin_sar_target_m`` from its SAR factors' point), those factors are rebuilt
+    at the new solution (at most ``max_outer`` times) and the iteration goes on with them, instead
+    of first converging on the old factors (measured, sgps 600 s: 5 eliminations -> 3).
+    Converged: a step that lowers the error by less than 1e-8 relative with no rebuild due
+    (as :func:`~fgsar.estimators.graph.solve._gauss_newton`); ``tree`` is the elimination at the
+    point one converged step from the solution (its covariances). Where a step would raise the
+    error, Levenberg-Marquardt (QR) takes over from there. Returns ``(values, tree or None,
+    linearizations)``.
+    """
+    b, graph = mg.builder, mg.graph
+    values = mg.initial
+    err = graph.error(values)
+    tree, rebuilds, it = None, 0, 0
+    try:
+        while it < options.max_iterations:
+            it += 1
+            tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
+            new = values.retract(tree.optimize())
+            new_err = graph.error(new)
+            if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
+                values, tree, its = _solve_whole(graph, values, options, ordering)
+                return values, tree, it + its
+            converged = new_err >= err or err - new_err <= 1e-8 * err
+            if new_err < err:
+                values, err = new, new_err
+            dp, dv = b.guess_offset(values)
+            if rebuilds < options.max_outer and (dp > options.relin_position_m or dv > options.relin_velocity_mps
+                                                 or b.sar_offset(values) > options.relin_sar_target_m):
+                for k, f in b.imu_factors_at(values):
+                    graph.replace(int(b.imu_index[k]), f)
+                for i, f in b.sar_factors_at(values):
+                    graph.replace(int(b.sar_index[i]), f)
+                rebuilds += 1
+                err = graph.error(values)
+                continue
+            if converged:
+                break
+    except RuntimeError as exc:
+        raise FgsarError(_unconstrained_message(exc)) from None
+    return values, tree, it
