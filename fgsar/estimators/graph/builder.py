@@ -130,6 +130,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.imu_local = -1  # index of the IMU factor in the graph returned by the last step()
         self.guess: dict[int, Nav] = {}  # the state guess each IMU factor k+1 was compensated with
         self._prepared: dict = {}
+        #: SAR intervals: epoch -> (guess, compensated increments) of its newest IMU factor.
+        self._sar_compensation: dict = {}
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.

@@ -75,9 +75,21 @@ class ImuRows:
         else:
             dth_e, dv_c, dt, g_e, acc, gyr = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None],
                                                               nav_prev.v_e[None])[0]
+        if k in self.sar_at:  # the interval's SAR rows place their samples with the same increments
+            self._sar_compensation[k] = (nav_prev, (dth_e, dv_c, dt, g_e))
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
         return fimu.preintegrate(p, dth_e, dv_c, dt)
+
+    def compensation(self, k, nav_prev: Nav):
+        """The compensated increments of interval k at the guess ``nav_prev``: those the IMU factor
+        was made with when it used the same guess (SAR intervals keep them), else computed."""
+        hit = self._sar_compensation.get(k)
+        if hit is not None and (hit[0] is nav_prev or (np.array_equal(hit[0].r_e, nav_prev.r_e)
+                                                       and np.array_equal(hit[0].v_e, nav_prev.v_e)
+                                                       and np.array_equal(hit[0].C_eb, nav_prev.C_eb))):
+            return hit[1]
+        return self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0][:4]
 
     def _imu(self, k, pim):
         return fimu.imu_factor_shared_bias(K.X(k - 1), K.V(k - 1), K.X(k), K.V(k), K.B(int(self.seg[k - 1])), pim)

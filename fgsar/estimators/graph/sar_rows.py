@@ -120,7 +120,7 @@ class SarRows:
             dr_sf = dv_sf = np.zeros((n, 3))
             r, v, tau = np.broadcast_to(r0, (n, 3)), np.broadcast_to(v0, (n, 3)), np.zeros(n)
         else:
-            dth_e, dv_c, dt, g_e, _, _ = self._compensate([k], C0[None], r0[None], v0[None])[0]
+            dth_e, dv_c, dt, g_e = self.compensation(k, nav_prev)
             cum = np.vstack([np.zeros(3), np.cumsum(dth_e, axis=0)])
             rel_b = Rotation.from_rotvec(cum).as_matrix()  # (N+1, 3, 3): body at each boundary
             dv_e = np.einsum("ij,njk,nk->ni", C0, rel_b[:-1], dv_c)  # specific-force increments, ECEF
