@@ -208,3 +208,52 @@ def test_malformed_missions_are_refused_or_estimated(small, rcv, edits, run_grap
             event("batch ran")
     except FgsarError as exc:
         event("refused: " + str(exc).split(":")[1].strip())
+
+
+# ------------------------------------------- the probe's corrupt records, one line each
+def _edit(m, case):
+    import dataclasses
+
+    g = m.gnss
+    if case == "satellite-twice":
+        ids = g.sv_id.copy()
+        ids[5, 1] = ids[5, 0]
+        return dataclasses.replace(m, gnss=dataclasses.replace(g, sv_id=ids)), "/gnss/sv_id"
+    if case == "gnss-after-imu":
+        return dataclasses.replace(m, gnss=dataclasses.replace(g, time_s=g.time_s + 1e4)), "/gnss/time_s"
+    if case == "baro-before-imu":
+        return dataclasses.replace(m, baro=dataclasses.replace(m.baro, time_s=m.baro.time_s - 1e3)), "/baro/time_s"
+    if case == "negative-spec-sigma":
+        return dataclasses.replace(m, spec=dataclasses.replace(m.spec, gyro_bias_sigma_rps=-1e-6)), \
+            "/spec/gyro_bias_sigma_rps"
+    if case == "zero-pseudorange-sigma":
+        return dataclasses.replace(m, spec=dataclasses.replace(m.spec, pseudorange_sigma_m=0.0)), \
+            "/spec/pseudorange_sigma_m"
+    if case == "lever-arm-shape":
+        return dataclasses.replace(m, spec=dataclasses.replace(m.spec, gps_lever_arm_b_m=np.zeros(2))), \
+            "/spec/gps_lever_arm_b_m"
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize("case", ["satellite-twice", "gnss-after-imu", "baro-before-imu", "negative-spec-sigma",
+                                  "zero-pseudorange-sigma", "lever-arm-shape"])
+def test_corrupt_records_that_crashed_or_misled_are_refused_naming_the_item(small, case):
+    """Each of these once gave a traceback or a confident wrong answer (issue 21's probe); the
+    validation now refuses it with one line naming the dataset."""
+    bad, item = _edit(small["cpgps"], case)
+    with pytest.raises(FgsarError, match=f"^mission: {item}: ") as err:
+        validate_mission(bad)
+    assert "\n" not in str(err.value)
+
+
+def test_array_valued_format_attribute_is_refused(mission_file, tmp_path):
+    import shutil
+
+    import h5py
+
+    path = tmp_path / "m.h5"
+    shutil.copy(mission_file, path)
+    with h5py.File(path, "a") as f:
+        f.attrs["format_version"] = np.array([1, 1])
+    with pytest.raises(FgsarError, match="format_version"):
+        read_mission(path)

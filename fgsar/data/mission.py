@@ -348,10 +348,10 @@ def _load(path, kind, cls):
         raise FgsarError(f"{path}: not a readable HDF5 file ({exc})") from None
     with h5:
         found = h5.attrs.get("fgsar_format")
-        if found != kind:
+        if np.ndim(found) != 0 or found != kind:
             raise FgsarError(f"{path}: attribute /fgsar_format is {found!r}, expected {kind!r}")
         version = h5.attrs.get("format_version")
-        if version != FORMAT_VERSION:
+        if np.ndim(version) != 0 or version != FORMAT_VERSION:
             raise FgsarError(
                 f"{path}: attribute /format_version is {version!r}; this fgsar reads version {FORMAT_VERSION}"
             )
@@ -427,6 +427,10 @@ MAX_PSEUDORANGE_M = 1.0e8  # a range of ~2.6e7 m plus any receiver clock offset 
 PSEUDORANGE_RANGE_M = (5.0e6, MAX_PSEUDORANGE_M)  # GPS ranges are 2.0e7-2.6e7 m; clock offsets below 50 ms
 MAX_SAR_RANGE_M = 1.0e6
 ALTITUDE_RANGE_M = (-1.0e3, 1.0e5)
+MAX_LEVER_ARM_M = 100.0  # an antenna farther than this from the IMU is a mis-scaled record
+#: The white-noise sigmas the estimators divide by: zero is refused as well as negative.
+WHITE_NOISE_SIGMAS = ("pseudorange_sigma_m", "carrier_phase_sigma_m", "baro_noise_sigma_m", "sar_range_sigma_m",
+                      "sar_range_rate_sigma_mps", "gyro_arw_rad_per_rts", "accel_vrw_mps_per_rts")
 
 
 def _within(where, name, values, lo, hi, what, mask=None):
@@ -472,6 +476,12 @@ def validate_mission(m: Mission, where: str = "mission"):
     g = m.gnss
     _times(where, "/gnss/time_s", g.time_s)
     ne = g.time_s.size
+    _check(ne >= 1, where, "/gnss/time_s", "needs at least one GNSS epoch")
+    for name, times in (("/gnss/time_s", g.time_s), ("/baro/time_s", m.baro.time_s)):
+        outside = (times < t0 - 1e-9) | (times > t1 + 1e-9)
+        if np.any(outside):
+            j = int(np.argmax(outside))
+            raise FgsarError(f"{where}: {name}: record {j} at {times[j]!r} s is outside the IMU span {t0}-{t1} s")
     _check(g.sv_id.ndim == 2 and g.sv_id.shape[0] == ne, where, "/gnss/sv_id", f"expected shape ({ne}, channels), found {g.sv_id.shape}")
     _check(g.sv_id.dtype.kind in "iu", where, "/gnss/sv_id", f"expected integers, found {g.sv_id.dtype}")
     nch = g.sv_id.shape[1]
@@ -480,6 +490,12 @@ def validate_mission(m: Mission, where: str = "mission"):
     if np.any(bad_id):
         idx = tuple(int(i) for i in np.argwhere(bad_id)[0])
         raise FgsarError(f"{where}: /gnss/sv_id: satellite id {int(g.sv_id[idx])} at record {idx} has no ephemeris (ids 1-24)")
+    ids_sorted = np.sort(g.sv_id, axis=1)
+    twice = (ids_sorted[:, 1:] == ids_sorted[:, :-1]) & (ids_sorted[:, 1:] > 0)
+    if np.any(twice):
+        k, c = (int(i) for i in np.argwhere(twice)[0])
+        raise FgsarError(f"{where}: /gnss/sv_id: satellite {int(ids_sorted[k, c + 1])} is on two channels at epoch {k}; "
+                         "expected each satellite at most once per epoch")
     receivers = [("rover", g.rover)] + ([("base", g.base)] if g.base is not None else [])
     for label, obs in receivers:
         p = f"/gnss/{label}"
@@ -567,6 +583,17 @@ def validate_mission(m: Mission, where: str = "mission"):
         _check(np.all(np.isfinite(v)), where, f"/spec/{f.name}", f"expected a finite value, found {v}")
     _within(where, "/spec/pseudorange_noise_correlation_s", [spec.pseudorange_noise_correlation_s], 0.0, 1e6,
             "correlation time (s)")
+    for f in fields(spec):
+        if f.name.endswith("lever_arm_b_m"):
+            _shape(where, f"/spec/{f.name}", np.asarray(getattr(spec, f.name)), (3,))
+            _within(where, f"/spec/{f.name}", [np.linalg.norm(getattr(spec, f.name))], 0.0, MAX_LEVER_ARM_M, "length (m)")
+        elif any(t in f.name for t in ("sigma", "psd", "_arw_", "_vrw_")):
+            _within(where, f"/spec/{f.name}", [float(getattr(spec, f.name))], 0.0, np.inf, "value (not negative)")
+    for name in WHITE_NOISE_SIGMAS:  # an estimator divides by these
+        _check(float(getattr(spec, name)) > 0.0, where, f"/spec/{name}",
+               f"expected a positive sigma, found {getattr(spec, name)!r}")
+    for name in ("imu_rate_hz", "gps_rate_hz", "baro_rate_hz", "wavelength_m", "tropo_scale_height_m"):
+        _check(float(getattr(spec, name)) > 0.0, where, f"/spec/{name}", f"expected a positive value, found {getattr(spec, name)!r}")
     for name in ("gyro_scale_factor_sigma", "accel_scale_factor_sigma"):
         _within(where, f"/spec/{name}", [getattr(spec, name)], 0.0, 0.1, "scale-factor sigma (dimensionless, 0.1 = 10 %)")
     for name in ("gyro_misalignment_sigma_rad", "accel_misalignment_sigma_rad"):
