@@ -134,3 +134,47 @@ def test_a_killed_study_resumes_with_every_finished_run_intact(tmp_path):
     assert len(list(runs.glob("run-*.h5"))) == 12
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     assert not list(out.rglob("*.part"))
+
+
+def test_a_truncated_run_file_is_recomputed_on_resume(tmp_path):
+    st = _study(tmp_path, (1,), ("ekf",))
+    montecarlo.run_study(st, score=run_errors, workers=1)
+    path = montecarlo.run_path(tmp_path, "sgps", 1)
+    good = _numbers(path)
+    path.write_bytes(path.read_bytes()[:200])  # a file cut short (a full disk, a killed copy)
+    assert montecarlo.pending(st) == [("sgps", 1)]
+    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
+    assert [(r, s) for r, s, _ in done] == [("sgps", 1)] and not failed
+    again = _numbers(path)
+    assert again.keys() == good.keys() and all(np.array_equal(again[k], good[k]) for k in good)
+
+
+def test_a_second_live_study_on_the_directory_is_refused_and_a_stale_lock_is_taken_over(tmp_path):
+    import subprocess
+    import sys
+
+    from fgsar.errors import FgsarError
+
+    st = _study(tmp_path, (1,), ("ekf",))
+    tmp_path.mkdir(exist_ok=True)
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / ".study.lock").write_text(str(holder.pid))
+        with pytest.raises(FgsarError, match=f"another study \\(process {holder.pid}\\)"):
+            montecarlo.run_study(st, score=run_errors, workers=1)
+        assert not montecarlo.run_path(tmp_path, "sgps", 1).exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)  # its holder is gone: stale
+    assert len(done) == 2 and not failed and not (tmp_path / ".study.lock").exists()
+
+
+def test_a_duration_beyond_the_scenario_is_refused_before_any_run(tmp_path):
+    from fgsar.errors import FgsarError
+
+    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), receivers=("sgps",), estimators=("ekf",),
+                          seeds=(1,), duration_s=1e6)
+    with pytest.raises(FgsarError, match="--duration 1e\\+06 s is beyond the scenario's"):
+        montecarlo.run_study(st, score=run_errors, workers=1)
+    assert not (tmp_path / "runs").exists()

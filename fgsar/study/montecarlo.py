@@ -70,6 +70,18 @@ class Study:
             raise FgsarError("study: no runs (expected --runs of at least 1)")
         if not Path(self.scenario).is_file():
             raise FgsarError(f"{self.scenario}: scenario file not found")
+        # The scenario once, here, before any worker starts (not run by run).
+        from fgsar.scenario import load_scenario
+
+        scen = load_scenario(self.scenario)
+        if self.duration_s is not None:
+            if not self.duration_s <= scen.duration_s + 1e-9:
+                raise FgsarError(f"study: --duration {self.duration_s:g} s is beyond the scenario's "
+                                 f"{scen.duration_s:g} s ({self.scenario})")
+            try:
+                scen.truncated(float(self.duration_s))
+            except ValueError as exc:
+                raise FgsarError(f"study: --duration {self.duration_s:g} s: {exc} ({self.scenario})") from None
 
 
 def run_path(out_dir, receiver, seed) -> Path:
@@ -204,9 +216,53 @@ def _one_blas_thread():
     threadpool_limits(1)
 
 
+def _readable(path):
+    try:
+        read_run(path)
+        return True
+    except FgsarError:
+        return False
+
+
 def pending(study: Study):
-    """The (receiver, seed) runs whose file is missing."""
-    return [(r, s) for r in study.receivers for s in study.seeds if not run_path(study.out_dir, r, s).exists()]
+    """The (receiver, seed) runs whose file is missing or unreadable (a truncated file, say)."""
+    out = []
+    for r in study.receivers:
+        for s in study.seeds:
+            path = run_path(study.out_dir, r, s)
+            if not (path.exists() and _readable(path)):
+                out.append((r, s))
+    return out
+
+
+def _lock(out):
+    """Hold ``out/.study.lock`` for this process: refuse a second live study on the directory."""
+    path = Path(out) / ".study.lock"
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            alive = pid > 0 and pid != os.getpid()
+            if alive:
+                try:
+                    os.kill(pid, 0)
+                except ProcessLookupError:
+                    alive = False
+                except PermissionError:
+                    pass
+            if alive:
+                raise FgsarError(f"{out}: another study (process {pid}) is writing to this directory; "
+                                 "wait for it to finish or use another --out") from None
+            path.unlink(missing_ok=True)  # a stale lock: its study is gone
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        return path
+    raise FgsarError(f"{out}: cannot take the study lock {path}")
 
 
 def run_study(study: Study, *, score, workers=None, dask=None, progress=None):
@@ -218,11 +274,21 @@ def run_study(study: Study, *, score, workers=None, dask=None, progress=None):
     out = Path(study.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_same_study(study)
-    # Temporary files of runs a killed study was writing: never complete, safe to drop (a
-    # directory holds one study, run by one command at a time).
+    lock = _lock(out)
+    try:
+        return _run_locked(study, out, score, workers, dask, progress)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run_locked(study, out, score, workers, dask, progress):
+    # Temporary files of runs a killed study was writing: never complete, safe to drop (this
+    # process holds the directory's lock, so no other study is writing them).
     for stale in (out / "runs").glob("*/.run-*.part"):
         stale.unlink(missing_ok=True)
     todo = pending(study)
+    for r, s in todo:  # an unreadable run file is recomputed
+        run_path(out, r, s).unlink(missing_ok=True)
     tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s, score)
              for r, s in todo]
     _write_manifest(study, workers, dask)
