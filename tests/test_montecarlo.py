@@ -178,3 +178,62 @@ def test_a_duration_beyond_the_scenario_is_refused_before_any_run(tmp_path):
     with pytest.raises(FgsarError, match="--duration 1e\\+06 s is beyond the scenario's"):
         montecarlo.run_study(st, score=run_errors, workers=1)
     assert not (tmp_path / "runs").exists()
+
+
+def _children(pid):
+    """PIDs whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] if Path(f"/proc/{pid}").exists() else "X"
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc (Linux)")
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "SIGKILL"])
+def test_a_stopped_study_stops_its_workers(tmp_path, how):
+    """A 2-worker study of 20 batch runs: SIGINT or SIGTERM to the parent ends it within 10 s with
+    status 130 and its workers with it; SIGKILL of the parent leaves no worker running 10 s later."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    argv = ["study", SCENARIO, "--receivers", "sgps", "--estimators", "ekf,batch", "--runs", "20", "--duration", "300",
+            "--workers", "2", "--out", str(tmp_path / "s")]
+    code = f"from fgsar.cli import main; import sys; sys.exit(main({argv!r}))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        t0 = time.monotonic()
+        workers = []
+        while len(workers) < 2 and time.monotonic() - t0 < 60:
+            time.sleep(0.2)
+            workers = _children(proc.pid)
+        assert len(workers) >= 2, "the pool did not start"
+        time.sleep(1.0)
+        t1 = time.monotonic()
+        proc.send_signal(getattr(signal, how))
+        status = proc.wait(timeout=30)
+        if how != "SIGKILL":
+            assert time.monotonic() - t1 < 10.0
+            assert status == 130, proc.stderr.read().decode()
+        deadline = time.monotonic() + 10.0
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "a worker outlived its study"
+    finally:
+        if proc.poll() is None:
+            proc.kill()

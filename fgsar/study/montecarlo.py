@@ -25,6 +25,8 @@ import dataclasses
 import json
 import os
 import platform
+import signal
+import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -216,6 +218,35 @@ def _one_blas_thread():
     threadpool_limits(1)
 
 
+def _worker_init():
+    """A pool worker: one BLAS thread; Ctrl-C is the parent's to handle (it stops the pool); and
+    on Linux the kernel ends the worker when the parent dies, even by SIGKILL (no orphans left
+    writing run files)."""
+    _one_blas_thread()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the CLI's handler a forked worker inherits
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:  # pragma: no cover - another libc
+            pass
+    if os.getppid() != parent:  # the parent died before the request took hold
+        os._exit(1)
+
+
+def _stop_pool(pool, futures):
+    """Stop a pool now: cancel the queued runs, end the running ones (their temporary files are
+    dropped at the next start; no run file is half written)."""
+    for fut in futures:
+        fut.cancel()
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _readable(path):
     try:
         read_run(path)
@@ -311,11 +342,17 @@ def _run_locked(study, out, score, workers, dask, progress):
         for t in tasks:
             record(_task(t))
     else:
-        with ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(tasks)),
-                                 initializer=_one_blas_thread) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(tasks)),
+                                   initializer=_worker_init)
+        futures = []
+        try:
             futures = [pool.submit(_task, t) for t in tasks]
             for fut in as_completed(futures):
                 record(fut.result())
+        except BaseException:  # Ctrl-C, SIGTERM (the CLI raises KeyboardInterrupt for it), or a crash
+            _stop_pool(pool, futures)
+            raise
+        pool.shutdown(wait=True)
     return done, failed
 
 
