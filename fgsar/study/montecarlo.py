@@ -248,10 +248,13 @@ def _stop_pool(pool, futures):
 
 
 def _readable(path):
+    """Whether a run file opens and holds its metadata (a truncated file does not open); its
+    arrays are read by the report."""
     try:
-        read_run(path)
+        with h5py.File(path, "r") as f:
+            json.loads(f.attrs["meta"])
         return True
-    except FgsarError:
+    except (OSError, KeyError, ValueError):
         return False
 
 
