@@ -9,6 +9,7 @@ from fgsar.errors import FgsarError
 from fgsar.estimators.graph.builder import GraphBuilder
 from fgsar.estimators.graph.online import _Tracker, link_horizon_s
 from fgsar.estimators.graph.options import GraphOptions
+from fgsar.models.noise import RECEIVERS
 
 
 class _Grow:
@@ -43,9 +44,9 @@ class OnlineEstimator:
 
     def __init__(self, receiver, spec, alignment, targets, channels, base_position_e_m=None,
                  options: GraphOptions = GraphOptions(), fixed_lag=False, name="live"):
-        if receiver not in ("sgps", "dgps", "cpgps"):
-            raise FgsarError(f"online: receiver {receiver!r}; expected sgps, dgps or cpgps")
-        if receiver != "sgps" and base_position_e_m is None:
+        if receiver not in RECEIVERS:
+            raise FgsarError(f"online: receiver {receiver!r}; expected one of {', '.join(RECEIVERS)}")
+        if RECEIVERS[receiver].differential and base_position_e_m is None:
             raise FgsarError(f"online: {receiver} needs the reference station's position (base_position_e_m)")
         self.receiver, self.spec, self.alignment, self.targets = receiver, spec, alignment, targets
         self.base = None if base_position_e_m is None else np.asarray(base_position_e_m, float)
