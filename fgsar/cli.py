@@ -69,6 +69,13 @@ def _check_paths(inputs, outputs):
             raise FgsarError(f"{name} {path}: folder {parent} is not writable")
 
 
+def _rate_hz(text):
+    value = _positive_float(text)
+    if value > 1000.0:
+        raise argparse.ArgumentTypeError(f"expected at most 1000 Hz, got {text!r}")
+    return value
+
+
 def _positive_float(text):
     try:
         value = float(text)
@@ -332,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("profile", help="draw a scenario's flight profile and write its truth as CSV")
     p.add_argument("scenario", help="scenario TOML file")
-    p.add_argument("--rate", type=_positive_float, default=1.0, metavar="HZ", help="truth sample rate (default 1 Hz)")
+    p.add_argument("--rate", type=_rate_hz, default=1.0, metavar="HZ", help="truth sample rate (default 1 Hz, at most 1000)")
     p.add_argument("--plot", metavar="FILE.png", help="write a ground-track / altitude / speed figure")
     p.add_argument("--out", metavar="FILE.csv", help="write the truth trajectory as CSV")
     p.set_defaults(func=_cmd_profile)

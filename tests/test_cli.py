@@ -64,6 +64,12 @@ def _scenario(tmp_path, text):
         (lambda s: s.replace("format_version = 1", "format_version = 7"), "format_version"),
         (lambda s: s.replace("[initial]", "[initial"), "not valid TOML"),
         (lambda s: s.replace("window_end_s = 1200.0", "window_end_s = 9000.0"), "window_end"),
+        # Bounds on what would make the work or the memory explode (issue 21's probe), each named:
+        (lambda s: s.replace("duration_s = 310.0", "duration_s = 1e12", 1), "expected at most 100000 s"),
+        (lambda s: s.replace("speed_mps = 183.0", "speed_mps = 1e30", 1), "initial.speed_mps: expected at most 1000"),
+        (lambda s: s.replace("heading_change_deg = 180.0", "heading_change_deg = 1e6", 1), "heading_change_deg"),
+        (lambda s: s.replace("turn_rate_dps = 1.5", "turn_rate_dps = 1e-12", 1), "turn_rate_dps: expected at least"),
+        (lambda s: s.replace("rate_hz = 100.0", "rate_hz = 1e6", 1), "imu.rate_hz: expected at most 2000"),
     ],
 )
 def test_bad_scenarios_give_one_clear_line(tmp_path, capsys, edit, expected):
@@ -85,6 +91,8 @@ def test_missing_file_and_bad_flag(tmp_path, capsys):
     assert code == 2 and "file not found" in err and str(tmp_path / "nope.toml") in err
     code, _, err = _run(["profile", str(SCENARIOS / "u2_racetrack.toml"), "--rate", "-1"], capsys)
     assert code == 2 and "--rate" in err
+    code, _, err = _run(["profile", str(SCENARIOS / "u2_racetrack.toml"), "--rate", "1e9"], capsys)
+    assert code == 2 and "--rate" in err and "at most 1000 Hz" in err
     code, _, err = _run(["nosuchcommand"], capsys)
     assert code == 2
 

@@ -242,38 +242,52 @@ def read_toml(path) -> tuple[dict, str]:
         raise FgsarError(f"{path}: not valid TOML ({exc})") from None
 
 
+#: Bounds on what a scenario may ask for (CHOICES: far beyond any reconnaissance mission, well
+#: inside what the simulator and the estimators can compute and hold in memory).
+MAX_DURATION_S = 1.0e5  # 27.8 h, the whole profile and any one segment
+MAX_SPEED_MPS = 1.0e3  # Mach 3 at altitude
+MAX_TURN_RATE_RPS = math.radians(60.0)
+MIN_TURN_RATE_RPS = math.radians(0.01)  # a full circle in 10 h
+MAX_HEADING_CHANGE_RAD = math.radians(3600.0)  # ten full circles in one turn
+MAX_IMU_RATE_HZ = 2000.0
+MAX_TRUTH_RATE_HZ = 1000.0
+
+
 def _segment(t: Table, speed_mps: float, default_ramp_s: float) -> tuple[Segment, float]:
     kind = t.string("type", choices=SEGMENT_KINDS)
-    ramp_s = t.quantity("ramp", "time", default=default_ramp_s, positive=True)
+    ramp_s = t.quantity("ramp", "time", default=default_ramp_s, positive=True, maximum=MAX_DURATION_S)
     try:
         if kind == "straight":
-            seg = Segment("straight", t.quantity("duration", "time", positive=True), 0.0, ramp_s)
+            seg = Segment("straight", t.quantity("duration", "time", positive=True, maximum=MAX_DURATION_S), 0.0, ramp_s)
         elif kind == "turn":
-            change = t.quantity("heading_change", "angle")
+            change = t.quantity("heading_change", "angle", minimum=-MAX_HEADING_CHANGE_RAD, maximum=MAX_HEADING_CHANGE_RAD)
             if change == 0.0:
                 t._fail("heading_change", "a turn needs a non-zero heading change")
             has_rate, has_bank = t.has("turn_rate", "rate"), t.has("bank", "angle")
             if has_rate == has_bank:
                 t._fail("turn_rate", "give exactly one of turn_rate_<unit> and bank_<unit>")
             if has_rate:
-                rate = t.quantity("turn_rate", "rate", positive=True)
+                rate = t.quantity("turn_rate", "rate", minimum=MIN_TURN_RATE_RPS, maximum=MAX_TURN_RATE_RPS)
             else:
                 bank = t.quantity("bank", "angle", positive=True, maximum=math.radians(80.0))
                 rate = earth.G0_MPS2 * math.tan(bank) / speed_mps
+                if not MIN_TURN_RATE_RPS <= rate <= MAX_TURN_RATE_RPS:
+                    t._fail("bank", f"gives a turn rate of {math.degrees(rate):.3g} deg/s at {speed_mps:.4g} m/s; "
+                                    f"expected {math.degrees(MIN_TURN_RATE_RPS):g}-{math.degrees(MAX_TURN_RATE_RPS):g} deg/s")
             duration = abs(change) / rate + ramp_s
             seg = Segment("turn", duration, math.copysign(rate, change), ramp_s)
         elif kind == "climb":
-            duration = t.quantity("duration", "time", positive=True)
+            duration = t.quantity("duration", "time", positive=True, maximum=MAX_DURATION_S)
             dh = t.quantity("height_change", "length")
             if not 2.0 * ramp_s <= duration:
                 t._fail("duration", f"a climb needs a duration of at least twice its ramp ({2 * ramp_s:g} s)")
             gamma = climb_angle_for_height_change(dh, duration, ramp_s, speed_mps)
             seg = Segment("climb", duration, gamma, ramp_s)
         else:
-            duration = t.quantity("duration", "time", positive=True)
+            duration = t.quantity("duration", "time", positive=True, maximum=MAX_DURATION_S)
             dv = t.quantity("speed_change", "speed")
-            if speed_mps + dv <= 0.0:
-                t._fail("speed_change", "the speed after the change must stay positive")
+            if not 0.0 < speed_mps + dv <= MAX_SPEED_MPS:
+                t._fail("speed_change", f"the speed after the change must stay in (0, {MAX_SPEED_MPS:g}] m/s")
             seg = Segment("speed", duration, dv, ramp_s)
             speed_mps += dv
     except ValueError as exc:
@@ -300,7 +314,7 @@ def load_scenario(path) -> Scenario:
         lon_rad=ini.quantity("longitude", "angle", minimum=-math.pi, maximum=2 * math.pi),
         height_m=ini.quantity("altitude", "length", minimum=-1000.0, maximum=100e3),
         heading_rad=ini.quantity("heading", "angle"),
-        speed_mps=ini.quantity("speed", "speed", positive=True),
+        speed_mps=ini.quantity("speed", "speed", positive=True, maximum=MAX_SPEED_MPS),
     )
     ini.finish()
     if abs(initial.lat_rad) > math.radians(89.0):
@@ -316,6 +330,8 @@ def load_scenario(path) -> Scenario:
         seg, speed = _segment(t, speed, default_ramp_s)
         segments.append(seg)
     duration = sum(s.duration_s for s in segments)
+    if duration > MAX_DURATION_S:
+        raise FgsarError(f"{where}: segment: the profile lasts {duration:g} s; expected at most {MAX_DURATION_S:g} s")
 
     ana = top.table("analysis", required=False)
     start = ana.quantity("window_start", "time", default=0.0, minimum=0.0)
@@ -325,7 +341,7 @@ def load_scenario(path) -> Scenario:
     ana.finish()
 
     imu_t = top.table("imu", required=False)
-    imu_rate = imu_t.quantity("rate", "frequency", default=100.0, positive=True)
+    imu_rate = imu_t.quantity("rate", "frequency", default=100.0, positive=True, maximum=MAX_IMU_RATE_HZ)
     imu = imu_t.model(ImuErrorModel, IMU_KEYS)
     imu_t.finish()
     baro_t = top.table("baro", required=False)
@@ -341,7 +357,7 @@ def load_scenario(path) -> Scenario:
     )
     al.finish()
     truth_t = top.table("truth", required=False)
-    truth_rate = truth_t.quantity("rate", "frequency", default=10.0, positive=True)
+    truth_rate = truth_t.quantity("rate", "frequency", default=10.0, positive=True, maximum=MAX_TRUTH_RATE_HZ)
     truth_t.finish()
     top.finish()
     ratio = imu_rate / gps.rate_hz
