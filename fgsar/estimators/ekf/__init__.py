@@ -40,8 +40,8 @@ float ambiguities start from code minus carrier), SAR
 range and range rate. Updates use the Joseph form with a Cholesky-factored
 innovation covariance; standardized (whitened) innovations are kept.
 Innovation gating is available (off by default). The transition matrix and
-process noise are discretised with van Loan's method over each propagation
-interval.
+process noise are discretised over each propagation interval: van Loan's method on
+the coupled navigation block, closed form for the decoupled Gauss-Markov and constant states.
 
 Filter tuning (process noise standing in for the truth states the filter
 omits) is in :class:`EkfOptions`, each default with how it was chosen.
@@ -52,7 +52,7 @@ leading runs axis.
 
 The package, by job: :mod:`.options` (tuning, the paper's reduced-order options), :mod:`.layout`
 (the state vector), :mod:`.dynamics` (F, Q, van Loan), :mod:`.updates` (the Joseph update,
-feedback, baro-free rows and SAR), :mod:`.gnss` (the GNSS rows), :mod:`.filter` (the loop and
+feedback, the terrain-height pseudo-measurement and SAR), :mod:`.gnss` (the GNSS rows), :mod:`.filter` (the loop and
 :func:`run`). The noise it assumes is :mod:`fgsar.models.noise`'s, shared with the graph.
 """
 
