@@ -23,35 +23,18 @@ RECEIVERS = ("sgps", "dgps", "cpgps")
 SKIP = {"compute_time_s", "epoch_compute_time_s"}
 
 
-def _thinned(scenario, factor=5):
-    looks = tuple(dataclasses.replace(lk, count=(lk.count - 1) // factor + 1, interval_s=lk.interval_s * factor)
-                  for lk in scenario.sar.looks)
-    return dataclasses.replace(scenario, sar=dataclasses.replace(scenario.sar, looks=looks))
-
-
 def outputs(receiver):
     """{estimator/array: ndarray} for every estimator on one mission."""
+    from fgsar.estimators import estimate
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
-    try:
-        from fgsar.estimators import estimate
-    except ImportError:  # the layout before the single dispatch
-        estimate = None
-    scen = _thinned(load_scenario(REPO / "scenarios" / "u2_racetrack.toml")).truncated(DURATION_S)
+    scen = load_scenario(REPO / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(DURATION_S)
     mission, _, _ = simulate(scen, receiver, SEED)
-    if estimate is not None:
-        ests = {}
-        for name in ("ekf", "ekf-paper", "batch", "isam2", "fixed-lag"):
-            for e in estimate(mission, name):
-                ests[e.estimator + ("-smoothed" if e.smoothed and name == "isam2" else "")] = e
-    else:
-        from fgsar.estimators import ekf, graph
-
-        ests = {"ekf": ekf.run(mission), "ekf-paper": ekf.run(mission, ekf.paper_options(receiver)),
-                "batch": graph.batch(mission)}
-        ests["isam2"], ests["isam2-smoothed"] = graph.isam2(mission)
-        ests["fixed-lag"] = graph.fixed_lag(mission)
+    ests = {}
+    for name in ("ekf", "ekf-paper", "batch", "isam2", "fixed-lag"):
+        for e in estimate(mission, name):
+            ests[e.estimator + ("-smoothed" if e.smoothed and name == "isam2" else "")] = e
     out = {}
     for name, e in ests.items():
         for f in dataclasses.fields(e):

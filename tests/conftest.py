@@ -17,11 +17,7 @@ SUITE_SAR_THINNING = 5
 
 
 def thinned(scenario, factor=SUITE_SAR_THINNING):
-    import dataclasses
-
-    looks = tuple(dataclasses.replace(lk, count=(lk.count - 1) // factor + 1, interval_s=lk.interval_s * factor)
-                  for lk in scenario.sar.looks)
-    return dataclasses.replace(scenario, sar=dataclasses.replace(scenario.sar, looks=looks))
+    return scenario.sar_thinned(factor)
 
 
 @pytest.fixture(scope="session")

@@ -197,6 +197,15 @@ class Scenario:
         """The flight profile this scenario describes."""
         return FlightProfile(self.initial, self.segments)
 
+    def sar_thinned(self, factor: int) -> Scenario:
+        """The same scenario with every ``factor``-th sample of each SAR collection (the same
+        dwells and geometry, a rate divided by ``factor``)."""
+        import dataclasses
+
+        looks = tuple(dataclasses.replace(lk, count=(lk.count - 1) // factor + 1, interval_s=lk.interval_s * factor)
+                      for lk in self.sar.looks)
+        return dataclasses.replace(self, sar=dataclasses.replace(self.sar, looks=looks))
+
     def truncated(self, duration_s: float) -> Scenario:
         """The same scenario ending at ``duration_s`` (the cut must fall in a straight segment).
 

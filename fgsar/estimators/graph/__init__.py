@@ -54,6 +54,7 @@ marginal sweep and the Estimate), :mod:`.fixing` (LAMBDA feedback), :mod:`.batch
 :mod:`.online` (iSAM2, fixed-lag) and :mod:`.live` (:class:`OnlineEstimator`).
 """
 
+from fgsar.constants import C_MPS
 from fgsar.estimators.graph.batch import batch
 from fgsar.estimators.graph.builder import GraphBuilder, MissionGraph, build
 from fgsar.estimators.graph.covariance import marginals
@@ -61,7 +62,7 @@ from fgsar.estimators.graph.fixing import AmbiguityFixer, resolve_ambiguities
 from fgsar.estimators.graph.live import OnlineEstimator
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.online import fixed_lag, isam2
-from fgsar.estimators.graph.options import C_MPS, FIXED_LAG_HOLD_TAUS, ZERO_SIGMA, GraphOptions
+from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, ZERO_SIGMA, GraphOptions
 from fgsar.estimators.graph.solve import NO_INFORMATION_SIGMA_M, check_determined
 
 __all__ = [

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fgsar.constants import C_MPS  # noqa: F401  (re-exported for the builder's clock and baro units)
-
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
 #: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
 #: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
