@@ -18,6 +18,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from factors.linear import isotropic
 from fgsar.constants import C_MPS
 from fgsar.constants import WGS84_A_M as _A_M
 from fgsar.constants import WGS84_E2 as _E2
@@ -30,12 +31,13 @@ def centre_of_normal(lat_rad):
     return np.array([0.0, 0.0, -_E2 * n * s]), n
 
 
-def baro_factor(pose_key, baro_error_key_s, altitude_m, prior_lat_rad, sigma_m):
-    """Factor for ``altitude = h(pose) + c * baro_error_s`` (the IMU is the baro's location)."""
+def baro_factor(pose_key, baro_error_key_s, altitude_m, prior_lat_rad, sigma_m, huber_k=None):
+    """Factor for ``altitude = h(pose) + c * baro_error_s`` (the IMU is the baro's location);
+    Huber-robust beyond ``huber_k`` sigmas when given."""
     centre, n = centre_of_normal(prior_lat_rad)
     return gtsam.PseudorangeFactorArm(
         pose_key, baro_error_key_s, float(altitude_m + n), centre, np.zeros(3), 0.0,
-        gtsam.noiseModel.Isotropic.Sigma(1, sigma_m),
+        isotropic(sigma_m, huber_k),
     )
 
 

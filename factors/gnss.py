@@ -16,6 +16,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from factors.linear import isotropic
 from fgsar.constants import C_MPS
 
 #: Earth rate that GTSAM uses in its Sagnac term (WGS-84 value with more digits).
@@ -29,14 +30,7 @@ def sagnac_m(r_sv_e, r_rx_e):
     return GTSAM_OMEGA_IE_RPS / C_MPS * (r_sv_e[..., 0] * r_rx_e[..., 1] - r_sv_e[..., 1] * r_rx_e[..., 0])
 
 
-def noise(sigma_m, huber_k=None):
-    """Isotropic 1-D noise of ``sigma_m``, made robust (Huber, threshold ``huber_k`` sigmas)
-    when ``huber_k`` is given: quadratic inside ``k`` sigmas, linear beyond, so a pseudorange
-    outlier pulls with a bounded force instead of its full square."""
-    base = gtsam.noiseModel.Isotropic.Sigma(1, sigma_m)
-    if huber_k is None:
-        return base
-    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k)), base)
+noise = isotropic  # 1-D noise, Huber-robust when a threshold is given (factors.linear.isotropic)
 
 
 def pseudorange(pose_key, clock_key, range_bias_key, tropo_key, pseudorange_m, r_sv_e, lever_arm_b_m,

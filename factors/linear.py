@@ -75,6 +75,16 @@ def _jacobian(keys, mats, b):
 _UNIT1 = gtsam.noiseModel.Unit.Create(1)
 
 
+def isotropic(sigma, huber_k=None):
+    """Isotropic 1-D noise of ``sigma``, made robust (Huber, threshold ``huber_k`` sigmas)
+    when ``huber_k`` is given: quadratic inside ``k`` sigmas, linear beyond, so an outlier
+    pulls with a bounded force instead of its full square."""
+    base = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
+    if huber_k is None:
+        return base
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k)), base)
+
+
 def scalar_factor(terms, b, sigma, at):
     """``sum_i a_i x_i - b ~ N(0, sigma^2)`` on scalar variables, linearized at ``at``
     (the fast path of :func:`linear_factor` for the per-epoch chains: 4x fewer

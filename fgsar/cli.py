@@ -198,34 +198,38 @@ def _cmd_estimate(args) -> int:
 
     _check_paths({"mission": args.mission}, {"--out": args.out, "--smoothed-out": args.smoothed_out})
     mission = read_mission(args.mission)
+    if args.no_robust and (args.gate_sigma is not None or args.huber is not None):
+        raise FgsarError("--no-robust turns the gate and the Huber noise off; give it without --gate-sigma or --huber")
+    gate = None if args.no_robust else (5.0 if args.gate_sigma is None else args.gate_sigma)
+    huber = None if args.no_robust else (3.0 if args.huber is None else args.huber)
     if args.estimator in ("ekf", "ekf-paper"):
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities:
             raise FgsarError("--fix-ambiguities: the EKF keeps the paper's float ambiguities; use batch or isam2")
-        if args.huber:
+        if args.huber is not None:
             raise FgsarError("--huber: a graph option; the EKF rejects outliers with --gate-sigma")
         if args.estimator == "ekf-paper":
             if args.imu_bias_states:
                 raise FgsarError("--imu-bias-states: the paper's reduced-order filter has no IMU-bias states")
-            options = ekf.paper_options(mission.receiver, gate_sigma=args.gate_sigma,
+            options = ekf.paper_options(mission.receiver, gate_sigma=gate,
                                         height_constraint=args.height_constraint)
         else:
-            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=args.gate_sigma,
+            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=gate,
                                      height_constraint=args.height_constraint)
         (est,) = estimate(mission, args.estimator, options)
         outs = [(args.out, est)]
     else:
         from fgsar.estimators import graph
 
-        if args.imu_bias_states or args.gate_sigma:
-            raise FgsarError("--imu-bias-states and --gate-sigma are EKF options")
+        if args.imu_bias_states:
+            raise FgsarError("--imu-bias-states: an EKF option")
         if args.smoothed_out and args.estimator != "isam2":
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities and (mission.receiver != "cpgps" or args.estimator == "fixed-lag"):
             raise FgsarError(f"--fix-ambiguities: needs a cpgps Mission ({args.mission} is {mission.receiver}) "
                              "and the batch or isam2 estimator")
-        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, pseudorange_huber_k=args.huber,
+        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, huber_k=huber, gate_sigma=gate,
                                   height_constraint=args.height_constraint)
         update, bar = _progress(args.estimator)
         try:
@@ -242,6 +246,7 @@ def _cmd_estimate(args) -> int:
         f"{est.time_s.size} epochs in {est.compute_time_s:.1f} s -> {', '.join(str(p) for p, _ in outs)}"
     )
     for path, e in outs:
+        print(f"  {path}: {e.consistency_line()}")
         if e.ambiguity_fixed is not None:
             print(f"  {path}: ambiguities fixed at {int(e.ambiguity_fixed.sum())} of {e.time_s.size} epochs")
     return 0
@@ -362,9 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
     p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
-    p.add_argument("--gate-sigma", type=_positive_float, metavar="K", help="EKF: reject updates beyond a K-sigma chi-square gate")
+    p.add_argument("--gate-sigma", type=_positive_float, metavar="K",
+                   help="gross-error gate at K sigmas (default 5): the EKF's innovation gate, the graph's screen")
     p.add_argument("--huber", type=_positive_float, metavar="K",
-                   help="graph estimators: robust (Huber) pseudorange noise, threshold K sigmas (e.g. 3)")
+                   help="graph estimators: Huber noise on code and baro beyond K sigmas (default 3)")
+    p.add_argument("--no-robust", action="store_true",
+                   help="the Gaussian estimators of the paper: no gate, no Huber noise (not recommended on recorded data)")
     p.add_argument("--fix-ambiguities", action="store_true",
                    help="cpgps, batch or isam2: fix the integer ambiguities (LAMBDA, ratio test) and feed them back")
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")

@@ -2,11 +2,13 @@
 
 Statistical checks: seeds 1..RUNS (the tuning used seeds 1000-1011), RUNS = 24
 by default (environment FGSAR_EKF_RUNS; 48 until 2026-12-16, halved for the suite's
-five-minute budget: both pass at 24 and 48), the 1,200 s analysed window of the
-U-2 mission. Acceptance band for the ratio of the ensemble RMS error to the
+five-minute budget: both pass at 24 and 48), the first 700 s of the U-2 mission
+(both SAR collections, 375-435 s and 570-630 s, and 70 s after; the 1,200 s analysed window until
+2026-12-16, shortened for the same budget, a CHOICE: environment FGSAR_EKF_WINDOW_S
+restores it). Acceptance band for the ratio of the ensemble RMS error to the
 RMS filter sigma: [0.7, 1.4] per axis (issue 4). The navigation ratio pools 24 runs
-over 1,200 epochs (errors correlated over minutes: a few hundred independent
-samples, a sampling spread of about 5 %), so a filter whose sigma is off by 1.5x
+over 700 epochs (errors correlated over minutes: a few hundred independent
+samples, a sampling spread of about 6 %), so a filter whose sigma is off by 1.5x
 fails it; the target's, from one epoch per run, has a spread of about 14 %, and
 its NEES is held to the chi-square 95 % band for 24 x 3 degrees of freedom.
 """
@@ -23,7 +25,7 @@ from fgsar.estimators import ekf
 
 RUNS = int(os.environ.get("FGSAR_EKF_RUNS", "24"))
 RATIO_BAND = (0.7, 1.4)
-WINDOW_S = 1200.0
+WINDOW_S = float(os.environ.get("FGSAR_EKF_WINDOW_S", "700"))
 
 
 @pytest.fixture(scope="module")

@@ -110,26 +110,87 @@ def test_satellite_set_changes_keep_the_estimate_consistent(outage_runs):
 
 
 # ------------------------------------------------------------------ outliers
+GAUSSIAN_GRAPH = dataclasses.replace(graph.GraphOptions(), gate_sigma=None)  # the paper's: no screen
+
+
 def test_robust_noise_and_gating_hold_the_outlier_free_error():
     """dgps, seed 31, 300 s, 5 % of the rover pseudoranges with an extra N(0, 30 m) error (61
-    outliers). The gated EKF (5-sigma chi-square gate) and the Huber (3 sigma) graph estimators
-    stay within 2x of their outlier-free RMS position error; the plain Gaussian batch is hurt
-    more than the Huber one (so the outliers matter here)."""
+    outliers). With default options (the EKF's 5-sigma gate, the graph's 5-sigma screen) every
+    estimator stays within 2x of its outlier-free RMS position error (measured: EKF 1.60 / 1.47 m,
+    batch 0.78 / 0.94, iSAM2 1.46 / 1.47); the Gaussian batch of the paper (no screen) is hurt more
+    than the default one (1.98 m, so the outliers matter here)."""
     scen = load_scenario(U2).truncated(300.0)
     clean, truth0, _ = simulate(scen, "dgps", 31)
     dirty, truth1, _ = simulate(_with_gps(scen, pseudorange_outlier_probability=0.05), "dgps", 31)
     assert np.count_nonzero(truth1.gnss_outlier_m) > 30
-    gate = ekf.EkfOptions(gate_sigma=5.0)
-    huber = dataclasses.replace(graph.GraphOptions(), pseudorange_huber_k=3.0)
     runs = {
-        "ekf (gated)": lambda m: ekf.run(m, gate),
-        "batch (huber)": lambda m: graph.batch(m, huber, init=ekf.run(m, gate)),
-        "isam2 (huber)": lambda m: graph.isam2(m, huber)[0],
+        "ekf": lambda m: ekf.run(m),
+        "batch": lambda m: graph.batch(m, init=ekf.run(m)),
+        "isam2": lambda m: graph.isam2(m)[0],
     }
     for name, run in runs.items():
         assert _rms_m(run(dirty), truth1) <= 2.0 * _rms_m(run(clean), truth0), name
-    init = ekf.run(dirty, gate)
-    assert _rms_m(graph.batch(dirty, init=init), truth1) > _rms_m(graph.batch(dirty, huber, init=init), truth1)
+    init = ekf.run(dirty)
+    assert _rms_m(graph.batch(dirty, GAUSSIAN_GRAPH, init=init), truth1) > _rms_m(graph.batch(dirty, init=init), truth1)
+
+
+def _corrupt(mission, kind, k):
+    """One bad record at epoch k (the hostile-input probe's cases, issue 21)."""
+    import copy
+
+    m = copy.deepcopy(mission)
+    g = m.gnss
+    j = int(np.flatnonzero(g.sv_id[k] > 0)[0])
+    if kind == "pseudorange +1e6 m":
+        g.rover.pseudorange_m[k, j] += 1e6
+    elif kind == "satellite position sign-flipped":
+        g.rover.sv_position_e_m[k, j] *= -1.0
+    elif kind == "baro +5,000 m":
+        m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
+    return m
+
+
+GROSS = ["pseudorange +1e6 m", "satellite position sign-flipped", "baro +5,000 m"]
+
+
+@pytest.fixture(scope="module")
+def gross_runs():
+    """sgps, seed 41, 200 s: the clean run and one corrupt record at epoch 100 per case, every
+    estimator with default options."""
+    scen = load_scenario(U2).truncated(200.0)
+    mission, truth, _ = simulate(scen, "sgps", 41)
+
+    def run(m):
+        e = ekf.run(m)
+        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m)[0]}
+
+    return truth, run(mission), {kind: run(_corrupt(mission, kind, 100)) for kind in GROSS}
+
+
+@pytest.mark.xdist_group("faults-gross")  # shares the module fixture gross_runs
+@pytest.mark.parametrize("kind", GROSS)
+def test_one_gross_error_leaves_the_default_estimate_as_clean_and_is_flagged(gross_runs, kind):
+    """Issue 21's acceptance: with default options one corrupt record leaves every estimator's
+    RMS position error within 2x of the clean run's (seed 41; without the gate the same records
+    gave kilometres to thousands of kilometres, measured 2026-12-16), and the Estimate counts
+    the rejection (the clean run rejects nothing)."""
+    truth, clean, dirty = gross_runs
+    for name, est in dirty[kind].items():
+        assert clean[name].rejected_measurements == 0, name
+        assert _rms_m(est, truth) <= 2.0 * _rms_m(clean[name], truth), (name, kind)
+        assert est.rejected_measurements >= 1, (name, kind)
+
+
+@pytest.mark.xdist_group("faults-gross")
+def test_the_ekf_and_the_smoother_report_the_same_chi_square(gross_runs):
+    """The truth-free consistency figure: the EKF's sum of squared standardized innovations equals
+    the smoother's minimum cost (the prediction-error decomposition of a linear Gaussian model;
+    here within 2 %, the models' nonlinearity) over the same degrees of freedom."""
+    _, clean, _ = gross_runs
+    e, b = clean["ekf"], clean["batch"]
+    assert e.chi2_dof == b.chi2_dof > 0
+    assert abs(e.chi2_per_dof - b.chi2_per_dof) <= 0.02 * e.chi2_per_dof
+    assert clean["isam2"].chi2_dof == b.chi2_dof
 
 
 # ------------------------------------------------------------------ cycle slips

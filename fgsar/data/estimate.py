@@ -46,6 +46,13 @@ class Estimate:
     solver_iterations : int  linearizations of the whole graph (Gauss-Newton and Levenberg-Marquardt
         iterations, all relinearization rounds) that made a smoothed graph solution; 0 for the EKF
         and the online answers
+    rejected_measurements : int  measurements the robust screening left out (the EKF's innovation
+        gate: rows; the graph's gross-error screen: pseudoranges or code channels and baro samples)
+    chi2_per_dof, chi2_dof : float, int  the consistency figure that needs no truth: the EKF's
+        mean squared standardized innovation over its ``chi2_dof`` accepted innovations; a graph
+        solution's reduced chi-square, twice the graph error at the solution over its degrees of
+        freedom (factor rows less variables); near 1 for a consistent model (its chi-square band:
+        ``fgsar.data.estimate.chi2_band``); NaN and 0 where none was computed (fixed-lag)
     """
 
     estimator: str
@@ -68,6 +75,32 @@ class Estimate:
     ambiguity_fixed: np.ndarray | None = None
     ambiguity_dd_cycles: np.ndarray | None = None
     solver_iterations: int = 0
+    rejected_measurements: int = 0
+    chi2_per_dof: float = float("nan")
+    chi2_dof: int = 0
+
+    def consistency_line(self) -> str:
+        """One line for users: the truth-free consistency figure, its band and the rejections."""
+        if self.chi2_dof <= 0 or not np.isfinite(self.chi2_per_dof):
+            fig = "no consistency figure"
+        else:
+            lo, hi = chi2_band(self.chi2_dof)
+            if self.chi2_per_dof > hi:
+                verdict = "ABOVE its band: the data disagree with the noise models; do not trust the sigmas"
+            elif self.chi2_per_dof < lo:
+                verdict = "below its band: the noise models are conservative, the sigmas pessimistic"
+            else:
+                verdict = "inside its band: data and noise models agree"
+            fig = (f"chi2/dof {self.chi2_per_dof:.3f} over {self.chi2_dof} dof (95 % band {lo:.3f}-{hi:.3f}; "
+                   f"{verdict})")
+        return f"{fig}; {self.rejected_measurements} measurements rejected as gross errors"
+
+
+def chi2_band(dof, p=0.95):
+    """Central ``p`` interval of a chi-square variable over its degrees of freedom."""
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(0.5 * (1 - p), dof) / dof), float(chi2.ppf(0.5 * (1 + p), dof) / dof)
 
 
 def write_estimate(path, est: Estimate):

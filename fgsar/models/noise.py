@@ -200,6 +200,18 @@ def slipped_channels(d_m, threshold_m):
     return hit, d
 
 
+def gross_channels(residual_m, sigma_m, gate_sigma):
+    """The graph's gross-error screen of one epoch's code residuals against the predicted
+    trajectory (m, (c,)): less their median over the channels (the unknown receiver clock), a
+    channel beyond ``gate_sigma`` times its ``sigma_m`` (c,) (measurement, range error and
+    prediction together) is a gross error. Fewer than three channels: no majority, no test.
+    Returns (c,) bool."""
+    d = np.asarray(residual_m, float)
+    if d.size < 3:
+        return np.zeros(d.shape, bool)
+    return np.abs(d - np.median(d)) > gate_sigma * np.asarray(sigma_m, float)
+
+
 def sar_bias_prior_var(spec, rho_m, rhod_mps, full=True):
     """Prior variances of a collection's SAR bias variables (see :func:`sar_bias_rows`), (..., nb).
 

@@ -148,6 +148,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         L, R, s = self.L, self.R, self.spec
         m0 = self.missions[0]
         self.innov = []
+        self.rejected = np.zeros(R, dtype=np.int64)  # measurement rows excluded by the gate, per run
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -269,6 +270,9 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 compute_time_s=0.0,
                 epoch_compute_time_s=epoch_time / R,
                 state_count=L.n,
+                rejected_measurements=int(self.rejected[r]),
+                chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
+                chi2_dof=int(innov[r].size),
             )
             for r in range(R)
         ]

@@ -36,7 +36,11 @@ class EkfOptions:
     bias_noise_time_s: float = 40.0
     ambiguity_psd_m2ps: float = 1e-6
     dd_code: bool = True  # cpgps: also use double-difference pseudoranges (the paper uses carrier only)
-    gate_sigma: float | None = None  # e.g. 5.0: reject updates whose NIS exceeds the 5-sigma chi-square gate
+    #: Innovation gate (None: off): while an update's normalized innovation squared exceeds the
+    #: chi-square quantile of a ``gate_sigma`` normal deviate, its most likely outlier row is
+    #: excluded (``updates.Updates._update``). A CHOICE, the default since 2026-12-16 (robust by
+    #: default, issue 21): 5 sigmas, a false alarm per 1.7 million clean updates.
+    gate_sigma: float | None = 5.0
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.

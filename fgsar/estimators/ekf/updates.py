@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -10,6 +12,20 @@ from fgsar.models import earth, strapdown
 from fgsar.models.attitude import cross
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
+
+
+@lru_cache(maxsize=64)
+def _gate_table(gate_sigma, rows):
+    from scipy.stats import chi2, norm
+
+    p = 1.0 - 2.0 * norm.sf(gate_sigma)  # the two-sided probability of a gate_sigma normal deviate
+    return np.concatenate([[np.inf], chi2.ppf(p, df=np.arange(1, rows + 1))])
+
+
+def gate_thresholds(gate_sigma, rows):
+    """NIS gates for 0 .. ``rows`` degrees of freedom: the chi-square quantile with the
+    probability of a ``gate_sigma`` normal deviate (index 0: no rows left, never rejected)."""
+    return _gate_table(float(gate_sigma), int(rows))
 
 
 class Updates:
@@ -32,26 +48,57 @@ class Updates:
         return x, P
 
     def _update(self, x, P, y, H, Rm):
-        """Joseph-form update of all runs. y (R, k), H (R, k, n), Rm (R, k, k)."""
+        """Joseph-form update of all runs. y (R, k), H (R, k, n), Rm (R, k, k).
+
+        With ``gate_sigma`` (the default), rows are screened first: while a run's normalized
+        innovation squared (NIS) exceeds the chi-square gate for its remaining rows, the row with
+        the largest w-test statistic ``|(S^-1 y)_i| / sqrt((S^-1)_ii)`` (the most likely single
+        outlier, Baarda's test) is excluded (its row of ``H`` and ``y`` zeroed, its noise row
+        decoupled), so one bad pseudorange costs its own row, not the epoch's update.
+        """
+        keep = None
+        if self.opt.gate_sigma is not None:
+            y, H, Rm, keep = self._screen(P, y, H, Rm)
         S = H @ P @ np.swapaxes(H, -1, -2) + Rm
         Lc = np.linalg.cholesky(S)
         w = np.linalg.solve(Lc, y[..., None])[..., 0]  # whitened innovations
-        accept = np.ones(self.R, bool)
-        if self.opt.gate_sigma is not None:
-            from scipy.stats import chi2, norm
-
-            thr = chi2.ppf(1.0 - 2.0 * norm.sf(self.opt.gate_sigma), df=y.shape[1])
-            accept = np.sum(w**2, axis=1) <= thr
         PHt = P @ np.swapaxes(H, -1, -2)
         K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H' S^-1
-        K[~accept] = 0.0
         x = x + np.einsum("rnk,rk->rn", K, y)
         IKH = np.eye(self.L.n) - K @ H
         # P = (I - K H) P (I - K H)' + K R K'
         P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ Rm @ np.swapaxes(K, -1, -2)
         P = 0.5 * (P + np.swapaxes(P, -1, -2))
-        self.innov.append(np.where(accept[:, None], w, np.nan))
+        if keep is not None:
+            w = np.where(keep, w, np.nan)  # excluded rows: whitened to exactly 0, not innovations
+            self.rejected += np.count_nonzero(~keep, axis=1)
+        self.innov.append(w)
         return x, P
+
+    def _screen(self, P, y, H, Rm):
+        """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``
+        and the kept rows ``(R, k)``."""
+        R, k = y.shape
+        keep = np.ones((R, k), bool)
+        thr = gate_thresholds(self.opt.gate_sigma, k)
+        HPHt = H @ P @ np.swapaxes(H, -1, -2)
+        for _ in range(k):
+            S = HPHt + Rm
+            Sinv = np.linalg.inv(S)
+            a = np.einsum("rij,rj->ri", Sinv, y)
+            nis = np.einsum("ri,ri->r", y, a)
+            bad = nis > thr[np.count_nonzero(keep, axis=1)]
+            if not bad.any():
+                break
+            wtest = np.where(keep, np.abs(a) / np.sqrt(np.diagonal(Sinv, axis1=1, axis2=2)), -1.0)
+            worst = np.argmax(wtest, axis=1)
+            keep[np.flatnonzero(bad), worst[bad]] = False
+            y = np.where(keep, y, 0.0)
+            H = H * keep[:, :, None]
+            pair = keep[:, :, None] & keep[:, None, :]
+            Rm = np.where(pair, Rm, 0.0) + np.eye(k) * (~keep)[:, :, None]
+            HPHt = np.where(pair, HPHt, 0.0)
+        return y, H, Rm, keep
 
     def _feedback(self, nav, x):
         """Correct the strapdown with the estimated navigation errors and reset them."""

@@ -41,6 +41,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     est = _smoothed_estimate(mission, "batch", mg.graph, values, mg.n_epochs, options, time.perf_counter() - t0,
                              np.zeros(mg.n_epochs), tree)
     est.solver_iterations = iterations
+    est.rejected_measurements = len(b.rejected)
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est

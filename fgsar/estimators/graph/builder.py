@@ -98,6 +98,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.target_init = {} if target_init is None else dict(target_init)  # id -> initial value
         self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
         self._sar_seen = mission.sar.time_s.size
+        #: Measurements the gross-error screen left out (``GraphOptions.gate_sigma``):
+        #: (epoch, "baro" or "gnss", sample or channel index).
+        self.rejected = []
         # IMU noise.
         self.gyro_rw_psd = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
         self.acc_rw_psd = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
@@ -204,7 +207,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.values.insert(values)
 
     # -------------------------------------------------------------- epoch 0
-    def first(self, nav0: Nav):
+    def first(self, nav0: Nav, pred_sigma_m: float | None = None):
         if self._next != 0:
             raise RuntimeError("first() must be called once, before step()")
         s, m = self.s, self.m
@@ -256,7 +259,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             graph.add(linear.prior(K.D(0), [0.0], [np.sqrt(self.k_clk) * s.clock_drift0_sigma_mps / C_MPS], at))
             if rx.station_corrected:
                 graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
-        extra = self._measurements(0, nav0, graph, None)
+        if pred_sigma_m is None:  # the alignment's position uncertainty
+            pred_sigma_m = float(np.linalg.norm(m.alignment.position_sigma_m))
+        extra = self._measurements(0, nav0, graph, None, pred_sigma_m)
         if extra.size():
             vals.insert(extra)
         self.sar_local = []
@@ -265,7 +270,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return graph, vals
 
     def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None,
-             targets: dict | None = None):
+             targets: dict | None = None, pred_sigma_m: float | None = None):
+        """Epoch k's variables and factors. ``pred_sigma_m``: the 3-D position sigma (m) of the
+        guess ``nav_k`` (or of the prediction from ``nav_prev``), for the gross-error screen
+        (None: no screen this epoch)."""
         if k != self._next:
             raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
         s = self.s
@@ -313,7 +321,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                 graph.add(f)
             if rx.station_corrected:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
-        new_vals = self._measurements(k, nav_k, graph, slip_geometry)
+        new_vals = self._measurements(k, nav_k, graph, slip_geometry, pred_sigma_m)
         if new_vals.size():
             vals.insert(new_vals)
         self.sar_local = []
@@ -322,37 +330,50 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return graph, vals, nav_k
 
     # --------------------------------------------------------- measurements
-    def _measurements(self, k, nav_k: Nav, graph, slip_geometry):
-        """Baro, GNSS and SAR factors of epoch k; returns the values of variables they add."""
-        m, s = self.m, self.s
+    def _measurements(self, k, nav_k: Nav, graph, slip_geometry, pred_sigma_m=None):
+        """Baro and GNSS factors of epoch k; returns the values of variables they add.
+
+        ``pred_sigma_m`` (m, 3-D) is the guess's uncertainty for the gross-error screen (None,
+        or ``gate_sigma`` None: no screen)."""
+        m, s, opt = self.m, self.s, self.opt
         extra = gtsam.Values()
         lla = earth.ecef_to_geodetic(nav_k.r_e)
+        screen = opt.gate_sigma is not None and pred_sigma_m is not None and np.isfinite(pred_sigma_m)
         for j in self.baro_at.get(k, ()):
             alt = m.baro.altitude_m[j]
             dt = m.baro.time_s[j] - self.t[k]
             if dt != 0.0:  # move the sample to the keyframe with the guessed vertical speed
                 up = np.array([np.cos(lla[0]) * np.cos(lla[1]), np.cos(lla[0]) * np.sin(lla[1]), np.sin(lla[0])])
                 alt = alt - float(up @ nav_k.v_e) * dt
-            graph.add(fbaro.baro_factor(K.X(k), K.H(k), alt, lla[0], s.baro_noise_sigma_m))
+            if screen:  # against the guessed height and baro error (the error's own sigma: its budget)
+                resid = alt - lla[2] - C_MPS * self.values.atDouble(K.H(k))
+                sig = np.sqrt(s.baro_noise_sigma_m**2 + s.baro_gm_sigma_m**2 + pred_sigma_m**2)
+                if abs(resid) > opt.gate_sigma * sig:
+                    self.rejected.append((k, "baro", int(j)))
+                    continue
+            graph.add(fbaro.baro_factor(K.X(k), K.H(k), alt, lla[0], s.baro_noise_sigma_m, opt.huber_k))
         r_ant = nav_k.r_e + nav_k.C_eb @ s.gps_lever_arm_b_m
         if self.rx.carrier:
-            self._double_differences(k, r_ant, graph, extra, slip_geometry)
+            self._double_differences(k, r_ant, graph, extra, slip_geometry, pred_sigma_m if screen else None)
         else:
-            self._pseudoranges(k, r_ant, graph, extra)
+            self._pseudoranges(k, r_ant, graph, extra, pred_sigma_m if screen else None)
         return extra
 
     # ----------------------------------------------------------- whole graph
-    def build_all(self, guesses):
-        """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe."""
+    def build_all(self, guesses, sigmas=None):
+        """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe and
+        ``sigmas(k)``, the guess's 3-D position sigma (m) for the gross-error screen (None: no
+        screen)."""
         navs = [guesses(k) for k in range(self.n)]
+        sig = (lambda k: None) if sigmas is None else sigmas
         self.prepare(navs.__getitem__)
-        graph, _ = self.first(navs[0])
+        graph, _ = self.first(navs[0], sig(0))
         self.sar_index = list(self.sar_local)
         nav_prev = navs[0]
         self.imu_index = np.full(self.n, -1)
         for k in range(1, self.n):
             nav_k = navs[k]
-            g_k, _, _ = self.step(k, nav_prev, nav_k)
+            g_k, _, _ = self.step(k, nav_prev, nav_k, pred_sigma_m=sig(k))
             self.imu_index[k] = graph.size() + self.imu_local
             self.sar_index += [graph.size() + i for i in self.sar_local]
             graph.push_back(g_k)
@@ -383,5 +404,6 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
     # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
     b = GraphBuilder(mission, options, tinit, complete=True)
-    graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]))
+    graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
+                        lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))))
     return MissionGraph(graph, b.values, b.n, b)

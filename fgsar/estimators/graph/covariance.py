@@ -152,6 +152,16 @@ def _estimate(mission, name, smoothed, pos, vel, att, covs, tp, tc, elapsed, epo
     )
 
 
+def consistency(graph, values):
+    """``(chi2_per_dof, dof)`` of a graph solution: twice its error over the factor rows less
+    the variables' dimension (robust factors count their robust loss)."""
+    rows = sum(graph.at(i).dim() for i in range(graph.size()) if graph.exists(i))
+    dof = int(rows - values.dim())
+    if dof <= 0:
+        return float("nan"), 0
+    return float(2.0 * graph.error(values) / dof), dof
+
+
 def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch_times, tree=None):
     """Estimate from a converged whole-mission solution, with covariances from a QR
     (square-root) elimination of all its factors (``tree``, or one made here at ``values``),
@@ -174,5 +184,7 @@ def _smoothed_estimate(mission, name, graph, values, n, options, elapsed0, epoch
     tp = np.broadcast_to(np.array([values.atPoint3(K.T(int(t))) for t in tids]).reshape(len(tids), 3), (n, len(tids), 3))
     tc = np.broadcast_to(tc1, (n, len(tids), 3, 3))
     elapsed = elapsed0 + time.perf_counter() - t0
-    return _estimate(mission, name, 1, pos, vel, att, (Pp, Pv, Pa), tp.copy(), tc.copy(), elapsed, epoch_times,
-                     values.dim())
+    est = _estimate(mission, name, 1, pos, vel, att, (Pp, Pv, Pa), tp.copy(), tc.copy(), elapsed, epoch_times,
+                    values.dim())
+    est.chi2_per_dof, est.chi2_dof = consistency(graph, values)
+    return est

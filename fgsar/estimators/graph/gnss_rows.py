@@ -46,7 +46,18 @@ class GnssRows:
         epoch k (a satellite out of view for less than ``link_horizon_s``)."""
         return [key for kl, _j, _s2, key in self.sat_last.values() if self.t[k] - self.t[kl] <= self.link_horizon_s]
 
-    def _pseudoranges(self, k, r_ant, graph, extra):
+    def _screen(self, k, used, resid_m, sigma_m, pred_sigma_m):
+        """The channels of ``used`` that pass the gross-error screen (``noise.gross_channels``
+        with the prediction's sigma counted twice: a residual less the median holds the
+        position error's projection on two lines of sight); the others are recorded."""
+        if pred_sigma_m is None or used.size < 3:
+            return used
+        sig = np.sqrt(np.asarray(sigma_m) ** 2 + (2.0 * pred_sigma_m) ** 2)
+        bad = noise.gross_channels(resid_m, sig, self.opt.gate_sigma)
+        self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
+        return used[~bad]
+
+    def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None):
         s, g, opt = self.s, self.m.gnss, self.opt
         rx = self.rx
         nz = self.gnss_noise(k, r_ant)
@@ -54,6 +65,13 @@ class GnssRows:
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
         sig2 = nz.range_error_var_m2[0]
+        if pred_sigma_m is not None and used.size >= 3:
+            pr = g.rover.pseudorange_m[k, used]
+            if rx.station_corrected:
+                pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
+                                          g.base_position_e_m)
+            resid = pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)
+            used = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).
@@ -81,10 +99,10 @@ class GnssRows:
                 self._range_error_link(k, j, K.R, sig2[j], graph, at)
             trop_key = K.W(k) if rx.station_corrected else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
-                                        opt.pseudorange_huber_k))
+                                        opt.huber_k))
         self.prev_ids = ids.copy()
 
-    def _double_differences(self, k, r_ant, graph, extra, slip_geometry):
+    def _double_differences(self, k, r_ant, graph, extra, slip_geometry, pred_sigma_m=None):
         """cpgps: double differences with the EKF's atmosphere model.
 
         Per channel, the single-difference ionosphere ``I(k, j)`` (m; Gauss-Markov with
@@ -114,6 +132,16 @@ class GnssRows:
         tie_m = 1e-4
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
+        if pred_sigma_m is not None and used.size >= 3:  # the single-difference code residuals
+            sd_pr = g.rover.pseudorange_m[k, used] - g.base.pseudorange_m[k, used]
+            sd_rng = (np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)
+                      - np.linalg.norm(g.base.sv_position_e_m[k, used] - base, axis=-1))
+            keep = self._screen(k, used, sd_pr - sd_rng, np.sqrt(sig_code**2 + nz.range_error_var_m2[0, used]),
+                                pred_sigma_m)
+            if keep.size < used.size:  # a screened channel is untracked this epoch (its arc restarts)
+                ids = ids.copy()
+                ids[np.setdiff1d(used, keep)] = 0
+                used = keep
         atm = opt.range_bias_states
         new_arcs = []
         slipped = self._cycle_slips(k, r_ant, ids, slip_geometry)
@@ -203,7 +231,7 @@ class GnssRows:
                     bias_j = K.G(k, j) if atm else K.Z(k)
                     graph.add(fgnss.dd_pseudorange_biased(K.X(k), K.G(k, ref), bias_j, *code, *args,
                                                           s.gps_lever_arm_b_m, sig_code, r_ant,
-                                                          opt.pseudorange_huber_k))
+                                                          opt.huber_k))
         self.prev_ids = ids.copy()
 
     def _cycle_slips(self, k, r_ant, ids, slip_geometry):

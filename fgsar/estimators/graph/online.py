@@ -53,6 +53,7 @@ class _Tracker:
         self.imu_index = {}
         self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
         self.last_target = None
+        self.pred_sigma_m = None  # the last epoch's 3-D position sigma (m): the next prediction's, for the screen
         self.fixer = None
         if options.fix_ambiguities and builder.rx.carrier and not fixed_lag:
             self.fixer = AmbiguityFixer(options)
@@ -69,7 +70,7 @@ class _Tracker:
             targets = None
             if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
                 targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
-            graph, vals, _ = b.step(k, self.nav, None, bias, targets)
+            graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m)
         try:
             if self.fixed_lag:
                 # Variables that live on (target, SAR biases, the bias segment, the
@@ -108,6 +109,7 @@ class _Tracker:
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
         cov = solver.marginalCovariance(K.X(k))
+        self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
         out = {
             "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
             "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
@@ -218,6 +220,7 @@ def _online(mission, options, fixed_lag, progress=None):
     if tr.fixer is not None:
         online.ambiguity_fixed = np.array([sn["ambiguity_fixed"] for sn in snaps], dtype=bool)
         online.ambiguity_dd_cycles = stack("ambiguity_dd_cycles")
+    online.rejected_measurements = len(b.rejected)
     if fixed_lag:
         return online, None
     # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
@@ -255,6 +258,8 @@ def _online(mission, options, fixed_lag, progress=None):
     smoothed = _smoothed_estimate(mission, "isam2", graph, values, n, options, elapsed + time.perf_counter() - t0,
                                   times, tree)
     smoothed.solver_iterations = iterations
+    smoothed.rejected_measurements = len(b.rejected)
+    online.chi2_per_dof, online.chi2_dof = smoothed.chi2_per_dof, smoothed.chi2_dof  # the same data, at the end
     if flags is not None:
         smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return online, smoothed

@@ -90,10 +90,22 @@ class GraphOptions:
     #: difference is still float (a CHOICE: 10 s; each attempt costs a joint marginal of
     #: the tracked arcs' ambiguities).
     fix_every: int = 10
-    #: Robust pseudorange noise: Huber with this threshold in sigmas, or None for the Gaussian
-    #: model of the paper (a CHOICE when used: 3 sigmas leaves the Gaussian core untouched and
-    #: bounds what a pseudorange outlier can pull).
-    pseudorange_huber_k: float | None = None
+    #: Robust noise of the code measurements (pseudoranges, double-difference code) and the baro:
+    #: Huber with this threshold in sigmas (e.g. 3: bounds what a moderate outlier can pull), or
+    #: None, the Gaussian model of the paper and the default. Not on by default (measured
+    #: 2026-12-16, iSAM2 online, sgps 600 s, tuning seeds 1001-1004, RMS position error without /
+    #: with k = 3: 2.83 / 2.97, 6.31 / 8.52, 3.41 / 4.22, 5.15 / 5.02 m; k = 5 alike): GTSAM
+    #: weighs a robust factor at its linearization point, where a new epoch's clock variable
+    #: starts at zero, so clean pseudoranges are down-weighted until relinearized. Gross errors
+    #: are the screen's (``gate_sigma``), on by default.
+    huber_k: float | None = None
+    #: Gross-error screen before the factors are made (None: off): a pseudorange whose residual
+    #: against the predicted trajectory, less the epoch's median (the clock), exceeds this many
+    #: sigmas of measurement, range error and prediction (``fgsar.models.noise.gross_channels``),
+    #: or a baro sample likewise against the predicted height, is left out and counted in the
+    #: Estimate's ``rejected_measurements``. The prediction's sigma: the initial estimate's
+    #: position sigma (batch) or the previous epoch's (online). A CHOICE: 5 sigmas, the EKF's gate.
+    gate_sigma: float | None = 5.0
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
