@@ -287,6 +287,56 @@ def _run_study(study, workers, dask):
     return done, failed
 
 
+def _cmd_compare(args) -> int:
+    from fgsar.data.mission import read_mission, read_truth
+    from fgsar.estimators import estimate
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise FgsarError(f"--out {args.out}: is a file; expected a directory (compare.html and figures/ go in it)")
+    written = [out / "compare.html"] + [out / "figures" / f"{n}.png" for n in ("trajectory", "targets", "nis", "compute")]
+    for in_name, in_path in (("mission", args.mission), ("--truth", args.truth)):
+        if in_path and any(_same_file(w, in_path) for w in written):
+            raise FgsarError(f"--out {args.out}: would overwrite the input {in_name} {in_path}; choose another directory")
+    if not out.exists():
+        parent = out.parent if str(out.parent) else Path(".")
+        if not parent.is_dir() or not os.access(parent, os.W_OK):
+            raise FgsarError(f"--out {args.out}: folder {parent} does not exist or is not writable")
+    mission = read_mission(args.mission)
+    truth = None
+    if args.truth:
+        truth = read_truth(args.truth)
+        t, tt = mission.gnss.time_s, truth.nav_time_s
+        idx = np.clip(np.searchsorted(tt, t - 1e-9), 0, tt.size - 1)
+        if np.any(np.abs(tt[idx] - t) > 1e-6):
+            raise FgsarError(f"{args.truth}: /nav_time_s does not hold the mission's GNSS epochs; expected the Truth "
+                             f"written with {args.mission}")
+        missing = sorted(set(int(x) for x in mission.targets.target_id) - set(int(x) for x in truth.target_id))
+        if missing:
+            raise FgsarError(f"{args.truth}: /target_id lacks target(s) {missing} of {args.mission}")
+    ests = {}
+    for name in args.estimators:
+        options = None  # the defaults (robust)
+        if args.no_robust and name == "ekf-paper":
+            from fgsar.estimators import ekf
+
+            options = ekf.paper_options(mission.receiver, gate_sigma=None)
+        elif args.no_robust:
+            from fgsar.estimators import options_type
+
+            options = options_type(name)(gate_sigma=None)
+        got = estimate(mission, name, options)
+        for e in got:
+            label = name + ("-smoothed" if e.smoothed and len(got) > 1 else "")
+            ests[label] = e
+            print(f"  {label}: {e.compute_time_s:.1f} s; {e.consistency_line()}")
+    from analysis.compare import write_compare
+
+    path = write_compare(out, str(args.mission), mission, ests, truth)
+    print(f"compare: {path}")
+    return 0
+
+
 def _cmd_study(args) -> int:
     from fgsar.study import montecarlo
 
@@ -379,6 +429,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_estimate)
 
     from fgsar.study.montecarlo import ESTIMATORS, RECEIVERS
+
+    p = sub.add_parser("compare", help="run several estimators on one Mission and write their comparison page")
+    p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
+    p.add_argument("--truth", metavar="TRUTH.h5", help="the mission's Truth file (simulated): adds errors and NEES")
+    p.add_argument("--estimators", type=lambda s: _names(s, estimators.ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
+                   metavar="LIST", help=f"comma-separated, the first the reference (default ekf,batch,isam2; of {','.join(estimators.ESTIMATORS)})")
+    p.add_argument("--no-robust", action="store_true", help="the paper's Gaussian estimators: no gross-error gate")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory: compare.html and figures/")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("study", help="Monte Carlo study: receivers x estimators x runs, stored per run, and its report")
     p.add_argument("scenario", help="scenario TOML file")
