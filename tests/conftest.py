@@ -75,3 +75,21 @@ def pytest_configure(config):
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(1)
+
+
+#: The groups whose shared fixtures cost the most (measured 2026-12-16, 2 cores: graph results
+#: 80 s, outages 58 s, RTK ambiguities 28 s, each EKF Monte Carlo 25 s, gross errors 23 s), in
+#: that order: scheduled first, so that the two workers share the long fixtures and the short
+#: tests fill the end (longest first; in collection order the graph results came last). A CHOICE:
+#: its effect on the suite's wall time was within this machine's run-to-run noise (+-5 %).
+HEAVY_GROUPS = ("graph-results", "faults-outage", "ambiguity-rtk", "ekf-mc-sgps", "ekf-mc-dgps", "ekf-mc-cpgps",
+                "faults-gross")
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        mark = item.get_closest_marker("xdist_group")
+        group = (mark.args[0] if mark.args else mark.kwargs.get("name")) if mark else None
+        return HEAVY_GROUPS.index(group) if group in HEAVY_GROUPS else len(HEAVY_GROUPS)
+
+    items.sort(key=rank)  # stable: the collection order within a rank

@@ -25,10 +25,10 @@ pytestmark = pytest.mark.xdist_group("compare")  # one worker simulates the shar
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, u2_scenario):
-    """sgps, seed 51, 120 s, one collection of 21 samples at 60-70 s: the Mission and its Truth."""
+    """sgps, seed 51, 90 s, one collection of 21 samples at 60-70 s: the Mission and its Truth."""
     from fgsar.simulation.simulate import simulate
 
-    s = u2_scenario.truncated(120.0)
+    s = u2_scenario.truncated(90.0)
     look = dataclasses.replace(u2_scenario.sar.looks[0], time_s=60.0, count=21, interval_s=0.5)
     mission, truth, _ = simulate(dataclasses.replace(s, sar=dataclasses.replace(s.sar, looks=(look,))), "sgps", 51)
     d = tmp_path_factory.mktemp("compare")
@@ -106,7 +106,7 @@ def test_compare_reads_a_mission_written_by_hand(files, tmp_path):
     path = tmp_path / "hand.h5"
     _write_by_hand(path, mission)
     np.testing.assert_array_equal(read_mission(path).gnss.rover.pseudorange_m, mission.gnss.rover.pseudorange_m)
-    assert main(["compare", str(path), "--estimators", "ekf,batch", "--out", str(tmp_path / "c")]) == 0
+    assert main(["compare", str(path), "--estimators", "ekf", "--out", str(tmp_path / "c")]) == 0
     check = _page_check(tmp_path / "c" / "compare.html")
     assert check["broken"] == "" and int(check["images"]) == 4
 

@@ -17,11 +17,18 @@ from fgsar.estimators import ekf, graph
 from fgsar.scenario import load_scenario
 from fgsar.simulation.simulate import simulate
 
-from .conftest import SCENARIOS, thinned
+from .conftest import SCENARIOS
 from .test_ambiguity import _correct
 
 U2 = SCENARIOS / "u2_racetrack.toml"
-MISSION_S = 700.0
+MISSION_S = 600.0
+
+
+def _outage_scenario():
+    """The outage tests' U-2 mission: 600 s without the SAR collections (they play no part in an
+    outage; a CHOICE for the suite's time: 700 s with them until 2026-12-16)."""
+    scen = load_scenario(U2).truncated(MISSION_S)
+    return dataclasses.replace(scen, sar=dataclasses.replace(scen.sar, looks=()))
 
 
 def _with_gps(scen, **changes):
@@ -55,10 +62,10 @@ def test_outages_are_read_from_the_scenario_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def outage_runs():
-    """sgps, seed 31, 700 s: no outage, a 60 s outage from 300 s, a 300 s outage from 200 s."""
-    scen = thinned(load_scenario(U2)).truncated(MISSION_S)  # the suite's 2 Hz collections
+    """sgps, seed 31, 600 s: no outage, a 60 s outage from 300 s, a 300 s outage from 150 s."""
+    scen = _outage_scenario()
     out = {}
-    for label, outages in (("none", ()), ("60", ((300.0, 60.0),)), ("300", ((200.0, 300.0),))):
+    for label, outages in (("none", ()), ("60", ((300.0, 60.0),)), ("300", ((150.0, 300.0),))):
         mission, truth, _ = simulate(_with_gps(scen, outages=outages), "sgps", 31)
         ests = {"ekf": ekf.run(mission)}
         ests["batch"] = graph.batch(mission, init=ests["ekf"])
@@ -97,7 +104,7 @@ def test_satellite_set_changes_keep_the_estimate_consistent(outage_runs):
     """Seed 31, no outage: within 10 s of each change of the tracked set (satellites setting and
     rising), every estimator's position error is inside 3 sigma per axis at 99 % of the epochs."""
     _, truth, ests = outage_runs["none"]
-    mission_ids = simulate(thinned(load_scenario(U2)).truncated(MISSION_S), "sgps", 31)[0].gnss.sv_id
+    mission_ids = simulate(_outage_scenario(), "sgps", 31)[0].gnss.sv_id
     changes = np.flatnonzero(np.any(mission_ids[1:] != mission_ids[:-1], axis=1)) + 1
     assert changes.size >= 1
     for name, est in ests.items():
@@ -114,12 +121,12 @@ GAUSSIAN_GRAPH = dataclasses.replace(graph.GraphOptions(), gate_sigma=None)  # t
 
 
 def test_robust_noise_and_gating_hold_the_outlier_free_error():
-    """dgps, seed 31, 300 s, 5 % of the rover pseudoranges with an extra N(0, 30 m) error (61
-    outliers). With default options (the EKF's 5-sigma gate, the graph's 5-sigma screen) every
-    estimator stays within 2x of its outlier-free RMS position error (measured: EKF 1.60 / 1.47 m,
-    batch 0.78 / 0.94, iSAM2 1.46 / 1.47); the Gaussian batch of the paper (no screen) is hurt more
-    than the default one (1.98 m, so the outliers matter here)."""
-    scen = load_scenario(U2).truncated(300.0)
+    """dgps, seed 31, 200 s (300 s until 2026-12-16, shortened for the suite's time), 5 % of the
+    rover pseudoranges with an extra N(0, 30 m) error (over 30 outliers). With default options (the EKF's 5-sigma gate, the graph's 5-sigma screen) every
+    estimator stays within 2x of its outlier-free RMS position error (measured: EKF 1.62 / 1.54 m,
+    batch 0.94 / 0.90, iSAM2 1.76 / 1.54); the Gaussian batch of the paper (no screen) is hurt more
+    than the default one (3.81 m, so the outliers matter here)."""
+    scen = load_scenario(U2).truncated(200.0)
     clean, truth0, _ = simulate(scen, "dgps", 31)
     dirty, truth1, _ = simulate(_with_gps(scen, pseudorange_outlier_probability=0.05), "dgps", 31)
     assert np.count_nonzero(truth1.gnss_outlier_m) > 30

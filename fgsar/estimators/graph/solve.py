@@ -47,6 +47,13 @@ def _unconstrained_message(err):
     hint = hints.get(name[:1], "add a measurement or prior that involves it")
     return f"graph: the system is not determined near variable {name or '?'}: {hint}"
 
+#: Relative rise of the graph error that a Gauss-Newton step may show at convergence (rounding).
+#: A CHOICE from a measurement (2026-12-16, cpgps 300 s, the iSAM2 smoothed solve): the converged
+#: step rose the error by 2.8e-8 relative (the 0.1 mm tie factors), which at the earlier 1e-8
+#: sent the solve to Levenberg-Marquardt for 1.2 s; 1e-6 of an error of 1,000 is 1e-3 in cost.
+ROUNDING_REL = 1e-6
+
+
 def _gauss_newton(graph, values, max_iterations, ordering=None):
     """Gauss-Newton on the whole graph with multifrontal QR.
 
@@ -57,7 +64,8 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
     error decrease below 1e-8, Levenberg-Marquardt's tolerance here (measured at 1,200 s: both
     take 3 iterations from the EKF's trajectory and agree to 4 um; the time is the QR
     elimination, so undamped steps cost the same, and the last elimination serves the
-    covariances).
+    covariances). A step that raises the error by less than ``ROUNDING_REL`` counts as converged
+    to rounding, not as a failed step.
     """
     if ordering is None:
         ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
@@ -67,7 +75,7 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
         tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
         new = values.retract(tree.optimize())
         new_err = graph.error(new)
-        if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
+        if not np.isfinite(new_err) or new_err > err * (1.0 + ROUNDING_REL):
             return values, None, it
         if new_err >= err:  # converged to rounding: ``tree`` is linearized at ``values`` itself
             return values, tree, it
