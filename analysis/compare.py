@@ -19,12 +19,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from analysis.metrics import nees, run_errors  # noqa: E402
-from analysis.report import CHI2_2DOF_95, PAGE_CHECK, _ellipse, _save_png, _time_axes  # noqa: E402
+from analysis.report import CHI2_2DOF_95, _ellipse, _save_png, _time_axes, render  # noqa: E402
 from fgsar.data.estimate import chi2_band  # noqa: E402
 from fgsar.models import earth  # noqa: E402
 
 M_PER_FT = 0.3048  # international foot (the paper's tables are in feet)
-TEMPLATES = Path(__file__).parent / "templates"
 NIS_WINDOW = 100  # standardized innovations per point of the NIS figure (a CHOICE: about 20 s of sgps updates)
 
 
@@ -178,8 +177,13 @@ def _row(name, est, truth):
 def write_compare(out_dir, mission_label, mission, ests, truth=None):
     """Write ``compare.html`` and its figures into ``out_dir`` (created); ``ests`` maps a name
     to an Estimate of ``mission``, the first the reference. Returns the page's path."""
-    from jinja2 import Environment, FileSystemLoader, select_autoescape
+    from fgsar.data.io import output_set
 
+    with output_set():  # the page and its figures together, or nothing
+        return _write_compare(out_dir, mission_label, mission, ests, truth)
+
+
+def _write_compare(out_dir, mission_label, mission, ests, truth):
     from fgsar.data.io import atomic_path
 
     out = Path(out_dir)
@@ -190,12 +194,11 @@ def write_compare(out_dir, mission_label, mission, ests, truth=None):
     rows = [_row(n, e, truth) for n, e in ests.items()]
     flagged = [r["name"] for r in rows if r["rejected"]]
     above = [n for n, e in ests.items() if e.chi2_dof > 0 and e.chi2_per_dof > chi2_band(e.chi2_dof)[1]]
-    env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(["html", "j2"]))
-    page = env.get_template("compare.html.j2").render(
-        mission=mission_label, receiver=mission.receiver, epochs=mission.gnss.time_s.size,
+    page = render(
+        "compare.html.j2", title=f"fgsar compare: {mission_label}, {len(rows)} estimators", mission=mission_label, receiver=mission.receiver, epochs=mission.gnss.time_s.size,
         duration_s=float(mission.gnss.time_s[-1] - mission.gnss.time_s[0]), reference=next(iter(ests)),
         truth=truth is not None, rows=rows, flagged=flagged, above=above,
-        figures=[(title, path.relative_to(out).as_posix()) for title, path in figs], page_check=PAGE_CHECK,
+        figures=[(title, path.relative_to(out).as_posix()) for title, path in figs],
     )
     path = out / "compare.html"
     with atomic_path(path) as tmp:

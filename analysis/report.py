@@ -10,7 +10,6 @@ with the two-sided 95 % chi-square band for the run count.
 from __future__ import annotations
 
 import csv
-import html
 import json
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from analysis.paper_tables import (  # noqa: E402
     aircraft_table,
     targeting_table,
 )
+from analysis.verdict import verdict  # noqa: E402
 from fgsar.data.io import atomic_path  # noqa: E402
 from fgsar.study.montecarlo import load_study  # noqa: E402
 
@@ -95,12 +95,12 @@ def summarize(out_dir):
             pc = np.stack([r.position_cov_n_m2[sample] for r in errs])
             row["position_nees"] = float(nees(pe, pc).mean()) if np.all(np.isfinite(pc)) else float("nan")
             row["nees_band"] = nees_band(n_runs, 3)
-            row["compute_time_s"] = float(np.median([res[name]["compute_time_s"] for res, _ in items]))
-            ept = np.concatenate([res[name]["epoch_compute_time_s"] for res, _ in items])
+            row["compute_time_s"] = float(np.median([res[name]["compute_time_s"] for res, _ in items if name in res]))
+            ept = np.concatenate([res[name]["epoch_compute_time_s"] for res, _ in items if name in res])
             row["epoch_ms_median"] = float(np.median(ept) * 1e3) if ept.size and ept.any() else float("nan")
             row["epoch_ms_p99"] = float(np.percentile(ept, 99) * 1e3) if ept.size and ept.any() else float("nan")
             row["state_count"] = int(items[0][0][name]["state_count"])
-            fixed = [res[name]["ambiguity_fixed"] for res, _ in items if "ambiguity_fixed" in res[name]]
+            fixed = [res[name]["ambiguity_fixed"] for res, _ in items if name in res and "ambiguity_fixed" in res[name]]
             if fixed:
                 row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
@@ -160,6 +160,21 @@ def _f(x, fmt="{:.2f}"):
 
 
 PAPER_FILTER_STATES = {"sgps": 18, "dgps": 18, "cpgps": 20}  # paper.md
+def _verdict_table(records):
+    body = []
+    for x in records:
+        body.append([x["receiver"], x["estimator"], x["against"], str(x["runs"]), _ratio(x["aircraft"]),
+                     x["aircraft_verdict"], _ratio(x["target_set1"]), _ratio(x["target_set2"]), x["target_verdict"],
+                     f"{x['rms_position_ft']:.2f} / {x['rms_position_ft_against']:.2f}",
+                     _f(x["paper_rms_position_ft"]), _f(x["improvement_pct_against"], "{:.1f}"),
+                     _f(x["paper_improvement_pct"], "{:.1f}")])
+    return ("Each graph estimator against each EKF on the same runs: RMS error over the EKF's with "
+            "the paired 95 % bootstrap interval (below 1: the graph is better; an interval that holds 1 is a tie); "
+            "aircraft 3-D position over the window, 3-D target after each SAR set (a smoother's one answer after "
+            "the last); the paper's figures beside ours (feet)",
+            ["receiver", "graph", "against", "runs", "aircraft RMS ratio", "aircraft", "target ratio, set 1",
+             "target ratio, set 2", "target", "RMS position ft (graph / EKF)", "paper EKF RMS position ft",
+             "EKF target improvement set 1 to 2 (%)", "paper improvement (%)"], body)
 
 
 def _state_table(rows):
@@ -170,7 +185,7 @@ def _state_table(rows):
         ours = truth_state_counts(receiver)
         paper = PAPER_TRUTH_STATES.get(receiver, (None,) * 4)
         n_ekf = ests["ekf"]["state_count"] if "ekf" in ests else None
-        graph = next((r["state_count"] for n, r in ests.items() if n != "ekf"), None)
+        graph = next((r["state_count"] for n, r in ests.items() if not n.startswith("ekf")), None)
         body.append([receiver, f"{ours[3]} ({ours[0]} / {ours[1]} / {ours[2]})",
                      f"{paper[3]} ({paper[0]} / {paper[1]} / {paper[2]})" if paper[3] else "—",
                      str(PAPER_FILTER_STATES.get(receiver, "—")), str(n_ekf) if n_ekf is not None else "—",
@@ -213,11 +228,8 @@ def _tables(rows):
             cons.append([receiver, name, str(r["runs"]), _f(r["position_nees"]), _f(r.get("target_nees")),
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
                          _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
-    paired = [[receiver, name, base, str(r[key]["runs"]), _ratio(r[key].get("position")),
-               _ratio(r[key].get("target_set1")), _ratio(r[key].get("target_set2"))]
-              for receiver, ests in rows.items() for name, r in ests.items()
-              for key, base in (("paired", "ekf"), ("paired_paper", "ekf-paper")) if key in r]
-    tables = [
+    return [
+        _verdict_table(verdict(rows)[0]),
         _state_table(rows),
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
          ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
@@ -231,16 +243,6 @@ def _tables(rows):
          ["receiver", "estimator", "runs", "position NEES", "target NEES", "95 % band", "run (s)", "epoch median (ms)",
           "epoch p99 (ms)", "states"], cons),
     ]
-    if paired:  # a study with the EKF and another estimator
-        tables.append((
-            "Paired with the EKFs on the same runs (ekf: full order; ekf-paper: the paper's reduced-order filter): "
-            "RMS error over the EKF's, with the 95 % paired bootstrap "
-            "interval (an interval that holds 1 is a tie on these runs); aircraft 3-D position over the window, "
-            "3-D target after each SAR set",
-            ["receiver", "estimator", "against", "runs", "aircraft position", "target after set 1", "target after set 2"],
-            paired,
-        ))
-    return tables
 
 
 def _save_png(fig, path, **kw):
@@ -390,8 +392,8 @@ def _figures(runs, fig_dir, scenario_path=None):
         fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
         for name in names:
             t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["position_n_m"] for res, _ in items])
-            s = np.stack([res[name]["position_sigma_m"] for res, _ in items])
+            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res])
+            s = np.stack([res[name]["position_sigma_m"] for res, _ in items if name in res])
             for i, ax in enumerate(axes):
                 (line,) = ax.plot(t, np.sqrt(np.mean(e[:, :, i] ** 2, axis=0)), lw=1.0, label=f"{name} RMS error")
                 ax.plot(t, np.sqrt(np.mean(s[:, :, i] ** 2, axis=0)), lw=0.8, ls="--", color=line.get_color(),
@@ -409,7 +411,7 @@ def _figures(runs, fig_dir, scenario_path=None):
         fig, ax = plt.subplots(figsize=(9, 3.5))
         for name in names:
             t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["target_n_m"][:, 0] for res, _ in items if res[name]["target_n_m"].shape[1]])
+            e = np.stack([res[name]["target_n_m"][:, 0] for res, _ in items if name in res and res[name]["target_n_m"].shape[1]])
             if e.size:
                 ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, label=name)
         for lk in items[0][1]["look_times_s"]:
@@ -422,10 +424,11 @@ def _figures(runs, fig_dir, scenario_path=None):
         fig, ax = plt.subplots(figsize=(9, 3.5))
         for name in names:
             t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["position_n_m"] for res, _ in items])
-            c = np.stack([res[name]["position_cov_n_m2"] for res, _ in items])
+            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res])
+            c = np.stack([res[name]["position_cov_n_m2"] for res, _ in items if name in res])
             if np.all(np.isfinite(c)):
-                ax.plot(t, nees(e, c).mean(axis=0), lw=0.8, label=name)
+                runs_of = "" if e.shape[0] == len(items) else f" ({e.shape[0]} runs: its own band is wider)"
+                ax.plot(t, nees(e, c).mean(axis=0), lw=0.8, label=name + runs_of)
         lo, hi = nees_band(len(items), 3)
         ax.axhspan(lo, hi, color="0.85", label="95 % band")
         ax.set_yscale("log")
@@ -462,8 +465,31 @@ window.addEventListener("load", function () {
 </script>"""
 
 
+def _jsonable(x):
+    if isinstance(x, np.ndarray | np.generic | tuple):
+        return np.asarray(x).tolist()
+    raise TypeError(type(x))
+
+
+def render(template, **context):
+    """A page from ``analysis/templates`` (Jinja2, autoescaped; the page check is its own block)."""
+    from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+    env = Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
+                      autoescape=select_autoescape(["html", "j2"]))
+    return env.get_template(template).render(page_check=PAGE_CHECK, **context)
+
+
 def write_report(out_dir):
-    """Write report.html, tables.md, tables CSV and figures into ``out_dir``; returns (path, headline)."""
+    """Write report.html, tables.md, tables CSV and figures into ``out_dir``; returns (path, headline).
+    All of them or none (``fgsar.data.io.output_set``)."""
+    from fgsar.data.io import output_set
+
+    with output_set():
+        return _write_report(out_dir)
+
+
+def _write_report(out_dir):
     out = Path(out_dir)
     rows, meta, runs, failures = summarize(out)
     tables = _tables(rows)
@@ -486,49 +512,28 @@ def write_report(out_dir):
                 w = csv.writer(fh)
                 w.writerow(header)
                 w.writerows(body)
-    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>fgsar study report</title>",
-             "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse;"
-             "margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:13px}th{background:#eee}"
-             "img{max-width:100%}</style></head><body>",
-             f"<h1>fgsar: factor graph vs EKF, {html.escape(meta['scenario'])}</h1>"]
-    for title, header, body in tables:
-        parts.append(f"<h2>{html.escape(title)}</h2>")
-        if not body:  # e.g. no SAR look inside the missions: say so instead of an empty table
-            parts.append("<p><em>No rows for this study (for the target tables: no SAR look inside the "
-                         "missions).</em></p>")
-            continue
-        parts.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>")
-        parts.extend("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
-        parts.append("</table>")
-    parts.append("<h2>Figures</h2>")
-    for title, path in figs:
-        parts.append(f"<h3>{html.escape(title)}</h3><img src='figures/{path.name}' alt='{html.escape(title)}'>")
-    parts.append("<h2>How this was made</h2><ul>")
-    for key in ("scenario", "receivers", "estimators", "seeds", "executor", "machine", "versions"):
-        if key in manifest:
-            parts.append(f"<li>{key}: {html.escape(str(manifest[key]))}</li>")
-    counts = ", ".join(f"{r} {len(items)}" for r, items in runs.items())
-    parts.append(f"<li>finished runs per receiver: {html.escape(counts)}</li>")
-    parts.append(f"<li>mission length: {meta['duration_s']:.0f} s, SAR collections ending at {meta['look_times_s']} s "
-                 f"({meta.get('sar_samples', '?')} samples; targets scored after each collection's last sample), "
-                 f"analysed window {meta['analysis_window_s']} s</li>")
-    parts.append("<li>terrain-height constraint: "
-                 + ("used by every estimator (the default, where the Mission gives terrain heights)"
-                    if meta.get("height_constraint") else "not used (the Missions give no terrain height)")
-                 + "</li>")
+    records, sentences = verdict(rows)
+    with atomic_path(out / "verdict.json") as tmp:
+        Path(tmp).write_text(json.dumps({"sentences": sentences, "rows": records}, indent=1, default=_jsonable))
+    about = [(key, str(manifest[key])) for key in ("scenario", "receivers", "estimators", "seeds", "executor",
+                                                     "machine", "versions") if key in manifest]
+    about.append(("finished runs per receiver", ", ".join(f"{r} {len(items)}" for r, items in runs.items())))
+    about.append(("mission", f"{meta['duration_s']:.0f} s, SAR collections ending at {meta['look_times_s']} s "
+                             f"({meta.get('sar_samples', '?')} samples; targets scored after each collection's last "
+                             f"sample), analysed window {meta['analysis_window_s']} s"))
+    about.append(("terrain-height constraint",
+                  "used by every estimator (the default, where the Mission gives terrain heights)"
+                  if meta.get("height_constraint") else "not used (the Missions give no terrain height)"))
     if failures:
-        parts.append(f"<li>failed runs (not in the tables): {html.escape(str(failures))}</li>")
+        about.append(("failed runs (not in the tables)", str(failures)))
     if manifest.get("scenario") and not any(p.name == "ground_track.png" for _, p in figs):
-        parts.append(f"<li>ground track not drawn: the scenario file {html.escape(manifest['scenario'])} could not "
-                     "be read</li>")
-    parts.append("</ul><p>Paper values: Leonard (1999), reproduced in shared/reference/paper.md; the paper "
-                 "does not give every cell (—).</p>")
-    parts.append(PAGE_CHECK)
-    parts.append("</body></html>")
+        about.append(("ground track", f"not drawn: the scenario file {manifest['scenario']} could not be read"))
+    page = render("report.html.j2", title=f"fgsar: factor graph vs EKF, {meta['scenario']}", sentences=sentences,
+                  tables=tables, figures=[(title, f"figures/{path.name}") for title, path in figs], about=about)
     path = out / "report.html"
     with atomic_path(path) as tmp:
-        Path(tmp).write_text("\n".join(parts))
-    head = ["receiver   estimator        RMS position (ft)   target after set 2 (ft)   position NEES"]
+        Path(tmp).write_text(page)
+    head = [*sentences, "", "receiver   estimator        RMS position (ft)   target after set 2 (ft)   position NEES"]
     for receiver, ests in rows.items():
         for name, r in ests.items():
             head.append(f"{receiver:10s} {name:16s} {float(r['rms_position_ft']):>10.2f}"

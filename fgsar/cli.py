@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fgsar import __version__
-from fgsar.data.io import atomic_path
+from fgsar.data.io import atomic_path, output_set
 from fgsar.errors import FgsarError
 from fgsar.units import FT_M
 
@@ -95,28 +95,31 @@ def _cmd_profile(args) -> int:
     n = int(np.floor(profile.duration_s * args.rate + 1e-9))
     t = np.arange(n + 1) / args.rate
     kin = profile.kinematics(t)
+    with output_set():  # both or neither
+        if args.out:
+            with atomic_path(args.out) as tmp:
+                with open(tmp, "w", newline="") as fh:
+                    w = csv.writer(fh)
+                    w.writerow(PROFILE_COLUMNS)
+                    lat_deg = np.degrees(kin.lla[:, 0])
+                    lon_deg = np.degrees(kin.lla[:, 1])
+                    euler_deg = np.degrees(kin.euler_rad)
+                    for i in range(t.size):
+                        w.writerow(
+                            [f"{t[i]:.6f}"]
+                            + [f"{x:.4f}" for x in kin.r_e[i]]
+                            + [f"{lat_deg[i]:.10f}", f"{lon_deg[i]:.10f}", f"{kin.lla[i, 2]:.4f}"]
+                            + [f"{x:.6f}" for x in kin.v_n[i]]
+                            + [f"{x:.8f}" for x in euler_deg[i]]
+                        )
+        if args.plot:
+            from analysis.profile_plot import plot_profile
+
+            with atomic_path(args.plot) as tmp:
+                plot_profile(kin, f"{scen.name}: {scen.description}", tmp, scen.analysis_window_s)
     if args.out:
-        with atomic_path(args.out) as tmp:
-            with open(tmp, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(PROFILE_COLUMNS)
-                lat_deg = np.degrees(kin.lla[:, 0])
-                lon_deg = np.degrees(kin.lla[:, 1])
-                euler_deg = np.degrees(kin.euler_rad)
-                for i in range(t.size):
-                    w.writerow(
-                        [f"{t[i]:.6f}"]
-                        + [f"{x:.4f}" for x in kin.r_e[i]]
-                        + [f"{lat_deg[i]:.10f}", f"{lon_deg[i]:.10f}", f"{kin.lla[i, 2]:.4f}"]
-                        + [f"{x:.6f}" for x in kin.v_n[i]]
-                        + [f"{x:.8f}" for x in euler_deg[i]]
-                    )
         print(f"wrote {t.size} rows at {args.rate:g} Hz to {args.out}")
     if args.plot:
-        from analysis.profile_plot import plot_profile
-
-        with atomic_path(args.plot) as tmp:
-            plot_profile(kin, f"{scen.name}: {scen.description}", tmp, scen.analysis_window_s)
         print(f"wrote the profile plot to {args.plot}")
     speed = np.linalg.norm(kin.v_n, axis=1)
     print(
@@ -162,9 +165,10 @@ def _cmd_simulate(args) -> int:
     elapsed = time.perf_counter() - t0
     for line in report.skipped_looks:
         print(f"fgsar: warning: {line}", file=sys.stderr)
-    write_mission(args.out, mission)
-    if args.truth:
-        write_truth(args.truth, truth)
+    with output_set():  # both or neither
+        write_mission(args.out, mission)
+        if args.truth:
+            write_truth(args.truth, truth)
     g = mission.gnss
     print(
         f"simulated {scen.name} with {args.receiver}, seed {args.seed}: {mission.imu.dtheta_b_rad.shape[0]} IMU samples, "
@@ -239,8 +243,9 @@ def _cmd_estimate(args) -> int:
         finally:
             if bar is not None:
                 bar.close()
-    for path, e in outs:
-        write_estimate(path, e)
+    with output_set():  # all or none
+        for path, e in outs:
+            write_estimate(path, e)
     print(
         f"{est.estimator} on {args.mission} ({mission.receiver}, {est.state_count} states): "
         f"{est.time_s.size} epochs in {est.compute_time_s:.1f} s -> {', '.join(str(p) for p, _ in outs)}"
@@ -364,6 +369,12 @@ def _cmd_report(args) -> int:
     return _report(args.dir)
 
 
+#: The demo's runs: enough EKF and batch runs for paired intervals that are numbers (a bootstrap
+#: needs at least 3), iSAM2 on fewer (a CHOICE for a demo of about 3 minutes on 2 cores).
+DEMO_RUNS = 3
+DEMO_ISAM2_RUNS = 1
+
+
 def _cmd_demo(args) -> int:
     from pathlib import Path
 
@@ -375,6 +386,7 @@ def _cmd_demo(args) -> int:
     study = montecarlo.Study(
         scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "ekf-paper", "batch", "isam2"),
         seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
+        capped=(("isam2", min(args.runs, args.isam2_runs)),),
     )
     _, failed = _run_study(study, args.workers, None)
     return _report(args.out, failed)
@@ -459,7 +471,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("demo", help="the main job: the U-2 study, three receivers, EKF vs batch vs iSAM2, and its report")
-    p.add_argument("--runs", type=_count, default=2, help="runs per receiver (default 2)")
+    p.add_argument("--runs", type=_count, default=DEMO_RUNS,
+                   help=f"runs per receiver of the EKFs and the batch smoother (default {DEMO_RUNS})")
+    p.add_argument("--isam2-runs", type=_count, default=DEMO_ISAM2_RUNS,
+                   help=f"of those, the runs that also get iSAM2, the slowest estimator (default {DEMO_ISAM2_RUNS})")
     p.add_argument("--duration", type=_positive_float, default=650.0, metavar="S",
                    help="mission length (default 650 s: both SAR sets, a few minutes on 2 cores; the paper's "
                         "window is 1,200 s, 'fgsar study' uses it)")

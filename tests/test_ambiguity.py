@@ -36,7 +36,9 @@ def test_lambda_finds_the_integer_least_squares_solution():
         assert np.allclose(dist, [q(cands[:, 0]), q(cands[:, 1])], rtol=1e-9, atol=1e-12)
         assert not np.array_equal(cands[:, 0], cands[:, 1])
         span = {1: 12, 2: 10, 3: 6, 4: 4}[n]
-        box = sorted(q(np.round(a) + np.array(off)) for off in itertools.product(range(-span, span + 1), repeat=n))
+        grid = np.round(a) + np.array(list(itertools.product(range(-span, span + 1), repeat=n)), dtype=float)
+        d = grid - a
+        box = np.sort(np.einsum("ki,ij,kj->k", d, Qi, d))  # every candidate of the box at once
         assert dist[0] <= box[0] * (1 + 1e-9) + 1e-12, trial
         assert dist[1] <= box[1] * (1 + 1e-9) + 1e-12, trial
         assert np.allclose(Z, np.round(Z)) and abs(round(np.linalg.det(Z))) == 1  # unimodular
@@ -185,13 +187,14 @@ def test_paper_receiver_does_not_fix_wrong_integers():
 
     mission, truth, _ = simulate(load_scenario(SCENARIOS / "u2_racetrack.toml").truncated(300.0), "cpgps", 31)
     opts = dataclasses.replace(graph.GraphOptions(), fix_ambiguities=True)
-    mg = graph.build(mission, ekf.run(mission), opts)
+    init = ekf.run(mission)
+    mg = graph.build(mission, init, opts)
     values, _, _ = _solve_whole(mg.graph, mg.initial, opts)
     _, flags, fixer = graph.resolve_ambiguities(mg.graph, values, mg.builder, opts)
     assert fixer.last is not None
     assert fixer.last.success_rate < ambiguity.MIN_SUCCESS_RATE and not fixer.last.fixed
     assert not flags.any()
-    est = graph.batch(mission, opts)
+    est = graph.batch(mission, opts, init=init)
     f, r = _correct(est, mission, truth)
     assert f == 0 and r == f
 

@@ -135,3 +135,35 @@ def test_optional_spec_attribute_defaults_and_required_ones_are_named(mission_fi
         del h5["spec"].attrs["pseudorange_sigma_m"]
     with pytest.raises(FgsarError, match="/spec/pseudorange_sigma_m is missing"):
         read_mission(mission_file)
+
+
+def test_outputs_of_one_command_stand_or_fall_together(tmp_path, simulated, monkeypatch, capsys):
+    """``fgsar.data.io.output_set``: a failure at the second output leaves neither file (not a
+    first one that looks complete), and no temporary file; without a failure both are there."""
+    from fgsar.data import io
+
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    with pytest.raises(OSError):
+        with io.output_set():
+            write_mission(a, simulated["sgps"][0])
+            with io.atomic_path(b) as tmp:
+                tmp.write_bytes(b"half")
+                raise OSError(28, "No space left on device")
+    assert not a.exists() and not b.exists() and not list(tmp_path.iterdir())
+    with io.output_set():
+        write_mission(a, simulated["sgps"][0])
+        write_truth(b, simulated["sgps"][1])
+    assert a.exists() and b.exists() and len(list(tmp_path.iterdir())) == 2
+    # The command line: simulate's Truth fails to write, the Mission is not left behind.
+    import fgsar.data.mission as mission_module
+
+    def full_disk(path, truth):
+        with io.atomic_path(path):
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(mission_module, "write_truth", full_disk)
+    out, truth = tmp_path / "m.h5", tmp_path / "t.h5"
+    scen = SCENARIOS / "u2_racetrack.toml"
+    assert main(["simulate", str(scen), "--receiver", "sgps", "--seed", "1", "--out", str(out), "--truth", str(truth)]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert not out.exists() and not truth.exists()

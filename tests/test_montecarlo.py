@@ -80,8 +80,10 @@ def test_cli_study_and_report(tmp_path, capsys):
     html = (out / "report.html").read_text()
     assert "<table>" in html and "figures/position_sgps.png" in html
     assert (out / "figures" / "position_sgps.png").stat().st_size > 1000
-    rows = (out / "table2.csv").read_text().splitlines()
-    assert (out / "table1.csv").read_text().splitlines()[1].startswith("sgps,74 (40 / 27 / 7),75 (39 / 30 / 6),18,")
+    # table1: the verdict (2 runs: no interval), table2: model sizes, table3: aircraft errors.
+    assert (out / "table1.csv").read_text().splitlines()[1].startswith("sgps,batch,ekf,2,—,too few runs,")
+    rows = (out / "table3.csv").read_text().splitlines()
+    assert (out / "table2.csv").read_text().splitlines()[1].startswith("sgps,74 (40 / 27 / 7),75 (39 / 30 / 6),18,")
     assert any(r.startswith("sgps,ekf,2,") for r in rows) and any(r.startswith("sgps,batch,2,") for r in rows)
     os.remove(out / "report.html")
     assert main(["report", str(out)]) == 0 and (out / "report.html").exists()
@@ -237,3 +239,25 @@ def test_a_stopped_study_stops_its_workers(tmp_path, how):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_capped_estimator_runs_on_the_first_seeds_only_and_the_report_pairs_the_rest(tmp_path):
+    """``Study.capped``: iSAM2 on the first of three seeds, the EKF and batch on all three; the
+    report's verdict pairs batch with the EKF on three runs and iSAM2 on its one (too few)."""
+    from analysis.report import summarize, write_report
+
+    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), receivers=("sgps",),
+                          estimators=("ekf", "batch", "isam2"), seeds=(1, 2, 3), duration_s=DURATION_S,
+                          capped=(("isam2", 1),))
+    montecarlo.run_study(st, score=run_errors, workers=1)
+    names = [set(montecarlo.read_run(montecarlo.run_path(tmp_path, "sgps", s))[0]) for s in (1, 2, 3)]
+    assert names[0] == {"ekf", "batch", "isam2", "isam2-smoothed"} and names[1] == names[2] == {"ekf", "batch"}
+    write_report(tmp_path)
+    rows, *_ = summarize(tmp_path)
+    assert rows["sgps"]["batch"]["paired"]["runs"] == 3 and np.all(np.isfinite(rows["sgps"]["batch"]["paired"]["position"]))
+    assert rows["sgps"]["isam2"]["paired"]["runs"] == 1 and rows["sgps"]["isam2"]["runs"] == 1
+    other = montecarlo.Study(**{**st.__dict__, "capped": (("isam2", 2),)})
+    with pytest.raises(montecarlo.FgsarError, match="capped"):
+        montecarlo.run_study(other, score=run_errors, workers=1)
+    with pytest.raises(montecarlo.FgsarError, match="capped estimator 'fixed-lag'"):
+        montecarlo.Study(**{**st.__dict__, "capped": (("fixed-lag", 1),)}).validate()

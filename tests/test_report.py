@@ -20,11 +20,16 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 NEEDS = "headless Chromium is needed (Debian: apt-get install chromium; .ci/run installs it)"
 
 
-def _page_check(html_path):
+def _dom(html_path):
+    """The page as the browser has it once loaded (its scripts run)."""
     assert CHROMIUM is not None, NEEDS
     out = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000",
                           "--dump-dom", html_path.as_uri()], capture_output=True, text=True, timeout=120, check=True)
-    tag = re.search(r'<p id="page-check"([^>]*)>', out.stdout)
+    return out.stdout
+
+
+def _page_check(html_path):
+    tag = re.search(r'<p id="page-check"([^>]*)>', _dom(html_path))
     assert tag, "the page's self-check did not run"
     return dict(re.findall(r'data-([a-z-]+)="([^"]*)"', tag.group(1)))
 
@@ -33,7 +38,7 @@ def _page_check(html_path):
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     st = montecarlo.Study(scenario=str(SCENARIOS / "u2_racetrack.toml"), out_dir=str(out), receivers=("sgps", "cpgps"),
-                          estimators=("ekf", "batch"), seeds=(1, 2), duration_s=20.0)
+                          estimators=("ekf", "ekf-paper", "batch"), seeds=(1, 2, 3), duration_s=20.0)
     montecarlo.run_study(st, score=run_errors, workers=1)
     write_report(out)
     return out
@@ -46,7 +51,8 @@ def test_every_figure_loads_and_every_table_has_rows(study):
     check = _page_check(study / "report.html")
     assert check["broken"] == ""
     assert int(check["images"]) == n_img
-    assert int(check["tables"]) == 5 and int(check["empty-tables"]) == 0  # the 5th: paired with the EKF
+    # The verdict, model sizes, aircraft, target (the paper's rows only: no SAR set in 20 s), consistency.
+    assert int(check["tables"]) == 5 and int(check["empty-tables"]) == 0
 
 
 def test_the_page_check_reports_a_missing_figure(study, tmp_path):
@@ -61,10 +67,34 @@ def test_the_paired_table_pairs_each_estimator_with_the_ekf_on_the_same_runs(stu
     rows, *_ = summarize(study)
     for receiver in ("sgps", "cpgps"):
         paired = rows[receiver]["batch"]["paired"]
-        assert paired["runs"] == 2
-        assert "target_set1" not in paired  # a smoother has no answer after the first set
-        assert np.all(np.isnan(paired["position"]))  # 2 runs: too few for an interval
-        assert "paired" not in rows[receiver]["ekf"]
+        assert paired["runs"] == 3
+        assert "target_set1" not in paired  # no SAR set in 20 s
+        assert np.all(np.isfinite(paired["position"]))
+        assert "paired" not in rows[receiver]["ekf"] and "paired_paper" in rows[receiver]["batch"]
+
+
+def test_the_report_leads_with_the_verdict(study):
+    """The page's first heading is the answer and its first table the verdict; as the browser shows
+    it, each row's ratios and words are those of verdict.json, which are the paired statistics of
+    the stored runs (summarize)."""
+    import json
+
+    dom = _dom(study / "report.html")
+    assert re.search(r"<h2>(.*?)</h2>", dom).group(1) == "The answer"
+    first = re.search(r"<table>(.*?)</table>", dom, re.S).group(1)
+    cells = [re.findall(r"<t[dh]>(.*?)</t[dh]>", r, re.S) for r in re.findall(r"<tr>(.*?)</tr>", first, re.S)]
+    assert cells[0][:4] == ["receiver", "graph", "against", "runs"]
+    saved = json.loads((study / "verdict.json").read_text())
+    rows, *_ = summarize(study)
+    assert len(cells) - 1 == len(saved["rows"]) == 4  # batch against ekf and ekf-paper, two receivers
+    for shown, rec in zip(cells[1:], saved["rows"]):
+        key = "paired" if rec["against"] == "ekf" else "paired_paper"
+        ratio, lo, hi = rows[rec["receiver"]][rec["estimator"]][key]["position"]
+        assert rec["aircraft"] == pytest.approx([ratio, lo, hi], rel=1e-12)
+        assert shown[:4] == [rec["receiver"], rec["estimator"], rec["against"], "3"]
+        assert shown[4] == f"{ratio:.3f} ({lo:.3f} – {hi:.3f})"
+        assert shown[5] == ("better" if hi < 1 else "worse" if lo > 1 else "tie") == rec["aircraft_verdict"]
+    assert saved["sentences"] and all(s in dom for s in saved["sentences"][:1])
 
 
 def test_paired_rms_ratio_sees_a_small_gain_that_the_shared_noise_hides():

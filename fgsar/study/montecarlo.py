@@ -60,6 +60,16 @@ class Study:
     seeds: tuple = tuple(range(1, 5))
     duration_s: float | None = None  # None: the end of the scenario's analysed window
     lag_s: float = 60.0
+    #: Estimators run on fewer seeds than the others: ``((name, runs), ...)``, each on the first
+    #: ``runs`` seeds only (the demo runs the slow iSAM2 on fewer runs than the EKFs and the batch
+    #: smoother, so that the paired EKF-batch intervals get real run counts in its time).
+    capped: tuple = ()
+
+    def estimators_for(self, seed):
+        """The estimators of the run with ``seed``."""
+        caps = dict(self.capped)
+        i = list(self.seeds).index(seed)
+        return tuple(e for e in self.estimators if e not in caps or i < caps[e])
 
     def validate(self):
         bad = [r for r in self.receivers if r not in RECEIVERS]
@@ -70,6 +80,10 @@ class Study:
             raise FgsarError(f"study: unknown estimator(s) {', '.join(bad)}; expected some of {', '.join(ESTIMATORS)}")
         if not self.seeds:
             raise FgsarError("study: no runs (expected --runs of at least 1)")
+        for name, runs in self.capped:
+            if name not in self.estimators or int(runs) < 1:
+                raise FgsarError(f"study: capped estimator {name!r} with {runs} runs: expected one of the study's "
+                                 "estimators and at least 1 run")
         if not Path(self.scenario).is_file():
             raise FgsarError(f"{self.scenario}: scenario file not found")
         # The scenario once, here, before any worker starts (not run by run).
@@ -323,7 +337,7 @@ def _run_locked(study, out, score, workers, dask, progress):
     todo = pending(study)
     for r, s in todo:  # an unreadable run file is recomputed
         run_path(out, r, s).unlink(missing_ok=True)
-    tasks = [(str(study.scenario), str(out), r, s, tuple(study.estimators), study.duration_s, study.lag_s, score)
+    tasks = [(str(study.scenario), str(out), r, s, study.estimators_for(s), study.duration_s, study.lag_s, score)
              for r, s in todo]
     _write_manifest(study, workers, dask)
     done, failed = [], []
@@ -360,7 +374,7 @@ def _run_locked(study, out, score, workers, dask, progress):
 
 
 #: What makes stored runs comparable: a directory holds one study of these settings.
-_IDENTITY = ("scenario", "estimators", "duration_s", "lag_s")
+_IDENTITY = ("scenario", "estimators", "duration_s", "lag_s", "capped")
 
 
 def _check_same_study(study):
@@ -373,8 +387,8 @@ def _check_same_study(study):
     except (OSError, ValueError):
         raise FgsarError(f"{path}: not a readable study manifest; use another --out") from None
     new = {"scenario": str(Path(study.scenario).resolve()), "estimators": list(study.estimators),
-           "duration_s": study.duration_s, "lag_s": study.lag_s}
-    diff = [k for k in _IDENTITY if old.get(k) != new[k]]
+           "duration_s": study.duration_s, "lag_s": study.lag_s, "capped": [list(c) for c in study.capped]}
+    diff = [k for k in _IDENTITY if old.get(k, [] if k == "capped" else None) != new[k]]
     if diff:
         k = diff[0]
         raise FgsarError(f"{path}: this directory holds a study with {k} {old.get(k)!r}, not {new[k]!r}; "
@@ -391,6 +405,7 @@ def _write_manifest(study, workers, dask):
         "seeds": [int(s) for s in study.seeds],
         "duration_s": study.duration_s,
         "lag_s": study.lag_s,
+        "capped": [list(c) for c in study.capped],
         "executor": f"dask {dask}" if dask else f"process pool, {workers or os.cpu_count()} workers",
         "versions": {"fgsar": __version__, "python": platform.python_version(), "numpy": np.__version__,
                      "scipy": scipy.__version__, "gtsam": _gtsam_version()},

@@ -1,0 +1,81 @@
+"""The answer first: the graph estimators against the EKFs on the same runs (issue 22).
+
+Computed from a study's summary rows (``analysis.report.summarize``): each graph estimator's RMS
+error over each EKF's, with the paired 95 % bootstrap interval of ``analysis.metrics
+.paired_rms_ratio``, a word for each (better, tie, worse), the paper's figures beside ours, and
+two or three sentences that say it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.paper_tables import PAPER_AIRCRAFT, PAPER_TARGET_IMPROVEMENT_PCT
+
+BASES = {"ekf": "the full-order EKF", "ekf-paper": "the paper's reduced-order EKF"}
+
+
+def _word(x):
+    """The verdict of a (ratio, low, high) RMS ratio against an EKF: below 1 is better."""
+    if x is None:
+        return "not scored"  # e.g. no SAR set inside the missions
+    if not np.isfinite(x[0]) or not np.isfinite(x[1]):
+        return "too few runs"
+    if x[2] < 1.0:
+        return "better"
+    if x[1] > 1.0:
+        return "worse"
+    return "tie"
+
+
+def verdict(rows):
+    """The answer first: each graph estimator against each EKF on the same runs, as RMS ratios
+    with paired 95 % intervals (aircraft 3-D position over the window, 3-D target after each
+    SAR set), a word for each (better: the interval below 1; worse: above; tie: holds 1), and
+    the paper's figures beside ours. Returns ``(records, sentences)``; a record is a dict."""
+    records = []
+    for receiver, ests in rows.items():
+        for name, r in ests.items():
+            for key, base in (("paired", "ekf"), ("paired_paper", "ekf-paper")):
+                if key not in r:
+                    continue
+                p = r[key]
+                final = p.get("target_set2", p.get("target_set1"))
+                paper = PAPER_AIRCRAFT.get(receiver)
+                records.append({
+                    "receiver": receiver, "estimator": name, "against": base, "runs": int(p["runs"]),
+                    "aircraft": p.get("position"), "aircraft_verdict": _word(p.get("position")),
+                    "target_set1": p.get("target_set1"), "target_set2": p.get("target_set2"),
+                    "target_verdict": _word(final),
+                    "rms_position_ft": float(r["rms_position_ft"]),
+                    "rms_position_ft_against": float(ests[base]["rms_position_ft"]),
+                    "paper_rms_position_ft": paper[1] if paper else None,
+                    "improvement_pct_against": (float(ests[base]["improvement_pct"])
+                                                if "improvement_pct" in ests[base] else None),
+                    "paper_improvement_pct": PAPER_TARGET_IMPROVEMENT_PCT.get(receiver),
+                })
+    sentences = []
+    for base, words in BASES.items():
+        recs = [x for x in records if x["against"] == base]
+        if not recs:
+            continue
+        parts = []
+        for what, field in (("aircraft position", "aircraft_verdict"), ("final target", "target_verdict")):
+            counts = {w: [f"{x['estimator']} ({x['receiver']})" for x in recs if x[field] == w]
+                      for w in ("better", "tie", "worse")}
+            said = [f"{w} for {', '.join(v)}" for w, v in counts.items() if v]
+            if said:
+                parts.append(f"{what}: " + "; ".join(said))
+        few = sorted({f"{x['estimator']} ({x['runs']} runs)" for x in recs if x["aircraft_verdict"] == "too few runs"})
+        if few:
+            parts.append("no interval (fewer than 3 paired runs) for " + ", ".join(few))
+        if parts:
+            parts = [p[0].upper() + p[1:] for p in parts]
+            sentences.append(f"Against {words}, on the same runs (paired 95 % intervals). " + ". ".join(parts) + ".")
+    ours = {x["receiver"]: x["improvement_pct_against"] for x in records if x["against"] == "ekf-paper"}
+    if ours:
+        pairs = [f"{rc} {PAPER_TARGET_IMPROVEMENT_PCT[rc]:.0f} % ({'—' if v is None else f'{v:.0f} %'})"
+                 for rc, v in ours.items() if rc in PAPER_TARGET_IMPROVEMENT_PCT]
+        sentences.append("The paper's EKF improved the target from the first to the second SAR set by "
+                         + ", ".join(pairs) + " (ours, the same reduced-order filter, in brackets).")
+    return records, sentences
