@@ -16,6 +16,8 @@ from fgsar.study import montecarlo
 
 from .conftest import SCENARIOS
 
+pytestmark = pytest.mark.xdist_group("report")  # one worker computes the module's study
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 NEEDS = "headless Chromium is needed (Debian: apt-get install chromium; .ci/run installs it)"
 

@@ -21,7 +21,7 @@ def _errorless_sar(scenario):
 
 
 def test_noiseless_sar_equals_geometry_from_truth(u2_scenario):
-    scen = _errorless_sar(u2_scenario)
+    scen = _errorless_sar(u2_scenario).truncated(700.0)  # both collections (375-435 s, 570-630 s)
     mission, truth, report = simulate(scen, "sgps", 5)
     assert report.skipped_looks == []
     assert mission.sar.time_s.size == sum(lk.count for lk in scen.sar.looks)
@@ -50,7 +50,7 @@ def test_sar_error_model_is_the_papers():
 
 def test_look_outside_coverage_is_reported_and_skipped(u2_scenario):
     far = dataclasses.replace(u2_scenario.sar.targets[0], lla=(np.radians(36.5), np.radians(-119.5), 0.0))
-    scen = dataclasses.replace(u2_scenario, sar=dataclasses.replace(u2_scenario.sar, targets=(far,)))
+    scen = dataclasses.replace(u2_scenario, sar=dataclasses.replace(u2_scenario.sar, targets=(far,))).truncated(700.0)
     mission, truth, report = simulate(scen, "sgps", 5)
     assert mission.sar.time_s.size == 0
     assert len(report.skipped_looks) == 2
