@@ -52,7 +52,8 @@ class Estimate:
         mean squared standardized innovation over its ``chi2_dof`` accepted innovations; a graph
         solution's reduced chi-square, twice the graph error at the solution over its degrees of
         freedom (factor rows less variables); near 1 for a consistent model (its chi-square band:
-        ``fgsar.data.estimate.chi2_band``); NaN and 0 where none was computed (fixed-lag)
+        ``fgsar.data.estimate.chi2_band``); iSAM2's online answer carries its final graph's figure;
+        NaN and 0 where none was computed (fixed-lag)
     """
 
     estimator: str

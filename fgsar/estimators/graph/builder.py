@@ -362,8 +362,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
     # ----------------------------------------------------------- whole graph
     def build_all(self, guesses, sigmas=None):
         """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe and
-        ``sigmas(k)``, the guess's 3-D position sigma (m) for the gross-error screen (None: no
-        screen)."""
+        ``sigmas(k)``, the guess's 3-D position sigma (m) for the gross-error screen (None: the
+        screen at epoch 0 only, with the alignment's sigma)."""
         navs = [guesses(k) for k in range(self.n)]
         sig = (lambda k: None) if sigmas is None else sigmas
         self.prepare(navs.__getitem__)
