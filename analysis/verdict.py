@@ -66,7 +66,8 @@ def verdict(rows):
             said = [f"{w} for {', '.join(v)}" for w, v in counts.items() if v]
             if said:
                 parts.append(f"{what}: " + "; ".join(said))
-        few = sorted({f"{x['estimator']} ({x['runs']} runs)" for x in recs if x["aircraft_verdict"] == "too few runs"})
+        few = sorted({f"{x['estimator']} ({x['runs']} run{'' if x['runs'] == 1 else 's'})"
+                      for x in recs if x["aircraft_verdict"] == "too few runs"})
         if few:
             parts.append("no interval (fewer than 3 paired runs) for " + ", ".join(few))
         if parts:

@@ -1,0 +1,64 @@
+"""Gross-error probe (issue 21): one corrupt record in a 600 s Mission, every estimator with its
+default options; RMS and max 3-D position error (m), rejections, chi2/dof, one line per case.
+
+``python -m benchmarks.probe_gross_errors [RECEIVER [SEED [ESTIMATORS]]]`` (default sgps, seed
+1001, a tuning seed, not an evaluation seed; ekf,batch,isam2). The figures of 2026-12-16 are in
+docs/design-notes.md; the suite's acceptance test is tests/test_faults.py (seed 41, 200 s).
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+CASES = ("clean", "pseudorange +1e6 m", "satellite position sign-flipped", "10 epochs of one channel +1e4 m",
+         "baro +5,000 m")
+EPOCH = 300  # the corrupt record's epoch
+
+
+def corrupt(mission, kind, k=EPOCH):
+    m = copy.deepcopy(mission)
+    g = m.gnss
+    j = int(np.flatnonzero(g.sv_id[k] > 0)[0])
+    if kind == "pseudorange +1e6 m":
+        g.rover.pseudorange_m[k, j] += 1e6
+    elif kind == "satellite position sign-flipped":
+        g.rover.sv_position_e_m[k, j] *= -1.0
+    elif kind == "10 epochs of one channel +1e4 m":
+        g.rover.pseudorange_m[k : k + 10, j] += 1e4
+    elif kind == "baro +5,000 m":
+        m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
+    return m
+
+
+def main(argv):
+    from analysis.metrics import run_errors
+    from fgsar.estimators import ekf, graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    receiver = argv[0] if argv else "sgps"
+    seed = int(argv[1]) if len(argv) > 1 else 1001
+    names = argv[2].split(",") if len(argv) > 2 else ["ekf", "batch", "isam2"]
+    scen = load_scenario(REPO / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+    clean, truth, _ = simulate(scen, receiver, seed)
+    for kind in CASES:
+        m = clean if kind == "clean" else corrupt(clean, kind)
+        e = ekf.run(m)
+        row = [kind]
+        for name in names:
+            t0 = time.perf_counter()
+            est = e if name == "ekf" else graph.batch(m, init=e) if name == "batch" else graph.isam2(m)[0]
+            d = np.linalg.norm(run_errors(est, truth).position_n_m, axis=1)
+            row.append(f"{name} rms {np.sqrt(np.mean(d**2)):.2f} max {d.max():.1f} rejected {est.rejected_measurements} "
+                       f"chi2/dof {est.chi2_per_dof:.2f} ({time.perf_counter() - t0:.0f} s)")
+        print(" | ".join(row), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
