@@ -141,22 +141,6 @@ def test_robust_noise_and_gating_hold_the_outlier_free_error():
     assert _rms_m(graph.batch(dirty, GAUSSIAN_GRAPH, init=init), truth1) > _rms_m(graph.batch(dirty, init=init), truth1)
 
 
-def _corrupt(mission, kind, k):
-    """One bad record at epoch k (the hostile-input probe's cases, issue 21)."""
-    import copy
-
-    m = copy.deepcopy(mission)
-    g = m.gnss
-    j = int(np.flatnonzero(g.sv_id[k] > 0)[0])
-    if kind == "pseudorange +1e6 m":
-        g.rover.pseudorange_m[k, j] += 1e6
-    elif kind == "satellite position sign-flipped":
-        g.rover.sv_position_e_m[k, j] *= -1.0
-    elif kind == "baro +5,000 m":
-        m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
-    return m
-
-
 GROSS = ["pseudorange +1e6 m", "satellite position sign-flipped", "baro +5,000 m"]
 
 
@@ -171,7 +155,9 @@ def gross_runs():
         e = ekf.run(m)
         return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m)[0]}
 
-    return truth, run(mission), {kind: run(_corrupt(mission, kind, 100)) for kind in GROSS}
+    from benchmarks.probe_gross_errors import corrupt  # the probe's cases, one record each
+
+    return truth, run(mission), {kind: run(corrupt(mission, kind, 100)) for kind in GROSS}
 
 
 @pytest.mark.xdist_group("faults-gross")  # shares the module fixture gross_runs
