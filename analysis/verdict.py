@@ -12,6 +12,10 @@ import numpy as np
 
 from analysis.paper_tables import PAPER_AIRCRAFT, PAPER_TARGET_IMPROVEMENT_PCT
 
+#: Paired run counts below which the verdict says its intervals are rough (a CHOICE: with fewer
+#: runs a percentile bootstrap's interval is visibly too narrow).
+ROUGH_BELOW_RUNS = 20
+
 BASES = {"ekf": "the full-order EKF", "ekf-paper": "the paper's reduced-order EKF"}
 
 
@@ -73,6 +77,11 @@ def verdict(rows):
         if parts:
             parts = [p[0].upper() + p[1:] for p in parts]
             sentences.append(f"Against {words}, on the same runs (paired 95 % intervals). " + ". ".join(parts) + ".")
+    paired = [x["runs"] for x in records if x["aircraft_verdict"] != "too few runs"]
+    if paired and min(paired) < ROUGH_BELOW_RUNS:
+        sentences.append(f"With {min(paired)} paired runs the intervals are rough (a bootstrap of a few runs "
+                         f"understates its own spread); a study of {ROUGH_BELOW_RUNS} or more runs "
+                         "(fgsar study --runs 50) gives a verdict to rely on.")
     ours = {x["receiver"]: x["improvement_pct_against"] for x in records if x["against"] == "ekf-paper"}
     if ours:
         pairs = [f"{rc} {PAPER_TARGET_IMPROVEMENT_PCT[rc]:.0f} % ({'—' if v is None else f'{v:.0f} %'})"
