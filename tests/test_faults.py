@@ -130,15 +130,14 @@ def test_robust_noise_and_gating_hold_the_outlier_free_error():
     clean, truth0, _ = simulate(scen, "dgps", 31)
     dirty, truth1, _ = simulate(_with_gps(scen, pseudorange_outlier_probability=0.05), "dgps", 31)
     assert np.count_nonzero(truth1.gnss_outlier_m) > 30
-    runs = {
-        "ekf": lambda m: ekf.run(m),
-        "batch": lambda m: graph.batch(m, init=ekf.run(m)),
-        "isam2": lambda m: graph.isam2(m)[0],
-    }
-    for name, run in runs.items():
-        assert _rms_m(run(dirty), truth1) <= 2.0 * _rms_m(run(clean), truth0), name
-    init = ekf.run(dirty)
-    assert _rms_m(graph.batch(dirty, GAUSSIAN_GRAPH, init=init), truth1) > _rms_m(graph.batch(dirty, init=init), truth1)
+    ests = {}
+    for label, m in (("dirty", dirty), ("clean", clean)):
+        e = ekf.run(m)  # the EKF once per mission: the answer and the batch's initial estimate
+        ests[label] = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m)[0]}
+    for name in ("ekf", "batch", "isam2"):
+        assert _rms_m(ests["dirty"][name], truth1) <= 2.0 * _rms_m(ests["clean"][name], truth0), name
+    gaussian = graph.batch(dirty, GAUSSIAN_GRAPH, init=ests["dirty"]["ekf"])
+    assert _rms_m(gaussian, truth1) > _rms_m(ests["dirty"]["batch"], truth1)
 
 
 GROSS = ["pseudorange +1e6 m", "satellite position sign-flipped", "baro +5,000 m"]
