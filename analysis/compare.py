@@ -24,7 +24,20 @@ from fgsar.data.estimate import chi2_band  # noqa: E402
 from fgsar.models import earth  # noqa: E402
 
 M_PER_FT = 0.3048  # international foot (the paper's tables are in feet)
+FIGURES = ("trajectory", "targets", "nis", "compute")  # figures/<name>.png, each when it has data
 NIS_WINDOW = 100  # standardized innovations per point of the NIS figure (a CHOICE: about 20 s of sgps updates)
+
+
+def truth_mismatch(mission, truth):
+    """What makes ``truth`` not the Truth of ``mission`` (its epochs, its targets), or None."""
+    from analysis.metrics import _truth_index
+
+    try:
+        _truth_index(truth, mission.gnss.time_s)
+    except ValueError:
+        return "/nav_time_s does not hold the mission's GNSS epochs"
+    missing = sorted(set(int(x) for x in mission.targets.target_id) - set(int(x) for x in truth.target_id))
+    return f"/target_id lacks target(s) {missing} of the mission" if missing else None
 
 
 def _ned(ref_e_m):
@@ -64,7 +77,7 @@ def _trajectory_figure(ests, truth, fig_dir):
             ax.legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel("mission time (s)")
     fig.suptitle(f"aircraft position: {what}", fontsize=10)
-    path = fig_dir / "trajectory.png"
+    path = fig_dir / f"{FIGURES[0]}.png"
     _save_png(fig, path, bbox_inches="tight")
     return (f"Aircraft position, {what}, with each estimator's {k_sig:g}-sigma envelope", path)
 
@@ -102,7 +115,7 @@ def _target_figure(ests, truth, fig_dir):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle("target: final horizontal estimates with 95 % ellipses", fontsize=10)
-    path = fig_dir / "targets.png"
+    path = fig_dir / f"{FIGURES[1]}.png"
     _save_png(fig, path, bbox_inches="tight")
     return ("Target estimates with their 95 % error ellipses", path)
 
@@ -126,7 +139,7 @@ def _nis_figure(ests, fig_dir):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title("normalized innovations (a check that needs no truth)")
-    path = fig_dir / "nis.png"
+    path = fig_dir / f"{FIGURES[2]}.png"
     _save_png(fig, path, bbox_inches="tight")
     return ("Normalized innovations against their chi-square band", path)
 
@@ -140,7 +153,7 @@ def _compute_figure(ests, fig_dir):
         ax.plot(est.time_s, np.maximum(est.epoch_compute_time_s, 1e-6) * 1e3, lw=0.7, color=f"C{c}", label=name)
     ax.set_yscale("log")
     _time_axes(ax, "compute time per epoch (ms)", "per-epoch compute time of the online estimators", which="both")
-    path = fig_dir / "compute.png"
+    path = fig_dir / f"{FIGURES[3]}.png"
     _save_png(fig, path, bbox_inches="tight")
     return ("Per-epoch compute time", path)
 

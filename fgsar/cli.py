@@ -204,8 +204,9 @@ def _cmd_estimate(args) -> int:
     mission = read_mission(args.mission)
     if args.no_robust and (args.gate_sigma is not None or args.huber is not None):
         raise FgsarError("--no-robust turns the gate and the Huber noise off; give it without --gate-sigma or --huber")
-    gate = None if args.no_robust else (5.0 if args.gate_sigma is None else args.gate_sigma)
-    huber = None if args.no_robust else (3.0 if args.huber is None else args.huber)
+    # The options' own defaults unless a flag is given (the gate on, Huber off).
+    robust = {"gate_sigma": None} if args.no_robust else (
+        {} if args.gate_sigma is None else {"gate_sigma": args.gate_sigma})
     if args.estimator in ("ekf", "ekf-paper"):
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
@@ -216,11 +217,10 @@ def _cmd_estimate(args) -> int:
         if args.estimator == "ekf-paper":
             if args.imu_bias_states:
                 raise FgsarError("--imu-bias-states: the paper's reduced-order filter has no IMU-bias states")
-            options = ekf.paper_options(mission.receiver, gate_sigma=gate,
-                                        height_constraint=args.height_constraint)
+            options = ekf.paper_options(mission.receiver, height_constraint=args.height_constraint, **robust)
         else:
-            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, gate_sigma=gate,
-                                     height_constraint=args.height_constraint)
+            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, height_constraint=args.height_constraint,
+                                     **robust)
         (est,) = estimate(mission, args.estimator, options)
         outs = [(args.out, est)]
     else:
@@ -233,8 +233,8 @@ def _cmd_estimate(args) -> int:
         if args.fix_ambiguities and (mission.receiver != "cpgps" or args.estimator == "fixed-lag"):
             raise FgsarError(f"--fix-ambiguities: needs a cpgps Mission ({args.mission} is {mission.receiver}) "
                              "and the batch or isam2 estimator")
-        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, huber_k=huber, gate_sigma=gate,
-                                  height_constraint=args.height_constraint)
+        opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, huber_k=args.huber,
+                                  height_constraint=args.height_constraint, **robust)
         update, bar = _progress(args.estimator)
         try:
             got = estimate(mission, args.estimator, opts, progress=update if args.estimator != "batch" else None)
@@ -293,13 +293,14 @@ def _run_study(study, workers, dask):
 
 
 def _cmd_compare(args) -> int:
+    from analysis.compare import FIGURES, truth_mismatch, write_compare
     from fgsar.data.mission import read_mission, read_truth
     from fgsar.estimators import estimate
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise FgsarError(f"--out {args.out}: is a file; expected a directory (compare.html and figures/ go in it)")
-    written = [out / "compare.html"] + [out / "figures" / f"{n}.png" for n in ("trajectory", "targets", "nis", "compute")]
+    written = [out / "compare.html"] + [out / "figures" / f"{n}.png" for n in FIGURES]
     for in_name, in_path in (("mission", args.mission), ("--truth", args.truth)):
         if in_path and any(_same_file(w, in_path) for w in written):
             raise FgsarError(f"--out {args.out}: would overwrite the input {in_name} {in_path}; choose another directory")
@@ -311,14 +312,9 @@ def _cmd_compare(args) -> int:
     truth = None
     if args.truth:
         truth = read_truth(args.truth)
-        t, tt = mission.gnss.time_s, truth.nav_time_s
-        idx = np.clip(np.searchsorted(tt, t - 1e-9), 0, tt.size - 1)
-        if np.any(np.abs(tt[idx] - t) > 1e-6):
-            raise FgsarError(f"{args.truth}: /nav_time_s does not hold the mission's GNSS epochs; expected the Truth "
-                             f"written with {args.mission}")
-        missing = sorted(set(int(x) for x in mission.targets.target_id) - set(int(x) for x in truth.target_id))
-        if missing:
-            raise FgsarError(f"{args.truth}: /target_id lacks target(s) {missing} of {args.mission}")
+        wrong = truth_mismatch(mission, truth)
+        if wrong:
+            raise FgsarError(f"{args.truth}: {wrong}; expected the Truth written with {args.mission}")
     ests = {}
     for name in args.estimators:
         options = None  # the defaults (robust)
@@ -335,8 +331,6 @@ def _cmd_compare(args) -> int:
             label = name + ("-smoothed" if e.smoothed and len(got) > 1 else "")
             ests[label] = e
             print(f"  {label}: {e.compute_time_s:.1f} s; {e.consistency_line()}")
-    from analysis.compare import write_compare
-
     path = write_compare(out, str(args.mission), mission, ests, truth)
     print(f"compare: {path}")
     return 0

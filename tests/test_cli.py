@@ -143,3 +143,29 @@ def test_an_output_cannot_destroy_an_input_or_another_output(tmp_path, capsys, c
     assert "Traceback" not in err
     assert {p: p.read_bytes() for p in (scen, mission)} == before
     assert not (tmp_path / "e.h5").exists() and not (tmp_path / "x.h5").exists()
+
+
+def test_estimate_uses_the_estimators_default_options_and_its_flags_change_them(tmp_path, capsys):
+    """``fgsar estimate`` without flags gives what ``estimate(mission, name)`` gives (the gate on,
+    Huber off: a CLI that turned Huber on by default moved iSAM2's online positions by 0.33 m on
+    this 30 s mission, measured); ``--huber 3`` and ``--no-robust`` are the options they name."""
+    import dataclasses
+
+    import numpy as np
+
+    from fgsar.data.estimate import read_estimate
+    from fgsar.data.mission import write_mission
+    from fgsar.estimators import graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    mission, _, _ = simulate(load_scenario(SCENARIOS / "u2_racetrack.toml").truncated(30.0), "sgps", 3)
+    write_mission(tmp_path / "m.h5", mission)
+    base = graph.GraphOptions()
+    for flags, options in (([], base), (["--huber", "3"], dataclasses.replace(base, huber_k=3.0)),
+                           (["--no-robust"], dataclasses.replace(base, gate_sigma=None))):
+        out = tmp_path / f"e{len(flags)}.h5"
+        code, _, err = _run(["estimate", str(tmp_path / "m.h5"), "--estimator", "isam2", *flags, "--out", str(out)], capsys)
+        assert code == 0, err
+        want = graph.isam2(mission, options)[0]
+        np.testing.assert_allclose(read_estimate(out).position_e_m, want.position_e_m, rtol=0, atol=1e-9)
