@@ -57,11 +57,17 @@ class Updates:
         decoupled), so one bad pseudorange costs its own row, not the epoch's update.
         """
         keep = None
-        if self.opt.gate_sigma is not None:
-            y, H, Rm, keep = self._screen(P, y, H, Rm)
         S = H @ P @ np.swapaxes(H, -1, -2) + Rm
         Lc = np.linalg.cholesky(S)
         w = np.linalg.solve(Lc, y[..., None])[..., 0]  # whitened innovations
+        if self.opt.gate_sigma is not None:
+            keep = np.ones(y.shape, bool)
+            # The NIS is |w|^2; only an update that fails the gate is screened (and solved again).
+            if np.any(np.sum(w**2, axis=1) > gate_thresholds(self.opt.gate_sigma, y.shape[1])[y.shape[1]]):
+                y, H, Rm, keep = self._screen(P, y, H, Rm)
+                S = H @ P @ np.swapaxes(H, -1, -2) + Rm
+                Lc = np.linalg.cholesky(S)
+                w = np.linalg.solve(Lc, y[..., None])[..., 0]
         PHt = P @ np.swapaxes(H, -1, -2)
         K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H' S^-1
         x = x + np.einsum("rnk,rk->rn", K, y)
