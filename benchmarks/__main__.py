@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online", "targeting", "sar")
+BENCHMARKS = ("simulate", "ekf", "factors", "graph", "study", "online", "targeting", "targeting_graph", "sar")
 
 
 def main(argv=None):
