@@ -19,11 +19,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from analysis.metrics import nees, run_errors  # noqa: E402
-from analysis.report import CHI2_2DOF_95, _ellipse, _save_png, _time_axes, render  # noqa: E402
+from analysis.report import CHI2_2DOF_95, _ellipse, _save_png, _time_axes, render, with_metres  # noqa: E402
 from fgsar.data.estimate import chi2_band  # noqa: E402
 from fgsar.models import earth  # noqa: E402
+from fgsar.units import FT_M as M_PER_FT  # noqa: E402  (lengths in feet first, as in the study report)
 
-M_PER_FT = 0.3048  # international foot (the paper's tables are in feet)
 FIGURES = ("trajectory", "targets", "nis", "compute")  # figures/<name>.png, each when it has data
 NIS_WINDOW = 100  # standardized innovations per point of the NIS figure (a CHOICE: about 20 s of sgps updates)
 
@@ -59,10 +59,10 @@ def _trajectory_figure(ests, truth, fig_dir):
     for c, (name, est) in enumerate(ests.items()):
         if truth is not None:
             r = run_errors(est, truth)
-            d, sig = r.position_n_m, r.position_sigma_m
+            d, sig = r.position_n_m / M_PER_FT, r.position_sigma_m / M_PER_FT
         else:
-            d = np.einsum("nij,nj->ni", _ned(ref.position_e_m), est.position_e_m - ref.position_e_m)
-            sig = _sigma(est.position_cov_n_m2)
+            d = np.einsum("nij,nj->ni", _ned(ref.position_e_m), est.position_e_m - ref.position_e_m) / M_PER_FT
+            sig = _sigma(est.position_cov_n_m2) / M_PER_FT
         t = est.time_s
         for i, ax in enumerate(axes):
             if truth is not None or name != ref_name:
@@ -71,7 +71,8 @@ def _trajectory_figure(ests, truth, fig_dir):
                             label=f"{name} +-{k_sig:g} sigma" if i == 0 else None)
     what = "error against the truth" if truth is not None else f"difference from {ref_name}"
     for i, (ax, axis) in enumerate(zip(axes, ("north", "east", "down"))):
-        ax.set_ylabel(f"{axis} (m)")
+        ax.set_ylabel(f"{axis} (ft)")
+        with_metres(ax)
         ax.grid(alpha=0.3)
         if i == 0:
             ax.legend(fontsize=7, ncol=2)
@@ -89,7 +90,7 @@ def _target_figure(ests, truth, fig_dir):
     tids = [int(t) for t in ref.target_id]
     if not tids:
         return None
-    fig, axes = plt.subplots(1, len(tids), figsize=(4.8 * len(tids), 4.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(tids), figsize=(5.2 * len(tids), 5.0), squeeze=False, layout="constrained")
     for ax, (j, tid) in zip(axes[0], enumerate(tids)):
         if truth is not None:
             centre = truth.target_position_e_m[int(np.flatnonzero(truth.target_id == tid)[0])]
@@ -99,8 +100,8 @@ def _target_figure(ests, truth, fig_dir):
             label0 = f"{ref_name} (reference)"
         c_ne = _ned(centre[None])[0]
         for c, (name, est) in enumerate(ests.items()):
-            d = c_ne @ (est.target_position_e_m[-1, j] - centre)
-            cov = (c_ne @ est.target_cov_e_m2[-1, j] @ c_ne.T)[:2, :2][::-1, ::-1]  # (E, N)
+            d = c_ne @ (est.target_position_e_m[-1, j] - centre) / M_PER_FT
+            cov = (c_ne @ est.target_cov_e_m2[-1, j] @ c_ne.T)[:2, :2][::-1, ::-1] / M_PER_FT**2  # (E, N)
             ax.plot(d[1], d[0], "o", ms=4, color=f"C{c}")
             before = len(ax.patches)
             _ellipse(ax, cov, CHI2_2DOF_95, color=f"C{c}", lw=1.2, label=name)
@@ -109,8 +110,9 @@ def _target_figure(ests, truth, fig_dir):
         ax.plot(0.0, 0.0, "k+", ms=10, label=label0)
         ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()
-        ax.set_xlabel("east (m)")
-        ax.set_ylabel("north (m)")
+        ax.set_xlabel("east (ft)")
+        ax.set_ylabel("north (ft)")
+        with_metres(ax, x=True)
         ax.set_title(f"target {tid}, final estimates")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
@@ -169,18 +171,19 @@ def _row(name, est, truth):
     }
     if est.target_id.size:
         lla = earth.ecef_to_geodetic(est.target_position_e_m[-1, 0])
-        row["target"] = f"{np.degrees(lla[0]):.6f}, {np.degrees(lla[1]):.6f}, {lla[2]:.1f} m"
-        row["target_sigma_m"] = f"{np.sqrt(np.trace(est.target_cov_e_m2[-1, 0])):.2f}"
+        row["target"] = f"{np.degrees(lla[0]):.6f}, {np.degrees(lla[1]):.6f}, {lla[2] / M_PER_FT:.0f} ft ({lla[2]:.1f} m)"
+        sig = float(np.sqrt(np.trace(est.target_cov_e_m2[-1, 0])))
+        row["target_sigma"] = f"{sig / M_PER_FT:.1f} ft ({sig:.2f} m)"
     else:
-        row["target"], row["target_sigma_m"] = "-", "-"
+        row["target"], row["target_sigma"] = "-", "-"
     if truth is not None:
         r = run_errors(est, truth)
         rms = float(np.sqrt(np.mean(np.sum(r.position_n_m**2, axis=1))))
-        row["rms"] = f"{rms:.2f} m ({rms / M_PER_FT:.1f} ft)"
+        row["rms"] = f"{rms / M_PER_FT:.2f} ft ({rms:.2f} m)"
         row["nees"] = f"{float(np.mean(nees(r.position_n_m, r.position_cov_n_m2))):.2f}"
         if est.target_id.size:
             te = float(np.linalg.norm(r.target_n_m[-1, 0]))
-            row["target_error"] = f"{te:.2f} m ({te / M_PER_FT:.1f} ft)"
+            row["target_error"] = f"{te / M_PER_FT:.2f} ft ({te:.2f} m)"
             row["target_nees"] = f"{float(nees(r.target_n_m[-1, :1], r.target_cov_n_m2[-1, :1])[0]):.2f}"
         else:
             row["target_error"] = row["target_nees"] = "-"

@@ -30,6 +30,7 @@ from analysis.paper_tables import (  # noqa: E402
 from analysis.verdict import verdict  # noqa: E402
 from fgsar.data.io import atomic_path  # noqa: E402
 from fgsar.study.montecarlo import load_study  # noqa: E402
+from fgsar.units import FT_M  # noqa: E402
 
 ORDER = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
@@ -260,6 +261,18 @@ def _time_axes(ax, ylabel, title, which="major"):
     ax.set_title(title)
 
 
+def with_metres(ax, x=False, y=True):
+    """Metres as the secondary axis of a plot drawn in feet (the paper's unit: every length in
+    the reports' tables and figures is in feet first, issue 22): right for y, top for x."""
+    to_m = (lambda ft: ft * FT_M, lambda m: m / FT_M)
+    if y:
+        sec = ax.secondary_yaxis("right", functions=to_m)
+        sec.set_ylabel(ax.get_ylabel().replace("(ft)", "(m)"))
+    if x:
+        sec = ax.secondary_xaxis("top", functions=to_m)
+        sec.set_xlabel(ax.get_xlabel().replace("(ft)", "(m)"))
+
+
 CHI2_2DOF_95 = 5.991464547107979  # chi-square 95 % point, 2 degrees of freedom
 
 
@@ -273,22 +286,33 @@ def _ellipse(ax, cov2, k2, **kw):
     ax.add_patch(Ellipse((0.0, 0.0), 2 * np.sqrt(k2 * vals[1]), 2 * np.sqrt(k2 * vals[0]), angle=angle, fill=False, **kw))
 
 
-def _ellipse_figure(receiver, items, names, fig_dir):
-    """Horizontal target errors after each SAR set: per-run errors, the mean estimator
-    covariance's 95 % ellipse (solid) and the ensemble's (dashed)."""
-    looks = items[0][1]["look_times_s"]
-    if not looks or not items[0][0][names[0]]["target_n_m"].shape[1]:
+def _target_looks(meta):
+    """[(target index, target id, end times of its collections)] of a run's meta (older run files
+    without target ids: one target, every collection)."""
+    looks = list(meta["look_times_s"])
+    tids = meta.get("target_ids") or [None]
+    look_tids = meta.get("look_target_ids")
+    if look_tids is None:
+        return [(0, tids[0], looks)]
+    return [(j, tid, [t for t, i in zip(looks, look_tids) if i == tid]) for j, tid in enumerate(tids)]
+
+
+def _ellipse_figure(receiver, items, names, fig_dir, target=0, tid=None, looks=None):
+    """Horizontal target errors after each SAR set of one target: per-run errors, the mean
+    estimator covariance's 95 % ellipse (solid) and the ensemble's (dashed)."""
+    looks = items[0][1]["look_times_s"] if looks is None else looks
+    if not looks or items[0][0][names[0]]["target_n_m"].shape[1] <= target:
         return None
-    fig, axes = plt.subplots(1, len(looks), figsize=(4.6 * len(looks), 4.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(looks), figsize=(5.2 * len(looks), 5.0), squeeze=False, layout="constrained")
     for i, (ax, lk) in enumerate(zip(axes[0], looks)):
         for c, name in enumerate(names):
             if name in SMOOTHED and i < len(looks) - 1:
                 continue  # a smoother's one answer is shown after the last set
             t = items[0][0][name]["time_s"]
             k = min(int(np.searchsorted(t, lk)), t.size - 1)
-            e = np.stack([res[name]["target_n_m"][k, 0, :2] for res, _ in items if name in res])[:, ::-1]  # (E, N)
-            cov = np.stack([res[name]["target_cov_n_m2"][k, 0, :2, :2] for res, _ in items if name in res])
-            cov = cov[:, ::-1, ::-1].mean(axis=0)
+            e = np.stack([res[name]["target_n_m"][k, target, :2] for res, _ in items if name in res])[:, ::-1] / FT_M
+            cov = np.stack([res[name]["target_cov_n_m2"][k, target, :2, :2] for res, _ in items if name in res])
+            cov = cov[:, ::-1, ::-1].mean(axis=0) / FT_M**2
             color = f"C{c}"
             ax.plot(e[:, 0], e[:, 1], ".", ms=3, color=color, alpha=0.6)
             _ellipse(ax, cov, CHI2_2DOF_95, color=color, lw=1.2, label=f"{name} (estimator)")
@@ -298,16 +322,18 @@ def _ellipse_figure(receiver, items, names, fig_dir):
         ax.autoscale_view()
         ax.axhline(0, color="0.7", lw=0.5)
         ax.axvline(0, color="0.7", lw=0.5)
-        ax.set_xlabel("east error (m)")
-        ax.set_ylabel("north error (m)")
+        ax.set_xlabel("east error (ft)")
+        ax.set_ylabel("north error (ft)")
+        with_metres(ax, x=True)
         ax.set_title(f"after SAR set {i + 1} ({lk:g} s)")
         ax.grid(alpha=0.3)
     axes[0][-1].legend(fontsize=7)
-    fig.suptitle(f"{receiver}: target horizontal error, 95 % ellipses (solid: estimator, dashed: ensemble), "
+    which = "target" if len(items[0][1].get("target_ids") or [None]) == 1 else f"target {tid}"
+    fig.suptitle(f"{receiver}: {which} horizontal error, 95 % ellipses (solid: estimator, dashed: ensemble), "
                  f"{len(items)} runs", fontsize=9)
-    path = fig_dir / f"ellipses_{receiver}.png"
+    path = fig_dir / (f"ellipses_{receiver}.png" if target == 0 else f"ellipses_{receiver}_target{tid}.png")
     _save_png(fig, path, bbox_inches="tight")
-    return (f"{receiver}: target error ellipses after each SAR set", path)
+    return (f"{receiver}: {which} error ellipses after each of its SAR sets", path)
 
 
 def _compute_time_figure(receiver, items, names, fig_dir):
@@ -392,14 +418,15 @@ def _figures(runs, fig_dir, scenario_path=None):
         fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
         for name in names:
             t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res])
-            s = np.stack([res[name]["position_sigma_m"] for res, _ in items if name in res])
+            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res]) / FT_M
+            s = np.stack([res[name]["position_sigma_m"] for res, _ in items if name in res]) / FT_M
             for i, ax in enumerate(axes):
                 (line,) = ax.plot(t, np.sqrt(np.mean(e[:, :, i] ** 2, axis=0)), lw=1.0, label=f"{name} RMS error")
                 ax.plot(t, np.sqrt(np.mean(s[:, :, i] ** 2, axis=0)), lw=0.8, ls="--", color=line.get_color(),
                         label=f"{name} sigma")
         for i, ax in enumerate(axes):
-            ax.set_ylabel(f"{'NED'[i]} position (m)")
+            ax.set_ylabel(f"{'NED'[i]} position (ft)")
+            with_metres(ax)
             ax.grid(alpha=0.3)
         axes[0].legend(fontsize=7, ncol=2)
         axes[-1].set_xlabel("mission time (s)")
@@ -407,16 +434,21 @@ def _figures(runs, fig_dir, scenario_path=None):
         path = fig_dir / f"position_{receiver}.png"
         _save_png(fig, path)
         out.append((f"{receiver}: aircraft position", path))
-        # Target error norm over time (online estimators) and the smoothed answers.
+        # Target error norm over time (online estimators) and the smoothed answers, per target.
         fig, ax = plt.subplots(figsize=(9, 3.5))
-        for name in names:
+        per_target = _target_looks(items[0][1])
+        for c, name in enumerate(names):
             t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["target_n_m"][:, 0] for res, _ in items if name in res and res[name]["target_n_m"].shape[1]])
-            if e.size:
-                ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, label=name)
+            for j, tid, _ in per_target:
+                e = [res[name]["target_n_m"][:, j] for res, _ in items if name in res and res[name]["target_n_m"].shape[1] > j]
+                if e:
+                    e = np.stack(e) / FT_M
+                    ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, color=f"C{c}",
+                            ls=("-", "--", "-.", ":")[j % 4], label=name if len(per_target) == 1 else f"{name}, target {tid}")
         for lk in items[0][1]["look_times_s"]:
             ax.axvline(lk, color="k", lw=0.6, ls=":")
-        _time_axes(ax, "RMS 3-D target error (m)", f"{receiver}: target error (dotted: SAR looks)")
+        _time_axes(ax, "RMS 3-D target error (ft)", f"{receiver}: target error (dotted: SAR looks)")
+        with_metres(ax)
         path = fig_dir / f"target_{receiver}.png"
         _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: target", path))
@@ -436,7 +468,8 @@ def _figures(runs, fig_dir, scenario_path=None):
         path = fig_dir / f"nees_{receiver}.png"
         _save_png(fig, path, bbox_inches="tight")
         out.append((f"{receiver}: position NEES", path))
-        for extra in (_ellipse_figure(receiver, items, names, fig_dir), _compute_time_figure(receiver, items, names, fig_dir)):
+        extras = [_ellipse_figure(receiver, items, names, fig_dir, j, tid, lks) for j, tid, lks in per_target]
+        for extra in (*extras, _compute_time_figure(receiver, items, names, fig_dir)):
             if extra is not None:
                 out.append(extra)
     return out

@@ -17,6 +17,7 @@ from analysis.metrics import run_errors
 from fgsar.cli import main
 from fgsar.data.mission import read_mission, write_mission, write_truth
 from fgsar.estimators import ekf
+from fgsar.units import FT_M
 
 from .test_report import _page_check
 
@@ -68,8 +69,9 @@ def test_compare_with_truth_reports_the_errors(files, tmp_path):
     rows = _rows(page.read_text())
     r = run_errors(ekf.run(mission), truth)
     rms = float(np.sqrt(np.mean(np.sum(r.position_n_m**2, axis=1))))
-    assert rows[0][9].startswith(f"{rms:.2f} m (")
-    assert rows[0][11].startswith(f"{np.linalg.norm(r.target_n_m[-1, 0]):.2f} m (")
+    te = float(np.linalg.norm(r.target_n_m[-1, 0]))
+    assert rows[0][9] == f"{rms / FT_M:.2f} ft ({rms:.2f} m)"  # feet first, as in the study report
+    assert rows[0][11] == f"{te / FT_M:.2f} ft ({te:.2f} m)"
     check = _page_check(page)
     assert check["broken"] == "" and int(check["empty-tables"]) == 0
 

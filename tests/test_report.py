@@ -126,3 +126,50 @@ def test_paired_rms_ratio_calls_a_tie_a_tie():
     assert lo < 1.0 < hi
     assert paired_rms_ratio(b, b) == (1.0, 1.0, 1.0)
     assert np.all(np.isnan(paired_rms_ratio(a[:2], b[:2])))
+
+
+def test_lengths_are_drawn_in_feet_with_metres_on_the_secondary_axis():
+    """Figures mirror the paper's unit (feet); the secondary axis reads the same data in metres."""
+    import matplotlib.pyplot as plt
+
+    from analysis.report import with_metres
+    from fgsar.units import FT_M
+
+    fig, ax = plt.subplots()
+    ax.plot([0.0, 100.0], [0.0, 100.0])
+    ax.set_xlabel("east error (ft)")
+    ax.set_ylabel("north error (ft)")
+    with_metres(ax, x=True)
+    fig.canvas.draw()
+    sec = [c for c in ax.child_axes]
+    assert len(sec) == 2
+    labels = sorted(s.get_ylabel() or s.get_xlabel() for s in sec)
+    assert labels == ["east error (m)", "north error (m)"]
+    ylim_m = next(s for s in sec if s.get_ylabel()).get_ylim()
+    assert ylim_m == pytest.approx(tuple(v * FT_M for v in ax.get_ylim()), rel=1e-12)
+    plt.close(fig)
+
+
+def test_each_target_gets_its_ellipses_after_its_own_collections(tmp_path):
+    """Two targets (as in the fighter scenario): each gets an ellipse figure at the end times of
+    its own collections, and the target figure draws both (synthetic runs: the figures' inputs)."""
+    from analysis.report import _figures, _target_looks
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 101.0)
+    meta = {"look_times_s": [20.0, 40.0, 60.0, 80.0], "target_ids": [1, 2], "look_target_ids": [1, 2, 1, 2]}
+    assert _target_looks(meta) == [(0, 1, [20.0, 60.0]), (1, 2, [40.0, 80.0])]
+
+    def run():
+        cov = np.broadcast_to(np.eye(3) * 4.0, (t.size, 3, 3)).copy()
+        return {"ekf": {"time_s": t, "position_n_m": rng.normal(size=(t.size, 3)),
+                        "position_sigma_m": np.ones((t.size, 3)), "position_cov_n_m2": cov,
+                        "target_n_m": rng.normal(size=(t.size, 2, 3)),
+                        "target_cov_n_m2": np.broadcast_to(np.eye(3), (t.size, 2, 3, 3)).copy(),
+                        "epoch_compute_time_s": np.full(t.size, 1e-3)}}
+
+    out = _figures({"dgps": [(run(), meta) for _ in range(4)]}, tmp_path)
+    names = {p.name for _, p in out}
+    assert {"ellipses_dgps.png", "ellipses_dgps_target2.png", "target_dgps.png"} <= names
+    assert [title for title, _ in out if "ellipses" in title] == [
+        "dgps: target 1 error ellipses after each of its SAR sets", "dgps: target 2 error ellipses after each of its SAR sets"]
