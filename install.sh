@@ -20,7 +20,7 @@ if ! command -v apt-get >/dev/null 2>&1; then
 fi
 sudo=""
 [ "$(id -u)" -eq 0 ] || sudo="sudo"
-echo "install.sh: installing Debian's chromium for the report test ($sudo apt-get)"
+echo "install.sh: installing Debian's chromium for the report test (${sudo:+sudo }apt-get)"
 $sudo apt-get update -qq
 DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends chromium >/dev/null
 echo "install.sh: browser for the report test: $(command -v chromium)"
