@@ -31,13 +31,12 @@ SEED0 = 90001
 
 def run(study_dir, runs=30):
     from analysis.metrics import nees, paired_rms_ratio, run_errors
+    from benchmarks.bench_targeting_graph import DURATION_S, SCENARIO
     from fgsar.estimators import ekf
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
     from fgsar.study.montecarlo import read_run, run_path
     from fgsar.units import FT_M
-
-    from benchmarks.bench_targeting_graph import DURATION_S, SCENARIO
 
     sc = load_scenario(SCENARIO).truncated(DURATION_S)
     window = sc.analysis_window_s
