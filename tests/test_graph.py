@@ -1,8 +1,9 @@
 """Graph estimators against the EKF on the same missions (issue 6), small run count.
 
-A 300 s U-2 mission with the two SAR sets moved to 120 s and 280 s (the
-reference scenario's 150 s and 600 s need a 600 s mission, too long for CI);
-the full 1,200 s figures are in the benchmarks and the issue note.
+The shared results: a 200 s U-2 mission with the two SAR sets moved to 60 s and 170 s (the
+reference scenario's collections need a 650 s mission, too long for CI; 300 s with the sets at
+120 s and 280 s until 2026-12-17, shortened for the suite's time); the other tests use a 300 s
+mission with the sets at 120 s and 280 s, cut shorter. The full figures are in the benchmarks.
 """
 
 import dataclasses
@@ -20,29 +21,36 @@ from fgsar.simulation.simulate import simulate
 
 DURATION_S = 300.0
 LOOKS_S = (120.0, 280.0)
-LOOK_ENDS_S = (130.0, 290.0)  # the collections' last samples (10 s at 2 Hz)
+RESULTS_DURATION_S = 200.0  # the shared results' mission
+RESULTS_LOOKS_S = (60.0, 170.0)
+LOOK_ENDS_S = (70.0, 180.0)  # the shared results' collections' last samples (10 s at 2 Hz)
 SEEDS = (31, 32)  # 2 runs per receiver (statistical checks state their slack below)
 ISAM2_ONLINE_SLACK = 1.15  # iSAM2 online target error at a look <= 1.15 x the EKF's (2-run RMS)
 # Batch target error after the second set <= 1.05 x the EKF's: with cpgps the aircraft is known
 # to 0.2 m and the target error (3 m) is the SAR noise's, the same data in both estimators, so
-# the smoother's gain is within the 2-run noise (measured 3.35 vs 3.28 m for seeds 31-32).
+# the smoother's gain is within the 2-run noise (measured 6.25 vs 6.30 m for seeds 31-32, 200 s).
 BATCH_TARGET_SLACK = 1.05
 SMOOTHED_MATCH_M = 0.01
 SMOOTHED_MATCH_RAD = 1e-6
 
 
-@pytest.fixture(scope="module")
-def scenario(u2_scenario):
-    s = u2_scenario.truncated(DURATION_S)
+def _with_collections(u2_scenario, duration_s, looks_s):
+    s = u2_scenario.truncated(duration_s)
     tid = u2_scenario.sar.looks[0].target_id
-    # Collections of 10 s at 2 Hz (the scenario's 60 s at 10 Hz would run past 300 s).
+    # Collections of 10 s at 2 Hz (the scenario's 60 s at 10 Hz would run past the mission).
     looks = tuple(dataclasses.replace(u2_scenario.sar.looks[0], time_s=t, target_id=tid, count=21, interval_s=0.5)
-                  for t in LOOKS_S)
+                  for t in looks_s)
     return dataclasses.replace(s, sar=dataclasses.replace(s.sar, looks=looks))
 
 
 @pytest.fixture(scope="module")
-def results(scenario):
+def scenario(u2_scenario):
+    return _with_collections(u2_scenario, DURATION_S, LOOKS_S)
+
+
+@pytest.fixture(scope="module")
+def results(u2_scenario):
+    scenario = _with_collections(u2_scenario, RESULTS_DURATION_S, RESULTS_LOOKS_S)
     out = {}
     for receiver in ("sgps", "dgps", "cpgps"):
         for seed in SEEDS:
