@@ -27,7 +27,7 @@ LOOK_ENDS_S = (70.0, 180.0)  # the shared results' collections' last samples (10
 SEEDS = (31, 32)  # 2 runs per receiver (statistical checks state their slack below)
 ISAM2_ONLINE_SLACK = 1.15  # iSAM2 online target error at a look <= 1.15 x the EKF's (2-run RMS)
 # Batch target error after the second set <= 1.05 x the EKF's: with cpgps the aircraft is known
-# to 0.2 m and the target error (3 m) is the SAR noise's, the same data in both estimators, so
+# to 0.2 m and the target error (6 m) is the SAR noise's, the same data in both estimators, so
 # the smoother's gain is within the 2-run noise (measured 6.25 vs 6.30 m for seeds 31-32, 200 s).
 BATCH_TARGET_SLACK = 1.05
 SMOOTHED_MATCH_M = 0.01
