@@ -32,7 +32,8 @@ from fgsar.data.io import atomic_path  # noqa: E402
 from fgsar.study.montecarlo import load_study  # noqa: E402
 from fgsar.units import FT_M  # noqa: E402
 
-ORDER = ("ekf", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
+ORDER = ("ekf", "ekf-full", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
+EKFS = ("ekf", "ekf-full", "ekf-paper")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
 
 
@@ -105,10 +106,10 @@ def summarize(out_dir):
             if fixed:
                 row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
-        for base, key in (("ekf", "paired"), ("ekf-paper", "paired_paper")):
+        for base, key in (("ekf", "paired"), ("ekf-full", "paired_full"), ("ekf-paper", "paired_paper")):
             if base in names:
                 for name in names:
-                    if name not in ("ekf", "ekf-paper"):
+                    if name not in EKFS:
                         rows[receiver][name][key] = _paired_with_ekf(items, name, window, looks, base)
     return rows, meta0, runs, failures
 
@@ -186,6 +187,8 @@ def _state_table(rows):
         ours = truth_state_counts(receiver)
         paper = PAPER_TRUTH_STATES.get(receiver, (None,) * 4)
         n_ekf = ests["ekf"]["state_count"] if "ekf" in ests else None
+        if n_ekf is not None and "ekf-full" in ests:
+            n_ekf = f"{n_ekf} (ekf-full {ests['ekf-full']['state_count']})"
         graph = next((r["state_count"] for n, r in ests.items() if not n.startswith("ekf")), None)
         body.append([receiver, f"{ours[3]} ({ours[0]} / {ours[1]} / {ours[2]})",
                      f"{paper[3]} ({paper[0]} / {paper[1]} / {paper[2]})" if paper[3] else "—",

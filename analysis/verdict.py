@@ -16,7 +16,8 @@ from analysis.paper_tables import PAPER_AIRCRAFT, PAPER_TARGET_IMPROVEMENT_PCT
 #: runs a percentile bootstrap's interval is visibly too narrow).
 ROUGH_BELOW_RUNS = 20
 
-BASES = {"ekf": "the full-order EKF", "ekf-paper": "the paper's reduced-order EKF"}
+BASES = {"ekf": "our EKF (IMU biases as white noise)", "ekf-full": "the full-order EKF (with IMU-bias states)",
+         "ekf-paper": "the paper's reduced-order EKF"}
 
 
 def _word(x):
@@ -40,7 +41,7 @@ def verdict(rows):
     records = []
     for receiver, ests in rows.items():
         for name, r in ests.items():
-            for key, base in (("paired", "ekf"), ("paired_paper", "ekf-paper")):
+            for key, base in (("paired", "ekf"), ("paired_full", "ekf-full"), ("paired_paper", "ekf-paper")):
                 if key not in r:
                     continue
                 p = r[key]

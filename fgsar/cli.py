@@ -207,7 +207,7 @@ def _cmd_estimate(args) -> int:
     # The options' own defaults unless a flag is given (the gate on, Huber off).
     robust = {"gate_sigma": None} if args.no_robust else (
         {} if args.gate_sigma is None else {"gate_sigma": args.gate_sigma})
-    if args.estimator in ("ekf", "ekf-paper"):
+    if args.estimator in ("ekf", "ekf-full", "ekf-paper"):
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities:
@@ -218,6 +218,8 @@ def _cmd_estimate(args) -> int:
             if args.imu_bias_states:
                 raise FgsarError("--imu-bias-states: the paper's reduced-order filter has no IMU-bias states")
             options = ekf.paper_options(mission.receiver, height_constraint=args.height_constraint, **robust)
+        elif args.estimator == "ekf-full":
+            options = ekf.full_options(height_constraint=args.height_constraint, **robust)
         else:
             options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, height_constraint=args.height_constraint,
                                      **robust)
@@ -318,10 +320,11 @@ def _cmd_compare(args) -> int:
     ests = {}
     for name in args.estimators:
         options = None  # the defaults (robust)
-        if args.no_robust and name == "ekf-paper":
+        if args.no_robust and name in ("ekf-paper", "ekf-full"):
             from fgsar.estimators import ekf
 
-            options = ekf.paper_options(mission.receiver, gate_sigma=None)
+            options = (ekf.paper_options(mission.receiver, gate_sigma=None) if name == "ekf-paper"
+                       else ekf.full_options(gate_sigma=None))
         elif args.no_robust:
             from fgsar.estimators import options_type
 
@@ -378,7 +381,8 @@ def _cmd_demo(args) -> int:
     if not scenario.is_file():
         raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
     study = montecarlo.Study(
-        scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS, estimators=("ekf", "ekf-paper", "batch", "isam2"),
+        scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS,
+        estimators=("ekf", "ekf-full", "ekf-paper", "batch", "isam2"),
         seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
         capped=(("isam2", min(args.runs, args.isam2_runs)),),
     )
@@ -417,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
     p.add_argument("--estimator", default="ekf", choices=estimators.ESTIMATORS,
-                   help="estimator (default ekf; ekf-paper: the paper's reduced-order filter)")
+                   help="estimator (default ekf; ekf-full: with IMU-bias states; ekf-paper: the paper's reduced-order filter)")
     p.add_argument("--no-height-constraint", dest="height_constraint", action="store_false",
                    help="ignore the Mission's terrain height at the targets (/targets/terrain_height_m), used by default")
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
@@ -450,7 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--receivers", type=lambda t: _names(t, RECEIVERS, "receiver"), default=RECEIVERS,
                    help="comma-separated (default sgps,dgps,cpgps)")
     p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
-                   help="comma-separated from ekf,ekf-paper,batch,batch-fixed,isam2,fixed-lag (default ekf,batch,isam2; batch-fixed: cpgps only)")
+                   help=f"comma-separated from {','.join(ESTIMATORS)} (default ekf,batch,isam2; batch-fixed: cpgps only)")
     p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
     p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
     p.add_argument("--duration", type=_positive_float, metavar="S", help="mission length (default: the analysed window)")

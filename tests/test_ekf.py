@@ -130,7 +130,7 @@ def test_imu_bias_variant(window_scenario):
     base = ekf.run(m)
     ext = ekf.run(m, ekf.EkfOptions(imu_bias_states=True))
     assert ext.state_count == base.state_count + 6
-    assert ext.estimator == "ekf-bias"
+    assert ext.estimator == "ekf-full"
     e_base = np.sqrt(np.mean(run_errors(base, t).position_n_m ** 2))
     e_ext = np.sqrt(np.mean(run_errors(ext, t).position_n_m ** 2))
     assert e_ext < 2.0 * e_base

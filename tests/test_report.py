@@ -40,7 +40,7 @@ def _page_check(html_path):
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     st = montecarlo.Study(scenario=str(SCENARIOS / "u2_racetrack.toml"), out_dir=str(out), receivers=("sgps", "cpgps"),
-                          estimators=("ekf", "ekf-paper", "batch"), seeds=(1, 2, 3), duration_s=20.0)
+                          estimators=("ekf", "ekf-full", "ekf-paper", "batch"), seeds=(1, 2, 3), duration_s=20.0)
     montecarlo.run_study(st, score=run_errors, workers=1)
     write_report(out)
     return out
@@ -88,9 +88,10 @@ def test_the_report_leads_with_the_verdict(study):
     assert cells[0][:4] == ["receiver", "graph", "against", "runs"]
     saved = json.loads((study / "verdict.json").read_text())
     rows, *_ = summarize(study)
-    assert len(cells) - 1 == len(saved["rows"]) == 4  # batch against ekf and ekf-paper, two receivers
+    assert len(cells) - 1 == len(saved["rows"]) == 6  # batch against the three EKFs, two receivers
+    assert {r["against"] for r in saved["rows"]} == {"ekf", "ekf-full", "ekf-paper"}
     for shown, rec in zip(cells[1:], saved["rows"]):
-        key = "paired" if rec["against"] == "ekf" else "paired_paper"
+        key = {"ekf": "paired", "ekf-full": "paired_full", "ekf-paper": "paired_paper"}[rec["against"]]
         ratio, lo, hi = rows[rec["receiver"]][rec["estimator"]][key]["position"]
         assert rec["aircraft"] == pytest.approx([ratio, lo, hi], rel=1e-12)
         assert shown[:4] == [rec["receiver"], rec["estimator"], rec["against"], "3"]

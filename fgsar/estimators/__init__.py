@@ -10,7 +10,8 @@ from __future__ import annotations
 from fgsar.errors import FgsarError
 
 #: The estimators :func:`estimate` runs, with the options type each takes.
-ESTIMATORS = ("ekf", "ekf-paper", "batch", "isam2", "fixed-lag")
+ESTIMATORS = ("ekf", "ekf-full", "ekf-paper", "batch", "isam2", "fixed-lag")
+_EKF = ("ekf", "ekf-full", "ekf-paper")
 _GRAPH = ("batch", "isam2", "fixed-lag")
 
 
@@ -36,7 +37,8 @@ def estimate(mission, name, options=None, *, init=None, progress=None):
 
     ``options``: the estimator's options (:func:`options_type`), None for its defaults (for
     ``ekf-paper``, the paper's reduced-order filter for the Mission's receiver,
-    :func:`fgsar.estimators.ekf.paper_options`). ``init``: batch only, the Estimate the smoother
+    :func:`fgsar.estimators.ekf.paper_options`; for ``ekf-full``, the EKF with IMU-bias states,
+    :func:`fgsar.estimators.ekf.full_options`). ``init``: batch only, the Estimate the smoother
     starts from (None: the EKF's). ``progress(done, total)``: online estimators, per epoch.
     """
     _check_name(name)
@@ -45,11 +47,12 @@ def estimate(mission, name, options=None, *, init=None, progress=None):
         raise FgsarError(f"estimator {name}: options must be {kind.__name__}, got {type(options).__name__}")
     if init is not None and name != "batch":
         raise FgsarError(f"estimator {name}: only batch starts from an initial estimate")
-    if name in ("ekf", "ekf-paper"):
+    if name in _EKF:
         from fgsar.estimators import ekf
 
         if options is None:
-            options = ekf.paper_options(mission.receiver) if name == "ekf-paper" else ekf.EkfOptions()
+            options = {"ekf-paper": lambda: ekf.paper_options(mission.receiver), "ekf-full": ekf.full_options,
+                       "ekf": ekf.EkfOptions}[name]()
         return (ekf.run(mission, options),)
     from fgsar.estimators import graph
 

@@ -45,7 +45,7 @@ from fgsar.models.noise import RECEIVERS as _RECEIVER_KINDS
 RECEIVERS = tuple(_RECEIVER_KINDS)
 #: The estimators of ``fgsar.estimators.estimate``, and "batch-fixed": the batch smoother with
 #: integer ambiguity resolution (cpgps runs only).
-ESTIMATORS = _ESTIMATOR_NAMES[:3] + ("batch-fixed",) + _ESTIMATOR_NAMES[3:]
+ESTIMATORS = tuple(n for e in _ESTIMATOR_NAMES for n in ((e, "batch-fixed") if e == "batch" else (e,)))
 RUN_FORMAT = 1
 
 
@@ -129,6 +129,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     ests = {}
     if "ekf" in estimators:
         ests["ekf"] = e_ekf
+    if "ekf-full" in estimators:
+        (ests["ekf-full"],) = estimate(mission, "ekf-full")
     if "ekf-paper" in estimators:
         (ests["ekf-paper"],) = estimate(mission, "ekf-paper")
     opts = GraphOptions(lag_s=lag_s)

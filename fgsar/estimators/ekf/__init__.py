@@ -57,6 +57,11 @@ feedback, the terrain-height pseudo-measurement and SAR), :mod:`.gnss` (the GNSS
 """
 
 from fgsar.estimators.ekf.filter import run
-from fgsar.estimators.ekf.options import PAPER_WHITE_RANGE_ERROR_SCALE, EkfOptions, paper_options
+from fgsar.estimators.ekf.options import (
+    PAPER_WHITE_RANGE_ERROR_SCALE,
+    EkfOptions,
+    full_options,
+    paper_options,
+)
 
-__all__ = ["PAPER_WHITE_RANGE_ERROR_SCALE", "EkfOptions", "paper_options", "run"]
+__all__ = ["PAPER_WHITE_RANGE_ERROR_SCALE", "EkfOptions", "full_options", "paper_options", "run"]

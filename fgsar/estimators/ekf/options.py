@@ -74,6 +74,14 @@ class EkfOptions:
 PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 10.0, "cpgps": 10.0}
 
 
+def full_options(**overrides) -> EkfOptions:
+    """Options of the full-order EKF (``--estimator ekf-full``): the default EKF with the IMU's
+    accelerometer and gyro bias states (32-34 states). For a static target its final estimate
+    holds the smoother's information, which the default's white-noise stand-in for the biases
+    (``bias_noise_time_s``) does not (``benchmarks/probe_ekf_bias_states.py``)."""
+    return EkfOptions(**(dict(imu_bias_states=True, name="ekf-full") | overrides))
+
+
 def paper_options(receiver, **overrides) -> EkfOptions:
     """Options of the paper's reduced-order filter (``--estimator ekf-paper``) for ``receiver``."""
     base = dict(range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
