@@ -13,7 +13,8 @@ post hoc: it measures on the first seeds of the pre-registered graph study
 against the default EKF and the study's batch smoother on the same runs (paired RMS ratios of the
 3-D target after set 2, the aircraft over the window, the target NEES after set 2).
 
-``python -m benchmarks.probe_ekf_bias_states STUDY_DIR [RUNS]``.
+``python -m benchmarks.probe_ekf_bias_states STUDY_DIR [RUNS [RECEIVERS]]`` (RECEIVERS comma-separated;
+a subset writes its own results file).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from benchmarks.harness import write
 SEED0 = 90001
 
 
-def run(study_dir, runs=30):
+def run(study_dir, runs=30, receivers=("sgps", "dgps", "cpgps")):
     from analysis.metrics import nees, paired_rms_ratio, run_errors
     from benchmarks.bench_targeting_graph import DURATION_S, SCENARIO
     from fgsar.estimators import ekf
@@ -41,7 +42,7 @@ def run(study_dir, runs=30):
     sc = load_scenario(SCENARIO).truncated(DURATION_S)
     window = sc.analysis_window_s
     cases = []
-    for rcv in ("sgps", "dgps", "cpgps"):
+    for rcv in receivers:
         sq = {"ekf": [], "ekf-imu-bias": [], "batch": []}
         air = {k: [] for k in sq}
         tn = {k: [] for k in sq}
@@ -72,8 +73,10 @@ def run(study_dir, runs=30):
             case[f"aircraft_{a}_over_{b}"] = [round(float(x), 4) for x in paired_rms_ratio(air[a], air[b])]
         print(case, flush=True)
         cases.append(case)
-    return write("probe-ekf-bias-states", cases, notes=__doc__)
+    name = "probe-ekf-bias-states" + ("" if runs == 30 and len(receivers) == 3 else f"-{runs}-{'-'.join(receivers)}")
+    return write(name, cases, notes=__doc__)
 
 
 if __name__ == "__main__":
-    run(Path(sys.argv[1]), int(sys.argv[2]) if len(sys.argv) > 2 else 30)
+    run(Path(sys.argv[1]), int(sys.argv[2]) if len(sys.argv) > 2 else 30,
+        tuple(sys.argv[3].split(",")) if len(sys.argv) > 3 else ("sgps", "dgps", "cpgps"))
