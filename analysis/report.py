@@ -27,13 +27,12 @@ from analysis.paper_tables import (  # noqa: E402
     aircraft_table,
     targeting_table,
 )
-from analysis.verdict import verdict  # noqa: E402
+from analysis.verdict import PAIRED_KEYS, verdict  # noqa: E402
 from fgsar.data.io import atomic_path  # noqa: E402
 from fgsar.study.montecarlo import load_study  # noqa: E402
 from fgsar.units import FT_M  # noqa: E402
 
 ORDER = ("ekf", "ekf-full", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
-EKFS = ("ekf", "ekf-full", "ekf-paper")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
 
 
@@ -106,10 +105,10 @@ def summarize(out_dir):
             if fixed:
                 row["fixed_pct"] = float(100.0 * np.mean(np.concatenate(fixed)))
             rows[receiver][name] = row
-        for base, key in (("ekf", "paired"), ("ekf-full", "paired_full"), ("ekf-paper", "paired_paper")):
+        for base, key in PAIRED_KEYS.items():
             if base in names:
                 for name in names:
-                    if name not in EKFS:
+                    if name not in PAIRED_KEYS:
                         rows[receiver][name][key] = _paired_with_ekf(items, name, window, looks, base)
     return rows, meta0, runs, failures
 

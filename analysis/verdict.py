@@ -18,6 +18,8 @@ ROUGH_BELOW_RUNS = 20
 
 BASES = {"ekf": "our EKF (IMU biases as white noise)", "ekf-full": "the full-order EKF (with IMU-bias states)",
          "ekf-paper": "the paper's reduced-order EKF"}
+#: The key of a summary row under which its paired comparison with each EKF is stored.
+PAIRED_KEYS = {"ekf": "paired", "ekf-full": "paired_full", "ekf-paper": "paired_paper"}
 
 
 def _word(x):
@@ -41,7 +43,7 @@ def verdict(rows):
     records = []
     for receiver, ests in rows.items():
         for name, r in ests.items():
-            for key, base in (("paired", "ekf"), ("paired_full", "ekf-full"), ("paired_paper", "ekf-paper")):
+            for base, key in PAIRED_KEYS.items():
                 if key not in r:
                     continue
                 p = r[key]

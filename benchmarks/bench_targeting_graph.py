@@ -48,7 +48,6 @@ SEED0 = 90001
 SEEDS = 100
 BLOCK = 10
 ESTIMATORS = "ekf,ekf-paper,batch,isam2"
-FT_M = 0.3048
 
 
 def run_blocks(out_dir, seeds=SEEDS, block=BLOCK, workers=2):
@@ -84,7 +83,7 @@ def figures(out_dir, seeds):
     import shutil
 
     from analysis.report import summarize
-    from analysis.verdict import verdict
+    from analysis.verdict import PAIRED_KEYS, verdict
 
     with tempfile.TemporaryDirectory() as tmp:  # a view holding only the complete blocks
         view = Path(tmp)
@@ -105,7 +104,7 @@ def figures(out_dir, seeds):
             for k in ("rms_initial_ft", "rms_final_ft", "initial_ft", "final_ft", "improvement_pct", "target_nees"):
                 if k in r:
                     case[k] = np.round(np.asarray(r[k], dtype=float), 3).tolist()
-            for key, base in (("paired", "ekf"), ("paired_paper", "ekf-paper")):
+            for base, key in PAIRED_KEYS.items():
                 if key in r:
                     case[f"over_{base}"] = {k: _f(v) if isinstance(v, tuple) else v for k, v in r[key].items()}
             cases.append(case)
@@ -124,7 +123,7 @@ def run(quick=False, out_dir=None):
         return write("targeting-graph-quick", cases, notes=__doc__)
     out_dir = Path(out_dir or Path(tempfile.gettempdir()) / "fgsar-targeting-graph")
     run_blocks(out_dir)
-    return write("targeting-graph", figures(out_dir, complete_seeds(out_dir)), notes=__doc__)
+    return analyse(out_dir)
 
 
 def analyse(out_dir):

@@ -23,7 +23,7 @@ DURATION_S = 300.0
 LOOKS_S = (120.0, 280.0)
 RESULTS_DURATION_S = 200.0  # the shared results' mission
 RESULTS_LOOKS_S = (60.0, 170.0)
-LOOK_ENDS_S = (70.0, 180.0)  # the shared results' collections' last samples (10 s at 2 Hz)
+LOOK_ENDS_S = tuple(t + 10.0 for t in RESULTS_LOOKS_S)  # the collections' last samples (10 s at 2 Hz)
 SEEDS = (31, 32)  # 2 runs per receiver (statistical checks state their slack below)
 ISAM2_ONLINE_SLACK = 1.15  # iSAM2 online target error at a look <= 1.15 x the EKF's (2-run RMS)
 # Batch target error after the second set <= 1.05 x the EKF's: with cpgps the aircraft is known

@@ -12,6 +12,7 @@ import pytest
 
 from analysis.metrics import paired_rms_ratio, run_errors
 from analysis.report import summarize, write_report
+from analysis.verdict import PAIRED_KEYS
 from fgsar.study import montecarlo
 
 from .conftest import SCENARIOS
@@ -91,7 +92,7 @@ def test_the_report_leads_with_the_verdict(study):
     assert len(cells) - 1 == len(saved["rows"]) == 6  # batch against the three EKFs, two receivers
     assert {r["against"] for r in saved["rows"]} == {"ekf", "ekf-full", "ekf-paper"}
     for shown, rec in zip(cells[1:], saved["rows"]):
-        key = {"ekf": "paired", "ekf-full": "paired_full", "ekf-paper": "paired_paper"}[rec["against"]]
+        key = PAIRED_KEYS[rec["against"]]
         ratio, lo, hi = rows[rec["receiver"]][rec["estimator"]][key]["position"]
         assert rec["aircraft"] == pytest.approx([ratio, lo, hi], rel=1e-12)
         assert shown[:4] == [rec["receiver"], rec["estimator"], rec["against"], "3"]
