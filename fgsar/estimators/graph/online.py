@@ -65,7 +65,8 @@ class _Tracker:
         if k == 0:
             graph, vals = b.first(self.nav)
         else:
-            bias = solver.calculateEstimateConstantBias(K.B(int(b.seg[k - 1])))
+            key = K.B(int(b.seg[k - 1]))
+            bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
             # SAR factors are linearized at the current target estimate.
             targets = None
             if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
@@ -88,7 +89,7 @@ class _Tracker:
                 # 1,200 s 0.6 s a refresh, growing with the mission, measured); re-eliminated at
                 # each refresh, it is never deeper than the epochs since the last one.
                 if k > 0 and self.tids and self._target_fresh(k):
-                    res = solver.update(graph, vals, self._targets_to_root(vals))
+                    res = solver.update(graph, vals, self._targets_to_root(vals, K.B(int(b.seg[k]))))
                 else:
                     res = solver.update(graph, vals)
                 new_idx = res.getNewFactorsIndices()
@@ -102,8 +103,12 @@ class _Tracker:
         fixed = False
         if self.fixer is not None:
             fixed = self._fix(k)
-        pose = solver.calculateEstimatePose3(K.X(k))
-        nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        if self.fixed_lag:
+            pose = solver.calculateEstimatePose3(K.X(k))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        else:  # new variables: linearized at their initial values
+            pose = vals.atPose3(K.X(k)).retract(self._delta(K.X(k)))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), vals.atVector(K.V(k)) + self._delta(K.V(k)))
         self.nav = nav
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
@@ -121,11 +126,11 @@ class _Tracker:
         # current (an update re-eliminates the root, and a fix's update after it the root's
         # path); the fixed-lag smoother's tree cannot be told so, and takes a full solve.
         if self._target_fresh(k) and self.tids:
-            if self.fixed_lag or k == 0:
-                best = (solver.getISAM2() if self.fixed_lag else solver).calculateBestEstimate()
+            if self.fixed_lag:
+                best = solver.getISAM2().calculateBestEstimate()
                 pos = [best.atPoint3(K.T(t)) for t in self.tids]
             else:
-                pos = [solver.calculateEstimatePoint3(K.T(t)) for t in self.tids]
+                pos = [self.solver.getLinearizationPoint().atPoint3(K.T(t)) + self._delta(K.T(t)) for t in self.tids]
             self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
@@ -153,13 +158,15 @@ class _Tracker:
         return (self.last_target is None or k in b.sar_at or (k - 1) in b.sar_at or k % self.opt.target_every == 0
                 or k == b.n_final - 1)
 
-    def _targets_to_root(self, vals):
+    def _targets_to_root(self, vals, bias_key):
         """iSAM2 update parameters that re-eliminate the targets after this epoch's new variables
-        (constraining all the new factors' variables last instead, as iSAM2's default ordering
-        does, ran out of memory on a 300 s mission: measured)."""
+        and its bias (constraining all the new factors' variables last instead, as iSAM2's default
+        ordering does, ran out of memory on a 300 s mission: measured). The bias goes with the new
+        variables because the next epoch reads it: left to the ordering, its marginal cost 15 ms
+        a read at these epochs (cpgps, 1,200 s; measured)."""
         p = gtsam.ISAM2UpdateParams()
         groups = gtsam.KeyGroupMap()
-        for key in vals.keys():  # the new variables last...
+        for key in list(vals.keys()) + [bias_key]:  # the new variables last...
             groups.insert2(key, 1)
         reelim = gtsam.KeyList()
         for t in self.tids:  # ...but for the targets
@@ -190,6 +197,23 @@ class _Tracker:
         if fixes.size():
             self.solver.update(fixes, gtsam.Values())
         return self.fixer.is_fixed(arcs)
+
+    # Reading the online answer. ``calculateEstimate`` would first bring every variable's delta
+    # up to date (GTSAM's wildfire back-substitution), and every clique whose separator holds a
+    # root variable (the targets, the ambiguities of the tracked arcs: variables alive since
+    # their first epoch) is back-substituted on that pass, so each read cost time growing with
+    # the mission (cpgps, 1,200 s: 22 ms an epoch, half of iSAM2's time; measured 2026-12-17).
+    # The variables read here sit at the top of the tree, and the mean of a variable's marginal
+    # is its delta, computed on the path to the root only (the marginals' own cost). GTSAM still
+    # brings every delta up to date itself before it checks relinearization (every
+    # ``relinearizeSkip`` updates) and for the smoothed answer.
+
+    def _delta(self, key):
+        """The current delta of one variable from the tree (the mean of its marginal)."""
+        return self.solver.marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
+
+    def _bias(self, key):
+        return self.solver.getLinearizationPoint().atConstantBias(key).retract(self._delta(key))
 
 
 def _online(mission, options, fixed_lag, progress=None):
