@@ -1,5 +1,7 @@
 """Monte Carlo throughput: the three-receiver study on the local process pool with 1 and 2
-workers, runs per minute and the scaling efficiency, measured in one run (issue 8)."""
+workers, runs per minute and the scaling efficiency, measured in one run (issue 8); and, in the
+first repetition, the same four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a
+large study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 1 worker (issue 20)."""
 
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ def run(quick=False):
     results = []
     rates = {1: [], 2: []}
     walls = {1: [], 2: []}
+    blocked = None
     for rep in range(reps):  # 1 worker, 2 workers, 1 worker, ...: a slow spell falls on both
         for workers in (1, 2):
             n_seeds = per_receiver * workers  # with 2 workers twice the runs, so both pools are full
@@ -44,6 +47,21 @@ def run(quick=False):
                 raise RuntimeError(f"study benchmark: {len(failed)} runs failed")
             walls[workers].append(wall)
             rates[workers].append(len(done) / wall * 60.0)
+        if rep == 0:  # one block of EKF_BLOCK_RUNS runs per receiver, 1 worker
+            n_seeds = montecarlo.EKF_BLOCK_RUNS
+            saved = montecarlo.EKF_BLOCK_FROM_RUNS
+            montecarlo.EKF_BLOCK_FROM_RUNS = n_seeds  # as in a study of 16 or more runs a receiver
+            try:
+                with tempfile.TemporaryDirectory() as tmp:
+                    st = _study(tmp, range(2000, 2000 + n_seeds), duration_s)
+                    t0 = time.perf_counter()
+                    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
+                    wall = time.perf_counter() - t0
+            finally:
+                montecarlo.EKF_BLOCK_FROM_RUNS = saved
+            if failed:
+                raise RuntimeError(f"study benchmark: {len(failed)} blocked runs failed")
+            blocked = (len(done), wall)
     for workers in (1, 2):
         n_runs = 3 * per_receiver * workers
         results.append({"case": f"{n_runs} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
@@ -51,6 +69,12 @@ def run(quick=False):
                         "min_s": min(walls[workers]), "max_s": max(walls[workers]), "repeat": reps,
                         "runs_per_minute": statistics.median(rates[workers]),
                         "runs_per_minute_each": rates[workers]})
+    n_blk, wall_blk = blocked
+    rate_blk = n_blk / wall_blk * 60.0
+    results.append({"case": f"{n_blk} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
+                            f"EKFs in blocks of {n_blk // 3}, 1 worker", "median_s": wall_blk, "min_s": wall_blk,
+                    "max_s": wall_blk, "repeat": 1, "runs_per_minute": rate_blk,
+                    "over_run_by_run_1_worker": rate_blk / statistics.median(rates[1])})
     eff = [r2 / r1 / 2.0 for r1, r2 in zip(rates[1], rates[2])]  # paired per repetition
     results.append({"case": "scaling efficiency, 2 workers over 1 (rate ratio / 2)", "median_s": float("nan"),
                     "min_s": float("nan"), "max_s": float("nan"), "efficiency": statistics.median(eff),
@@ -60,5 +84,10 @@ def run(quick=False):
     results.append({"case": f"projected 300-run study ({duration_s:.0f} s missions, 2 workers), minutes",
                     "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                     "projected_minutes": 300.0 / statistics.median(rates[2])})
+    # The 300-run study computes its EKFs in blocks: the blocked 1-worker rate, times 2 workers at
+    # the measured scaling efficiency.
+    results.append({"case": f"projected 300-run study with EKF blocks ({duration_s:.0f} s missions, 2 workers), minutes",
+                    "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
+                    "projected_minutes": 300.0 / (rate_blk * 2.0 * statistics.median(eff))})
     return write("study", results, f"Seeds from 1000 (10 apart per repetition); {reps} repetition(s), 1 and 2 "
                  "workers alternating; with 2 workers twice the runs, so both pools are full.")

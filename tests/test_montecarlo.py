@@ -1,5 +1,6 @@
 """Monte Carlo runner: one file per run, resume, process pool vs Dask, the report (issue 7)."""
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -39,6 +40,39 @@ def test_resume_recomputes_only_missing_runs(tmp_path):
     assert [(r, s) for r, s, _ in done] == [("cpgps", 2)] and not failed
     assert kept.stat().st_mtime_ns == before and lost.exists()
     assert not list(tmp_path.rglob("*.part"))
+
+
+def test_blocked_ekfs_give_the_run_by_run_answers_and_a_resumed_block_the_same_files(tmp_path, monkeypatch):
+    """A large study runs its EKFs on blocks of seeds (``EKF_BLOCK_RUNS``): each run's numbers agree
+    with the run-by-run study's to rounding (1e-9 relative, 1e-6 absolute for errors near zero),
+    and a run recomputed after a resume is bit-identical to the first (its block is rerun whole)."""
+    seeds = (1, 2, 3, 4, 5)
+    est = ("ekf", "ekf-paper", "batch")
+    one = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path / "one"), receivers=("dgps",), estimators=est,
+                           seeds=seeds, duration_s=DURATION_S)
+    montecarlo.run_study(one, score=run_errors, workers=1)
+    monkeypatch.setattr(montecarlo, "EKF_BLOCK_FROM_RUNS", 2)
+    blk = dataclasses.replace(one, out_dir=str(tmp_path / "blk"))
+    assert [len(b) for b in montecarlo.blocks(blk)] == [4, 1]
+    calls = []
+    real = montecarlo.prepare_block
+    monkeypatch.setattr(montecarlo, "prepare_block", lambda *a, **k: calls.append(a[2]) or real(*a, **k))
+    done, failed = montecarlo.run_study(blk, score=run_errors, workers=1)
+    assert len(done) == 5 and not failed and len(calls) == 1 and len(calls[0]) == 4
+    for seed in seeds:
+        x = _numbers(montecarlo.run_path(one.out_dir, "dgps", seed))
+        y = _numbers(montecarlo.run_path(blk.out_dir, "dgps", seed))
+        assert x.keys() == y.keys()
+        for key in x:
+            np.testing.assert_allclose(y[key], x[key], rtol=1e-9, atol=1e-6, err_msg=str(key))
+    path = montecarlo.run_path(blk.out_dir, "dgps", 3)
+    before = _numbers(path)
+    path.unlink()
+    done, _ = montecarlo.run_study(blk, score=run_errors, workers=1)
+    assert [s for _, s, _ in done] == [3] and len(calls) == 2
+    after = _numbers(path)
+    for key in before:
+        np.testing.assert_array_equal(after[key], before[key], err_msg=str(key))
 
 
 def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):

@@ -1,10 +1,12 @@
 """Monte Carlo studies: scenario x receivers x estimators x runs (seeds).
 
-Each run (one receiver, one seed, every estimator of the study) is computed
-independently and stored in its own HDF5 file, written atomically
+Each run (one receiver, one seed, every estimator of the study) is stored in its
+own HDF5 file, written atomically
 (``runs/<receiver>/run-<seed>.h5``), so an interrupted study resumes where it
 stopped and a finished run is never recomputed. A run that fails is recorded
-(``run-<seed>.error.txt``, with its error) and does not stop the others.
+(``run-<seed>.error.txt``, with its error) and does not stop the others. A large
+study computes its runs in blocks of consecutive seeds whose EKFs run together
+(:func:`blocks`, ``EKF_BLOCK_RUNS``); everything else is computed run by run.
 
 The run file holds, per estimator, the errors against the truth (scored by the
 function the caller passes, ``analysis.metrics.run_errors`` from the CLI; the
@@ -108,15 +110,27 @@ def _error_path(out_dir, receiver, seed) -> Path:
     return run_path(out_dir, receiver, seed).with_suffix(".error.txt")
 
 
-def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_s=60.0, *, score):
-    """Simulate one mission and run the estimators on it; returns {name: arrays} and meta.
+#: A study of at least this many runs per receiver runs its EKFs on blocks of ``EKF_BLOCK_RUNS``
+#: consecutive seeds at once (the EKF is vectorized over missions of one structure: measured
+#: 2026-12-17, dgps 1,200 s, four missions in one pass 10.8 s against 35.4 s one by one; the
+#: estimates agree to 5e-9 m, rounding). The blocks follow the study's seed list, not the
+#: executor or the runs still to compute, so a study gives the same run files on any executor
+#: and when resumed (a resumed block recomputes its EKFs on all its missions). CHOICEs: 4 runs a
+#: block (most of the gain, 4 missions in memory); from 16 runs a receiver, so that a small
+#: study keeps one run per task for the pool's balance.
+EKF_BLOCK_RUNS = 4
+EKF_BLOCK_FROM_RUNS = 16
+_EKF_NAMES = ("ekf", "ekf-full", "ekf-paper")
 
-    ``score(estimate, truth)`` gives the errors stored per estimator (``analysis.metrics.run_errors``:
-    the study runs estimators and stores their errors, the scoring is the analysis side's, passed
-    in by the caller; no estimator sees the truth).
-    """
-    from fgsar.estimators import estimate
-    from fgsar.estimators.graph import GraphOptions
+
+def _ekf_options(name, receiver):
+    from fgsar.estimators import ekf
+
+    return {"ekf": ekf.EkfOptions, "ekf-full": ekf.full_options,
+            "ekf-paper": lambda: ekf.paper_options(receiver)}[name]()
+
+
+def _simulate(scenario_path, receiver, seed, duration_s):
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
@@ -124,15 +138,50 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     duration = scen.analysis_window_s[1] if duration_s is None else duration_s
     scen = scen.truncated(float(duration))
     mission, truth, report = simulate(scen, receiver, seed)
+    return scen, float(duration), mission, truth, report
+
+
+def prepare_block(scenario_path, receiver, runs, duration_s=None):
+    """Simulate a block of runs and run their EKFs together: ``runs`` is ((seed, estimators), ...);
+    returns {seed: prepared} for :func:`compute_run` (the simulation and the EKF estimates)."""
+    from fgsar.estimators import ekf
+
+    sims = {seed: _simulate(scenario_path, receiver, seed, duration_s) for seed, _ in runs}
+    ekfs = {seed: {} for seed, _ in runs}
+    for name in _EKF_NAMES:
+        # "ekf" always: the smoother's starting point and the study's baseline.
+        seeds = [seed for seed, est in runs if name in est or name == "ekf"]
+        if seeds:
+            for seed, e in zip(seeds, ekf.run([sims[s][2] for s in seeds], _ekf_options(name, receiver))):
+                ekfs[seed][name] = e
+    return {seed: (*sims[seed], ekfs[seed]) for seed, _ in runs}
+
+
+def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_s=60.0, *, score, prepared=None):
+    """Simulate one mission and run the estimators on it; returns {name: arrays} and meta.
+
+    ``score(estimate, truth)`` gives the errors stored per estimator (``analysis.metrics.run_errors``:
+    the study runs estimators and stores their errors, the scoring is the analysis side's, passed
+    in by the caller; no estimator sees the truth). ``prepared``: this run's entry of
+    :func:`prepare_block` (the mission simulated and its EKFs run with the block's), or None.
+    """
+    from fgsar.estimators import estimate
+    from fgsar.estimators.graph import GraphOptions
+
+    if prepared is None:
+        scen, duration, mission, truth, report = _simulate(scenario_path, receiver, seed, duration_s)
+        done = {}
+    else:
+        scen, duration, mission, truth, report, done = prepared
     results = {}
-    (e_ekf,) = estimate(mission, "ekf")  # the smoother's starting point, and the study's baseline
-    ests = {}
-    if "ekf" in estimators:
-        ests["ekf"] = e_ekf
-    if "ekf-full" in estimators:
-        (ests["ekf-full"],) = estimate(mission, "ekf-full")
-    if "ekf-paper" in estimators:
-        (ests["ekf-paper"],) = estimate(mission, "ekf-paper")
+    ekfs = {}
+    for name in _EKF_NAMES:
+        if name in done:
+            ekfs[name] = done[name]
+        elif name in estimators or name == "ekf":
+            (ekfs[name],) = estimate(mission, name)
+    e_ekf = ekfs["ekf"]  # the smoother's starting point, and the study's baseline
+    ests = {name: e for name, e in ekfs.items() if name in estimators}
     opts = GraphOptions(lag_s=lag_s)
     if "batch" in estimators:
         (ests["batch"],) = estimate(mission, "batch", opts, init=e_ekf)
@@ -206,11 +255,25 @@ def read_run(path):
 
 
 def _task(args):
-    """One run in a worker: compute and write, or record the failure. Returns a status line."""
-    scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score = args
+    """One block of runs in a worker: compute and write each pending run, or record its failure.
+    Returns a status per pending run. The block's EKFs run together (:func:`prepare_block`); if
+    that fails, each run computes its own, so that one bad run fails alone."""
+    scenario, out_dir, receiver, block, pending_seeds, duration_s, lag_s, score = args
+    prepared = {}
+    if len(block) > 1:
+        try:
+            prepared = prepare_block(scenario, receiver, block, duration_s)
+        except Exception:  # noqa: BLE001 - each run then meets (and records) its own failure
+            prepared = {}
+    return [_run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared.get(seed))
+            for seed, estimators in block if seed in pending_seeds]
+
+
+def _run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared):
     t0 = time.perf_counter()
     try:
-        results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s, score=score)
+        results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s, score=score,
+                                    prepared=prepared)
         meta["wall_s"] = time.perf_counter() - t0
         write_run(run_path(out_dir, receiver, seed), results, meta)
         err = _error_path(out_dir, receiver, seed)
@@ -223,6 +286,14 @@ def _task(args):
         with atomic_path(path) as tmp:
             Path(tmp).write_text(f"{type(exc).__name__}: {exc}\n\n{traceback.format_exc()}")
         return receiver, seed, f"{type(exc).__name__}: {exc}"
+
+
+def blocks(study: Study):
+    """The study's blocks of runs, per receiver: ((seed, estimators), ...) of consecutive seeds
+    (``EKF_BLOCK_RUNS`` a block from ``EKF_BLOCK_FROM_RUNS`` runs on, else one run each)."""
+    size = EKF_BLOCK_RUNS if len(study.seeds) >= EKF_BLOCK_FROM_RUNS else 1
+    seeds = list(study.seeds)
+    return [tuple((s, study.estimators_for(s)) for s in seeds[i:i + size]) for i in range(0, len(seeds), size)]
 
 
 def _one_blas_thread():
@@ -339,16 +410,21 @@ def _run_locked(study, out, score, workers, dask, progress):
     todo = pending(study)
     for r, s in todo:  # an unreadable run file is recomputed
         run_path(out, r, s).unlink(missing_ok=True)
-    tasks = [(str(study.scenario), str(out), r, s, study.estimators_for(s), study.duration_s, study.lag_s, score)
-             for r, s in todo]
+    tasks = []
+    for r in study.receivers:
+        wanted = {s for rr, s in todo if rr == r}
+        for block in blocks(study):
+            mine = tuple(s for s, _ in block if s in wanted)
+            if mine:
+                tasks.append((str(study.scenario), str(out), r, block, mine, study.duration_s, study.lag_s, score))
     _write_manifest(study, workers, dask)
     done, failed = [], []
 
-    def record(res):
-        receiver, seed, err = res
-        (failed if err else done).append((receiver, seed, err))
-        if progress is not None:
-            progress(len(done) + len(failed), len(tasks), err)
+    def record(statuses):
+        for receiver, seed, err in statuses:
+            (failed if err else done).append((receiver, seed, err))
+            if progress is not None:
+                progress(len(done) + len(failed), len(todo), err)
 
     if not tasks:
         return done, failed
