@@ -265,16 +265,20 @@ def _task(args):
             prepared = prepare_block(scenario, receiver, block, duration_s)
         except Exception:  # noqa: BLE001 - each run then meets (and records) its own failure
             prepared = {}
-    return [_run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared.get(seed))
+    return [_run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared.get(seed),
+                     len(block) if seed in prepared else 1)
             for seed, estimators in block if seed in pending_seeds]
 
 
-def _run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared):
+def _run_one(scenario, out_dir, receiver, seed, estimators, duration_s, lag_s, score, prepared, block_runs):
     t0 = time.perf_counter()
     try:
         results, meta = compute_run(scenario, receiver, seed, estimators, duration_s, lag_s, score=score,
                                     prepared=prepared)
+        # This run's own wall time; a run of a block of several shares the block's simulations and
+        # EKFs, which are not in it (its EKFs' compute_time_s is their share of the block's).
         meta["wall_s"] = time.perf_counter() - t0
+        meta["ekf_block_runs"] = block_runs
         write_run(run_path(out_dir, receiver, seed), results, meta)
         err = _error_path(out_dir, receiver, seed)
         if err.exists():
