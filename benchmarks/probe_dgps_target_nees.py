@@ -18,6 +18,11 @@ With 30 runs the mean of a 3-dof NEES has a sampling sigma of sqrt(6 / 30) = 0.4
 variant that moves it by about 1 tells; that is what this probe can rule in or out, and why it
 prints the per-axis figures and the aircraft position NEES beside it.
 
+Run 2026-12-17 (``benchmarks/results/probe-dgps-target-nees.json``), target NEES after set 2 /
+aircraft position NEES: base 2.38 / 2.83, white_code 2.35 / 2.83, no_station_tropo 2.65 / 2.57,
+no_iono_gradient 2.48 / 2.85, no_base_code 2.50 / 2.79. No variant moves the target NEES by more
+than 0.3 (the sampling sigma is 0.45): the conservatism is not one of these GPS terms alone.
+
 ``python -m benchmarks.probe_dgps_target_nees [VARIANTS]`` (comma-separated; default all) writes
 ``benchmarks/results/probe-dgps-target-nees.json``.
 """
