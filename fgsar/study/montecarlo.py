@@ -116,7 +116,7 @@ def _error_path(out_dir, receiver, seed) -> Path:
 #: estimates agree to 5e-9 m, rounding). The blocks follow the study's seed list, not the
 #: executor or the runs still to compute, so a study gives the same run files on any executor
 #: and when resumed (a resumed block recomputes its EKFs on all its missions). CHOICEs: 4 runs a
-#: block (most of the gain, 4 missions in memory); from 16 runs a receiver, so that a small
+#: block (3.3 times measured at 4, other sizes not measured; 4 missions in memory); from 16 runs a receiver, so that a small
 #: study keeps one run per task for the pool's balance.
 EKF_BLOCK_RUNS = 4
 EKF_BLOCK_FROM_RUNS = 16
