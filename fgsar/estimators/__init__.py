@@ -27,6 +27,21 @@ def options_type(name):
     return EkfOptions
 
 
+def default_options(name, receiver):
+    """The default options of estimator ``name`` for a Mission of ``receiver`` (for ``ekf-paper``,
+    the paper's reduced-order filter for that receiver; for ``ekf-full``, the EKF with IMU-bias
+    states)."""
+    _check_name(name)
+    if name in _GRAPH:
+        from fgsar.estimators import graph
+
+        return graph.GraphOptions()
+    from fgsar.estimators import ekf
+
+    return {"ekf-paper": lambda: ekf.paper_options(receiver), "ekf-full": ekf.full_options,
+            "ekf": ekf.EkfOptions}[name]()
+
+
 def _check_name(name):
     if name not in ESTIMATORS:
         raise FgsarError(f"estimator {name!r}: expected one of {', '.join(ESTIMATORS)}")
@@ -50,13 +65,10 @@ def estimate(mission, name, options=None, *, init=None, progress=None):
     if name in _EKF:
         from fgsar.estimators import ekf
 
-        if options is None:
-            options = {"ekf-paper": lambda: ekf.paper_options(mission.receiver), "ekf-full": ekf.full_options,
-                       "ekf": ekf.EkfOptions}[name]()
-        return (ekf.run(mission, options),)
+        return (ekf.run(mission, default_options(name, mission.receiver) if options is None else options),)
     from fgsar.estimators import graph
 
-    options = graph.GraphOptions() if options is None else options
+    options = default_options(name, mission.receiver) if options is None else options
     if name == "batch":
         return (graph.batch(mission, options, init=init),)
     if name == "isam2":

@@ -123,13 +123,6 @@ EKF_BLOCK_FROM_RUNS = 16
 _EKF_NAMES = ("ekf", "ekf-full", "ekf-paper")
 
 
-def _ekf_options(name, receiver):
-    from fgsar.estimators import ekf
-
-    return {"ekf": ekf.EkfOptions, "ekf-full": ekf.full_options,
-            "ekf-paper": lambda: ekf.paper_options(receiver)}[name]()
-
-
 def _simulate(scenario_path, receiver, seed, duration_s):
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
@@ -144,7 +137,7 @@ def _simulate(scenario_path, receiver, seed, duration_s):
 def prepare_block(scenario_path, receiver, runs, duration_s=None):
     """Simulate a block of runs and run their EKFs together: ``runs`` is ((seed, estimators), ...);
     returns {seed: prepared} for :func:`compute_run` (the simulation and the EKF estimates)."""
-    from fgsar.estimators import ekf
+    from fgsar.estimators import default_options, ekf
 
     sims = {seed: _simulate(scenario_path, receiver, seed, duration_s) for seed, _ in runs}
     ekfs = {seed: {} for seed, _ in runs}
@@ -152,7 +145,7 @@ def prepare_block(scenario_path, receiver, runs, duration_s=None):
         # "ekf" always: the smoother's starting point and the study's baseline.
         seeds = [seed for seed, est in runs if name in est or name == "ekf"]
         if seeds:
-            for seed, e in zip(seeds, ekf.run([sims[s][2] for s in seeds], _ekf_options(name, receiver))):
+            for seed, e in zip(seeds, ekf.run([sims[s][2] for s in seeds], default_options(name, receiver))):
                 ekfs[seed][name] = e
     return {seed: (*sims[seed], ekfs[seed]) for seed, _ in runs}
 
