@@ -280,18 +280,36 @@ def level_flight_accel_bias_sigma_mps2(spec):
     return np.array([xy, xy, np.hypot(spec.accel_bias_sigma_mps2, spec.accel_scale_factor_sigma * g)])
 
 
+def bias_instability_psd(spec):
+    """PSDs ``(gyro rad^2/s^3, accel m^2/s^5)`` of the IMU biases' drift, ``2 sigma^2 / tau`` of
+    the spec's bias sigma and correlation time: the random walk of the graph's bias chain and the
+    driving noise of the EKF's bias and vertical-accel states. The scale factor and misalignment
+    are random constants: a level-flight prior may hold them (:func:`level_flight_accel_bias_sigma_mps2`),
+    their drift is none (until 2026-12-17 the EKF drove its accel-bias and vertical-accel states at
+    the level-flight sigma, 17 times the z axis's bias drift in variance)."""
+    return 2 * spec.gyro_bias_sigma_rps**2 / spec.gyro_bias_tau_s, 2 * spec.accel_bias_sigma_mps2**2 / spec.accel_bias_tau_s
+
+
 def maneuver_imu_psd(spec, f_b, w_ib_b, down_b, horizon_s):
     """White-noise PSDs per body axis, ``(accel (..., 3) m^2/s^3, gyro (..., 3) rad^2/s)``, that
     stand in for the IMU scale-factor and misalignment errors beyond what acts in level flight.
 
     Each error is a random constant; over the horizon ``horizon_s`` it acts as a bias (an
-    estimator's CHOICE, as for the bias itself): the scale factor times the axis's own
-    specific force beyond level flight's (``f_b + g down_b``) or body rate, the misalignment
-    times the other two axes'. ``f_b``, ``w_ib_b`` (..., 3): mean specific force (m/s^2) and
-    body rate (rad/s) over the interval; ``down_b`` (..., 3): the local down direction in body
-    axes.
+    estimator's CHOICE, as for the bias itself): the scale factor times the axis's own measured
+    specific force beyond level flight's, or body rate, the misalignment times the other two
+    axes'. Level flight's specific force in body axes is ``-g`` along the wings-level down
+    direction (the current pitch, no roll): ``-g (d_x, 0, sqrt(1 - d_x^2))`` for ``down_b = d``.
+    It is what the estimators' body-frame bias (or its level-flight prior,
+    :func:`level_flight_accel_bias_sigma_mps2`) already holds, and it turns with the aircraft.
+    (Until 2026-12-17 the reference was ``-g down_b`` with the roll in it, which in a coordinated
+    turn, where the y accelerometer reads nothing, took ``g sin(bank)`` on y for an error of the
+    scale factor times it: 16 times the z axis's true change in variance at the U-2's 26 deg bank;
+    ``docs/design-notes.md``.) ``f_b``, ``w_ib_b`` (..., 3): mean specific force (m/s^2) and body
+    rate (rad/s) over the interval; ``down_b`` (..., 3): the local down direction in body axes.
     """
-    df2 = (np.asarray(f_b) + earth.G0_MPS2 * np.asarray(down_b)) ** 2
+    d_x = np.asarray(down_b, float)[..., 0]
+    level_down_b = np.stack([d_x, np.zeros_like(d_x), np.sqrt(np.maximum(1.0 - d_x**2, 0.0))], -1)
+    df2 = (np.asarray(f_b) + earth.G0_MPS2 * level_down_b) ** 2
     w2 = np.asarray(w_ib_b) ** 2
     acc = spec.accel_scale_factor_sigma**2 * df2 + spec.accel_misalignment_sigma_rad**2 * (df2.sum(-1, keepdims=True) - df2)
     gyr = spec.gyro_scale_factor_sigma**2 * w2 + spec.gyro_misalignment_sigma_rad**2 * (w2.sum(-1, keepdims=True) - w2)

@@ -6,7 +6,7 @@ import numpy as np
 
 from fgsar.models import earth
 from fgsar.models.attitude import cross
-from fgsar.models.noise import maneuver_imu_psd
+from fgsar.models.noise import bias_instability_psd, maneuver_imu_psd
 
 
 def _skew(v):
@@ -92,8 +92,9 @@ class Dynamics:
             F[:, L.v, L.ab] = c_nb
             idx = np.arange(L.gb.start, L.ab.stop)
             F[:, idx, idx] = np.concatenate([np.full(3, -1.0 / s.gyro_bias_tau_s), np.full(3, -1.0 / s.accel_bias_tau_s)])
-            q[:, L.gb] = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
-            q[:, L.ab] = 2 * self.body_bias2 / s.accel_bias_tau_s  # stationary at the prior
+            # Gauss-Markov at the bias's drift (noise.bias_instability_psd); their priors hold the
+            # level-flight scale factor and misalignment too, random constants.
+            q[:, L.gb], q[:, L.ab] = bias_instability_psd(s)
             q[:, L.v] = s.accel_vrw_mps_per_rts**2
             q[:, L.psi] = s.gyro_arw_rad_per_rts**2
         else:
@@ -103,9 +104,9 @@ class Dynamics:
         q[:, L.v] += qv
         q[:, L.psi] += qpsi
         q[:, L.baro] = 2 * s.baro_gm_sigma_m**2 / s.baro_gm_tau_s
-        # A stationary Gauss-Markov process at the vertical-accel state's prior sigma (its scale
-        # factor part is a random constant in truth: a CHOICE, the bias's correlation time for all).
-        q[:, L.fd] = 2 * self.fd_sigma2 / s.accel_bias_tau_s
+        # Gauss-Markov with the accel bias's drift (its prior's scale-factor part is a random
+        # constant; the bias's correlation time for all, a CHOICE).
+        q[:, L.fd] = bias_instability_psd(s)[1]
         if L.clock is not None:
             k = self.rx.clock_scale
             F[:, L.clock.start, L.clock.start + 1] = 1.0

@@ -21,7 +21,7 @@ from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.sar_rows import SarRows
 from fgsar.models import earth, noise
 from fgsar.models.measurements import target_height, terrain_height
-from fgsar.models.noise import level_flight_accel_bias_sigma_mps2
+from fgsar.models.noise import bias_instability_psd, level_flight_accel_bias_sigma_mps2
 
 
 @dataclass
@@ -102,8 +102,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         #: (epoch, "baro" or "gnss", sample or channel index).
         self.rejected = []
         # IMU noise.
-        self.gyro_rw_psd = 2 * s.gyro_bias_sigma_rps**2 / s.gyro_bias_tau_s
-        self.acc_rw_psd = 2 * s.accel_bias_sigma_mps2**2 / s.accel_bias_tau_s
+        self.gyro_rw_psd, self.acc_rw_psd = bias_instability_psd(s)
         # GNSS bookkeeping (channel arcs), advanced by the steps in order.
         m = g.sv_id.shape[1]
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)

@@ -1,0 +1,161 @@
+"""Probe (issues 18 and 20): the estimators' IMU model corrected, measured on the evaluation seeds.
+
+Post hoc, pre-registered before its evaluation run. Found on the tuning seeds 1-200 (dgps,
+full-order EKF, default U-2 scenario at 700 s; ``docs/design-notes.md``, 2026-12-17): the
+velocity was conservative in every estimator (e^2 / sigma^2 per axis 0.65-0.86), the aircraft
+with a perfect IMU (truth and model) was not (0.93-0.99), and two terms of the shared IMU model
+were larger than the truth they stand for:
+
+- ``noise.maneuver_imu_psd`` measured the specific force "beyond level flight" against
+  ``-g down_b`` with the roll in it, so in the coordinated turn of SAR set 1 (26 deg bank, where
+  the y accelerometer reads nothing) it put the y scale factor times ``g sin(bank)`` into the
+  velocity noise: 16 times the true change of the z axis in variance;
+- the EKF drove its accel-bias states and its vertical-accel state at the level-flight sigma,
+  scale factor times g included (a random constant, which does not drift): 17 times the z bias's
+  drift in variance (the graph's bias chain already used the bias's own sigma).
+
+On the tuning seeds (200 runs, dgps, full-order EKF) the two corrections moved the target NEES
+after set 2 from 2.38 to 2.47 and its RMS 3-D from 14.0 to 11.9 ft, the velocity ratios to
+0.84-0.89; the batch smoother on seeds 1-30: target NEES 2.90 both, RMS 14.6 -> 10.3 ft.
+
+Protocol of the evaluation (written before it ran):
+
+- mission: ``scenarios/u2_racetrack.toml`` as shipped, cut at 700 s; all three receivers;
+- seeds: 90001-90100, the graph targeting study's (``bench_targeting_graph``), whose figures on
+  the same seeds before the correction are in ``targeting-graph.json`` (ekf, ekf-paper, batch) and
+  ``probe-ekf-bias-states-100-{dgps,cpgps}.json`` (the full-order EKF as ``ekf-imu-bias``);
+- estimators: ``ekf``, ``ekf-full``, ``ekf-paper`` on the 100 runs of each receiver; ``batch``
+  on the first ``BATCH_RUNS`` of them (a CHOICE of run time on 2 cores, set before the run);
+- figures, as the graph study defines them: RMS 3-D target after set 1 and after set 2 (the first
+  estimate at or after each collection's last sample; the smoother's after set 2 only), mean
+  target NEES after set 2 with its 95 % band, aircraft RMS 3-D position over the window and its
+  NEES; beside them the figures before the correction, and the ratio after / before of the RMS;
+- decision rule: the corrections stay (they are model corrections, the truth's physics) unless on
+  these runs a target NEES after set 2 that was inside its band leaves it, or an RMS 3-D target
+  after set 2 grows by more than 5 %; either is reported as a miss, and so is every NEES that
+  stays outside its band.
+
+``python -m benchmarks.probe_imu_maneuver_model`` writes ``benchmarks/results/probe-imu-maneuver-model.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "u2_racetrack.toml"
+RESULTS = ROOT / "benchmarks" / "results"
+DURATION_S = 700.0
+SEED0, RUNS, BATCH_RUNS = 90001, 100, 50
+BLOCK = 5  # missions per EKF pass (the EKF runs missions together)
+EKFS = ("ekf", "ekf-full", "ekf-paper")
+
+
+def _figures(est, truth, set_end_s):
+    from analysis.metrics import run_errors
+
+    r = run_errors(est, truth)
+    out = {}
+    for i, t_end in enumerate(set_end_s):
+        k = int(np.searchsorted(r.time_s, t_end - 1e-6))
+        te, tP = r.target_n_m[k, 0], r.target_cov_n_m2[k, 0]
+        out[f"set{i + 1}_sq_m2"] = float(te @ te)
+        out[f"set{i + 1}_nees"] = float(te @ np.linalg.solve(tP, te))
+    pe = r.position_n_m
+    out["aircraft_sq_m2"] = float(np.mean(np.sum(pe**2, -1)))
+    out["position_nees"] = float(np.einsum("ni,nij,nj->n", pe, np.linalg.inv(r.position_cov_n_m2), pe).mean())
+    return out
+
+
+def _block(args):
+    receiver, seeds = args
+    from fgsar.estimators import default_options, ekf, estimate
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    sc = load_scenario(SCENARIO).truncated(DURATION_S)
+    sims = [simulate(sc, receiver, s)[:2] for s in seeds]
+    cid = sims[0][0].sar.collection_id
+    set_end_s = [float(sims[0][0].sar.time_s[cid == c].max()) for c in np.unique(cid)]
+    rows = {s: {} for s in seeds}
+    for name in EKFS:
+        for s, (m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(name, receiver))):
+            rows[s][name] = _figures(e, tr, set_end_s)
+    for s, (m, tr) in zip(seeds, sims):
+        if s < SEED0 + BATCH_RUNS:
+            rows[s]["batch"] = _figures(estimate(m, "batch")[0], tr, set_end_s)
+    return receiver, rows
+
+
+def _before():
+    """The figures before the correction on the same seeds (the stored results files)."""
+    g = {c["case"]: c for c in json.loads((RESULTS / "targeting-graph.json").read_text())["cases"] if "/" in c["case"]}
+    out = {}
+    for case, c in g.items():
+        rx, est = case.split("/")
+        out[(rx, est)] = {"set1_rms_3d_ft": c["rms_initial_ft"], "set2_rms_3d_ft": c["rms_final_ft"],
+                          "set2_nees": c["target_nees"], "runs": c["runs"]}
+    for rx in ("dgps", "cpgps"):
+        p = RESULTS / f"probe-ekf-bias-states-100-{rx}.json"
+        (c,) = json.loads(p.read_text())["cases"]
+        out[(rx, "ekf-full")] = {"set2_rms_3d_ft": c["target_set2_rms_3d_ft"]["ekf-imu-bias"],
+                                 "set2_nees": c["target_set2_nees"]["ekf-imu-bias"], "runs": c["runs"]}
+    return out
+
+
+def run():
+    from analysis.metrics import nees_band
+    from fgsar.units import FT_M
+
+    t0 = time.perf_counter()
+    tasks = [(rx, tuple(range(s, min(s + BLOCK, SEED0 + RUNS)))) for rx in ("sgps", "dgps", "cpgps")
+             for s in range(SEED0, SEED0 + RUNS, BLOCK)]
+    with get_context("spawn").Pool(2) as pool:
+        done = pool.map(_block, tasks)
+    seconds = time.perf_counter() - t0
+    before = _before()
+    cases, misses = [], []
+    for rx in ("sgps", "dgps", "cpgps"):
+        rows = {}
+        for r, part in done:
+            if r == rx:
+                rows.update(part)
+        for est in EKFS + ("batch",):
+            per = [rows[s][est] for s in sorted(rows) if est in rows[s]]
+            n = len(per)
+            fig = {k: float(np.sqrt(np.mean([p[k] for p in per])) / FT_M) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
+            band = nees_band(n, 3)
+            case = {"case": f"{rx}/{est}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "runs": n,
+                    "set1_rms_3d_ft": None if est == "batch" else round(fig["set1_sq_m2"], 3),
+                    "set2_rms_3d_ft": round(fig["set2_sq_m2"], 3),
+                    "set2_nees": round(float(np.mean([p["set2_nees"] for p in per])), 3), "nees_band": [round(b, 3) for b in band],
+                    "aircraft_rms_3d_ft": round(fig["aircraft_sq_m2"], 3),
+                    "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)}
+            b = before.get((rx, est))
+            if b is not None:
+                case["before"] = b
+                case["set2_rms_after_over_before"] = round(case["set2_rms_3d_ft"] / b["set2_rms_3d_ft"], 3)
+                # The bands of the before figures, for their run counts (the batch's 100 runs before).
+                b_band = nees_band(b["runs"], 3)
+                was_in = b_band[0] <= b["set2_nees"] <= b_band[1]
+                if was_in and not band[0] <= case["set2_nees"] <= band[1]:
+                    misses.append(f"{rx}/{est}: target NEES after set 2 left its band ({case['set2_nees']})")
+                if case["set2_rms_after_over_before"] > 1.05:
+                    misses.append(f"{rx}/{est}: RMS target after set 2 grew by more than 5 %")
+            if not band[0] <= case["set2_nees"] <= band[1]:
+                misses.append(f"{rx}/{est}: target NEES after set 2 {case['set2_nees']} outside {case['nees_band']}")
+            cases.append(case)
+    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds,
+                  "misses": misses, "keep": not any("left its band" in m or "grew" in m for m in misses)})
+    return write("probe-imu-maneuver-model", cases, __doc__.split("Protocol of the evaluation")[1].strip())
+
+
+if __name__ == "__main__":
+    print(run().read_text())
