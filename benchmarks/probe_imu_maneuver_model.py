@@ -86,7 +86,7 @@ def _block(args):
     set_end_s = [float(sims[0][0].sar.time_s[cid == c].max()) for c in np.unique(cid)]
     rows = {s: {} for s in seeds}
     for name in EKFS:
-        for s, (m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(name, receiver))):
+        for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(name, receiver))):
             rows[s][name] = _figures(e, tr, set_end_s)
     for s, (m, tr) in zip(seeds, sims):
         if s < SEED0 + BATCH_RUNS:

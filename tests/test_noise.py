@@ -68,3 +68,43 @@ def test_unknown_receiver_is_a_clear_error():
 
     with pytest.raises(FgsarError, match="expected one of sgps, dgps, cpgps"):
         noise.receiver("rtk")
+
+
+def _spec(**kw):
+    """A spec with only the IMU terms the manoeuvre noise reads."""
+    base = dict(accel_scale_factor_sigma=100e-6, accel_misalignment_sigma_rad=10e-6, gyro_scale_factor_sigma=5e-6,
+                gyro_misalignment_sigma_rad=10e-6)
+    return type("Spec", (), base | kw)()
+
+
+def test_manoeuvre_noise_is_the_scale_factor_times_the_measured_force_beyond_wings_level_flight():
+    """A coordinated 26 deg banked turn: the accelerometers read (0, 0, -g / cos(bank)), the y axis
+    nothing. The stand-in's accel PSD is then the z scale factor times g (1 / cos(bank) - 1), and
+    on x and y the misalignment times it, all times the horizon: the y scale factor takes no
+    ``g sin(bank)`` (what the pre-2026-12-17 reference ``-g down_b`` put there, 16 times the z
+    term). Level flight with the same pitch gives zero, and a pitch alone is no manoeuvre."""
+    g, bank, pitch, horizon = noise.earth.G0_MPS2, np.radians(26.0), np.radians(3.0), 40.0
+    down_b = np.array([-np.sin(pitch), np.sin(bank) * np.cos(pitch), np.cos(bank) * np.cos(pitch)])
+    # The turn's specific force: the pitch's g sin(pitch) on x, nothing on y (no sideslip), the
+    # lift's g / cos(bank) on z.
+    f_b = np.array([g * np.sin(pitch), 0.0, -g / np.cos(bank)])
+    s = _spec()
+    acc, gyr = noise.maneuver_imu_psd(s, f_b, np.zeros(3), down_b, horizon)
+    dz = -g / np.cos(bank) + g * np.cos(pitch)
+    expected = np.array([(s.accel_misalignment_sigma_rad * dz) ** 2, (s.accel_misalignment_sigma_rad * dz) ** 2,
+                         (s.accel_scale_factor_sigma * dz) ** 2]) * horizon
+    np.testing.assert_allclose(acc, expected, rtol=1e-12)
+    np.testing.assert_allclose(gyr, 0.0, atol=0.0)
+    level_down = np.array([-np.sin(pitch), 0.0, np.cos(pitch)])
+    acc0, _ = noise.maneuver_imu_psd(s, -g * level_down, np.zeros(3), level_down, horizon)
+    np.testing.assert_allclose(acc0, 0.0, atol=1e-30)
+
+
+def test_bias_drift_is_the_bias_sigma_s_not_the_level_flight_prior_s():
+    """The bias drift PSD is 2 sigma^2 / tau of the bias alone; the level-flight prior adds the scale
+    factor times g on z (a random constant), about 3 times the bias sigma in the U-2 spec."""
+    s = _spec(gyro_bias_sigma_rps=2e-8, gyro_bias_tau_s=3600.0, accel_bias_sigma_mps2=3.4e-4, accel_bias_tau_s=3600.0)
+    gyro, acc = noise.bias_instability_psd(s)
+    assert gyro == pytest.approx(2 * 2e-8**2 / 3600.0, rel=1e-15)
+    assert acc == pytest.approx(2 * 3.4e-4**2 / 3600.0, rel=1e-15)
+    assert noise.level_flight_accel_bias_sigma_mps2(s)[2] > 2.5 * s.accel_bias_sigma_mps2
