@@ -35,6 +35,16 @@ Protocol of the evaluation (written before it ran):
   after set 2 grows by more than 5 %; either is reported as a miss, and so is every NEES that
   stays outside its band.
 
+Run 2026-12-17 (29 min on 2 cores; ``benchmarks/results/probe-imu-maneuver-model.json``), target
+after set 2, RMS 3-D ft and NEES, after (before): dgps ``ekf-full`` 10.8 (12.4), NEES 2.61 (2.45,
+now inside 2.54-3.50); dgps batch, 50 runs, 10.4 (11.8 over 100), NEES 2.76 (2.45 over 100; band
+for 50 runs 2.36-3.72); sgps batch 21.1 (24.1), cpgps batch 6.32 (6.71); the default ``ekf`` and
+``ekf-paper`` move by 0.2-3 % (their IMU-bias stand-in dominates). Still outside their bands:
+dgps ``ekf`` 2.46 (2.48), sgps ``ekf-paper`` 4.13 (4.09), cpgps ``ekf-paper`` 2.36 (2.21). No
+figure left its band or grew: the corrections stay. The batch's "before" is over the 100 runs of
+``targeting-graph.json``, its "after" over the first 50 (not paired; the before run files were
+not kept).
+
 ``python -m benchmarks.probe_imu_maneuver_model`` writes ``benchmarks/results/probe-imu-maneuver-model.json``.
 """
 
@@ -131,7 +141,7 @@ def run():
             per = [rows[s][est] for s in sorted(rows) if est in rows[s]]
             n = len(per)
             fig = {k: float(np.sqrt(np.mean([p[k] for p in per])) / FT_M) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
-            band = nees_band(n, 3)
+            band = tuple(float(b) for b in nees_band(n, 3))
             case = {"case": f"{rx}/{est}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "runs": n,
                     "set1_rms_3d_ft": None if est == "batch" else round(fig["set1_sq_m2"], 3),
                     "set2_rms_3d_ft": round(fig["set2_sq_m2"], 3),
@@ -143,7 +153,7 @@ def run():
                 case["before"] = b
                 case["set2_rms_after_over_before"] = round(case["set2_rms_3d_ft"] / b["set2_rms_3d_ft"], 3)
                 # The bands of the before figures, for their run counts (the batch's 100 runs before).
-                b_band = nees_band(b["runs"], 3)
+                b_band = tuple(float(x) for x in nees_band(b["runs"], 3))
                 was_in = b_band[0] <= b["set2_nees"] <= b_band[1]
                 if was_in and not band[0] <= case["set2_nees"] <= band[1]:
                     misses.append(f"{rx}/{est}: target NEES after set 2 left its band ({case['set2_nees']})")
