@@ -127,7 +127,7 @@ class Dynamics:
         for that act only while the aircraft manoeuvres (see ``EkfOptions``)."""
         T = self.opt.bias_noise_time_s
         c_bn = np.swapaxes(c_nb, -1, -2)
-        acc, gyr = maneuver_imu_psd(self.spec, f_b, w_ib_b, c_bn[:, :, 2], T)
+        acc, gyr = maneuver_imu_psd(self.spec, f_b, w_ib_b, c_bn[:, :, 2], self.opt.maneuver_noise_time_s)
         qv = np.einsum("rij,rj,rij->ri", c_nb, acc, c_nb)
         qpsi = np.einsum("rij,rj,rij->ri", c_nb, gyr, c_nb)
         if reduced:

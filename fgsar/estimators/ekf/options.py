@@ -18,11 +18,11 @@ class EkfOptions:
     from the test seeds): 60 s left the CPGPS velocity error at 0.70-0.75 of
     its filter sigma, 30 s put the SGPS north velocity at 1.22; 40 s lies
     between. (That was before the filter knew the scale-factor and misalignment errors.)
-    The same horizon sets the white noise of what acts only in manoeuvres
+    ``maneuver_noise_time_s`` sets the white noise of what acts only in manoeuvres
     (:meth:`_Filter._maneuver_psd`): scale factor and misalignment times the
-    specific force beyond level flight's and times the body rate, and, without
-    IMU-bias states, the move of a body-frame bias held as an apparent tilt
-    when the aircraft turns. In level flight the z scale factor times g acts
+    specific force beyond level flight's and times the body rate; the bias horizon
+    sets, without IMU-bias states, the move of a body-frame bias held as an apparent
+    tilt when the aircraft turns. In level flight the z scale factor times g acts
     as a vertical-accel bias: the vertical-accel state's sigma includes it.
     The float ambiguities are random constants with a random-walk floor
     ``ambiguity_psd_m2ps`` = 1e-6 m^2/s (a CHOICE: a millimetre per
@@ -34,6 +34,11 @@ class EkfOptions:
     range_bias_states: bool = True
     station_tropo_state: bool = True  # dgps, cpgps
     bias_noise_time_s: float = 40.0
+    #: Horizon (s) over which the IMU scale-factor and misalignment errors act as a bias while the
+    #: aircraft manoeuvres (``noise.maneuver_imu_psd``; the graph's ``maneuver_noise_time_s``, a
+    #: CHOICE). Until 2026-12-17 it was ``bias_noise_time_s`` itself; split so that the bias
+    #: stand-in can be tuned alone.
+    maneuver_noise_time_s: float = 40.0
     ambiguity_psd_m2ps: float = 1e-6
     dd_code: bool = True  # cpgps: also use double-difference pseudoranges (the paper uses carrier only)
     #: Innovation gate (None: off): while an update's normalized innovation squared exceeds the

@@ -26,7 +26,7 @@ class GraphOptions:
     bias_segment_s: float = 60.0
     #: Horizon (s) over which the IMU scale-factor and misalignment errors act as a bias while the
     #: aircraft manoeuvres: white noise of PSD error^2 x horizon added to the preintegration
-    #: (``noise.maneuver_imu_psd``; a CHOICE, the EKF's ``bias_noise_time_s``).
+    #: (``noise.maneuver_imu_psd``; a CHOICE, the EKF's ``maneuver_noise_time_s``).
     maneuver_noise_time_s: float = 40.0
     max_iterations: int = 30
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
