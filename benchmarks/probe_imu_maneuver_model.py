@@ -45,7 +45,9 @@ figure left its band or grew: the corrections stay. The batch's "before" is over
 ``targeting-graph.json``, its "after" over the first 50 (not paired; the before run files were
 not kept).
 
-``python -m benchmarks.probe_imu_maneuver_model`` writes ``benchmarks/results/probe-imu-maneuver-model.json``.
+``python -m benchmarks.probe_imu_maneuver_model`` writes ``benchmarks/results/probe-imu-maneuver-model.json``;
+``python -m benchmarks.probe_imu_maneuver_model isam2 [RECEIVER [RUNS]]`` the iSAM2 figures, outside the
+protocol (``probe-imu-maneuver-model-isam2-RECEIVER.json``).
 """
 
 from __future__ import annotations
@@ -167,5 +169,47 @@ def run():
     return write("probe-imu-maneuver-model", cases, __doc__.split("Protocol of the evaluation")[1].strip())
 
 
+def _isam2_one(args):
+    receiver, seed = args
+    from fgsar.estimators import estimate
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    m, tr = simulate(load_scenario(SCENARIO).truncated(DURATION_S), receiver, seed)[:2]
+    cid = m.sar.collection_id
+    ends = [float(m.sar.time_s[cid == c].max()) for c in np.unique(cid)]
+    online, smoothed = estimate(m, "isam2")
+    return _figures(online, tr, ends), _figures(smoothed, tr, ends)
+
+
+def run_isam2(receiver="dgps", runs=30):
+    """Not in the protocol (run after it, labelled so): iSAM2, online and smoothed, on the first
+    ``runs`` evaluation seeds of one receiver, with the protocol's figures."""
+    from analysis.metrics import nees_band
+    from fgsar.units import FT_M
+
+    t0 = time.perf_counter()
+    with get_context("spawn").Pool(2) as pool:
+        rows = pool.map(_isam2_one, [(receiver, s) for s in range(SEED0, SEED0 + runs)])
+    seconds = time.perf_counter() - t0
+    cases = []
+    for i, name in enumerate(("isam2", "isam2-smoothed")):
+        per = [r[i] for r in rows]
+        rms = {k: round(float(np.sqrt(np.mean([p[k] for p in per])) / FT_M), 3) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
+        cases.append({"case": f"{receiver}/{name}", "median_s": seconds, "min_s": seconds, "max_s": seconds, "runs": runs,
+                      "set1_rms_3d_ft": rms["set1_sq_m2"], "set2_rms_3d_ft": rms["set2_sq_m2"],
+                      "set2_nees": round(float(np.mean([p["set2_nees"] for p in per])), 3),
+                      "nees_band": [round(float(b), 3) for b in nees_band(runs, 3)],
+                      "aircraft_rms_3d_ft": rms["aircraft_sq_m2"],
+                      "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)})
+    return write(f"probe-imu-maneuver-model-isam2-{receiver}", cases,
+                 f"Not in the protocol (run after it): iSAM2 on seeds {SEED0}-{SEED0 + runs - 1}, {receiver}, the probe's figures.")
+
+
 if __name__ == "__main__":
-    print(run().read_text())
+    import sys
+
+    if sys.argv[1:2] == ["isam2"]:
+        print(run_isam2(*sys.argv[2:3], *[int(x) for x in sys.argv[3:4]]).read_text())
+    else:
+        print(run().read_text())

@@ -13,11 +13,16 @@ class EkfOptions:
     and treats their effect as white noise of PSD ``sigma_bias^2 *
     bias_noise_time_s`` on velocity and attitude. ``bias_noise_time_s`` = 40 s
     is a CHOICE: the error-growth horizon over which a bias acts before the
-    GPS updates absorb it into the attitude and velocity estimates. It was
-    chosen on tuning seeds 1000-1011 of the 1,200 s U-2 mission (separate
-    from the test seeds): 60 s left the CPGPS velocity error at 0.70-0.75 of
-    its filter sigma, 30 s put the SGPS north velocity at 1.22; 40 s lies
-    between. (That was before the filter knew the scale-factor and misalignment errors.)
+    GPS updates absorb it into the attitude and velocity estimates, chosen in
+    2026-12 on tuning seeds 1000-1011 before the filter knew the scale-factor and
+    misalignment errors. A pre-registered retune (2026-12-17,
+    ``benchmarks/tune_ekf_bias_noise_time.py``: seeds 1000-1029 at 700 s, grid
+    5 / 10 / 20 / 40 s) chose 5 s (worst velocity ratio e^2 / sigma^2 0.64-1.10
+    against 0.47-0.73 at 40 s) and met its rule on seeds 90001-90100 (target NEES
+    after set 2 in band for every receiver, dgps 2.46 -> 2.63; dgps final target
+    13.7 against 15.4 ft), but the suite's Monte Carlo check
+    (``tests/test_ekf.py::test_target_consistency_and_nees``, seeds 1-24) failed at
+    5 s for sgps (vertical target ratio 1.42 > 1.4): not adopted; 40 s stays.
     ``maneuver_noise_time_s`` sets the white noise of what acts only in manoeuvres
     (:meth:`_Filter._maneuver_psd`): scale factor and misalignment times the
     specific force beyond level flight's and times the body rate; the bias horizon
@@ -89,7 +94,10 @@ def full_options(**overrides) -> EkfOptions:
 
 def paper_options(receiver, **overrides) -> EkfOptions:
     """Options of the paper's reduced-order filter (``--estimator ekf-paper``) for ``receiver``."""
+    # The bias stand-in's horizon at the 40 s its white-noise scales were tuned with, whatever the
+    # default EKF's.
     base = dict(range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
-                white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], name="ekf-paper")
+                white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], bias_noise_time_s=40.0,
+                name="ekf-paper")
     base.update(overrides)
     return EkfOptions(**base)
