@@ -73,7 +73,12 @@ EKFS = ("ekf", "ekf-full", "ekf-paper")
 def _figures(est, truth, set_end_s):
     from analysis.metrics import run_errors
 
-    r = run_errors(est, truth)
+    return figures_of(run_errors(est, truth), set_end_s)
+
+
+def figures_of(r, set_end_s):
+    """Squared 3-D target error and target NEES at the first estimate at or after each time in
+    ``set_end_s``, the aircraft's mean squared 3-D position error and NEES, from ``RunErrors``."""
     out = {}
     for i, t_end in enumerate(set_end_s):
         k = int(np.searchsorted(r.time_s, t_end - 1e-6))

@@ -49,6 +49,7 @@ AFTER_S = 100.0
 def _block(args):
     receiver, seeds, horizons = args
     from analysis.metrics import run_errors
+    from benchmarks.probe_imu_maneuver_model import figures_of
     from fgsar.estimators import ekf
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
@@ -64,14 +65,7 @@ def _block(args):
             sel = r.time_s > AFTER_S
             row = {"receiver": receiver, "seed": s, "T": T,
                    "vel_ratio": (r.velocity_n_mps[sel] ** 2 / r.velocity_sigma_mps[sel] ** 2).mean(0).tolist()}
-            for i, t_end in enumerate(ends):
-                k = int(np.searchsorted(r.time_s, t_end - 1e-6))
-                te, tP = r.target_n_m[k, 0], r.target_cov_n_m2[k, 0]
-                row[f"set{i + 1}_sq_m2"] = float(te @ te)
-                row[f"set{i + 1}_nees"] = float(te @ np.linalg.solve(tP, te))
-            pe = r.position_n_m
-            row["aircraft_sq_m2"] = float(np.mean(np.sum(pe**2, -1)))
-            row["position_nees"] = float(np.einsum("ni,nij,nj->n", pe, np.linalg.inv(r.position_cov_n_m2), pe).mean())
+            row.update(figures_of(r, ends))
             out.append(row)
     return out
 
