@@ -91,6 +91,12 @@ def figures_of(r, set_end_s):
     return out
 
 
+def collection_ends_s(mission):
+    """The time (s) of each SAR collection's last sample in ``mission``."""
+    cid = mission.sar.collection_id
+    return [float(mission.sar.time_s[cid == c].max()) for c in np.unique(cid)]
+
+
 def _block(args):
     receiver, seeds = args
     from fgsar.estimators import default_options, ekf, estimate
@@ -99,8 +105,7 @@ def _block(args):
 
     sc = load_scenario(SCENARIO).truncated(DURATION_S)
     sims = [simulate(sc, receiver, s)[:2] for s in seeds]
-    cid = sims[0][0].sar.collection_id
-    set_end_s = [float(sims[0][0].sar.time_s[cid == c].max()) for c in np.unique(cid)]
+    set_end_s = collection_ends_s(sims[0][0])
     rows = {s: {} for s in seeds}
     for name in EKFS:
         for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(name, receiver))):
@@ -138,7 +143,7 @@ def run():
         done = pool.map(_block, tasks)
     seconds = time.perf_counter() - t0
     before = _before()
-    cases, misses = [], []
+    cases, misses, keep = [], [], True
     for rx in ("sgps", "dgps", "cpgps"):
         rows = {}
         for r, part in done:
@@ -163,14 +168,16 @@ def run():
                 b_band = tuple(float(x) for x in nees_band(b["runs"], 3))
                 was_in = b_band[0] <= b["set2_nees"] <= b_band[1]
                 if was_in and not band[0] <= case["set2_nees"] <= band[1]:
+                    keep = False
                     misses.append(f"{rx}/{est}: target NEES after set 2 left its band ({case['set2_nees']})")
                 if case["set2_rms_after_over_before"] > 1.05:
+                    keep = False
                     misses.append(f"{rx}/{est}: RMS target after set 2 grew by more than 5 %")
             if not band[0] <= case["set2_nees"] <= band[1]:
                 misses.append(f"{rx}/{est}: target NEES after set 2 {case['set2_nees']} outside {case['nees_band']}")
             cases.append(case)
     cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds,
-                  "misses": misses, "keep": not any("left its band" in m or "grew" in m for m in misses)})
+                  "misses": misses, "keep": keep})
     return write("probe-imu-maneuver-model", cases, __doc__.split("Protocol of the evaluation")[1].strip())
 
 
@@ -181,8 +188,7 @@ def _isam2_one(args):
     from fgsar.simulation.simulate import simulate
 
     m, tr = simulate(load_scenario(SCENARIO).truncated(DURATION_S), receiver, seed)[:2]
-    cid = m.sar.collection_id
-    ends = [float(m.sar.time_s[cid == c].max()) for c in np.unique(cid)]
+    ends = collection_ends_s(m)
     online, smoothed = estimate(m, "isam2")
     return _figures(online, tr, ends), _figures(smoothed, tr, ends)
 

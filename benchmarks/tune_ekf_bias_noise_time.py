@@ -49,15 +49,14 @@ AFTER_S = 100.0
 def _block(args):
     receiver, seeds, horizons = args
     from analysis.metrics import run_errors
-    from benchmarks.probe_imu_maneuver_model import figures_of
+    from benchmarks.probe_imu_maneuver_model import collection_ends_s, figures_of
     from fgsar.estimators import ekf
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
     sc = load_scenario(SCENARIO).truncated(DURATION_S)
     sims = [simulate(sc, receiver, s)[:2] for s in seeds]
-    cid = sims[0][0].sar.collection_id
-    ends = [float(sims[0][0].sar.time_s[cid == c].max()) for c in np.unique(cid)]
+    ends = collection_ends_s(sims[0][0])
     out = []
     for T in horizons:
         for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], ekf.EkfOptions(bias_noise_time_s=T))):
