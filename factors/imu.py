@@ -21,6 +21,12 @@ IMU of the U-2 profile over one second:
   3e-7 m/s.
 - Gravity (gravitation plus centrifugal, WGS-84) is set per interval at its
   mid-point; its direction turns by about 3e-5 rad per second of flight.
+- Each ``integrateMeasurement`` call costs about 8 us from Python, 100 a second at
+  100 Hz. :func:`coarse_samples` hands GTSAM two samples per block of ``block``
+  increments instead, chosen so that GTSAM's own update reproduces the block's
+  rotation, velocity and position increments exactly (its kinematics are exact for
+  a measurement held constant over a step); only the discretisation of the noise
+  propagation and of the bias Jacobians changes (relative O(1 / steps^2)).
 """
 
 from __future__ import annotations
@@ -63,6 +69,120 @@ def earth_frame_increments(dtheta_b, dv_b, dt_s, C_eb, v_e, omega_ie_e):
     dth = np.asarray(dtheta_b, dtype=float) - w_ie_b * dt
     dv = np.asarray(dv_b, dtype=float) - cor_b * dt
     return dth, dv + 0.5 * np.cross(dth, dv)
+
+
+def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
+    """Fewer, equivalent samples for ``integrateMeasurement``, vectorized over intervals.
+
+    ``dtheta_b, dv_b`` (N, 3) are Earth-frame increments (:func:`earth_frame_increments`, the
+    velocity increment resolved at each sample's start), ``dt_s`` (N,), for consecutive
+    intervals of ``counts`` samples each. Each interval is cut into blocks of ``block`` samples
+    (the last may be shorter); a block of L >= 2 samples becomes two samples (its first
+    ceil(L / 2) increments and the rest) whose rates are the halves' composite rotations and
+    whose specific forces make GTSAM's update (``v += R a dt``, ``p += v dt + R a dt^2 / 2``)
+    give the block's velocity and position increments exactly: with ``u_i`` each increment
+    rotated to the block's start, ``U = sum u_i`` and ``M = sum_i (sum_{j<i} u_j + u_i / 2) dt_i``
+    the velocity and position it adds, the halves' increments are ``x1 = (M - U T2 / 2) / (T / 2)``
+    and ``x2 = U - x1``. Returns ``(acc, gyro, dt, counts)``: the samples' specific force
+    (m/s^2) and rate (rad/s) in their body frames, their durations and the count per interval.
+    """
+    dth = np.asarray(dtheta_b, dtype=float)
+    dv = np.asarray(dv_b, dtype=float)
+    dt = np.asarray(dt_s, dtype=float)
+    counts = np.asarray(counts, dtype=int)
+    if np.any(counts < 1) or counts.sum() != dt.size:
+        raise ValueError("coarse_samples: every interval needs at least one sample, and the counts must add up")
+    # Blocks, padded to ``block`` slots (identity rotation, no increment, no time in the pads).
+    blocks_per = -(-counts // block)
+    nblk = int(blocks_per.sum())
+    first_blk = np.cumsum(blocks_per) - blocks_per
+    slot = np.arange(block)
+    if np.all(counts % block == 0):  # whole blocks only (the usual case): a reshape
+        length = np.full(nblk, block)
+        w_pad, dv_pad, dt_pad = dth.reshape(nblk, block, 3), dv.reshape(nblk, block, 3), dt.reshape(nblk, block)
+    else:
+        owner = np.repeat(np.arange(counts.size), blocks_per)
+        start = (np.cumsum(counts) - counts)[owner] + (np.arange(nblk) - first_blk[owner]) * block
+        length = np.minimum(block, np.cumsum(counts)[owner] - start)
+        valid = slot[None, :] < length[:, None]
+        idx = np.where(valid, start[:, None] + slot[None, :], 0)
+        w_pad = np.where(valid[..., None], dth[idx], 0.0)
+        dv_pad = np.where(valid[..., None], dv[idx], 0.0)
+        dt_pad = np.where(valid, dt[idx], 0.0)
+    E = _so3_exp(w_pad)
+    R = np.empty((nblk, block + 1, 3, 3))  # from the block's start to each slot's start; R[:, block] its end
+    R[:, 0] = np.eye(3)
+    for j in range(block):
+        R[:, j + 1] = R[:, j] @ E[:, j]
+    u = np.einsum("bjik,bjk->bji", R[:, :block], dv_pad)
+    U = u.sum(axis=1)
+    M = (((np.cumsum(u, axis=1) - u) + 0.5 * u) * dt_pad[..., None]).sum(axis=1)
+    T = dt_pad.sum(axis=1)
+    half = (length + 1) // 2  # slots in the first half
+    T1 = (dt_pad * (slot[None, :] < half[:, None])).sum(axis=1)
+    T2 = T - T1
+    x1 = (M - 0.5 * U * T2[:, None]) / (0.5 * T)[:, None]
+    x2 = U - x1
+    R2 = R[np.arange(nblk), half]
+    two = length >= 2
+    nb = np.where(two, 2, 1)
+    out0 = np.cumsum(nb) - nb
+    n_out = int(nb.sum())
+    acc, gyro, out_dt = np.empty((n_out, 3)), np.empty((n_out, 3)), np.empty(n_out)
+    one = ~two
+    acc[out0[one]] = dv_pad[one, 0] / dt_pad[one, 0, None]
+    gyro[out0[one]] = w_pad[one, 0] / dt_pad[one, 0, None]
+    out_dt[out0[one]] = dt_pad[one, 0]
+    s1, s2 = out0[two], out0[two] + 1
+    R2t, Rend = R2[two], R[two, block]
+    acc[s1] = x1[two] / T1[two, None]
+    acc[s2] = np.einsum("nji,nj->ni", R2t, x2[two]) / T2[two, None]
+    gyro[s1] = _so3_log(R2t) / T1[two, None]
+    gyro[s2] = _so3_log(np.swapaxes(R2t, -1, -2) @ Rend) / T2[two, None]
+    out_dt[s1], out_dt[s2] = T1[two], T2[two]
+    per_interval = np.add.reduceat(nb, first_blk)
+    return acc, gyro, out_dt, per_interval
+
+
+def _so3_exp(w):
+    """Rotation matrices of rotation vectors ``w`` (..., 3): Rodrigues,
+    ``cos th I + sin th / th [w x] + (1 - cos th) / th^2 w w'`` (series below 1e-4 rad)."""
+    th2 = np.einsum("...i,...i->...", w, w)[..., None, None]
+    small = th2 < 1e-8
+    th = np.sqrt(th2)
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / safe**2)
+    R = b * (w[..., :, None] * w[..., None, :])
+    aw = a[..., 0] * w
+    R[..., 0, 1] -= aw[..., 2]
+    R[..., 0, 2] += aw[..., 1]
+    R[..., 1, 2] -= aw[..., 0]
+    R[..., 1, 0] += aw[..., 2]
+    R[..., 2, 0] -= aw[..., 1]
+    R[..., 2, 1] += aw[..., 0]
+    R += (1.0 - b * th2) * np.eye(3)
+    return R
+
+
+def _so3_log(R):
+    """Rotation vectors (..., 3) of rotation matrices ``R`` with angles below pi."""
+    v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    s = np.linalg.norm(v, axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    th = np.arctan2(s, c)
+    scale = np.where(s < 1e-6, 1.0 + th**2 / 6.0, th / np.where(s < 1e-6, 1.0, s))
+    return v * scale[..., None]
+
+
+def preintegrate_samples(params, acc, gyro, dt_s, bias=None):
+    """Preintegrate samples of specific force (m/s^2) and rate (rad/s) held over ``dt_s``
+    (:func:`coarse_samples`)."""
+    bias = gtsam.imuBias.ConstantBias() if bias is None else bias
+    pim = gtsam.PreintegratedImuMeasurements(params, bias)
+    for a, w, h in zip(np.asarray(acc, float), np.asarray(gyro, float), np.asarray(dt_s, float)):
+        pim.integrateMeasurement(a, w, float(h))
+    return pim
 
 
 def preintegrate(params, dtheta_b, dv_b, dt_s, bias=None):

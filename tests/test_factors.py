@@ -287,6 +287,39 @@ def test_preintegrated_imu_factor_zero_at_truth(u2_profile, t0):
     _check_jacobians(f, v, tol=1e-4)
 
 
+@pytest.mark.parametrize("t0", [100.0, 360.0])  # straight and level; inside a 1.5 deg/s turn
+def test_coarse_samples_reproduce_the_preintegrated_increments(u2_profile, t0):
+    """Two samples per block of 10 give GTSAM's rotation, velocity and position increments of the
+    100 samples to 1e-8 (noisy increments, so the rates vary within a block); the noise
+    covariance changes by the coarser discretisation only (under 2 %), and blocks of 1 are the
+    samples themselves. Three intervals of 100, 37 and 163 samples are cut independently."""
+    rate, n = 100.0, 100
+    ts = t0 + np.arange(n + 1) / rate
+    inc = u2_profile.ideal_imu(rate, t_end_s=t0 + 1.0)
+    sl = slice(int(t0 * rate), int(t0 * rate) + n)
+    rng = np.random.default_rng(5)
+    mid = u2_profile.kinematics(0.5 * (ts[1:] + ts[:-1]))
+    dth, dv = imu.earth_frame_increments(inc.dtheta_b[sl] + rng.normal(0, 1e-5, (n, 3)),
+                                         inc.dv_b[sl] + rng.normal(0, 1e-3, (n, 3)), np.full(n, 1 / rate),
+                                         mid.C_eb, mid.v_e, earth.OMEGA_IE_E)
+    p = imu.plain_params(earth.gravity_ecef(mid.r_e[n // 2]), 1e-4, 1e-3)
+    fine = imu.preintegrate(p, dth, dv, np.full(n, 1 / rate))
+    for block, steps in ((1, 100), (10, 20), (7, 30)):  # 7: 14 blocks of 7 and one of 2
+        acc, gyro, dt, counts = imu.coarse_samples(dth, dv, np.full(n, 1 / rate), [n], block)
+        assert counts.tolist() == [steps] and dt.size == steps and dt.sum() == pytest.approx(1.0, abs=1e-12)
+        co = imu.preintegrate_samples(p, acc, gyro, dt)
+        # GTSAM integrates the rotation's tangent vector to first order per step: 1.3e-10 rad in the turn.
+        assert np.max(np.abs(gtsam.Rot3.Logmap(fine.deltaRij().between(co.deltaRij())))) < 1e-9
+        np.testing.assert_allclose(co.deltaPij(), fine.deltaPij(), rtol=0, atol=1e-8)  # measured 1.8e-10 m
+        np.testing.assert_allclose(co.deltaVij(), fine.deltaVij(), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(np.diag(co.preintMeasCov()), np.diag(fine.preintMeasCov()),
+                                   rtol=0 if block == 1 else 0.02)
+    acc, gyro, dt, counts = imu.coarse_samples(np.tile(dth, (3, 1)), np.tile(dv, (3, 1)), np.full(3 * n, 1 / rate),
+                                               [100, 37, 163], 10)
+    assert counts.tolist() == [20, 8, 34]  # 37 = 3 x 10 + 7; 163 = 16 x 10 + 3
+    np.testing.assert_allclose(np.add.reduceat(dt, [0, 20, 28]), [1.0, 0.37, 1.63], rtol=1e-12)
+
+
 def test_preintegration_chained_over_a_60_s_coast(u2_profile):
     """Sixty 1 s preintegrations chained from the true state (noiseless IMU, through
     the 310 s roll-in) stay within 0.1 m and 1 mm/s of truth: gravity and Earth

@@ -19,7 +19,8 @@ class ImuRows:
         """Earth-frame increments of the intervals ending at keyframes ``ks`` (vectorized).
 
         ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs,
+        the samples handed to GTSAM: ``factors.imu.coarse_samples``' (acc, gyro, dt)).
         """
         ks = np.asarray(ks)
         starts, ends = self.idx[ks - 1], self.idx[ks]
@@ -55,7 +56,10 @@ class ImuRows:
         acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
                                     down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr))
+        c_acc, c_gyr, c_dt, c_counts = fimu.coarse_samples(dth_e, dv_c, dt, counts, self.opt.imu_block_samples)
+        c_cuts = np.cumsum(c_counts)[:-1]
+        coarse = zip(np.split(c_acc, c_cuts), np.split(c_gyr, c_cuts), np.split(c_dt, c_cuts))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr, coarse))
 
     def prepare(self, guesses):
         """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
@@ -71,15 +75,15 @@ class ImuRows:
         s = self.s
         hit = self._prepared.pop(k, None)
         if hit is not None and hit[0] is nav_prev:
-            dth_e, dv_c, dt, g_e, acc, gyr = hit[1]
+            dth_e, dv_c, dt, g_e, acc, gyr, coarse = hit[1]
         else:
-            dth_e, dv_c, dt, g_e, acc, gyr = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None],
+            dth_e, dv_c, dt, g_e, acc, gyr, coarse = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None],
                                                               nav_prev.v_e[None])[0]
         if k in self.sar_at:  # the interval's SAR rows place their samples with the same increments
             self._sar_compensation[k] = (nav_prev, (dth_e, dv_c, dt, g_e))
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
-        return fimu.preintegrate(p, dth_e, dv_c, dt)
+        return fimu.preintegrate_samples(p, *coarse)
 
     def compensation(self, k, nav_prev: Nav):
         """The compensated increments of interval k at the guess ``nav_prev``: those the IMU factor

@@ -28,6 +28,12 @@ class GraphOptions:
     #: aircraft manoeuvres: white noise of PSD error^2 x horizon added to the preintegration
     #: (``noise.maneuver_imu_psd``; a CHOICE, the EKF's ``maneuver_noise_time_s``).
     maneuver_noise_time_s: float = 40.0
+    #: Preintegration: the IMU increments are handed to GTSAM as two equivalent samples per block
+    #: of this many (``factors.imu.coarse_samples``: the block's rotation, velocity and position
+    #: increments exact; the noise propagation discretised on the coarser steps). 1: every
+    #: sample, as recorded. A CHOICE, for speed (issue 20), with its measurement in
+    #: ``benchmarks/probe_coarse_preintegration.py``.
+    imu_block_samples: int = 10
     max_iterations: int = 30
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
     #: 0.5 s pseudorange correlation many times over).
