@@ -92,6 +92,8 @@ def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
     counts = np.asarray(counts, dtype=int)
     if np.any(counts < 1) or counts.sum() != dt.size:
         raise ValueError("coarse_samples: every interval needs at least one sample, and the counts must add up")
+    if block == 1:  # every sample as it is
+        return dv / dt[:, None], dth / dt[:, None], dt, counts
     # Blocks, padded to ``block`` slots (identity rotation, no increment, no time in the pads).
     blocks_per = -(-counts // block)
     nblk = int(blocks_per.sum())
@@ -124,24 +126,20 @@ def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
     x1 = (M - 0.5 * U * T2[:, None]) / (0.5 * T)[:, None]
     x2 = U - x1
     R2 = R[np.arange(nblk), half]
-    two = length >= 2
-    nb = np.where(two, 2, 1)
-    out0 = np.cumsum(nb) - nb
-    n_out = int(nb.sum())
-    acc, gyro, out_dt = np.empty((n_out, 3)), np.empty((n_out, 3)), np.empty(n_out)
-    one = ~two
-    acc[out0[one]] = dv_pad[one, 0] / dt_pad[one, 0, None]
-    gyro[out0[one]] = w_pad[one, 0] / dt_pad[one, 0, None]
-    out_dt[out0[one]] = dt_pad[one, 0]
-    s1, s2 = out0[two], out0[two] + 1
-    R2t, Rend = R2[two], R[two, block]
-    acc[s1] = x1[two] / T1[two, None]
-    acc[s2] = np.einsum("nji,nj->ni", R2t, x2[two]) / T2[two, None]
-    gyro[s1] = _so3_log(R2t) / T1[two, None]
-    gyro[s2] = _so3_log(np.swapaxes(R2t, -1, -2) @ Rend) / T2[two, None]
-    out_dt[s1], out_dt[s2] = T1[two], T2[two]
-    per_interval = np.add.reduceat(nb, first_blk)
-    return acc, gyro, out_dt, per_interval
+    R_end = R[:, block]
+    logs = _so3_log(np.concatenate([R2, np.swapaxes(R2, -1, -2) @ R_end]))
+    acc2 = np.einsum("nji,nj->ni", R2, x2)
+    with np.errstate(divide="ignore", invalid="ignore"):  # one-sample blocks: no second half
+        # (sample, block, 3): the halves' specific forces and rates in their body frames
+        acc = np.stack([x1 / T1[:, None], acc2 / T2[:, None]], axis=1)
+        gyro = np.stack([logs[:nblk] / T1[:, None], logs[nblk:] / T2[:, None]], axis=1)
+    out_dt = np.stack([T1, T2], axis=1)
+    if np.all(length >= 2):
+        return acc.reshape(-1, 3), gyro.reshape(-1, 3), out_dt.reshape(-1), 2 * blocks_per
+    keep = np.stack([np.ones(nblk, bool), length >= 2], axis=1).reshape(-1)
+    nb = np.where(length >= 2, 2, 1)
+    return (acc.reshape(-1, 3)[keep], gyro.reshape(-1, 3)[keep], out_dt.reshape(-1)[keep],
+            np.add.reduceat(nb, first_blk))
 
 
 def _so3_exp(w):
@@ -166,13 +164,13 @@ def _so3_exp(w):
 
 
 def _so3_log(R):
-    """Rotation vectors (..., 3) of rotation matrices ``R`` with angles below pi."""
+    """Rotation vectors (..., 3) of rotation matrices ``R`` with angles below pi / 2 (the
+    rotation over a part of a second)."""
     v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    s = np.linalg.norm(v, axis=-1)
-    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
-    th = np.arctan2(s, c)
-    scale = np.where(s < 1e-6, 1.0 + th**2 / 6.0, th / np.where(s < 1e-6, 1.0, s))
-    return v * scale[..., None]
+    s2 = np.einsum("...i,...i->...", v, v)[..., None]
+    small = s2 < 1e-12
+    s = np.sqrt(np.where(small, 1.0, s2))
+    return v * np.where(small, 1.0 + s2 / 6.0, np.arcsin(np.minimum(s, 1.0)) / s)
 
 
 def preintegrate_samples(params, acc, gyro, dt_s, bias=None):

@@ -318,6 +318,11 @@ def test_coarse_samples_reproduce_the_preintegrated_increments(u2_profile, t0):
                                                [100, 37, 163], 10)
     assert counts.tolist() == [20, 8, 34]  # 37 = 3 x 10 + 7; 163 = 16 x 10 + 3
     np.testing.assert_allclose(np.add.reduceat(dt, [0, 20, 28]), [1.0, 0.37, 1.63], rtol=1e-12)
+    # A block of one sample stays that sample.
+    acc, gyro, dt, counts = imu.coarse_samples(dth[:11], dv[:11], np.full(11, 1 / rate), [11], 10)
+    assert counts.tolist() == [3]
+    np.testing.assert_allclose(acc[-1], dv[10] * rate, rtol=1e-12)
+    np.testing.assert_allclose(gyro[-1], dth[10] * rate, rtol=1e-12)
 
 
 def test_preintegration_chained_over_a_60_s_coast(u2_profile):
