@@ -31,6 +31,8 @@ IMU of the U-2 profile over one second:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import gtsam
 import numpy as np
 
@@ -71,29 +73,50 @@ def earth_frame_increments(dtheta_b, dv_b, dt_s, C_eb, v_e, omega_ie_e):
     return dth, dv + 0.5 * np.cross(dth, dv)
 
 
-def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
-    """Fewer, equivalent samples for ``integrateMeasurement``, vectorized over intervals.
+@dataclass
+class RawBlocks:
+    """The guess-independent part of the coarse samples of consecutive intervals
+    (:func:`raw_blocks`); per block (arrays over blocks, interval ``i``'s blocks
+    ``first[i] : first[i] + per_interval[i]``)."""
 
-    ``dtheta_b, dv_b`` (N, 3) are Earth-frame increments (:func:`earth_frame_increments`, the
-    velocity increment resolved at each sample's start), ``dt_s`` (N,), for consecutive
-    intervals of ``counts`` samples each. Each interval is cut into blocks of ``block`` samples
-    (the last may be shorter); a block of L >= 2 samples becomes two samples (its first
-    ceil(L / 2) increments and the rest) whose rates are the halves' composite rotations and
-    whose specific forces make GTSAM's update (``v += R a dt``, ``p += v dt + R a dt^2 / 2``)
-    give the block's velocity and position increments exactly: with ``u_i`` each increment
-    rotated to the block's start, ``U = sum u_i`` and ``M = sum_i (sum_{j<i} u_j + u_i / 2) dt_i``
-    the velocity and position it adds, the halves' increments are ``x1 = (M - U T2 / 2) / (T / 2)``
-    and ``x2 = U - x1``. Returns ``(acc, gyro, dt, counts)``: the samples' specific force
-    (m/s^2) and rate (rad/s) in their body frames, their durations and the count per interval.
+    per_interval: np.ndarray  # blocks per interval
+    first: np.ndarray  # each interval's first block
+    two: np.ndarray  # blocks of two or more samples (two coarse samples; else one)
+    T: np.ndarray  # block duration (s), and of its halves
+    T1: np.ndarray
+    T2: np.ndarray
+    U0: np.ndarray  # velocity increment (m/s) in the block's start frame, uncompensated
+    M0: np.ndarray  # its position increment beyond the start velocity (m)
+    QU: np.ndarray  # first moments (m/s s, m s) for the Earth-rate compensation
+    QM: np.ndarray
+    Th: np.ndarray  # sum R_i dtheta_i dt_i (rad s) and its moment (rad s^2), for the sculling term
+    ThM: np.ndarray
+    R2: np.ndarray  # (nb, 3, 3) the second half's start attitude in the block's frame
+    g1: np.ndarray  # the halves' rates (rad/s), uncompensated
+    g2: np.ndarray
+    rot_start: np.ndarray  # (nb, 3, 3) the block's start attitude in its interval's start frame
+    s_mid: np.ndarray  # velocity from specific force (m/s) from the interval's start to the block's middle,
+    t_mid: np.ndarray  # interval-start frame, and the time (s)
+
+
+def raw_blocks(dtheta_b, dv_b, dt_s, counts, block):
+    """Blocks of ``block`` increments of consecutive intervals of ``counts`` samples, reduced to
+    what :func:`block_samples` needs (vectorized over intervals; the last block of an interval
+    may be shorter).
+
+    ``dtheta_b, dv_b`` (N, 3) are increments (rad, m/s) with the velocity increment resolved at
+    each sample's start (``dv + dtheta x dv / 2``), ``dt_s`` (N,). They are rotated to the block's
+    start with the composite rotations; ``U0 = sum u_i`` and ``M0 = sum_i (sum_{j<i} u_j +
+    u_i / 2) dt_i`` are the velocity and position the block adds, as GTSAM's update adds them
+    sample by sample (``v += R a dt``, ``p += v dt + R a dt^2 / 2``). The first moments carry
+    what the Earth-rate, Coriolis and sculling compensation changes, to first order.
     """
     dth = np.asarray(dtheta_b, dtype=float)
     dv = np.asarray(dv_b, dtype=float)
     dt = np.asarray(dt_s, dtype=float)
     counts = np.asarray(counts, dtype=int)
     if np.any(counts < 1) or counts.sum() != dt.size:
-        raise ValueError("coarse_samples: every interval needs at least one sample, and the counts must add up")
-    if block == 1:  # every sample as it is
-        return dv / dt[:, None], dth / dt[:, None], dt, counts
+        raise ValueError("raw_blocks: every interval needs at least one sample, and the counts must add up")
     # Blocks, padded to ``block`` slots (identity rotation, no increment, no time in the pads).
     blocks_per = -(-counts // block)
     nblk = int(blocks_per.sum())
@@ -117,29 +140,96 @@ def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
     for j in range(block):
         R[:, j + 1] = R[:, j] @ E[:, j]
     u = np.einsum("bjik,bjk->bji", R[:, :block], dv_pad)
-    U = u.sum(axis=1)
-    M = (((np.cumsum(u, axis=1) - u) + 0.5 * u) * dt_pad[..., None]).sum(axis=1)
+    th = np.einsum("bjik,bjk->bji", R[:, :block], w_pad) * dt_pad[..., None]
+
+    def moment(x):  # sum_i (sum_{j<i} x_j + x_i / 2) dt_i over each block
+        return (((np.cumsum(x, axis=1) - x) + 0.5 * x) * dt_pad[..., None]).sum(axis=1)
+
+    tau = (np.cumsum(dt_pad, axis=1) - 0.5 * dt_pad)[..., None]  # each slot's middle from the block's start
     T = dt_pad.sum(axis=1)
     half = (length + 1) // 2  # slots in the first half
     T1 = (dt_pad * (slot[None, :] < half[:, None])).sum(axis=1)
-    T2 = T - T1
-    x1 = (M - 0.5 * U * T2[:, None]) / (0.5 * T)[:, None]
-    x2 = U - x1
     R2 = R[np.arange(nblk), half]
     R_end = R[:, block]
     logs = _so3_log(np.concatenate([R2, np.swapaxes(R2, -1, -2) @ R_end]))
-    acc2 = np.einsum("nji,nj->ni", R2, x2)
+    two = length >= 2
     with np.errstate(divide="ignore", invalid="ignore"):  # one-sample blocks: no second half
-        # (sample, block, 3): the halves' specific forces and rates in their body frames
-        acc = np.stack([x1 / T1[:, None], acc2 / T2[:, None]], axis=1)
-        gyro = np.stack([logs[:nblk] / T1[:, None], logs[nblk:] / T2[:, None]], axis=1)
+        g1, g2 = logs[:nblk] / T1[:, None], logs[nblk:] / (T - T1)[:, None]
+    # Each block's start in its interval's start frame (a scan over the blocks), and the
+    # specific force's velocity to its middle.
+    U0 = u.sum(axis=1)
+    rot_start = np.empty((nblk, 3, 3))
+    rot_start[first_blk] = np.eye(3)
+    j_blk = np.arange(nblk) - np.repeat(first_blk, blocks_per)
+    for j in range(1, int(blocks_per.max())):
+        idx = np.flatnonzero(j_blk == j)
+        rot_start[idx] = rot_start[idx - 1] @ R_end[idx - 1]
+    dvel = np.einsum("nij,nj->ni", rot_start, U0)
+    c = np.cumsum(dvel, axis=0)
+    base = np.repeat((c - dvel)[first_blk], blocks_per, axis=0)
+    ct = np.cumsum(T)
+    tbase = np.repeat((ct - T)[first_blk], blocks_per)
+    return RawBlocks(per_interval=blocks_per, first=first_blk, two=two, T=T, T1=T1, T2=T - T1, U0=U0, M0=moment(u),
+                     QU=(tau * u).sum(axis=1), QM=moment(tau * u), Th=th.sum(axis=1), ThM=moment(th), R2=R2,
+                     g1=g1, g2=g2, rot_start=rot_start, s_mid=c - dvel - base + 0.5 * dvel,
+                     t_mid=ct - T - tbase + 0.5 * T)
+
+
+def block_samples(raw: RawBlocks, sel, w_s, c_b):
+    """Two samples per block (one for a one-sample block) for ``integrateMeasurement``, whose
+    update reproduces the block's compensated rotation, velocity and position increments.
+
+    ``sel``: the blocks (index array or slice); ``w_s`` (n, 3): the Earth rate in each block's
+    start frame (rad/s), removed from the rates; ``c_b`` (n, 3): the Coriolis acceleration
+    ``2 omega x v`` there (m/s^2), removed from the specific force. The compensated increments are
+    ``U = U0 - w x QU - c T - Th x c / 2`` and ``M = M0 - w x QM - c T^2 / 2 - ThM x c / 2`` (first
+    order in the compensation, which is 7e-5 rad/s and 0.03 m/s^2 at most), split between the
+    halves as ``x1 = (M - U T2 / 2) / (T / 2)``, ``x2 = U - x1``. Returns ``(acc, gyro, dt,
+    U)``: the samples' specific force (m/s^2) and rate (rad/s) in their start frames, their
+    durations, and each block's compensated velocity increment.
+    """
+    T, T1, T2, two = raw.T[sel], raw.T1[sel], raw.T2[sel], raw.two[sel]
+    U = raw.U0[sel] - _cross(w_s, raw.QU[sel]) - c_b * T[:, None] - 0.5 * _cross(raw.Th[sel], c_b)
+    M = (raw.M0[sel] - _cross(w_s, raw.QM[sel]) - c_b * (0.5 * T**2)[:, None]
+         - 0.5 * _cross(raw.ThM[sel], c_b))
+    x1 = (M - 0.5 * U * T2[:, None]) / (0.5 * T)[:, None]
+    R2t = np.swapaxes(raw.R2[sel], -1, -2)
+    w2 = np.einsum("nij,nj->ni", R2t, w_s)
+    y2 = np.einsum("nij,nj->ni", R2t, U - x1)
+    with np.errstate(divide="ignore", invalid="ignore"):  # one-sample blocks: no second half
+        # The second half starts where the compensated first half ends: rotated back by w T1.
+        acc = np.stack([x1 / T1[:, None], (y2 + T1[:, None] * _cross(w2, y2)) / T2[:, None]], axis=1)
+        # The rates less the Earth rate: log(exp(-w T) exp(g T)) / T = g - w - T (w x g) / 2.
+        g1, g2 = raw.g1[sel], raw.g2[sel]
+        gyro = np.stack([g1 - w_s - 0.5 * T1[:, None] * _cross(w_s, g1),
+                         g2 - w2 - 0.5 * T2[:, None] * _cross(w2, g2)], axis=1)
     out_dt = np.stack([T1, T2], axis=1)
-    if np.all(length >= 2):
-        return acc.reshape(-1, 3), gyro.reshape(-1, 3), out_dt.reshape(-1), 2 * blocks_per
-    keep = np.stack([np.ones(nblk, bool), length >= 2], axis=1).reshape(-1)
-    nb = np.where(length >= 2, 2, 1)
-    return (acc.reshape(-1, 3)[keep], gyro.reshape(-1, 3)[keep], out_dt.reshape(-1)[keep],
-            np.add.reduceat(nb, first_blk))
+    if np.all(two):
+        return acc.reshape(-1, 3), gyro.reshape(-1, 3), out_dt.reshape(-1), U
+    keep = np.stack([np.ones(T.size, bool), two], axis=1).reshape(-1)
+    return acc.reshape(-1, 3)[keep], gyro.reshape(-1, 3)[keep], out_dt.reshape(-1)[keep], U
+
+
+def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
+    """Fewer, equivalent samples for ``integrateMeasurement`` of increments already compensated
+    (:func:`earth_frame_increments`; :func:`raw_blocks`, :func:`block_samples` with nothing to remove): ``(acc, gyro, dt, counts)``
+    with the samples per interval. ``block`` 1: every sample as it is."""
+    dth = np.asarray(dtheta_b, dtype=float)
+    dv = np.asarray(dv_b, dtype=float)
+    dt = np.asarray(dt_s, dtype=float)
+    if block == 1:
+        return dv / dt[:, None], dth / dt[:, None], dt, np.asarray(counts, int)
+    raw = raw_blocks(dth, dv, dt, counts, block)
+    zero = np.zeros((raw.T.size, 3))
+    acc, gyro, out_dt, _ = block_samples(raw, slice(None), zero, zero)
+    return acc, gyro, out_dt, np.add.reduceat(np.where(raw.two, 2, 1), raw.first)
+
+
+def _cross(a, b):
+    """Cross product on the last axis (``numpy.cross`` costs 30 us on a few vectors)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _so3_exp(w):

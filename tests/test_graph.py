@@ -313,3 +313,36 @@ def test_at_the_last_epoch_the_smoother_and_the_ekf_know_the_same(scenario, rece
     b = graph.batch(m, init=e)
     np.testing.assert_allclose(e.position_cov_n_m2[-1], b.position_cov_n_m2[-1], rtol=1e-3,
                                atol=1e-3 * np.max(np.abs(b.position_cov_n_m2[-1])))
+
+
+@pytest.fixture(scope="module")
+def mission_700s(u2_scenario):
+    m, _, _ = simulate(u2_scenario.truncated(700.0), "sgps", 6)
+    return m, ekf.run([m])[0]
+
+
+@pytest.mark.parametrize("k", [50, 200, 360])  # straight and level (50, 200); in the first turn (360)
+def test_block_preintegration_equals_the_sample_by_sample_compensation(mission_700s, k):
+    """The IMU factors' preintegration (two samples per block of ten, the Earth rate, Coriolis and
+    sculling compensation applied to the blocks at first order) against the increments
+    compensated sample by sample and preintegrated one by one. Measured (seed 6000, the default
+    U-2 scenario): rotation 8e-12 rad straight, 7e-9 rad in the turn; position 2e-8 / 4e-7 m;
+    velocity 5e-8 / 1e-7 m/s (the IMU factor's own sigmas over a second: 1e-4 m, 2e-4 m/s);
+    covariance diagonal 0.07 %."""
+    from factors import imu as fimu
+    from fgsar.estimators.graph.builder import GraphBuilder
+    from fgsar.estimators.graph.nav import Nav
+
+    m, e = mission_700s
+    b = GraphBuilder(m, graph.GraphOptions(), complete=True)
+    nav = Nav(e.C_eb[k - 1], e.position_e_m[k - 1], e.velocity_e_mps[k - 1])
+    got = b.preintegrate(k, nav)
+    dth, dv, dt, g_e = b._compensate([k], nav.C_eb[None], nav.r_e[None], nav.v_e[None])[0]
+    _, acc_psd, gyr_psd, _ = b._coarse([k], nav.C_eb[None], nav.r_e[None], nav.v_e[None])[0]
+    p = fimu.plain_params(g_e, m.spec.gyro_arw_rad_per_rts, m.spec.accel_vrw_mps_per_rts, gyro_extra_psd=gyr_psd,
+                          accel_extra_psd=acc_psd)
+    want = fimu.preintegrate(p, dth, dv, dt)
+    assert np.max(np.abs(gtsam.Rot3.Logmap(want.deltaRij().between(got.deltaRij())))) < 3e-8
+    np.testing.assert_allclose(got.deltaPij(), want.deltaPij(), rtol=0, atol=2e-6)
+    np.testing.assert_allclose(got.deltaVij(), want.deltaVij(), rtol=0, atol=5e-7)
+    np.testing.assert_allclose(np.diag(got.preintMeasCov()), np.diag(want.preintMeasCov()), rtol=0.01)

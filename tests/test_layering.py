@@ -26,7 +26,8 @@ def test_factors_import_gtsam_numpy_and_only_the_constants_of_fgsar():
     for path in (REPO / "factors").glob("*.py"):
         mods = _modules(path)
         extra = {m.split(".")[0] for m in mods if m != "fgsar.constants"} - {"gtsam", "numpy", "factors", "__future__",
-                                                                               "functools"}
+                                                                               "functools",
+                                                                               "dataclasses"}
         assert not extra, f"{path.name} imports {extra}"
 
 

@@ -9,27 +9,92 @@ from factors import imu as fimu
 from factors import keys as K
 from fgsar.estimators.graph.nav import Nav
 from fgsar.models import earth
+from fgsar.models.attitude import cross
 from fgsar.models.noise import maneuver_imu_psd
 
 
 class ImuRows:
-    """The builder's IMU part (a mixin of :class:`GraphBuilder`)."""
+    """The builder's IMU part (a mixin of :class:`GraphBuilder`).
 
-    def _compensate(self, ks, C_prev, r_prev, v_prev):
-        """Earth-frame increments of the intervals ending at keyframes ``ks`` (vectorized).
+    The IMU factors are preintegrated from :func:`factors.imu.raw_blocks` of each interval's
+    increments, computed once for a complete Mission (they do not depend on the guess), and
+    compensated at each guess by :meth:`_coarse` (the Earth rate, the Coriolis acceleration and
+    gravity, the part that does). The SAR rows place their samples with the full per-sample
+    compensation (:meth:`_compensate`).
+    """
 
-        ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs,
-        the samples handed to GTSAM: ``factors.imu.coarse_samples``' (acc, gyro, dt)).
-        """
+    _raw_all = None  # RawBlocks of every interval of a complete Mission (``_raw``)
+
+    def _raw(self, ks):
+        """``(raw, first, count)``: RawBlocks holding intervals ``ks`` and each one's first block
+        and block count in it."""
         ks = np.asarray(ks)
+        if self.n_final > 0:
+            if self._raw_all is None:
+                self._raw_all = self._raw_blocks(np.arange(1, self.n))
+            return self._raw_all, self._raw_all.first[ks - 1], self._raw_all.per_interval[ks - 1]
+        raw = self._raw_blocks(ks)
+        return raw, raw.first, raw.per_interval
+
+    def _raw_blocks(self, ks):
+        sidx, counts, dt = self._samples(ks)
+        imu = self.m.imu
+        dth, dv = imu.dtheta_b_rad[sidx], imu.dv_b_mps[sidx]
+        return fimu.raw_blocks(dth, dv + 0.5 * cross(dth, dv), dt, counts, self.opt.imu_block_samples)
+
+    def _samples(self, ks):
+        """IMU sample indices of the intervals ending at keyframes ``ks``, their counts and steps."""
         starts, ends = self.idx[ks - 1], self.idx[ks]
         counts = ends - starts
         owner = np.repeat(np.arange(ks.size), counts)
         first = np.repeat(np.cumsum(counts) - counts, counts)
         sidx = np.arange(counts.sum()) - first + starts[owner]
+        return sidx, counts, self.t_imu[sidx + 1] - self.t_imu[sidx]
+
+    def _coarse(self, ks, C_prev, r_prev, v_prev):
+        """The samples GTSAM preintegrates for the intervals ending at keyframes ``ks``, compensated
+        at the guesses ``C_prev, r_prev, v_prev`` (len(ks), ...) at their starts (vectorized).
+
+        Returns, per interval, (gravity_e, accel and gyro manoeuvre PSDs, (acc, gyro, dt)).
+        """
+        ks = np.asarray(ks)
+        raw, first, count = self._raw(ks)
+        sel = (slice(int(first[0]), int(first[0] + count[0])) if ks.size == 1
+               else np.concatenate([np.arange(f, f + c) for f, c in zip(first, count)]))
+        owner = np.repeat(np.arange(ks.size), count)
+        C0 = np.asarray(C_prev)[owner]
+        span = self.t[ks] - self.t[ks - 1]
+        g_e = earth.gravity_ecef(np.asarray(r_prev) + 0.5 * span[:, None] * np.asarray(v_prev))
+        C_st = C0 @ raw.rot_start[sel]
+        w_s = np.einsum("nji,j->ni", C_st, earth.OMEGA_IE_E)
+        v_mid = (np.asarray(v_prev)[owner] + np.einsum("nij,nj->ni", C0, raw.s_mid[sel])
+                 + g_e[owner] * raw.t_mid[sel][:, None])
+        c_b = np.einsum("nji,nj->ni", C_st, 2.0 * cross(earth.OMEGA_IE_E, v_mid))
+        acc, gyro, dt, U = fimu.block_samples(raw, sel, w_s, c_b)
+        # The manoeuvre noise of each interval, from its mean specific force and rate and the
+        # local down direction in body axes at its start.
+        n_out = np.add.reduceat(np.where(raw.two[sel], 2, 1), np.cumsum(count) - count)
+        heads = np.cumsum(n_out) - n_out
+        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
+        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
+        acc_psd, gyr_psd = maneuver_imu_psd(self.s, np.add.reduceat(U, np.cumsum(count) - count) / span[:, None],
+                                            np.add.reduceat(gyro * dt[:, None], heads) / span[:, None], down_b,
+                                            self.opt.maneuver_noise_time_s)
+        cuts = np.cumsum(n_out)[:-1]
+        return list(zip(g_e, acc_psd, gyr_psd, zip(np.split(acc, cuts), np.split(gyro, cuts), np.split(dt, cuts))))
+
+    def _compensate(self, ks, C_prev, r_prev, v_prev):
+        """Earth-frame increments of the intervals ending at keyframes ``ks``, sample by sample
+        (vectorized; the SAR rows' placement of their samples).
+
+        ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e).
+        """
+        ks = np.asarray(ks)
+        sidx, counts, dt = self._samples(ks)
+        owner = np.repeat(np.arange(ks.size), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
         imu = self.m.imu
-        dt = self.t_imu[sidx + 1] - self.t_imu[sidx]
         dth = imu.dtheta_b_rad[sidx]
         dv = imu.dv_b_mps[sidx]
 
@@ -47,27 +112,16 @@ class ImuRows:
         dv_e = np.einsum("nij,nj->ni", c_eb, dv)
         v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
         dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
-        # The manoeuvre noise of each interval, from its mean specific force and rate and the
-        # local down direction in body axes at its start.
-        heads = np.cumsum(counts) - counts
-        span_s = np.add.reduceat(dt, heads)[:, None]
-        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
-        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
-        acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
-                                    down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        c_acc, c_gyr, c_dt, c_counts = fimu.coarse_samples(dth_e, dv_c, dt, counts, self.opt.imu_block_samples)
-        c_cuts = np.cumsum(c_counts)[:-1]
-        coarse = zip(np.split(c_acc, c_cuts), np.split(c_gyr, c_cuts), np.split(c_dt, c_cuts))
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr, coarse))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e))
 
     def prepare(self, guesses):
         """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
         ks = np.arange(1, self.n)
         if ks.size:
             navs = [guesses(k - 1) for k in ks]
-            out = self._compensate(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
-                                   np.stack([g.v_e for g in navs]))
+            out = self._coarse(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
+                               np.stack([g.v_e for g in navs]))
             self._prepared = {int(k): (navs[i], out[i]) for i, k in enumerate(ks)}
 
     def preintegrate(self, k, nav_prev: Nav):
@@ -75,25 +129,24 @@ class ImuRows:
         s = self.s
         hit = self._prepared.pop(k, None)
         if hit is not None and hit[0] is nav_prev:
-            dth_e, dv_c, dt, g_e, acc, gyr, coarse = hit[1]
+            g_e, acc, gyr, samples = hit[1]
         else:
-            dth_e, dv_c, dt, g_e, acc, gyr, coarse = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None],
-                                                              nav_prev.v_e[None])[0]
-        if k in self.sar_at:  # the interval's SAR rows place their samples with the same increments
-            self._sar_compensation[k] = (nav_prev, (dth_e, dv_c, dt, g_e))
+            g_e, acc, gyr, samples = self._coarse([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
-        return fimu.preintegrate_samples(p, *coarse)
+        return fimu.preintegrate_samples(p, *samples)
 
     def compensation(self, k, nav_prev: Nav):
-        """The compensated increments of interval k at the guess ``nav_prev``: those the IMU factor
-        was made with when it used the same guess (SAR intervals keep them), else computed."""
+        """The compensated increments of interval k at the guess ``nav_prev``, sample by sample
+        (kept for the interval's newest guess: its SAR rows ask more than once)."""
         hit = self._sar_compensation.get(k)
         if hit is not None and (hit[0] is nav_prev or (np.array_equal(hit[0].r_e, nav_prev.r_e)
                                                        and np.array_equal(hit[0].v_e, nav_prev.v_e)
                                                        and np.array_equal(hit[0].C_eb, nav_prev.C_eb))):
             return hit[1]
-        return self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0][:4]
+        out = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
+        self._sar_compensation[k] = (nav_prev, out)
+        return out
 
     def _imu(self, k, pim):
         return fimu.imu_factor_shared_bias(K.X(k - 1), K.V(k - 1), K.X(k), K.V(k), K.B(int(self.seg[k - 1])), pim)
