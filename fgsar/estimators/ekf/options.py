@@ -22,7 +22,12 @@ class EkfOptions:
     after set 2 in band for every receiver, dgps 2.46 -> 2.63; dgps final target
     13.7 against 15.4 ft), but the suite's Monte Carlo check
     (``tests/test_ekf.py::test_target_consistency_and_nees``, seeds 1-24) failed at
-    5 s for sgps (vertical target ratio 1.42 > 1.4): not adopted; 40 s stays.
+    5 s for sgps (vertical target ratio 1.42 > 1.4): not adopted. A second pre-registered
+    retune on the target NEES at both collection rates (``benchmarks/tune_ekf_target_nees.py``:
+    seeds 2000-2059, grid 5 / 10 / 15 / 20 / 40 s) chose 10 s and met its evaluation rule on
+    seeds 90001-90100 (dgps final target 13.6 against 15.4 ft, but its NEES 2.46 unchanged),
+    and failed the same suite check (sgps target NEES 4.15 > 4.06 on seeds 1-24): not adopted;
+    40 s stays.
     ``maneuver_noise_time_s`` sets the white noise of what acts only in manoeuvres
     (:meth:`_Filter._maneuver_psd`): scale factor and misalignment times the
     specific force beyond level flight's and times the body rate; the bias horizon
@@ -81,7 +86,13 @@ class EkfOptions:
 #: (a tuning CHOICE, made on tuning seeds 7001-7006 of the U-2 mission cut at 700 s, disjoint
 #: from every evaluation seed: grid 1 / 10 / 100, the value whose aircraft position NEES is
 #: nearest 3; measured sgps 71.8 / 13.2 / 2.75, dgps 6.86 / 3.26 / 1.22, cpgps 4.42 / 2.44 / 1.46).
-PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 10.0, "cpgps": 10.0}
+#: Retuned 2026-12-17 by a pre-registered protocol (``benchmarks/tune_ekf_target_nees.py``: tuning
+#: seeds 2000-2059, the larger of |ln(NEES / 3)| of the aircraft position and the target after set
+#: 2; evaluation seeds 90001-90100): dgps 10 -> 20 (aircraft position NEES 3.84 -> 2.79, target
+#: 2.68 -> 2.49, RMS 3-D target after set 2 16.0 -> 16.2 ft), cpgps 10 -> 3 (aircraft 3.36 -> 3.77,
+#: target 2.36 -> 2.86, RMS 15.0 -> 10.5 ft); sgps stays 100 (200 was chosen on the tuning seeds
+#: and did worse on the evaluation seeds by the rule: aircraft NEES 1.94).
+PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 20.0, "cpgps": 3.0}
 
 
 def full_options(**overrides) -> EkfOptions:
