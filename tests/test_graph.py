@@ -323,7 +323,7 @@ def mission_700s(u2_scenario):
 
 @pytest.mark.parametrize("k", [50, 200, 360])  # straight and level (50, 200); in the first turn (360)
 def test_block_preintegration_equals_the_sample_by_sample_compensation(mission_700s, k):
-    """The IMU factors' preintegration (two samples per block of ten, the Earth rate, Coriolis and
+    """The IMU factors' preintegration with ``imu_block_samples`` 10 (two samples per block, the Earth rate, Coriolis and
     sculling compensation applied to the blocks at first order) against the increments
     compensated sample by sample and preintegrated one by one. Measured (seed 6000, the default
     U-2 scenario): rotation 8e-12 rad straight, 7e-9 rad in the turn; position 2e-8 / 4e-7 m;
@@ -334,10 +334,10 @@ def test_block_preintegration_equals_the_sample_by_sample_compensation(mission_7
     from fgsar.estimators.graph.nav import Nav
 
     m, e = mission_700s
-    b = GraphBuilder(m, graph.GraphOptions(), complete=True)
+    b = GraphBuilder(m, dataclasses.replace(graph.GraphOptions(), imu_block_samples=10), complete=True)
     nav = Nav(e.C_eb[k - 1], e.position_e_m[k - 1], e.velocity_e_mps[k - 1])
     got = b.preintegrate(k, nav)
-    dth, dv, dt, g_e = b._compensate([k], nav.C_eb[None], nav.r_e[None], nav.v_e[None])[0]
+    dth, dv, dt, g_e = b._compensate([k], nav.C_eb[None], nav.r_e[None], nav.v_e[None])[0][:4]
     _, acc_psd, gyr_psd, _ = b._coarse([k], nav.C_eb[None], nav.r_e[None], nav.v_e[None])[0]
     p = fimu.plain_params(g_e, m.spec.gyro_arw_rad_per_rts, m.spec.accel_vrw_mps_per_rts, gyro_extra_psd=gyr_psd,
                           accel_extra_psd=acc_psd)

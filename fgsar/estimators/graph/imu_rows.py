@@ -16,11 +16,12 @@ from fgsar.models.noise import maneuver_imu_psd
 class ImuRows:
     """The builder's IMU part (a mixin of :class:`GraphBuilder`).
 
-    The IMU factors are preintegrated from :func:`factors.imu.raw_blocks` of each interval's
-    increments, computed once for a complete Mission (they do not depend on the guess), and
-    compensated at each guess by :meth:`_coarse` (the Earth rate, the Coriolis acceleration and
-    gravity, the part that does). The SAR rows place their samples with the full per-sample
-    compensation (:meth:`_compensate`).
+    By default (``imu_block_samples`` 1) every IMU sample is compensated at the guess and
+    preintegrated (:meth:`_compensate`). With blocks, the IMU factors are preintegrated from
+    :func:`factors.imu.raw_blocks` of each interval's increments, computed once for a complete
+    Mission (they do not depend on the guess), and compensated at each guess by :meth:`_coarse`
+    (the Earth rate, the Coriolis acceleration and gravity, the part that does). The SAR rows
+    place their samples with the per-sample compensation either way.
     """
 
     _raw_all = None  # RawBlocks of every interval of a complete Mission (``_raw``)
@@ -85,10 +86,11 @@ class ImuRows:
 
     def _compensate(self, ks, C_prev, r_prev, v_prev):
         """Earth-frame increments of the intervals ending at keyframes ``ks``, sample by sample
-        (vectorized; the SAR rows' placement of their samples).
+        (vectorized): the IMU factors' with ``imu_block_samples`` 1, and the SAR rows' placement
+        of their samples.
 
         ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e).
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
         """
         ks = np.asarray(ks)
         sidx, counts, dt = self._samples(ks)
@@ -112,16 +114,34 @@ class ImuRows:
         dv_e = np.einsum("nij,nj->ni", c_eb, dv)
         v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
         dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
+        # The manoeuvre noise of each interval, from its mean specific force and rate and the
+        # local down direction in body axes at its start.
+        heads = np.cumsum(counts) - counts
+        span_s = np.add.reduceat(dt, heads)[:, None]
+        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
+        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
+        acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
+                                    down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr))
+
+    def _intervals(self, ks, C_prev, r_prev, v_prev):
+        """Per interval ending at keyframes ``ks``: (gravity_e, accel and gyro manoeuvre PSDs,
+        the samples GTSAM preintegrates as (acc, gyro, dt)), at the guesses at the intervals'
+        starts: every sample, compensated one by one (``imu_block_samples`` 1), or two per block
+        from :meth:`_coarse`."""
+        if self.opt.imu_block_samples > 1:
+            return self._coarse(ks, C_prev, r_prev, v_prev)
+        return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt))
+                for dth_e, dv_c, dt, g_e, acc, gyr in self._compensate(ks, C_prev, r_prev, v_prev)]
 
     def prepare(self, guesses):
         """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
         ks = np.arange(1, self.n)
         if ks.size:
             navs = [guesses(k - 1) for k in ks]
-            out = self._coarse(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
-                               np.stack([g.v_e for g in navs]))
+            out = self._intervals(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
+                                  np.stack([g.v_e for g in navs]))
             self._prepared = {int(k): (navs[i], out[i]) for i, k in enumerate(ks)}
 
     def preintegrate(self, k, nav_prev: Nav):
@@ -131,7 +151,7 @@ class ImuRows:
         if hit is not None and hit[0] is nav_prev:
             g_e, acc, gyr, samples = hit[1]
         else:
-            g_e, acc, gyr, samples = self._coarse([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
+            g_e, acc, gyr, samples = self._intervals([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
         return fimu.preintegrate_samples(p, *samples)
@@ -144,7 +164,7 @@ class ImuRows:
                                                        and np.array_equal(hit[0].v_e, nav_prev.v_e)
                                                        and np.array_equal(hit[0].C_eb, nav_prev.C_eb))):
             return hit[1]
-        out = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
+        out = self._compensate([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0][:4]
         self._sar_compensation[k] = (nav_prev, out)
         return out
 

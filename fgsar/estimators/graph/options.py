@@ -28,12 +28,14 @@ class GraphOptions:
     #: aircraft manoeuvres: white noise of PSD error^2 x horizon added to the preintegration
     #: (``noise.maneuver_imu_psd``; a CHOICE, the EKF's ``maneuver_noise_time_s``).
     maneuver_noise_time_s: float = 40.0
-    #: Preintegration: the IMU increments are handed to GTSAM as two equivalent samples per block
-    #: of this many (``factors.imu.coarse_samples``: the block's rotation, velocity and position
-    #: increments exact; the noise propagation discretised on the coarser steps). 1: every
-    #: sample, as recorded. A CHOICE, for speed (issue 20), with its measurement in
-    #: ``benchmarks/probe_coarse_preintegration.py``.
-    imu_block_samples: int = 10
+    #: Preintegration: 1, every IMU sample compensated and handed to GTSAM (the default); k > 1,
+    #: two equivalent samples per block of k, compensated per block (``factors.imu.raw_blocks``:
+    #: the block's rotation, velocity and position increments exact to 1e-8, the compensation to
+    #: first order, the noise discretised on the coarser steps). An option, not the default: the
+    #: pre-registered comparison (``benchmarks/probe_coarse_preintegration.py``, 2026-12-17) found
+    #: the batch 24 % (sgps) and 9 % (cpgps) faster with 10, iSAM2 8-10 % slower in total (3
+    #: repetitions on a VM swinging by 60 %), and its rule reverted the default.
+    imu_block_samples: int = 1
     max_iterations: int = 30
     #: Fixed-lag window (s) (a CHOICE: covers a SAR look's neighbourhood and the
     #: 0.5 s pseudorange correlation many times over).
