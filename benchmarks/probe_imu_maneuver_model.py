@@ -132,34 +132,47 @@ def _before():
     return out
 
 
-def run():
+def summary_case(rx, est, per):
+    """The results case of estimator ``est`` on receiver ``rx`` from its runs' :func:`figures_of`:
+    RMS 3-D target after set 1 (not for the smoother) and set 2, target NEES after set 2 with its
+    band, aircraft RMS and position NEES."""
     from analysis.metrics import nees_band
     from fgsar.units import FT_M
 
+    n = len(per)
+    fig = {k: float(np.sqrt(np.mean([p[k] for p in per])) / FT_M) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
+    return {"case": f"{rx}/{est}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "runs": n,
+            "set1_rms_3d_ft": None if est == "batch" else round(fig["set1_sq_m2"], 3),
+            "set2_rms_3d_ft": round(fig["set2_sq_m2"], 3),
+            "set2_nees": round(float(np.mean([p["set2_nees"] for p in per])), 3),
+            "nees_band": [round(float(b), 3) for b in nees_band(n, 3)],
+            "aircraft_rms_3d_ft": round(fig["aircraft_sq_m2"], 3),
+            "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)}
+
+
+def runs_by_receiver():
+    """Every run's figures, ``{receiver: {seed: {estimator: figures}}}``, and the wall time (s)."""
     t0 = time.perf_counter()
     tasks = [(rx, tuple(range(s, min(s + BLOCK, SEED0 + RUNS)))) for rx in ("sgps", "dgps", "cpgps")
              for s in range(SEED0, SEED0 + RUNS, BLOCK)]
     with get_context("spawn").Pool(2) as pool:
         done = pool.map(_block, tasks)
-    seconds = time.perf_counter() - t0
+    out = {rx: {} for rx in ("sgps", "dgps", "cpgps")}
+    for rx, part in done:
+        out[rx].update(part)
+    return out, time.perf_counter() - t0
+
+
+def run():
+    from analysis.metrics import nees_band
+
+    by_receiver, seconds = runs_by_receiver()
     before = _before()
     cases, misses, keep = [], [], True
-    for rx in ("sgps", "dgps", "cpgps"):
-        rows = {}
-        for r, part in done:
-            if r == rx:
-                rows.update(part)
+    for rx, rows in by_receiver.items():
         for est in EKFS + ("batch",):
-            per = [rows[s][est] for s in sorted(rows) if est in rows[s]]
-            n = len(per)
-            fig = {k: float(np.sqrt(np.mean([p[k] for p in per])) / FT_M) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
-            band = tuple(float(b) for b in nees_band(n, 3))
-            case = {"case": f"{rx}/{est}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "runs": n,
-                    "set1_rms_3d_ft": None if est == "batch" else round(fig["set1_sq_m2"], 3),
-                    "set2_rms_3d_ft": round(fig["set2_sq_m2"], 3),
-                    "set2_nees": round(float(np.mean([p["set2_nees"] for p in per])), 3), "nees_band": [round(b, 3) for b in band],
-                    "aircraft_rms_3d_ft": round(fig["aircraft_sq_m2"], 3),
-                    "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)}
+            case = summary_case(rx, est, [rows[s][est] for s in sorted(rows) if est in rows[s]])
+            band = tuple(float(b) for b in nees_band(case["runs"], 3))
             b = before.get((rx, est))
             if b is not None:
                 case["before"] = b

@@ -13,42 +13,18 @@ target, batch over each EKF, on the runs both have (the first 50).
 
 from __future__ import annotations
 
-import time
-from multiprocessing import get_context
-
-import numpy as np
-
 from benchmarks.harness import write
-from benchmarks.probe_imu_maneuver_model import BLOCK, EKFS, RUNS, SEED0, _block
+from benchmarks.probe_imu_maneuver_model import EKFS, runs_by_receiver, summary_case
 
 
 def run(quick=False):
-    from analysis.metrics import nees_band, paired_rms_ratio
-    from fgsar.units import FT_M
+    from analysis.metrics import paired_rms_ratio
 
-    t0 = time.perf_counter()
-    tasks = [(rx, tuple(range(s, min(s + BLOCK, SEED0 + RUNS)))) for rx in ("sgps", "dgps", "cpgps")
-             for s in range(SEED0, SEED0 + RUNS, BLOCK)]
-    with get_context("spawn").Pool(2) as pool:
-        done = pool.map(_block, tasks)
-    seconds = time.perf_counter() - t0
+    by_receiver, seconds = runs_by_receiver()
     cases = []
-    for rx in ("sgps", "dgps", "cpgps"):
-        rows = {}
-        for r, part in done:
-            if r == rx:
-                rows.update(part)
+    for rx, rows in by_receiver.items():
         for est in EKFS + ("batch",):
-            per = [rows[s][est] for s in sorted(rows) if est in rows[s]]
-            n = len(per)
-            rms = {k: float(np.sqrt(np.mean([p[k] for p in per])) / FT_M) for k in ("set1_sq_m2", "set2_sq_m2", "aircraft_sq_m2")}
-            case = {"case": f"{rx}/{est}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"), "runs": n,
-                    "set1_rms_3d_ft": None if est == "batch" else round(rms["set1_sq_m2"], 3),
-                    "set2_rms_3d_ft": round(rms["set2_sq_m2"], 3),
-                    "set2_nees": round(float(np.mean([p["set2_nees"] for p in per])), 3),
-                    "nees_band": [round(float(b), 3) for b in nees_band(n, 3)],
-                    "aircraft_rms_3d_ft": round(rms["aircraft_sq_m2"], 3),
-                    "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)}
+            case = summary_case(rx, est, [rows[s][est] for s in sorted(rows) if est in rows[s]])
             if est == "batch":
                 shared = [s for s in sorted(rows) if "batch" in rows[s]]
                 for other in EKFS:
