@@ -127,12 +127,14 @@ class ImuRows:
 
     def _intervals(self, ks, C_prev, r_prev, v_prev):
         """Per interval ending at keyframes ``ks``: (gravity_e, accel and gyro manoeuvre PSDs,
-        the samples GTSAM preintegrates as (acc, gyro, dt)), at the guesses at the intervals'
-        starts: every sample, compensated one by one (``imu_block_samples`` 1), or two per block
-        from :meth:`_coarse`."""
+        the samples GTSAM preintegrates as (acc, gyro, dt), the compensated increments or None),
+        at the guesses at the intervals' starts: every sample, compensated one by one
+        (``imu_block_samples`` 1), or two per block from :meth:`_coarse`."""
         if self.opt.imu_block_samples > 1:
-            return self._coarse(ks, C_prev, r_prev, v_prev)
-        return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt))
+            return [out + (None,) for out in self._coarse(ks, C_prev, r_prev, v_prev)]
+        # Every sample: the increments themselves too (the interval's SAR rows place their
+        # samples with them, :meth:`compensation`).
+        return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt), (dth_e, dv_c, dt, g_e))
                 for dth_e, dv_c, dt, g_e, acc, gyr in self._compensate(ks, C_prev, r_prev, v_prev)]
 
     def prepare(self, guesses):
@@ -149,16 +151,20 @@ class ImuRows:
         s = self.s
         hit = self._prepared.pop(k, None)
         if hit is not None and hit[0] is nav_prev:
-            g_e, acc, gyr, samples = hit[1]
+            g_e, acc, gyr, samples, increments = hit[1]
         else:
-            g_e, acc, gyr, samples = self._intervals([k], nav_prev.C_eb[None], nav_prev.r_e[None], nav_prev.v_e[None])[0]
+            g_e, acc, gyr, samples, increments = self._intervals([k], nav_prev.C_eb[None], nav_prev.r_e[None],
+                                                                 nav_prev.v_e[None])[0]
+        if increments is not None and k in self.sar_at:
+            self._sar_compensation[k] = (nav_prev, increments)
         p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
                               accel_extra_psd=acc)
         return fimu.preintegrate_samples(p, *samples)
 
     def compensation(self, k, nav_prev: Nav):
-        """The compensated increments of interval k at the guess ``nav_prev``, sample by sample
-        (kept for the interval's newest guess: its SAR rows ask more than once)."""
+        """The compensated increments of interval k at the guess ``nav_prev``, sample by sample:
+        those the IMU factor was made with when it used the same guess (every-sample
+        preintegration), else computed and kept (its SAR rows ask more than once)."""
         hit = self._sar_compensation.get(k)
         if hit is not None and (hit[0] is nav_prev or (np.array_equal(hit[0].r_e, nav_prev.r_e)
                                                        and np.array_equal(hit[0].v_e, nav_prev.v_e)
