@@ -22,11 +22,14 @@ IMU of the U-2 profile over one second:
 - Gravity (gravitation plus centrifugal, WGS-84) is set per interval at its
   mid-point; its direction turns by about 3e-5 rad per second of flight.
 - Each ``integrateMeasurement`` call costs about 8 us from Python, 100 a second at
-  100 Hz. :func:`coarse_samples` hands GTSAM two samples per block of ``block``
-  increments instead, chosen so that GTSAM's own update reproduces the block's
-  rotation, velocity and position increments exactly (its kinematics are exact for
-  a measurement held constant over a step); only the discretisation of the noise
-  propagation and of the bias Jacobians changes (relative O(1 / steps^2)).
+  100 Hz. :func:`raw_blocks` and :func:`block_samples` (the graph's option
+  ``imu_block_samples``; :func:`coarse_samples` for increments already compensated)
+  hand GTSAM two samples per block of increments instead, chosen so that GTSAM's own
+  update reproduces the block's rotation, velocity and position increments (its
+  kinematics are exact for a measurement held constant over a step); the Earth-rate,
+  Coriolis and sculling compensation is applied to the block to first order, and the
+  discretisation of the noise propagation and of the bias Jacobians changes (0.07 %
+  of the covariance's diagonal at blocks of ten, measured).
 """
 
 from __future__ import annotations
