@@ -237,7 +237,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 nav, x = self._feedback(nav, x)
             if "gnss" in ev:
                 x, P = self._gnss_update(ev["gnss"], nav, x, P)
-            nav, x = self._feedback(nav, x)
+                nav, x = self._feedback(nav, x)
+            # (A SAR-only event has no navigation errors to feed back: the propagation zeroed them.)
             if "sar" in ev:
                 nav, x, P = self._sar_update(ev["sar"], nav, x, P)
             if "gnss" in ev:
