@@ -27,6 +27,11 @@ changes (0.07 % of the preintegrated covariance's diagonal).
   and 1 % of the target's sigma; otherwise ``imu_block_samples`` and the block compensation are
   reverted. Reported either way.
 
+Run 2026-12-17 (9 min; ``benchmarks/results/probe-coarse-preintegration.json``): batch 0.76
+(sgps) and 0.91 (cpgps), iSAM2 1.10 and 1.08, fixed-lag 0.99 and 1.05; the rule failed on iSAM2
+and the default went back to every sample. Blocks of ten were the new code's default then; since,
+the new side asks for them explicitly (``imu_block_samples`` 10), so the probe still compares them.
+
 ``python -m benchmarks.probe_coarse_preintegration`` writes
 ``benchmarks/results/probe-coarse-preintegration.json``.
 """
@@ -69,16 +74,22 @@ def _differences(a, b):
 def _one(receiver, out_path):
     """In a fresh process on the code on ``sys.path``: the three estimators on the mission; writes
     their times, per-epoch times and answers to ``out_path`` (npz)."""
+    import dataclasses
+
     from benchmarks.bench_graph import _scenario
     from fgsar.estimators import estimate
+    from fgsar.estimators.graph import GraphOptions
     from fgsar.simulation.simulate import simulate
 
     m, _, _ = simulate(_scenario(DURATION_S), receiver, SEED)
     (e,) = estimate(m, "ekf")
+    opts = GraphOptions()
+    if hasattr(opts, "imu_block_samples"):  # the new code: blocks of ten (its default when the probe ran)
+        opts = dataclasses.replace(opts, imu_block_samples=10)
     out = {}
     for name in ESTIMATORS:
         t0 = time.perf_counter()
-        ests = estimate(m, name, init=e) if name == "batch" else estimate(m, name)
+        ests = estimate(m, name, opts, init=e) if name == "batch" else estimate(m, name, opts)
         out[f"{name}/time_s"] = np.array(time.perf_counter() - t0)
         for label, est in zip(("online", "smoothed") if name == "isam2" else ("answer",), ests):
             for key in ("position_e_m", "velocity_e_mps", "position_cov_n_m2", "target_position_e_m", "target_cov_e_m2",
