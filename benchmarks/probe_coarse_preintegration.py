@@ -99,53 +99,65 @@ def _one(receiver, out_path):
 
 
 def _run_in(root, receiver, out_path, script):
-    """Run :func:`_one` in a fresh process with ``root``'s code first on the path."""
+    """Run a script in a fresh process with ``root``'s code first on the path."""
     env = dict(os.environ, PYTHONPATH=str(root))
     subprocess.run([sys.executable, str(script), receiver, str(out_path)], env=env, check=True, cwd=root)
+
+
+def alternated(one, constants, receivers, repeat, base_commit):
+    """``one(receiver, out_path)`` (a module-level function writing an npz) run in fresh processes
+    on ``base_commit``'s code and on this tree's, alternated, ``repeat`` times per receiver, with
+    ``constants`` (name -> value) defined for it. Returns ``{receiver: {"base": [npz dicts],
+    "new": [...]}}``."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        script = Path(tmp) / "one.py"
+        script.write_text("import sys, time\nimport numpy as np\n"
+                          + "".join(f"{k} = {v!r}\n" for k, v in constants.items())
+                          + inspect.getsource(one) + f"\n{one.__name__}(sys.argv[1], sys.argv[2])\n")
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(base)], check=True)
+        subprocess.run(["git", "-C", str(base), "checkout", "-q", base_commit], check=True)
+        for rx in receivers:
+            res = out[rx] = {"base": [], "new": []}
+            for r in range(repeat):
+                for label, root in (("base", base), ("new", ROOT)):
+                    path = Path(tmp) / f"{rx}-{label}-{r}.npz"
+                    _run_in(root, rx, path, script)
+                    res[label].append(dict(np.load(path)))
+    return out
 
 
 def run(quick=False):
     t0 = time.perf_counter()
     cases = []
     keep = True
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "base"
-        script = Path(tmp) / "one.py"
-        script.write_text("import sys, time\nimport numpy as np\n"
-                          f"DURATION_S, SEED, ESTIMATORS = {DURATION_S!r}, {SEED!r}, {ESTIMATORS!r}\n"
-                          + inspect.getsource(_one) + "\n_one(sys.argv[1], sys.argv[2])\n")
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(base)], check=True)
-        subprocess.run(["git", "-C", str(base), "checkout", "-q", BASE_COMMIT], check=True)
-        for rx in RECEIVERS:
-            res = {"base": [], "new": []}
-            for r in range(1 if quick else REPEAT):
-                for label, root in (("base", base), ("new", ROOT)):
-                    path = Path(tmp) / f"{rx}-{label}-{r}.npz"
-                    _run_in(root, rx, path, script)
-                    res[label].append(dict(np.load(path)))
-            for name in ESTIMATORS:
-                tb = np.array([d[f"{name}/time_s"] for d in res["base"]])
-                tn = np.array([d[f"{name}/time_s"] for d in res["new"]])
-                case = {"case": f"{rx} 1,200 s {name}", "median_s": float(np.median(tn)), "min_s": float(tn.min()),
-                        "max_s": float(tn.max()), "base_median_s": float(np.median(tb)),
-                        "times_s": {"base": tb.tolist(), "new": tn.tolist()},
-                        "ratio_new_over_base": float(np.median(tn / tb))}
-                labels = ("online", "smoothed") if name == "isam2" else ("answer",)
-                for label in labels:
-                    new = {k.split("/")[-1]: v for k, v in res["new"][-1].items() if k.startswith(f"{name}/{label}/")}
-                    old = {k.split("/")[-1]: v for k, v in res["base"][-1].items() if k.startswith(f"{name}/{label}/")}
-                    d = _differences(new, old)
-                    case[f"differences_{label}"] = d
-                    if d["position_max_mm"] >= 10.0 or d["target_over_sigma"] >= 0.01:
-                        keep = False
-                if name != "batch":
-                    for label, runs in res.items():
-                        ep = np.array([[np.median(x[f"{name}/{labels[0]}/epoch_compute_time_s"]),
-                                        np.percentile(x[f"{name}/{labels[0]}/epoch_compute_time_s"], 99)] for x in runs]) * 1e3
-                        case[f"epoch_ms_{label}"] = {"median": float(np.median(ep[:, 0])), "p99": float(np.median(ep[:, 1]))}
-                if case["ratio_new_over_base"] > 1.05 or (name == "batch" and case["ratio_new_over_base"] >= 0.95):
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED, "ESTIMATORS": ESTIMATORS}, RECEIVERS,
+                      1 if quick else REPEAT, BASE_COMMIT)
+    for rx, res in runs.items():
+        for name in ESTIMATORS:
+            tb = np.array([d[f"{name}/time_s"] for d in res["base"]])
+            tn = np.array([d[f"{name}/time_s"] for d in res["new"]])
+            case = {"case": f"{rx} 1,200 s {name}", "median_s": float(np.median(tn)), "min_s": float(tn.min()),
+                    "max_s": float(tn.max()), "base_median_s": float(np.median(tb)),
+                    "times_s": {"base": tb.tolist(), "new": tn.tolist()},
+                    "ratio_new_over_base": float(np.median(tn / tb))}
+            labels = ("online", "smoothed") if name == "isam2" else ("answer",)
+            for label in labels:
+                new = {k.split("/")[-1]: v for k, v in res["new"][-1].items() if k.startswith(f"{name}/{label}/")}
+                old = {k.split("/")[-1]: v for k, v in res["base"][-1].items() if k.startswith(f"{name}/{label}/")}
+                d = _differences(new, old)
+                case[f"differences_{label}"] = d
+                if d["position_max_mm"] >= 10.0 or d["target_over_sigma"] >= 0.01:
                     keep = False
-                cases.append(case)
+            if name != "batch":
+                for label, reps in res.items():
+                    ep = np.array([[np.median(x[f"{name}/{labels[0]}/epoch_compute_time_s"]),
+                                    np.percentile(x[f"{name}/{labels[0]}/epoch_compute_time_s"], 99)] for x in reps]) * 1e3
+                    case[f"epoch_ms_{label}"] = {"median": float(np.median(ep[:, 0])), "p99": float(np.median(ep[:, 1]))}
+            if case["ratio_new_over_base"] > 1.05 or (name == "batch" and case["ratio_new_over_base"] >= 0.95):
+                keep = False
+            cases.append(case)
     seconds = time.perf_counter() - t0
     cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds,
                   "keep_new_preintegration": bool(keep), "base_commit": BASE_COMMIT})

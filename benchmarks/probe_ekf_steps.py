@@ -20,16 +20,13 @@ feedback after an event without a baro or GNSS update. Both change the answer by
 
 from __future__ import annotations
 
-import inspect
-import subprocess
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_coarse_preintegration import _run_in
+from benchmarks.probe_coarse_preintegration import alternated
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE_COMMIT = "6e2431d"
@@ -53,32 +50,19 @@ def _one(receiver, out_path):
 def run(quick=False):
     t0 = time.perf_counter()
     cases, keep = [], True
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "base"
-        script = Path(tmp) / "one.py"
-        script.write_text("import sys, time\nimport numpy as np\n"
-                          f"DURATION_S, SEED = {DURATION_S!r}, {SEED!r}\n"
-                          + inspect.getsource(_one) + "\n_one(sys.argv[1], sys.argv[2])\n")
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(base)], check=True)
-        subprocess.run(["git", "-C", str(base), "checkout", "-q", BASE_COMMIT], check=True)
-        for rx in RECEIVERS:
-            res = {"base": [], "new": []}
-            for r in range(1 if quick else REPEAT):
-                for label, root in (("base", base), ("new", ROOT)):
-                    path = Path(tmp) / f"{rx}-{label}-{r}.npz"
-                    _run_in(root, rx, path, script)
-                    res[label].append(dict(np.load(path)))
-            tb = np.array([float(d["time_s"]) for d in res["base"]])
-            tn = np.array([float(d["time_s"]) for d in res["new"]])
-            a, b = res["new"][-1], res["base"][-1]
-            diff = {k: float(np.max(np.abs(a[k] - b[k]))) for k in ("position_e_m", "velocity_e_mps", "target_position_e_m")}
-            ratio = float(np.median(tn / tb))
-            if ratio >= 0.97 or max(diff.values()) >= 1e-6:
-                keep = False
-            cases.append({"case": f"{rx} 1,200 s ekf", "median_s": float(np.median(tn)), "min_s": float(tn.min()),
-                          "max_s": float(tn.max()), "base_median_s": float(np.median(tb)),
-                          "times_s": {"base": tb.tolist(), "new": tn.tolist()}, "ratio_new_over_base": ratio,
-                          "max_difference": diff})
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
+    for rx, res in runs.items():
+        tb = np.array([float(d["time_s"]) for d in res["base"]])
+        tn = np.array([float(d["time_s"]) for d in res["new"]])
+        a, b = res["new"][-1], res["base"][-1]
+        diff = {k: float(np.max(np.abs(a[k] - b[k]))) for k in ("position_e_m", "velocity_e_mps", "target_position_e_m")}
+        ratio = float(np.median(tn / tb))
+        if ratio >= 0.97 or max(diff.values()) >= 1e-6:
+            keep = False
+        cases.append({"case": f"{rx} 1,200 s ekf", "median_s": float(np.median(tn)), "min_s": float(tn.min()),
+                      "max_s": float(tn.max()), "base_median_s": float(np.median(tb)),
+                      "times_s": {"base": tb.tolist(), "new": tn.tolist()}, "ratio_new_over_base": ratio,
+                      "max_difference": diff})
     seconds = time.perf_counter() - t0
     cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
                   "base_commit": BASE_COMMIT})

@@ -283,14 +283,9 @@ def preintegrate(params, dtheta_b, dv_b, dt_s, bias=None):
     sample, the measurement GTSAM's ``integrateMeasurement`` holds constant
     over ``dt`` (about 8 us per sample from Python).
     """
-    bias = gtsam.imuBias.ConstantBias() if bias is None else bias
-    pim = gtsam.PreintegratedImuMeasurements(params, bias)
     dt = np.asarray(dt_s, dtype=float)
-    acc = np.asarray(dv_b, dtype=float) / dt[:, None]
-    gyro = np.asarray(dtheta_b, dtype=float) / dt[:, None]
-    for a, w, h in zip(acc, gyro, dt):
-        pim.integrateMeasurement(a, w, float(h))
-    return pim
+    return preintegrate_samples(params, np.asarray(dv_b, dtype=float) / dt[:, None],
+                                np.asarray(dtheta_b, dtype=float) / dt[:, None], dt, bias)
 
 
 def imu_factor_shared_bias(x_i, v_i, x_j, v_j, b, pim):
