@@ -382,9 +382,9 @@ def _cmd_demo(args) -> int:
         raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
     study = montecarlo.Study(
         scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS,
-        estimators=("ekf", "ekf-full", "ekf-paper", "batch", "isam2"),
+        estimators=("ekf", "ekf-full", "ekf-paper", "batch", "isam2", "isam2-smoothed"),
         seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
-        capped=(("isam2", min(args.runs, args.isam2_runs)),),
+        capped=(("isam2", min(args.runs, args.isam2_runs)), ("isam2-smoothed", min(args.runs, args.isam2_runs))),
     )
     _, failed = _run_study(study, args.workers, None)
     return _report(args.out, failed)
@@ -454,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--receivers", type=lambda t: _names(t, RECEIVERS, "receiver"), default=RECEIVERS,
                    help="comma-separated (default sgps,dgps,cpgps)")
     p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
-                   help=f"comma-separated from {','.join(ESTIMATORS)} (default ekf,batch,isam2; batch-fixed: cpgps only)")
+                   help=f"comma-separated from {','.join(ESTIMATORS)} (default ekf,batch,isam2; batch-fixed: cpgps only; "
+                        "isam2-smoothed: iSAM2's final solution, the batch smoother's to 1 cm)")
     p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
     p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
     p.add_argument("--duration", type=_positive_float, metavar="S", help="mission length (default: the analysed window)")

@@ -276,21 +276,24 @@ def test_a_stopped_study_stops_its_workers(tmp_path, how):
 
 
 def test_a_capped_estimator_runs_on_the_first_seeds_only_and_the_report_pairs_the_rest(tmp_path):
-    """``Study.capped``: iSAM2 on the first of three seeds, the EKF and batch on all three; the
-    report's verdict pairs batch with the EKF on three runs and iSAM2 on its one (too few)."""
+    """``Study.capped``: iSAM2 on the first two of three seeds and its smoothed answer on the
+    first only, the EKF and batch on all three (so iSAM2's smoothed answer is computed only where
+    listed); the report's verdict pairs batch with the EKF on three runs and iSAM2 on its two."""
     from analysis.report import summarize, write_report
 
     st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), receivers=("sgps",),
-                          estimators=("ekf", "batch", "isam2"), seeds=(1, 2, 3), duration_s=DURATION_S,
-                          capped=(("isam2", 1),))
+                          estimators=("ekf", "batch", "isam2", "isam2-smoothed"), seeds=(1, 2, 3),
+                          duration_s=DURATION_S, capped=(("isam2", 2), ("isam2-smoothed", 1)))
     montecarlo.run_study(st, score=run_errors, workers=1)
     names = [set(montecarlo.read_run(montecarlo.run_path(tmp_path, "sgps", s))[0]) for s in (1, 2, 3)]
-    assert names[0] == {"ekf", "batch", "isam2", "isam2-smoothed"} and names[1] == names[2] == {"ekf", "batch"}
+    assert names[0] == {"ekf", "batch", "isam2", "isam2-smoothed"}
+    assert names[1] == {"ekf", "batch", "isam2"} and names[2] == {"ekf", "batch"}
     write_report(tmp_path)
     rows, *_ = summarize(tmp_path)
     assert rows["sgps"]["batch"]["paired"]["runs"] == 3 and np.all(np.isfinite(rows["sgps"]["batch"]["paired"]["position"]))
-    assert rows["sgps"]["isam2"]["paired"]["runs"] == 1 and rows["sgps"]["isam2"]["runs"] == 1
-    other = montecarlo.Study(**{**st.__dict__, "capped": (("isam2", 2),)})
+    assert rows["sgps"]["isam2"]["paired"]["runs"] == 2 and rows["sgps"]["isam2"]["runs"] == 2
+    assert rows["sgps"]["isam2-smoothed"]["runs"] == 1
+    other = montecarlo.Study(**{**st.__dict__, "capped": (("isam2", 3), ("isam2-smoothed", 1))})
     with pytest.raises(montecarlo.FgsarError, match="capped"):
         montecarlo.run_study(other, score=run_errors, workers=1)
     with pytest.raises(montecarlo.FgsarError, match="capped estimator 'fixed-lag'"):

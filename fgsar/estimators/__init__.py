@@ -47,7 +47,7 @@ def _check_name(name):
         raise FgsarError(f"estimator {name!r}: expected one of {', '.join(ESTIMATORS)}")
 
 
-def estimate(mission, name, options=None, *, init=None, progress=None):
+def estimate(mission, name, options=None, *, init=None, progress=None, smoothed=True):
     """Run estimator ``name`` on ``mission``; returns a tuple of Estimates.
 
     ``options``: the estimator's options (:func:`options_type`), None for its defaults (for
@@ -55,6 +55,7 @@ def estimate(mission, name, options=None, *, init=None, progress=None):
     :func:`fgsar.estimators.ekf.paper_options`; for ``ekf-full``, the EKF with IMU-bias states,
     :func:`fgsar.estimators.ekf.full_options`). ``init``: batch only, the Estimate the smoother
     starts from (None: the EKF's). ``progress(done, total)``: online estimators, per epoch.
+    ``smoothed``: iSAM2 only; False leaves out its final smoothed solution (one answer returned).
     """
     _check_name(name)
     kind = options_type(name)
@@ -72,5 +73,6 @@ def estimate(mission, name, options=None, *, init=None, progress=None):
     if name == "batch":
         return (graph.batch(mission, options, init=init),)
     if name == "isam2":
-        return tuple(graph.isam2(mission, options, progress=progress))
+        online, smooth = graph.isam2(mission, options, progress=progress, smoothed=smoothed)
+        return (online, smooth) if smoothed else (online,)
     return (graph.fixed_lag(mission, options, progress=progress),)

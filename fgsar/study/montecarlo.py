@@ -45,9 +45,13 @@ from fgsar.estimators import ESTIMATORS as _ESTIMATOR_NAMES
 from fgsar.models.noise import RECEIVERS as _RECEIVER_KINDS
 
 RECEIVERS = tuple(_RECEIVER_KINDS)
-#: The estimators of ``fgsar.estimators.estimate``, and "batch-fixed": the batch smoother with
-#: integer ambiguity resolution (cpgps runs only).
-ESTIMATORS = tuple(n for e in _ESTIMATOR_NAMES for n in ((e, "batch-fixed") if e == "batch" else (e,)))
+#: The estimators of ``fgsar.estimators.estimate``, "batch-fixed": the batch smoother with
+#: integer ambiguity resolution (cpgps runs only), and "isam2-smoothed": iSAM2's final
+#: whole-mission solution. A study computes it only when asked: it is the batch smoother's
+#: answer (to 1 cm, tested), and it costs a quarter to a third of an iSAM2 run (measured
+#: 2026-12-17, 1,200 s: sgps 2.5 of 8.2 s, cpgps 3.8 of 16.5 s).
+_EXTRA = {"batch": "batch-fixed", "isam2": "isam2-smoothed"}
+ESTIMATORS = tuple(n for e in _ESTIMATOR_NAMES for n in ((e, _EXTRA[e]) if e in _EXTRA else (e,)))
 RUN_FORMAT = 1
 
 
@@ -180,8 +184,9 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
         (ests["batch"],) = estimate(mission, "batch", opts, init=e_ekf)
     if "batch-fixed" in estimators and receiver == "cpgps":
         (ests["batch-fixed"],) = estimate(mission, "batch", dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
-    if "isam2" in estimators:
-        ests["isam2"], ests["isam2-smoothed"] = estimate(mission, "isam2", opts)
+    if "isam2" in estimators or "isam2-smoothed" in estimators:
+        answers = estimate(mission, "isam2", opts, smoothed="isam2-smoothed" in estimators)
+        ests.update((name, e) for name, e in zip(("isam2", "isam2-smoothed"), answers) if name in estimators)
     if "fixed-lag" in estimators:
         (ests["fixed-lag"],) = estimate(mission, "fixed-lag", opts)
     for name, est in ests.items():
