@@ -22,6 +22,13 @@ deltas). It changes the answers by round-off only.
 - also recorded, not part of the rule: iSAM2's whole call with its smoothed solution (base) and
   without it (new, ``smoothed=False``, what a study now runs unless ``isam2-smoothed`` is listed).
 
+Outcome (2026-12-17, busy machine; ``benchmarks/results/probe-online-reads.json``): the rule
+failed, so the reads were reverted. Fixed-lag sgps 7.01 -> 7.80 s (ratio 1.057; the repetitions
+ranged 0.80-1.22), cpgps 15.4 -> 13.0 s (0.798); iSAM2 online 0.935 and 0.923; the answers agreed
+to 3e-7 m. iSAM2's whole call without its smoothed solution against the base's with it: 0.688
+(sgps) and 0.738 (cpgps), which a study now saves unless ``isam2-smoothed`` is listed (kept: not
+part of the rule). With the reads reverted, a rerun compares the base with itself on the reads.
+
 ``python -m benchmarks.probe_online_reads`` writes ``benchmarks/results/probe-online-reads.json``.
 """
 

@@ -49,7 +49,8 @@ RECEIVERS = tuple(_RECEIVER_KINDS)
 #: integer ambiguity resolution (cpgps runs only), and "isam2-smoothed": iSAM2's final
 #: whole-mission solution. A study computes it only when asked: it is the batch smoother's
 #: answer (to 1 cm, tested), and it costs a quarter to a third of an iSAM2 run (measured
-#: 2026-12-17, 1,200 s: sgps 2.5 of 8.2 s, cpgps 3.8 of 16.5 s).
+#: 2026-12-17, 1,200 s, ``benchmarks/results/probe-online-reads.json``: iSAM2 without it took
+#: 0.69 (sgps) and 0.74 (cpgps) of the time with it).
 _EXTRA = {"batch": "batch-fixed", "isam2": "isam2-smoothed"}
 ESTIMATORS = tuple(n for e in _ESTIMATOR_NAMES for n in ((e, _EXTRA[e]) if e in _EXTRA else (e,)))
 RUN_FORMAT = 1

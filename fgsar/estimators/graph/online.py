@@ -47,9 +47,8 @@ class _Tracker:
             self.solver = gtsam.IncrementalFixedLagSmoother(options.lag_s, _isam2_params(options))
             if builder.link_horizon_s != link_horizon_s(builder.s, True):
                 raise ValueError("fixed-lag: the builder needs link_horizon_s(spec, True)")
-            self.isam = self.solver.getISAM2()  # the smoother's own tree (a reference, not a copy)
         else:
-            self.solver = self.isam = gtsam.ISAM2(_isam2_params(options))
+            self.solver = gtsam.ISAM2(_isam2_params(options))
         self.persistent = [K.T(t) for t in self.tids]
         self.imu_index = {}
         self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
@@ -66,7 +65,8 @@ class _Tracker:
         if k == 0:
             graph, vals = b.first(self.nav)
         else:
-            bias = self._bias(K.B(int(b.seg[k - 1])))
+            key = K.B(int(b.seg[k - 1]))
+            bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
             # SAR factors are linearized at the current target estimate.
             targets = None
             if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
@@ -103,31 +103,36 @@ class _Tracker:
         fixed = False
         if self.fixer is not None:
             fixed = self._fix(k)
-        # The linearization point (0.01 ms to read at 1,200 epochs, measured) plus the delta (a
-        # fix's update may relinearize the new variables), and the covariance, from one marginal.
-        theta = self.isam.getLinearizationPoint()
-        dx, cov = self._marginal(K.X(k))
-        dv, cov_v = self._marginal(K.V(k))
-        pose = theta.atPose3(K.X(k)).retract(dx)
-        nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + dv)
+        if self.fixed_lag:
+            pose = solver.calculateEstimatePose3(K.X(k))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        else:  # the linearization point (0.01 ms to read at 1,200 epochs, measured) plus the delta
+            theta = solver.getLinearizationPoint()  # (a fix's update may relinearize the new variables)
+            pose = theta.atPose3(K.X(k)).retract(self._delta(K.X(k)))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + self._delta(K.V(k)))
         self.nav = nav
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
+        cov = solver.marginalCovariance(K.X(k))
         self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
         out = {
             "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
             "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
-            "velocity_cov_n_m2ps2": c_en.T @ cov_v @ c_en,
+            "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
         }
         # The target moves with every epoch's data (through its correlation with the aircraft
         # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
-        # carried between. iSAM2 re-eliminated it at the root in this update, so its marginal is
-        # cheap; in the fixed-lag smoother's tree it costs the path to the root of the window.
+        # carried between. iSAM2 re-eliminated it at the root in this update, so its delta is
+        # current (an update re-eliminates the root, and a fix's update after it the root's
+        # path); the fixed-lag smoother's tree cannot be told so, and takes a full solve.
         if self._target_fresh(k) and self.tids:
-            marg = [self._marginal(K.T(t)) for t in self.tids]
-            pos = [theta.atPoint3(K.T(t)) + d for t, (d, _) in zip(self.tids, marg)]
-            self.last_target = (np.array(pos), np.array([c for _, c in marg]))
+            if self.fixed_lag:
+                best = solver.getISAM2().calculateBestEstimate()
+                pos = [best.atPoint3(K.T(t)) for t in self.tids]
+            else:
+                pos = [self.solver.getLinearizationPoint().atPoint3(K.T(t)) + self._delta(K.T(t)) for t in self.tids]
+            self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
         out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
@@ -206,16 +211,10 @@ class _Tracker:
 
     def _delta(self, key):
         """The current delta of one variable from the tree (the mean of its marginal)."""
-        return self.isam.marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
-
-    def _marginal(self, key):
-        """The current delta of one variable and its covariance, from one marginal of the tree
-        (``marginalCovariance`` computes the same marginal again: the inverse of its information)."""
-        f = self.isam.marginalFactor(key, gtsam.EliminateQR)
-        return f.solve(gtsam.VectorValues()).at(key), np.linalg.inv(f.information())
+        return self.solver.marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
 
     def _bias(self, key):
-        return self.isam.getLinearizationPoint().atConstantBias(key).retract(self._delta(key))
+        return self.solver.getLinearizationPoint().atConstantBias(key).retract(self._delta(key))
 
 
 def _online(mission, options, fixed_lag, progress=None, smoothed=True):
@@ -310,7 +309,8 @@ def isam2(mission: Mission, options: GraphOptions = GraphOptions(), progress=Non
 
     Returns ``(online, smoothed)``: the estimate available at each epoch (with
     its covariance) and the final whole-mission solution (None when ``smoothed`` is False: the
-    whole-mission solution is the batch smoother's, to 1 cm, and costs a third of iSAM2's time).
+    whole-mission solution is the batch smoother's, to 1 cm, at a quarter to a third of iSAM2's
+    time, ``benchmarks/results/probe-online-reads.json``).
     """
     return _online(mission, options, False, progress, smoothed)
 
