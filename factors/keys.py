@@ -39,8 +39,13 @@ def H(k):  # noqa: N802
     return gtsam.symbol("h", k)
 
 
-def N(a):  # noqa: N802
-    return gtsam.symbol("n", a)
+_ARC_STRIDE = 1 << 24  # ambiguity arcs per copy number in an (arc, copy) key
+
+
+def N(a, copy=0):  # noqa: N802 - float ambiguity of arc a (cycles); copy c > 0: its c-th span's variable
+    if not 0 <= a < _ARC_STRIDE:
+        raise ValueError(f"ambiguity arc {a}: at most {_ARC_STRIDE} arcs")
+    return gtsam.symbol("n", copy * _ARC_STRIDE + a)
 
 
 def T(target_id):  # noqa: N802

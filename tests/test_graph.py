@@ -346,3 +346,32 @@ def test_block_preintegration_equals_the_sample_by_sample_compensation(mission_7
     np.testing.assert_allclose(got.deltaPij(), want.deltaPij(), rtol=0, atol=2e-6)
     np.testing.assert_allclose(got.deltaVij(), want.deltaVij(), rtol=0, atol=5e-7)
     np.testing.assert_allclose(np.diag(got.preintMeasCov()), np.diag(want.preintMeasCov()), rtol=0.01)
+
+
+def test_ambiguity_spans_bound_each_variable_and_keep_the_answer(scenario):
+    """cpgps, 300 s, seed 31: with an ambiguity variable per 60 s span (the default), no
+    ambiguity variable is tied to more than a span's epochs (each epoch's tie, the arc's prior and
+    the links to the spans either side), while one variable per arc (``ambiguity_span_s`` None)
+    is tied to every epoch of its arc; and the batch and iSAM2 online answers agree to 1e-5 m (the
+    links hold the copies equal to 1e-6 cycles, 0.2 um)."""
+    m, _, _ = simulate(scenario, "cpgps", 31)
+    e = ekf.run(m)
+    off = graph.GraphOptions(ambiguity_span_s=None)
+
+    def most_ties(options):
+        mg = graph.build(m, e, options)
+        count = {}
+        for i in range(mg.graph.size()):
+            for key in mg.graph.at(i).keys():
+                if gtsam.Symbol(key).chr() == ord("n"):
+                    count[key] = count.get(key, 0) + 1
+        return max(count.values()), mg.builder
+
+    n_on, b_on = most_ties(graph.GraphOptions())
+    n_off, _ = most_ties(off)
+    assert n_on <= 60 + 3 < 250 <= n_off, (n_on, n_off)
+    assert any(c > 0 for c, _ in b_on.arc_copy.values())
+    for on, of in ((graph.batch(m, init=e), graph.batch(m, off, init=e)),
+                   (graph.isam2(m, smoothed=False)[0], graph.isam2(m, off, smoothed=False)[0])):
+        assert np.max(np.abs(on.position_e_m - of.position_e_m)) < 1e-5
+        assert np.nanmax(np.abs(on.target_position_e_m - of.target_position_e_m)) < 1e-5

@@ -14,8 +14,8 @@ the batch smoother and the online estimators hold the same factors:
   with elevation and baseline; restarted when the channel's satellite
   changes), and for dgps
   the station troposphere; cpgps: double-difference carrier phase with one
-  float ambiguity per tracking arc (cycles) and double-difference
-  pseudorange;
+  float ambiguity per tracking arc (cycles; one variable per 60 s span of
+  the arc, each equated with the next) and double-difference pseudorange;
 - SAR collections: the samples between two keyframes as one pre-linearized linear factor
   (``factors/sar.py``) on the keyframe before them, the target and the collection's bias vector
   (one per collection); optionally the terrain height at each target;

@@ -117,6 +117,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.next_arc = 0
         self.arcs_at = {}  # cpgps: epoch -> ambiguity arcs of its double differences
         self.arc_start = {}  # cpgps: arc -> (first epoch, channel)
+        self.arc_copy = {}  # cpgps: arc -> (its current variable's copy number, that variable's span)
+        self.arc_keys_at = {}  # cpgps: epoch -> the variables of arcs_at's arcs at that epoch
         self.channels_at = {}  # cpgps: epoch -> channels of arcs_at
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, size in cycles)
         self.k_clk = self.rx.clock_scale  # dgps: the rover-minus-station clock

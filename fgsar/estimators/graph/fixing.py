@@ -49,12 +49,15 @@ class AmbiguityFixer:
         base = np.linalg.matrix_rank(self.fixed)
         return bool(np.linalg.matrix_rank(np.vstack([self.fixed, R])) == base)
 
-    def resolve(self, arcs, n_float, Q, at):
+    def resolve(self, arcs, n_float, Q, at, keys=None):
         """LAMBDA on arcs' float SD ambiguities ``n_float`` (cycles), joint covariance ``Q``.
 
-        Returns a graph of the factors for the newly fixed combinations (possibly empty).
+        Returns a graph of the factors for the newly fixed combinations (possibly empty), on
+        ``keys``, the arcs' variables (None: each arc's first, ``K.N(a)``; the spans of an arc are
+        equated, ``GraphOptions.ambiguity_span_s``, so any of its variables serves).
         """
         arcs = list(arcs)
+        keys = [K.N(a) for a in arcs] if keys is None else list(keys)
         out = gtsam.NonlinearFactorGraph()
         if len(arcs) < 2:
             return out
@@ -76,7 +79,7 @@ class AmbiguityFixer:
                 continue  # already implied by the fixed combinations
             self.fixed, rank = stacked, rank + 1
             nz = np.flatnonzero(row)
-            out.add(linear.row_factor([(K.N(arcs[i]), float(row[i])) for i in nz], float(z), self.sigma, at))
+            out.add(linear.row_factor([(keys[i], float(row[i])) for i in nz], float(z), self.sigma, at))
         return out
 
 
@@ -84,10 +87,10 @@ def _fixed_dd(builder, k, value, width):
     """Double-difference ambiguities (cycles) of epoch k's channels against its first
     tracked channel, from ``value(key)``; NaN for the reference and untracked channels."""
     out = np.full(width, np.nan)
-    arcs, chans = builder.arcs_at[k], builder.channels_at[k]
-    ref = value(K.N(arcs[0]))
-    for a, j in zip(arcs[1:], chans[1:]):
-        out[j] = value(K.N(a)) - ref
+    keys, chans = builder.arc_keys_at[k], builder.channels_at[k]
+    ref = value(keys[0])
+    for key, j in zip(keys[1:], chans[1:]):
+        out[j] = value(key) - ref
     return out
 
 
@@ -100,11 +103,12 @@ def _ambiguity_table(builder, flags, value):
     return table
 
 
-def _joint_ambiguities(solver, values, arcs):
-    """Float SD ambiguities of ``arcs`` (ascending) and their joint marginal covariance."""
-    keys = gtsam.KeyVector([K.N(a) for a in arcs])  # ascending keys: the joint marginal's order
-    Q = solver.jointMarginalCovariance(keys).fullMatrix()
-    return np.array([values.atDouble(K.N(a)) for a in arcs]), Q
+def joint_ambiguities(solver, value, keys):
+    """Float SD ambiguities (``value(key)``) of the variables ``keys`` and their joint marginal
+    covariance, in the order of ``keys``."""
+    joint = solver.jointMarginalCovariance(gtsam.KeyVector(list(keys)))
+    Q = np.array([[joint.at(a, b)[0, 0] for b in keys] for a in keys])
+    return np.array([value(key) for key in keys]), Q
 
 
 def resolve_ambiguities(graph, values, builder, options, fixer=None):
@@ -121,7 +125,7 @@ def resolve_ambiguities(graph, values, builder, options, fixer=None):
         isam = gtsam.ISAM2(_isam2_params(options))
         try:
             isam.update(graph, values)
-            n_sd, Q = _joint_ambiguities(isam, values, arcs)
+            n_sd, Q = joint_ambiguities(isam, values.atDouble, [K.N(a) for a in arcs])
         except RuntimeError as err:
             raise FgsarError(_unconstrained_message(err)) from None
         out = fixer.resolve(arcs, n_sd, Q, values)

@@ -7,7 +7,7 @@ import numpy as np
 from factors import gnss as fgnss
 from factors import keys as K
 from factors import linear
-from fgsar.estimators.graph.options import ZERO_SIGMA
+from fgsar.estimators.graph.options import AMBIGUITY_LINK_SIGMA_CYCLES, ZERO_SIGMA
 from fgsar.models import noise
 from fgsar.models.measurements import elevation
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
@@ -25,6 +25,17 @@ class GnssRows:
             return noise.gnss_noise(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None])
         return noise.gnss_noise(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None],
                                 g.base_position_e_m, g.base.sv_position_e_m[k][None])
+
+    def arc_key(self, a):
+        """The variable of ambiguity arc ``a`` at the latest epoch built (``K.N(a, copy)``)."""
+        return K.N(a, self.arc_copy[a][0])
+
+    def _ambiguity_span(self, k):
+        """The span of epoch k for the arcs' ambiguity variables (``ambiguity_span_s``; 0 when off)."""
+        span_s = self.opt.ambiguity_span_s
+        if not span_s or span_s <= 0.0:
+            return 0
+        return int(np.floor((self.t[k] - self.t[0]) / span_s + 1e-9))
 
     def _range_error_link(self, k, j, key, sig2, graph, at):
         """The factor of channel j's range-error variable at epoch k: a prior at the satellite's
@@ -114,7 +125,8 @@ class GnssRows:
         lambda`` (cycles) and a code bias ``G(k, j) = I + m_j W`` (m), each tied to its
         parts by a linear factor of sigma 0.1 mm (a CHOICE: 40 times below the carrier
         noise, loose enough for the QR solvers), and the factors read ``M`` and ``G``.
-        ``N_a`` stays one constant float ambiguity per tracking arc.
+        ``N_a`` stays one constant float ambiguity per tracking arc, held in one variable per
+        ``ambiguity_span_s`` of the arc, each equated with the next (``AMBIGUITY_LINK_SIGMA_CYCLES``).
 
         The double differences of an epoch share the reference channel's single-difference
         noise (covariance ``sigma^2 (I + 1 1^T)``), while GTSAM's double-difference factors are
@@ -147,8 +159,11 @@ class GnssRows:
         slipped = self._cycle_slips(k, r_ant, ids, slip_geometry)
 
         def arc_value(j):  # channel j's arc ambiguity (cycles): new this epoch, or from before
-            key = K.N(int(self.arc[j]))
+            key = self.arc_key(int(self.arc[j]))
             return float((extra if extra.exists(key) else self.values).atDouble(key))
+
+        span = self._ambiguity_span(k)
+        links = []  # (previous span's variable, this span's) of the continuing arcs
 
         ref = -1
         if used.size >= 2:  # the highest satellite is the double differences' reference
@@ -163,7 +178,15 @@ class GnssRows:
                     g.rover.pseudorange_m[k, j] - g.base.pseudorange_m[k, j]
                 )
                 self._new(extra, K.N(int(self.arc[j])), sd_cmc / lam)
+                self.arc_copy[int(self.arc[j])] = (0, span)
                 new_arcs.append((int(self.arc[j]), sd_cmc / lam))
+            elif self.arc_copy[int(self.arc[j])][1] != span:  # a new span of a continuing arc
+                a = int(self.arc[j])
+                old = self.arc_key(a)
+                copy = self.arc_copy[a][0] + 1
+                self._new(extra, K.N(a, copy), self.values.atDouble(old))
+                self.arc_copy[a] = (copy, span)
+                links.append((old, K.N(a, copy)))
             if atm:
                 self._new(extra, K.I(k, j), 0.0)
                 self._new(extra, K.M(k, j), arc_value(j))
@@ -188,6 +211,8 @@ class GnssRows:
         sig_n = new_arc_ambiguity_sigma_m(s, opt.dd_code) / lam
         for a, n0 in new_arcs:
             graph.add(linear.prior(K.N(a), [n0], [sig_n], at))
+        for old, new in links:
+            graph.add(linear.scalar_factor([(new, 1.0), (old, -1.0)], 0.0, AMBIGUITY_LINK_SIGMA_CYCLES, at))
         if atm:
             m_trop = nz.station_tropo_partial[0]  # d(SD measurement)/d(station zenith), as the EKF
             sig2 = nz.range_error_var_m2[0]
@@ -200,18 +225,19 @@ class GnssRows:
                 self._range_error_link(k, j, K.I, sig2[j], graph, at)
                 mj = float(m_trop[j])
                 tie_phase, tie_code = (sig_phase, sig_code) if j == ref else (tie_m, tie_m)
-                graph.add(linear.four_key_factor([(K.M(k, j), lam), (K.N(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
+                graph.add(linear.four_key_factor([(K.M(k, j), lam), (self.arc_key(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
                                                   (K.W(k), -mj)], 0.0, tie_phase, at))
                 graph.add(linear.linear_factor([(K.G(k, j), [[1.0]], 1), (K.I(k, j), [[-1.0]], 1), (K.W(k), [[-mj]], 1)],
                                                [0.0], [tie_code], at))
         elif ref >= 0:
-            graph.add(linear.linear_factor([(K.M(k, ref), [[lam]], 1), (K.N(int(self.arc[ref])), [[-lam]], 1)],
+            graph.add(linear.linear_factor([(K.M(k, ref), [[lam]], 1), (self.arc_key(int(self.arc[ref])), [[-lam]], 1)],
                                            [0.0], [sig_phase], at))
             if opt.dd_code:
                 graph.add(linear.prior(K.G(k, ref), [0.0], [sig_code], at))
                 graph.add(linear.prior(K.Z(k), [0.0], [ZERO_SIGMA], at))
         if used.size >= 2:
             self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
+            self.arc_keys_at[k] = tuple(self.arc_key(a) for a in self.arcs_at[k])
             self.channels_at[k] = tuple(int(j) for j in used)
             for j in used:
                 if j == ref:
@@ -220,7 +246,7 @@ class GnssRows:
                     g.rover.sv_position_e_m[k, ref], g.rover.sv_position_e_m[k, j],
                     g.base.sv_position_e_m[k, ref], g.base.sv_position_e_m[k, j], base,
                 )
-                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.M(k, ref), K.N(int(self.arc[j])))
+                amb = (K.M(k, ref), K.M(k, j)) if atm else (K.M(k, ref), self.arc_key(int(self.arc[j])))
                 graph.add(fgnss.dd_carrier_phase(
                     K.X(k), *amb, g.rover.carrier_phase_m[k, ref],
                     g.base.carrier_phase_m[k, ref], g.rover.carrier_phase_m[k, j], g.base.carrier_phase_m[k, j], *args,

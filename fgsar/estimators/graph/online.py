@@ -14,7 +14,13 @@ from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.builder import GraphBuilder
 from fgsar.estimators.graph.covariance import _estimate, _smoothed_estimate
-from fgsar.estimators.graph.fixing import AmbiguityFixer, _ambiguity_table, _fixed_dd, resolve_ambiguities
+from fgsar.estimators.graph.fixing import (
+    AmbiguityFixer,
+    _ambiguity_table,
+    _fixed_dd,
+    joint_ambiguities,
+    resolve_ambiguities,
+)
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, GraphOptions
 from fgsar.estimators.graph.solve import _isam2_params, _solve_whole, _unconstrained_message, check_determined
@@ -78,7 +84,7 @@ class _Tracker:
                 # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
                 keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
                 if b.rx.carrier:
-                    keep += [K.N(int(a)) for a in b.arc[b.prev_ids > 0]]
+                    keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamp = self._stamp(float(b.t[k]))
                 stamps = {int(key): stamp for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
@@ -182,19 +188,20 @@ class _Tracker:
         arcs = self.b.arcs_at.get(k)
         if not arcs:
             return False
-        arcs = sorted(arcs)
+        order = np.argsort(arcs)
+        arcs = [arcs[i] for i in order]
+        keys = [self.b.arc_keys_at[k][i] for i in order]
         if self.fixer.is_fixed(arcs):
             return True
         if k % self.opt.fix_every:
             return False
         # The tracked arcs' ambiguities sit in the re-eliminated top of the tree (the newest
         # factors involve them), so their deltas are current without a full back-substitution.
-        n_sd = np.array([self.solver.calculateEstimateDouble(K.N(a)) for a in arcs])
-        Q = self.solver.jointMarginalCovariance(gtsam.KeyVector([K.N(a) for a in arcs])).fullMatrix()
+        n_sd, Q = joint_ambiguities(self.solver, self.solver.calculateEstimateDouble, keys)
         at = gtsam.Values()  # the fixing rows are linear: any point serves, and a copy of the whole
-        for a, x in zip(arcs, n_sd):  # linearization point would cost time growing with the mission
-            linear.insert_double(at, K.N(a), x)
-        fixes = self.fixer.resolve(arcs, n_sd, Q, at)
+        for key, x in zip(keys, n_sd):  # linearization point would cost time growing with the mission
+            linear.insert_double(at, key, x)
+        fixes = self.fixer.resolve(arcs, n_sd, Q, at, keys)
         if fixes.size():
             self.solver.update(fixes, gtsam.Values())
         return self.fixer.is_fixed(arcs)

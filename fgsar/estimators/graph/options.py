@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
+#: Sigma (cycles) of the factor that equates an ambiguity arc's variable of one span with the next
+#: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 0.2 um, the tightness of ``ZERO_SIGMA``, a
+#: thousand times below the fixed-ambiguity sigma: over a 6-hour arc's 360 links 4e-6 cycles).
+AMBIGUITY_LINK_SIGMA_CYCLES = 1e-6
 #: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
 #: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
 #: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
@@ -94,6 +98,15 @@ class GraphOptions:
     #: cycles, 0.2 mm, a tenth of the carrier noise: effectively a constraint, yet not so
     #: tight that the QR solvers see a rank-deficient system).
     fixed_ambiguity_sigma_cycles: float = 1e-3
+    #: cpgps: an arc's ambiguity is one variable per span of this length (s), each equated with the
+    #: next by a factor of ``AMBIGUITY_LINK_SIGMA_CYCLES`` (0 or None: one variable for the whole
+    #: arc). Why: iSAM2 and the fixed-lag smoother pay, at every update, for each factor of a
+    #: re-eliminated variable (GTSAM gathers them all as candidates) and, before each
+    #: relinearization check and each estimate read, for each clique whose separator holds one
+    #: (the wildfire pass); a tracked arc's variable is re-eliminated at every epoch and was tied to
+    #: every epoch of its arc (up to 1,200 factors at 1,200 s), so both grew with the mission. A
+    #: CHOICE of 60 s, the IMU bias segment's.
+    ambiguity_span_s: float | None = 60.0
     #: iSAM2 online: epochs between resolution attempts while some tracked double
     #: difference is still float (a CHOICE: 10 s; each attempt costs a joint marginal of
     #: the tracked arcs' ambiguities).

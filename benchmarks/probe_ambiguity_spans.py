@@ -1,0 +1,113 @@
+"""Probe (issue 20): one ambiguity variable per 60 s span of an arc, against one per arc.
+
+Pre-registered: this protocol was committed before its runs. Why: on cpgps, iSAM2's update and
+the fixed-lag smoother's reads grow along the mission although each update re-eliminates the
+same 52 variables (cpgps 1,200 s, seed 1000, 2026-12-17: median update 1.5 ms over the first 100
+epochs, 6.5 ms over the last 100). Two of the causes scale with an ambiguity's factor count:
+GTSAM gathers every factor of every re-eliminated variable as a candidate for relinearization
+(``ISAM2::relinearizeAffectedFactors``, 2.6 % of the cpgps iSAM2 process under perf), and the
+wildfire pass before each relinearization check and each estimate read back-substitutes every
+clique whose separator holds a re-eliminated variable (``isDirty`` and the back-substitution, about
+8 %; the fixed-lag smoother's ``calculateEstimatePose3`` 2.0 s of 15.8 s). A tracked arc's
+ambiguity is re-eliminated at every epoch and was tied to every epoch of its arc (up to 1,200
+factors). The change (``GraphOptions.ambiguity_span_s`` 60 s): a new variable per span, equated
+with the previous one by a factor of 1e-6 cycles. A third cause, GTSAM's Bayes-tree destructor
+walking the whole tree at every update, is untouched (``probe_isam2_tree_growth``). sgps and
+dgps build no ambiguities: their graphs are the same as before.
+
+- code: ``BASE_COMMIT`` and the working tree, each in its own fresh process, alternated, REPEAT
+  repetitions; mission: ``benchmarks.bench_graph``'s, seed 6000, cpgps, 1,200 s;
+- figures: iSAM2's online time (``smoothed=False``), its median and p99 epoch; the fixed-lag
+  smoother's total; the batch smoother's total; medians and the median of the per-repetition
+  ratio (new over base); the largest differences of the answers (aircraft position at every
+  epoch, target at every epoch, position sigmas) of the three;
+- decision rule: the spans stay the default if iSAM2's ratio and the fixed-lag ratio are both
+  below 0.95, the batch's below 1.05, and every position and target difference is below 1 mm
+  (sigmas 1e-3 relative); otherwise the default goes back to one variable per arc
+  (``ambiguity_span_s`` None). Reported either way.
+
+``python -m benchmarks.probe_ambiguity_spans`` writes ``benchmarks/results/probe-ambiguity-spans.json``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks.harness import write
+from benchmarks.probe_coarse_preintegration import alternated
+
+BASE_COMMIT = "99a1034"
+SEED, DURATION_S, REPEAT = 6000, 1200.0, 3
+RECEIVERS = ("cpgps",)
+LIMITS = {"isam2": 0.95, "fixed-lag": 0.95, "batch": 1.05}
+
+
+def _one(receiver, out_path):
+    """In a fresh process on the code on ``sys.path``: the three graph estimators on the mission;
+    their times and answers."""
+    from benchmarks.bench_graph import _scenario
+    from fgsar.estimators import estimate
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.simulation.simulate import simulate
+
+    m, _, _ = simulate(_scenario(DURATION_S), receiver, SEED)
+    (e,) = estimate(m, "ekf")
+    opts = GraphOptions()
+    out = {}
+    for name in ("isam2", "fixed-lag", "batch"):
+        t0 = time.perf_counter()
+        if name == "batch":
+            (est,) = estimate(m, name, opts, init=e)
+        elif name == "isam2":
+            (est,) = estimate(m, name, opts, smoothed=False)
+        else:
+            (est,) = estimate(m, name, opts)
+        out[f"{name}/call_s"] = np.array(time.perf_counter() - t0)
+        out[f"{name}/time_s"] = np.array(est.compute_time_s)
+        for key in ("position_e_m", "position_cov_n_m2", "target_position_e_m", "epoch_compute_time_s"):
+            out[f"{name}/{key}"] = np.asarray(getattr(est, key))
+    np.savez(out_path, **out)
+
+
+def _differences(a, b, name):
+    sig_a = np.sqrt(np.diagonal(a[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
+    sig_b = np.sqrt(np.diagonal(b[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
+    return {"position_max_m": float(np.max(np.abs(a[f"{name}/position_e_m"] - b[f"{name}/position_e_m"]))),
+            "target_max_m": float(np.nanmax(np.abs(a[f"{name}/target_position_e_m"] - b[f"{name}/target_position_e_m"]))),
+            "position_sigma_rel_max": float(np.nanmax(np.abs(sig_a / sig_b - 1.0)))}
+
+
+def run(quick=False):
+    t0 = time.perf_counter()
+    cases, keep = [], True
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
+    for rx, res in runs.items():
+        for name, limit in LIMITS.items():
+            tb = np.array([float(d[f"{name}/time_s"]) for d in res["base"]])
+            tn = np.array([float(d[f"{name}/time_s"]) for d in res["new"]])
+            ratio = float(np.median(tn / tb))
+            diff = _differences(res["new"][-1], res["base"][-1], name)
+            if (ratio >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
+                    or diff["position_sigma_rel_max"] >= 1e-3):
+                keep = False
+            case = {"case": f"{rx} 1,200 s {name}" + (" online" if name == "isam2" else ""),
+                    "median_s": float(np.median(tn)), "min_s": float(tn.min()), "max_s": float(tn.max()),
+                    "base_median_s": float(np.median(tb)), "times_s": {"base": tb.tolist(), "new": tn.tolist()},
+                    "ratio_new_over_base": ratio, "limit": limit, "max_difference": diff}
+            if name == "isam2":
+                ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
+                p99 = {lab: [float(np.percentile(d["isam2/epoch_compute_time_s"][1:], 99)) * 1e3 for d in res[lab]]
+                       for lab in res}
+                case["epoch_median_ms"] = {lab: float(np.median(v)) for lab, v in ep.items()}
+                case["epoch_p99_ms"] = {lab: float(np.median(v)) for lab, v in p99.items()}
+            cases.append(case)
+    seconds = time.perf_counter() - t0
+    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
+                  "base_commit": BASE_COMMIT})
+    return write("probe-ambiguity-spans", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+
+
+if __name__ == "__main__":
+    print(run().read_text())
