@@ -26,6 +26,11 @@ dgps build no ambiguities: their graphs are the same as before.
   (sigmas 1e-3 relative); otherwise the default goes back to one variable per arc
   (``ambiguity_span_s`` None). Reported either way.
 
+Outcome (2026-12-17, ``benchmarks/results/probe-ambiguity-spans.json``): the rule was met and the
+spans stay the default. iSAM2 online 14.4 -> 11.7 s (ratio 0.793; median epoch 8.9 -> 8.1 ms,
+p99 65 -> 37 ms), fixed-lag 17.2 -> 15.0 s (0.869), batch 7.31 -> 6.94 s (0.928); the answers
+within 3.4e-7 m (aircraft and target), the sigmas within 1e-9 relative.
+
 ``python -m benchmarks.probe_ambiguity_spans`` writes ``benchmarks/results/probe-ambiguity-spans.json``.
 """
 
