@@ -7,7 +7,8 @@ from dataclasses import dataclass
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
 #: Sigma (cycles) of the factor that equates an ambiguity arc's variable of one span with the next
 #: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 0.2 um, the tightness of ``ZERO_SIGMA``, a
-#: thousand times below the fixed-ambiguity sigma: over a 6-hour arc's 360 links 4e-6 cycles).
+#: thousand times below the fixed-ambiguity sigma; a 6-hour arc's 360 links let its first and last
+#: variables differ by 2e-5 cycles, 4 um, one sigma).
 AMBIGUITY_LINK_SIGMA_CYCLES = 1e-6
 #: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
 #: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
