@@ -42,6 +42,7 @@ import numpy as np
 
 from benchmarks.harness import write
 from benchmarks.probe_coarse_preintegration import alternated
+from benchmarks.probe_online_reads import timed_case
 
 BASE_COMMIT = "99a1034"
 SEED, DURATION_S, REPEAT = 6000, 1200.0, 3
@@ -76,31 +77,17 @@ def _one(receiver, out_path):
     np.savez(out_path, **out)
 
 
-def _differences(a, b, name):
-    sig_a = np.sqrt(np.diagonal(a[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
-    sig_b = np.sqrt(np.diagonal(b[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
-    return {"position_max_m": float(np.max(np.abs(a[f"{name}/position_e_m"] - b[f"{name}/position_e_m"]))),
-            "target_max_m": float(np.nanmax(np.abs(a[f"{name}/target_position_e_m"] - b[f"{name}/target_position_e_m"]))),
-            "position_sigma_rel_max": float(np.nanmax(np.abs(sig_a / sig_b - 1.0)))}
-
-
 def run(quick=False):
     t0 = time.perf_counter()
     cases, keep = [], True
     runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
     for rx, res in runs.items():
         for name, limit in LIMITS.items():
-            tb = np.array([float(d[f"{name}/time_s"]) for d in res["base"]])
-            tn = np.array([float(d[f"{name}/time_s"]) for d in res["new"]])
-            ratio = float(np.median(tn / tb))
-            diff = _differences(res["new"][-1], res["base"][-1], name)
-            if (ratio >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
+            case = timed_case(rx, name, res, limit)
+            diff = case["max_difference"]
+            if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
                     or diff["position_sigma_rel_max"] >= 1e-3):
                 keep = False
-            case = {"case": f"{rx} 1,200 s {name}" + (" online" if name == "isam2" else ""),
-                    "median_s": float(np.median(tn)), "min_s": float(tn.min()), "max_s": float(tn.max()),
-                    "base_median_s": float(np.median(tb)), "times_s": {"base": tb.tolist(), "new": tn.tolist()},
-                    "ratio_new_over_base": ratio, "limit": limit, "max_difference": diff}
             if name == "isam2":
                 ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
                 p99 = {lab: [float(np.percentile(d["isam2/epoch_compute_time_s"][1:], 99)) * 1e3 for d in res[lab]]

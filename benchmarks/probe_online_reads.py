@@ -71,12 +71,29 @@ def _one(receiver, out_path):
 
 
 def _differences(a, b, name):
+    """Largest differences of estimator ``name``'s answers in npz dicts ``a`` and ``b`` (the
+    velocity where both hold it)."""
     sig_a = np.sqrt(np.diagonal(a[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
     sig_b = np.sqrt(np.diagonal(b[f"{name}/position_cov_n_m2"], axis1=1, axis2=2))
-    return {"position_max_m": float(np.max(np.abs(a[f"{name}/position_e_m"] - b[f"{name}/position_e_m"]))),
-            "velocity_max_mps": float(np.max(np.abs(a[f"{name}/velocity_e_mps"] - b[f"{name}/velocity_e_mps"]))),
-            "target_max_m": float(np.nanmax(np.abs(a[f"{name}/target_position_e_m"] - b[f"{name}/target_position_e_m"]))),
-            "position_sigma_rel_max": float(np.nanmax(np.abs(sig_a / sig_b - 1.0)))}
+    out = {"position_max_m": float(np.max(np.abs(a[f"{name}/position_e_m"] - b[f"{name}/position_e_m"]))),
+           "target_max_m": float(np.nanmax(np.abs(a[f"{name}/target_position_e_m"] - b[f"{name}/target_position_e_m"]))),
+           "position_sigma_rel_max": float(np.nanmax(np.abs(sig_a / sig_b - 1.0)))}
+    if f"{name}/velocity_e_mps" in a and f"{name}/velocity_e_mps" in b:
+        out["velocity_max_mps"] = float(np.max(np.abs(a[f"{name}/velocity_e_mps"] - b[f"{name}/velocity_e_mps"])))
+    return out
+
+
+def timed_case(receiver, name, res, limit):
+    """The case of estimator ``name`` from ``alternated``'s runs ``res`` of one receiver: its
+    times, the median per-repetition ratio (new over base) against ``limit`` and the largest
+    answer differences of the last repetition."""
+    tb = np.array([float(d[f"{name}/time_s"]) for d in res["base"]])
+    tn = np.array([float(d[f"{name}/time_s"]) for d in res["new"]])
+    return {"case": f"{receiver} 1,200 s {name}" + (" online" if name == "isam2" else ""),
+            "median_s": float(np.median(tn)), "min_s": float(tn.min()), "max_s": float(tn.max()),
+            "base_median_s": float(np.median(tb)), "times_s": {"base": tb.tolist(), "new": tn.tolist()},
+            "ratio_new_over_base": float(np.median(tn / tb)), "limit": limit,
+            "max_difference": _differences(res["new"][-1], res["base"][-1], name)}
 
 
 def run(quick=False):
@@ -85,16 +102,9 @@ def run(quick=False):
     runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
     for rx, res in runs.items():
         for name, limit in (("fixed-lag", 0.97), ("isam2", 1.03)):
-            tb = np.array([float(d[f"{name}/time_s"]) for d in res["base"]])
-            tn = np.array([float(d[f"{name}/time_s"]) for d in res["new"]])
-            ratio = float(np.median(tn / tb))
-            diff = _differences(res["new"][-1], res["base"][-1], name)
-            if ratio >= limit or max(diff.values()) >= 1e-6:
+            case = timed_case(rx, name, res, limit)
+            if case["ratio_new_over_base"] >= limit or max(case["max_difference"].values()) >= 1e-6:
                 keep = False
-            case = {"case": f"{rx} 1,200 s {name}" + (" online" if name == "isam2" else ""),
-                    "median_s": float(np.median(tn)), "min_s": float(tn.min()), "max_s": float(tn.max()),
-                    "base_median_s": float(np.median(tb)), "times_s": {"base": tb.tolist(), "new": tn.tolist()},
-                    "ratio_new_over_base": ratio, "limit": limit, "max_difference": diff}
             if name == "isam2":
                 cb = np.array([float(d["isam2/call_s"]) for d in res["base"]])
                 cn = np.array([float(d["isam2/call_s"]) for d in res["new"]])
