@@ -143,3 +143,25 @@ def run(quick=False):
     return write("graph", results, f"Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
                  f"process per case, {reps} repetition(s) in it; peak RSS includes the Python interpreter and the "
                  "imports.")
+
+
+def run_long():
+    """The estimators the main run leaves out of its long missions (issue 20 asks for every
+    estimator from 300 to 14,800 s): the fixed-lag smoother at 3,700 and 14,800 s and iSAM2 at
+    14,800 s, one repetition each (a CHOICE: about ten minutes; the EKF and batch figures of these
+    cases repeat the main run's). ``python -m benchmarks.bench_graph long`` writes
+    ``benchmarks/results/graph-long.json``."""
+    ctx = mp.get_context("spawn")
+    results = []
+    for c in (("sgps", 3700.0, True, False, False, 1), ("sgps", 14800.0, True, True, False, 1)):
+        with ctx.Pool(1) as pool:
+            results.append(pool.apply(_case, (c,)))
+    return write("graph-long", results, "Seed 6000, as the main run; 1 repetition a case; the fixed-lag smoother "
+                 "(60 s) at 3,700 and 14,800 s, iSAM2 (online + smoothed) at 14,800 s; EKF and batch as well.")
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:2] == ["long"]:
+        print(run_long().read_text())
