@@ -298,3 +298,22 @@ def test_a_capped_estimator_runs_on_the_first_seeds_only_and_the_report_pairs_th
         montecarlo.run_study(other, score=run_errors, workers=1)
     with pytest.raises(montecarlo.FgsarError, match="capped estimator 'fixed-lag'"):
         montecarlo.Study(**{**st.__dict__, "capped": (("fixed-lag", 1),)}).validate()
+
+
+def test_a_study_from_before_isam2_smoothed_was_its_own_estimator_resumes_only_as_one(tmp_path):
+    """A manifest of format 1 (no "format"): its "isam2" runs hold iSAM2's smoothed answer too, so
+    resuming it with the same list would add runs without it; the check refuses that, naming the
+    list to resume with, and accepts the list with "isam2-smoothed" (capped alike)."""
+    import json
+
+    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), estimators=("ekf", "batch", "isam2"),
+                          seeds=(1, 2), duration_s=DURATION_S, capped=(("isam2", 1),))
+    old = {"scenario": str(Path(SCENARIO).resolve()), "estimators": list(st.estimators), "duration_s": DURATION_S,
+           "lag_s": st.lag_s, "capped": [["isam2", 1]]}
+    (tmp_path / "study.json").write_text(json.dumps(old))
+    with pytest.raises(montecarlo.FgsarError, match="isam2-smoothed"):
+        montecarlo._check_same_study(st)
+    montecarlo._check_same_study(montecarlo.Study(**{**st.__dict__, "estimators": ("ekf", "batch", "isam2", "isam2-smoothed"),
+                                                    "capped": (("isam2", 1), ("isam2-smoothed", 1))}))
+    (tmp_path / "study.json").write_text(json.dumps(old | {"format": montecarlo.STUDY_FORMAT}))
+    montecarlo._check_same_study(st)  # a format-2 manifest means what it lists

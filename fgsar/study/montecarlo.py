@@ -456,6 +456,22 @@ def _run_locked(study, out, score, workers, dask, progress):
 
 #: What makes stored runs comparable: a directory holds one study of these settings.
 _IDENTITY = ("scenario", "estimators", "duration_s", "lag_s", "capped")
+#: The manifest's format. 2 (2026-12-17): "isam2" is iSAM2's online answer only and
+#: "isam2-smoothed" its own estimator; a study of format 1 (no "format" key) computed both for
+#: "isam2", so its settings read as if "isam2-smoothed" was listed beside it (and capped alike).
+STUDY_FORMAT = 2
+
+
+def _as_format_2(manifest):
+    """A manifest's identity settings in format 2 (see ``STUDY_FORMAT``)."""
+    m = dict(manifest)
+    if m.get("format", 1) < 2 and "isam2" in m.get("estimators", []) and "isam2-smoothed" not in m["estimators"]:
+        est = list(m["estimators"])
+        est.insert(est.index("isam2") + 1, "isam2-smoothed")
+        m["estimators"] = est
+        m["capped"] = [c for cap in m.get("capped", []) for c in ([cap, ["isam2-smoothed", cap[1]]]
+                                                                   if cap[0] == "isam2" else [cap])]
+    return m
 
 
 def _check_same_study(study):
@@ -467,6 +483,7 @@ def _check_same_study(study):
         old = json.loads(path.read_text())
     except (OSError, ValueError):
         raise FgsarError(f"{path}: not a readable study manifest; use another --out") from None
+    old = _as_format_2(old)
     new = {"scenario": str(Path(study.scenario).resolve()), "estimators": list(study.estimators),
            "duration_s": study.duration_s, "lag_s": study.lag_s, "capped": [list(c) for c in study.capped]}
     diff = [k for k in _IDENTITY if old.get(k, [] if k == "capped" else None) != new[k]]
@@ -487,6 +504,7 @@ def _write_manifest(study, workers, dask):
         "duration_s": study.duration_s,
         "lag_s": study.lag_s,
         "capped": [list(c) for c in study.capped],
+        "format": STUDY_FORMAT,
         "executor": f"dask {dask}" if dask else f"process pool, {workers or os.cpu_count()} workers",
         "versions": {"fgsar": __version__, "python": platform.python_version(), "numpy": np.__version__,
                      "scipy": scipy.__version__, "gtsam": _gtsam_version()},
