@@ -10,6 +10,12 @@ on the evaluation seeds). The test: the same filter with the exact four SAR bias
 (``sar_bias="full"``) on the same missions (the U-2 scenario at 700 s, sgps and dgps, 30 runs
 each), figures as ``probe_imu_maneuver_model``'s.
 
+Outcome (2026-12-17, ``benchmarks/results/probe-paper-sar-bias.json``): the hypothesis is refuted.
+Target NEES after set 2, lumped against exact: sgps 5.14 / 5.16, dgps 3.67 / 3.59 (band 2.19-3.94
+for 30 runs); RMS target 38.2 / 38.2 ft and 21.7 / 21.3 ft; aircraft NEES unchanged (2.61, 2.42).
+The over-confidence on the target comes from the aircraft side (the white-noise stand-ins for the
+correlated range errors and the IMU biases), not from the SAR bias model.
+
 ``python -m benchmarks.probe_paper_sar_bias`` writes ``benchmarks/results/probe-paper-sar-bias.json``.
 """
 
