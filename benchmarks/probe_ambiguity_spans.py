@@ -40,8 +40,7 @@ import time
 
 import numpy as np
 
-from benchmarks.harness import write
-from benchmarks.probe_coarse_preintegration import alternated
+from benchmarks.probe_coarse_preintegration import alternated, write_decision
 from benchmarks.probe_online_reads import timed_case
 
 BASE_COMMIT = "99a1034"
@@ -95,10 +94,7 @@ def run(quick=False):
                 case["epoch_median_ms"] = {lab: float(np.median(v)) for lab, v in ep.items()}
                 case["epoch_p99_ms"] = {lab: float(np.median(v)) for lab, v in p99.items()}
             cases.append(case)
-    seconds = time.perf_counter() - t0
-    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
-                  "base_commit": BASE_COMMIT})
-    return write("probe-ambiguity-spans", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+    return write_decision("probe-ambiguity-spans", __doc__, cases, t0, keep, BASE_COMMIT)
 
 
 if __name__ == "__main__":

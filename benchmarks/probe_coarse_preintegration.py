@@ -128,6 +128,16 @@ def alternated(one, constants, receivers, repeat, base_commit):
     return out
 
 
+def write_decision(name, doc, cases, t0, keep, base_commit):
+    """Append the A/B's decision case (its wall time since ``t0``, ``keep``, the base commit) to
+    ``cases`` and write ``benchmarks/results/<name>.json`` with the protocol of ``doc`` (the
+    module docstring's part after "Pre-registered: ") as its notes."""
+    seconds = time.perf_counter() - t0
+    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
+                  "base_commit": base_commit})
+    return write(name, cases, doc.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+
+
 def run(quick=False):
     t0 = time.perf_counter()
     cases = []

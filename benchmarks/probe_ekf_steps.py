@@ -25,8 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import write
-from benchmarks.probe_coarse_preintegration import alternated
+from benchmarks.probe_coarse_preintegration import alternated, write_decision
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE_COMMIT = "6e2431d"
@@ -63,10 +62,7 @@ def run(quick=False):
                       "max_s": float(tn.max()), "base_median_s": float(np.median(tb)),
                       "times_s": {"base": tb.tolist(), "new": tn.tolist()}, "ratio_new_over_base": ratio,
                       "max_difference": diff})
-    seconds = time.perf_counter() - t0
-    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
-                  "base_commit": BASE_COMMIT})
-    return write("probe-ekf-steps", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+    return write_decision("probe-ekf-steps", __doc__, cases, t0, keep, BASE_COMMIT)
 
 
 if __name__ == "__main__":

@@ -38,8 +38,7 @@ import time
 
 import numpy as np
 
-from benchmarks.harness import write
-from benchmarks.probe_coarse_preintegration import alternated
+from benchmarks.probe_coarse_preintegration import alternated, write_decision
 
 BASE_COMMIT = "ceb7ca7"
 SEED, DURATION_S, REPEAT = 6000, 1200.0, 3
@@ -111,10 +110,7 @@ def run(quick=False):
                 case["whole_call_s"] = {"base_with_smoothed": cb.tolist(), "new_without_smoothed": cn.tolist(),
                                         "ratio_median": float(np.median(cn / cb))}
             cases.append(case)
-    seconds = time.perf_counter() - t0
-    cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds, "keep": bool(keep),
-                  "base_commit": BASE_COMMIT})
-    return write("probe-online-reads", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+    return write_decision("probe-online-reads", __doc__, cases, t0, keep, BASE_COMMIT)
 
 
 if __name__ == "__main__":
