@@ -29,10 +29,10 @@ from analysis.paper_tables import (  # noqa: E402
 )
 from analysis.verdict import PAIRED_KEYS, verdict  # noqa: E402
 from fgsar.data.io import atomic_path  # noqa: E402
-from fgsar.study.montecarlo import load_study  # noqa: E402
+from fgsar.study.montecarlo import as_current_format, load_study  # noqa: E402
 from fgsar.units import FT_M  # noqa: E402
 
-ORDER = ("ekf", "ekf-full", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
+ORDER = ("ekf", "ekf-white-bias", "ekf-paper", "batch", "batch-fixed", "isam2", "isam2-smoothed", "fixed-lag")
 SMOOTHED = ("batch", "batch-fixed", "isam2-smoothed")  # one answer for the whole mission: no "after the first look"
 
 
@@ -186,8 +186,8 @@ def _state_table(rows):
         ours = truth_state_counts(receiver)
         paper = PAPER_TRUTH_STATES.get(receiver, (None,) * 4)
         n_ekf = ests["ekf"]["state_count"] if "ekf" in ests else None
-        if n_ekf is not None and "ekf-full" in ests:
-            n_ekf = f"{n_ekf} (ekf-full {ests['ekf-full']['state_count']})"
+        if n_ekf is not None and "ekf-white-bias" in ests:
+            n_ekf = f"{n_ekf} (ekf-white-bias {ests['ekf-white-bias']['state_count']})"
         graph = next((r["state_count"] for n, r in ests.items() if not n.startswith("ekf")), None)
         body.append([receiver, f"{ours[3]} ({ours[0]} / {ours[1]} / {ours[2]})",
                      f"{paper[3]} ({paper[0]} / {paper[1]} / {paper[2]})" if paper[3] else "—",
@@ -530,7 +530,7 @@ def _write_report(out_dir):
     tables = _tables(rows)
     manifest = {}
     if (out / "study.json").exists():
-        manifest = json.loads((out / "study.json").read_text())
+        manifest = as_current_format(json.loads((out / "study.json").read_text()))
     figs = _figures(runs, out / "figures", manifest.get("scenario"))
     md = []
     for title, header, body in tables:

@@ -16,10 +16,11 @@ from analysis.paper_tables import PAPER_AIRCRAFT, PAPER_TARGET_IMPROVEMENT_PCT
 #: runs a percentile bootstrap's interval is visibly too narrow).
 ROUGH_BELOW_RUNS = 20
 
-BASES = {"ekf": "our EKF (IMU biases as white noise)", "ekf-full": "the full-order EKF (with IMU-bias states)",
+BASES = {"ekf": "the full-order EKF (with IMU-bias states)",
+         "ekf-white-bias": "the EKF with the IMU biases as white noise",
          "ekf-paper": "the paper's reduced-order EKF"}
 #: The key of a summary row under which its paired comparison with each EKF is stored.
-PAIRED_KEYS = {"ekf": "paired", "ekf-full": "paired_full", "ekf-paper": "paired_paper"}
+PAIRED_KEYS = {"ekf": "paired", "ekf-white-bias": "paired_white_bias", "ekf-paper": "paired_paper"}
 
 
 def _word(x):

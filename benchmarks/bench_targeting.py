@@ -112,14 +112,16 @@ def run_geometry(name, runs, graph_runs=0):
     for rcv in ("sgps", "dgps", "cpgps"):
         ms, trs = zip(*[simulate(sc, rcv, s)[:2] for s in range(SEED0, SEED0 + runs)])
         res[rcv] = {}
-        for est_name, opts in (("ekf", ekf.EkfOptions(height_constraint=hc)),
+        # "ekf" in this study's results is the EKF without IMU-bias states (the default until
+        # 2026-12-17, when the study ran; ``white_bias_options``).
+        for est_name, opts in (("ekf", ekf.white_bias_options(height_constraint=hc)),
                                ("ekf-paper", ekf.paper_options(rcv, height_constraint=hc))):
             t0 = time.perf_counter()
             es = ekf.run(list(ms), opts)
             res[rcv][est_name] = _figures(es, trs, ends) | {"seconds": round(time.perf_counter() - t0, 2)}
         if graph_runs:
             t0 = time.perf_counter()
-            e_init = ekf.run(list(ms[:graph_runs]), ekf.EkfOptions(height_constraint=hc))
+            e_init = ekf.run(list(ms[:graph_runs]), ekf.white_bias_options(height_constraint=hc))
             bs = [graph.batch(m, graph.GraphOptions(height_constraint=hc), init=e) for m, e in zip(ms, e_init)]
             res[rcv]["batch"] = _figures(bs, trs[:graph_runs], ends) | {"seconds": round(time.perf_counter() - t0, 2)}
         print(name, rcv, {k: (v["set1"]["rms_3d_ft"], v["set2"]["rms_3d_ft"], v["set1"]["nees"], v["set2"]["nees"])

@@ -47,6 +47,8 @@ DURATION_S = 700.0
 SEED0 = 90001
 SEEDS = 100
 BLOCK = 10
+#: When this ran (2026-12-17, the stored ``targeting-graph.json``) "ekf" was the EKF without IMU-bias
+#: states, ``ekf-white-bias`` since; run today, "ekf" is the full-order EKF.
 ESTIMATORS = "ekf,ekf-paper,batch,isam2"
 
 

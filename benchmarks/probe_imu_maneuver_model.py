@@ -67,7 +67,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 DURATION_S = 700.0
 SEED0, RUNS, BATCH_RUNS = 90001, 100, 50
 BLOCK = 5  # missions per EKF pass (the EKF runs missions together)
-EKFS = ("ekf", "ekf-full", "ekf-paper")
+#: The stored cases' labels and the estimators they name today: when this ran "ekf" was the EKF
+#: without IMU-bias states and "ekf-full" the one with them (the default ``ekf`` since 2026-12-17).
+EKFS = {"ekf": "ekf-white-bias", "ekf-full": "ekf", "ekf-paper": "ekf-paper"}
 
 
 def _figures(est, truth, set_end_s):
@@ -98,7 +100,7 @@ def collection_ends_s(mission):
 
 
 def _block(args):
-    receiver, seeds = args
+    receiver, seeds, ekfs = args
     from fgsar.estimators import default_options, ekf, estimate
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
@@ -107,8 +109,8 @@ def _block(args):
     sims = [simulate(sc, receiver, s)[:2] for s in seeds]
     set_end_s = collection_ends_s(sims[0][0])
     rows = {s: {} for s in seeds}
-    for name in EKFS:
-        for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(name, receiver))):
+    for name, today in ekfs.items():
+        for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], default_options(today, receiver))):
             rows[s][name] = _figures(e, tr, set_end_s)
     for s, (m, tr) in zip(seeds, sims):
         if s < SEED0 + BATCH_RUNS:
@@ -150,10 +152,11 @@ def summary_case(rx, est, per):
             "position_nees": round(float(np.mean([p["position_nees"] for p in per])), 3)}
 
 
-def runs_by_receiver():
-    """Every run's figures, ``{receiver: {seed: {estimator: figures}}}``, and the wall time (s)."""
+def runs_by_receiver(ekfs=EKFS):
+    """Every run's figures, ``{receiver: {seed: {label: figures}}}``, and the wall time (s);
+    ``ekfs``: {label: estimator} of the EKFs to run (the batch's label is "batch")."""
     t0 = time.perf_counter()
-    tasks = [(rx, tuple(range(s, min(s + BLOCK, SEED0 + RUNS)))) for rx in ("sgps", "dgps", "cpgps")
+    tasks = [(rx, tuple(range(s, min(s + BLOCK, SEED0 + RUNS))), dict(ekfs)) for rx in ("sgps", "dgps", "cpgps")
              for s in range(SEED0, SEED0 + RUNS, BLOCK)]
     with get_context("spawn").Pool(2) as pool:
         done = pool.map(_block, tasks)
@@ -170,7 +173,7 @@ def run():
     before = _before()
     cases, misses, keep = [], [], True
     for rx, rows in by_receiver.items():
-        for est in EKFS + ("batch",):
+        for est in (*EKFS, "batch"):
             case = summary_case(rx, est, [rows[s][est] for s in sorted(rows) if est in rows[s]])
             band = tuple(float(b) for b in nees_band(case["runs"], 3))
             b = before.get((rx, est))

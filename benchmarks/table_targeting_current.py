@@ -14,16 +14,21 @@ target, batch over each EKF, on the runs both have (the first 50).
 from __future__ import annotations
 
 from benchmarks.harness import write
-from benchmarks.probe_imu_maneuver_model import EKFS, runs_by_receiver, summary_case
+from benchmarks.probe_imu_maneuver_model import runs_by_receiver, summary_case
+
+#: The EKFs, by their names today. Until 2026-12-17 this table labelled the EKF without IMU-bias
+#: states "ekf" and the full-order one "ekf-full" (the stored ``targeting-current.json`` of that
+#: day); the full-order EKF is ``ekf`` since, the other ``ekf-white-bias``.
+EKFS = ("ekf", "ekf-white-bias", "ekf-paper")
 
 
 def run(quick=False):
     from analysis.metrics import paired_rms_ratio
 
-    by_receiver, seconds = runs_by_receiver()
+    by_receiver, seconds = runs_by_receiver({name: name for name in EKFS})
     cases = []
     for rx, rows in by_receiver.items():
-        for est in EKFS + ("batch",):
+        for est in (*EKFS, "batch"):
             case = summary_case(rx, est, [rows[s][est] for s in sorted(rows) if est in rows[s]])
             if est == "batch":
                 shared = [s for s in sorted(rows) if "batch" in rows[s]]

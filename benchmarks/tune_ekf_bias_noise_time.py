@@ -59,7 +59,7 @@ def _block(args):
     ends = collection_ends_s(sims[0][0])
     out = []
     for T in horizons:
-        for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], ekf.EkfOptions(bias_noise_time_s=T))):
+        for s, (_m, tr), e in zip(seeds, sims, ekf.run([m for m, _ in sims], ekf.white_bias_options(bias_noise_time_s=T))):
             r = run_errors(e, tr)
             sel = r.time_s > AFTER_S
             row = {"receiver": receiver, "seed": s, "T": T,

@@ -76,7 +76,9 @@ def _block(args):
     out = []
     for config, name, value in jobs:
         ends = collection_ends_s(sims[config][0][0])
-        opts = (ekf.EkfOptions(bias_noise_time_s=value) if name == "ekf"
+        # "ekf" here is the EKF without IMU-bias states (the default until 2026-12-17), whose
+        # bias stand-in this tunes.
+        opts = (ekf.white_bias_options(bias_noise_time_s=value) if name == "ekf"
                 else ekf.paper_options(receiver, white_range_error_scale=value))
         for s, (_m, tr), e in zip(seeds, sims[config], ekf.run([m for m, _ in sims[config]], opts)):
             out.append({"receiver": receiver, "seed": s, "config": config, "estimator": name, "value": value}

@@ -207,7 +207,7 @@ def _cmd_estimate(args) -> int:
     # The options' own defaults unless a flag is given (the gate on, Huber off).
     robust = {"gate_sigma": None} if args.no_robust else (
         {} if args.gate_sigma is None else {"gate_sigma": args.gate_sigma})
-    if args.estimator in ("ekf", "ekf-full", "ekf-paper"):
+    if args.estimator in ("ekf", "ekf-white-bias", "ekf-paper"):
         if args.smoothed_out:
             raise FgsarError("--smoothed-out: only isam2 gives an online and a smoothed solution")
         if args.fix_ambiguities:
@@ -218,11 +218,12 @@ def _cmd_estimate(args) -> int:
             if args.imu_bias_states:
                 raise FgsarError("--imu-bias-states: the paper's reduced-order filter has no IMU-bias states")
             options = ekf.paper_options(mission.receiver, height_constraint=args.height_constraint, **robust)
-        elif args.estimator == "ekf-full":
-            options = ekf.full_options(height_constraint=args.height_constraint, **robust)
+        elif args.estimator == "ekf-white-bias":
+            if args.imu_bias_states:
+                raise FgsarError("--imu-bias-states: ekf-white-bias is the EKF without them; use --estimator ekf")
+            options = ekf.white_bias_options(height_constraint=args.height_constraint, **robust)
         else:
-            options = ekf.EkfOptions(imu_bias_states=args.imu_bias_states, height_constraint=args.height_constraint,
-                                     **robust)
+            options = ekf.EkfOptions(height_constraint=args.height_constraint, **robust)
         (est,) = estimate(mission, args.estimator, options)
         outs = [(args.out, est)]
     else:
@@ -320,11 +321,11 @@ def _cmd_compare(args) -> int:
     ests = {}
     for name in args.estimators:
         options = None  # the defaults (robust)
-        if args.no_robust and name in ("ekf-paper", "ekf-full"):
+        if args.no_robust and name in ("ekf-paper", "ekf-white-bias"):
             from fgsar.estimators import ekf
 
             options = (ekf.paper_options(mission.receiver, gate_sigma=None) if name == "ekf-paper"
-                       else ekf.full_options(gate_sigma=None))
+                       else ekf.white_bias_options(gate_sigma=None))
         elif args.no_robust:
             from fgsar.estimators import options_type
 
@@ -382,7 +383,7 @@ def _cmd_demo(args) -> int:
         raise FgsarError(f"{scenario}: the demo scenario is not there (fgsar demo runs from a clone, installed with pip install -e)")
     study = montecarlo.Study(
         scenario=str(scenario), out_dir=args.out, receivers=montecarlo.RECEIVERS,
-        estimators=("ekf", "ekf-full", "ekf-paper", "batch", "isam2", "isam2-smoothed"),
+        estimators=("ekf", "ekf-paper", "batch", "isam2", "isam2-smoothed"),
         seeds=tuple(range(1, 1 + args.runs)), duration_s=args.duration,
         capped=(("isam2", min(args.runs, args.isam2_runs)), ("isam2-smoothed", min(args.runs, args.isam2_runs))),
     )
@@ -421,12 +422,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
     p.add_argument("--estimator", default="ekf", choices=estimators.ESTIMATORS,
-                   help="estimator (default ekf; ekf-full: with IMU-bias states; ekf-paper: the paper's reduced-order filter)")
+                   help="estimator (default ekf, the full-order EKF; ekf-paper: the paper's reduced-order filter; "
+                        "ekf-white-bias: the EKF without IMU-bias states, the default until 2026-12-17)")
     p.add_argument("--no-height-constraint", dest="height_constraint", action="store_false",
                    help="ignore the Mission's terrain height at the targets (/targets/terrain_height_m), used by default")
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")
     p.add_argument("--smoothed-out", metavar="SMOOTHED.h5", help="isam2: also write the final smoothed solution")
-    p.add_argument("--imu-bias-states", action="store_true", help="EKF: add gyro and accel bias states")
+    p.add_argument("--imu-bias-states", action="store_true",
+                   help="EKF: gyro and accel bias states (the default since 2026-12-17; accepted for old scripts)")
     p.add_argument("--gate-sigma", type=_positive_float, metavar="K",
                    help="gross-error gate at K sigmas (default 5): the EKF's innovation gate, the graph's screen")
     p.add_argument("--huber", type=_positive_float, metavar="K",

@@ -100,11 +100,11 @@ def test_batch_equals_single_runs(window_scenario):
     one = ekf.run(ms[1])
     np.testing.assert_allclose(both[1].position_e_m, one.position_e_m, atol=1e-6)
     np.testing.assert_allclose(both[1].position_cov_n_m2, one.position_cov_n_m2, rtol=1e-9, atol=1e-12)
-    # INS 11, clock 2, one range-error state per satellite tracked, station troposphere, SAR biases
-    # 4 (dr_CL, dC, dr_D, dF: one slot, reset per collection) + target 3.
+    # INS 11, IMU biases 6, clock 2, one range-error state per satellite tracked, station
+    # troposphere, SAR biases 4 (dr_CL, dC, dr_D, dF: one slot, reset per collection) + target 3.
     n_sats = np.unique(ms[1].gnss.sv_id[ms[1].gnss.sv_id > 0]).size
     assert n_sats > 4  # this window's 4 channels see more satellites than 4
-    assert one.state_count == 11 + 2 + n_sats + 1 + 4 + 3
+    assert one.state_count == 11 + 6 + 2 + n_sats + 1 + 4 + 3
 
 
 @pytest.mark.parametrize("receiver", ["sgps", "dgps"])
@@ -127,10 +127,11 @@ def test_imu_bias_variant(window_scenario):
 
     short = window_scenario.truncated(300.0)
     m, t, _ = simulate(short, "sgps", 3)
-    base = ekf.run(m)
-    ext = ekf.run(m, ekf.EkfOptions(imu_bias_states=True))
+    base = ekf.run(m, ekf.white_bias_options())
+    ext = ekf.run(m)  # the default: the full-order EKF
     assert ext.state_count == base.state_count + 6
-    assert ext.estimator == "ekf-full"
+    assert (ext.estimator, base.estimator) == ("ekf", "ekf-white-bias")
+    assert ekf.run(m, ekf.EkfOptions(imu_bias_states=False)).estimator == "ekf-white-bias"
     e_base = np.sqrt(np.mean(run_errors(base, t).position_n_m ** 2))
     e_ext = np.sqrt(np.mean(run_errors(ext, t).position_n_m ** 2))
     assert e_ext < 2.0 * e_base

@@ -306,14 +306,41 @@ def test_a_study_from_before_isam2_smoothed_was_its_own_estimator_resumes_only_a
     list to resume with, and accepts the list with "isam2-smoothed" (capped alike)."""
     import json
 
-    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), estimators=("ekf", "batch", "isam2"),
+    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), estimators=("ekf-paper", "batch", "isam2"),
                           seeds=(1, 2), duration_s=DURATION_S, capped=(("isam2", 1),))
     old = {"scenario": str(Path(SCENARIO).resolve()), "estimators": list(st.estimators), "duration_s": DURATION_S,
            "lag_s": st.lag_s, "capped": [["isam2", 1]]}
     (tmp_path / "study.json").write_text(json.dumps(old))
     with pytest.raises(montecarlo.FgsarError, match="isam2-smoothed"):
         montecarlo._check_same_study(st)
-    montecarlo._check_same_study(montecarlo.Study(**{**st.__dict__, "estimators": ("ekf", "batch", "isam2", "isam2-smoothed"),
+    montecarlo._check_same_study(montecarlo.Study(**{**st.__dict__, "estimators": ("ekf-paper", "batch", "isam2", "isam2-smoothed"),
                                                     "capped": (("isam2", 1), ("isam2-smoothed", 1))}))
     (tmp_path / "study.json").write_text(json.dumps(old | {"format": montecarlo.STUDY_FORMAT}))
-    montecarlo._check_same_study(st)  # a format-2 manifest means what it lists
+    montecarlo._check_same_study(st)  # a manifest of the current format means what it lists
+
+
+def test_a_study_from_before_the_full_order_ekf_was_the_default_reads_with_the_names_of_today(tmp_path):
+    """Until format 3 (manifest) / 2 (run file) "ekf" was the EKF without IMU-bias states and
+    "ekf-full" the one with them: such a study resumes only under today's names for what it holds
+    ("ekf-white-bias", "ekf"), and its run files read with their results renamed so; a run file
+    of the current format keeps its names."""
+    import json
+
+    old = {"scenario": str(Path(SCENARIO).resolve()), "estimators": ["ekf", "ekf-full", "batch"], "duration_s": DURATION_S,
+           "lag_s": 60.0, "capped": [["ekf-full", 1]], "format": 2}
+    (tmp_path / "study.json").write_text(json.dumps(old))
+    st = montecarlo.Study(scenario=SCENARIO, out_dir=str(tmp_path), estimators=("ekf", "batch"), seeds=(1, 2),
+                          duration_s=DURATION_S)
+    with pytest.raises(montecarlo.FgsarError, match="ekf-white-bias"):
+        montecarlo._check_same_study(st)
+    montecarlo._check_same_study(montecarlo.Study(**{**st.__dict__, "estimators": ("ekf-white-bias", "ekf", "batch"),
+                                                    "capped": (("ekf", 1),)}))
+    arrays = {"state_count": np.int64(26)}
+    for fmt, names, read_as in ((1, ("ekf", "ekf-full", "batch"), {"ekf-white-bias", "ekf", "batch"}),
+                                (montecarlo.RUN_FORMAT, ("ekf", "ekf-white-bias"), {"ekf", "ekf-white-bias"})):
+        path = tmp_path / f"run-{fmt}.h5"
+        montecarlo.write_run(path, {n: arrays | {"state_count": np.int64(i)} for i, n in enumerate(names)}, {"format": fmt})
+        results, _ = montecarlo.read_run(path)
+        assert set(results) == read_as
+        if fmt == 1:  # the same arrays under the new names
+            assert int(results["ekf-white-bias"]["state_count"]) == 0 and int(results["ekf"]["state_count"]) == 1

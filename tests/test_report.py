@@ -41,7 +41,7 @@ def _page_check(html_path):
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     st = montecarlo.Study(scenario=str(SCENARIOS / "u2_racetrack.toml"), out_dir=str(out), receivers=("sgps", "cpgps"),
-                          estimators=("ekf", "ekf-full", "ekf-paper", "batch"), seeds=(1, 2, 3), duration_s=20.0)
+                          estimators=("ekf", "ekf-white-bias", "ekf-paper", "batch"), seeds=(1, 2, 3), duration_s=20.0)
     montecarlo.run_study(st, score=run_errors, workers=1)
     write_report(out)
     return out
@@ -90,7 +90,7 @@ def test_the_report_leads_with_the_verdict(study):
     saved = json.loads((study / "verdict.json").read_text())
     rows, *_ = summarize(study)
     assert len(cells) - 1 == len(saved["rows"]) == 6  # batch against the three EKFs, two receivers
-    assert {r["against"] for r in saved["rows"]} == {"ekf", "ekf-full", "ekf-paper"}
+    assert {r["against"] for r in saved["rows"]} == {"ekf", "ekf-white-bias", "ekf-paper"}
     for shown, rec in zip(cells[1:], saved["rows"]):
         key = PAIRED_KEYS[rec["against"]]
         ratio, lo, hi = rows[rec["receiver"]][rec["estimator"]][key]["position"]

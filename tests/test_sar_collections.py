@@ -143,17 +143,17 @@ def test_ekf_and_smoother_agree_on_a_collection_and_beat_the_prior(collection_ru
 
 
 def test_the_full_order_ekf_knows_what_the_smoother_knows_at_the_end(u2_scenario):
-    """dgps, seed 21, 200 s with a collection: at the last epoch the full-order EKF (``ekf-full``,
-    IMU-bias states) and the smoother hold the same information: aircraft position sigma within
+    """dgps, seed 21, 200 s with a collection: at the last epoch the full-order EKF (the default
+    ``ekf``, IMU-bias states) and the smoother hold the same information: aircraft position sigma within
     1.5 %, target sigma within 1 %, targets 5 % of a sigma apart (measured 0.5 %, 0.01 %, 1.2 %;
-    the rest is the graph's bias segments and relinearization). The default EKF, whose IMU biases are
-    white noise, knows less: its position sigma is more than 2 % larger (measured 3.4 %); on the
+    the rest is the graph's bias segments and relinearization). The EKF whose IMU biases are
+    white noise (``ekf-white-bias``) knows less: its position sigma is more than 2 % larger (measured 3.4 %); on the
     700 s study mission that gap costs it 20 % of target accuracy (benchmarks/probe_ekf_bias_states.py)."""
     from fgsar.estimators import estimate
 
     m, _ = simulate(_collection_scenario(u2_scenario), "dgps", SEED)[:2]
-    (e,), (f,), (b,) = (estimate(m, n) for n in ("ekf", "ekf-full", "batch"))
-    assert f.state_count == e.state_count + 6 and f.estimator == "ekf-full"
+    (e,), (f,), (b,) = (estimate(m, n) for n in ("ekf-white-bias", "ekf", "batch"))
+    assert f.state_count == e.state_count + 6 and f.estimator == "ekf"
 
     def pos_sig(x):
         return np.sqrt(np.trace(x.position_cov_n_m2[-1]))

@@ -10,8 +10,8 @@ from __future__ import annotations
 from fgsar.errors import FgsarError
 
 #: The estimators :func:`estimate` runs, with the options type each takes.
-ESTIMATORS = ("ekf", "ekf-full", "ekf-paper", "batch", "isam2", "fixed-lag")
-_EKF = ("ekf", "ekf-full", "ekf-paper")
+ESTIMATORS = ("ekf", "ekf-white-bias", "ekf-paper", "batch", "isam2", "fixed-lag")
+_EKF = ("ekf", "ekf-white-bias", "ekf-paper")
 _GRAPH = ("batch", "isam2", "fixed-lag")
 
 
@@ -28,9 +28,9 @@ def options_type(name):
 
 
 def default_options(name, receiver):
-    """The default options of estimator ``name`` for a Mission of ``receiver`` (for ``ekf-paper``,
-    the paper's reduced-order filter for that receiver; for ``ekf-full``, the EKF with IMU-bias
-    states)."""
+    """The default options of estimator ``name`` for a Mission of ``receiver`` (``ekf``: the
+    full-order EKF; ``ekf-paper``: the paper's reduced-order filter for that receiver;
+    ``ekf-white-bias``: the EKF without IMU-bias states)."""
     _check_name(name)
     if name in _GRAPH:
         from fgsar.estimators import graph
@@ -38,7 +38,7 @@ def default_options(name, receiver):
         return graph.GraphOptions()
     from fgsar.estimators import ekf
 
-    return {"ekf-paper": lambda: ekf.paper_options(receiver), "ekf-full": ekf.full_options,
+    return {"ekf-paper": lambda: ekf.paper_options(receiver), "ekf-white-bias": ekf.white_bias_options,
             "ekf": ekf.EkfOptions}[name]()
 
 
@@ -52,8 +52,8 @@ def estimate(mission, name, options=None, *, init=None, progress=None, smoothed=
 
     ``options``: the estimator's options (:func:`options_type`), None for its defaults (for
     ``ekf-paper``, the paper's reduced-order filter for the Mission's receiver,
-    :func:`fgsar.estimators.ekf.paper_options`; for ``ekf-full``, the EKF with IMU-bias states,
-    :func:`fgsar.estimators.ekf.full_options`). ``init``: batch only, the Estimate the smoother
+    :func:`fgsar.estimators.ekf.paper_options`; for ``ekf-white-bias``, the EKF without IMU-bias
+    states, :func:`fgsar.estimators.ekf.white_bias_options`). ``init``: batch only, the Estimate the smoother
     starts from (None: the EKF's). ``progress(done, total)``: online estimators, per epoch.
     ``smoothed``: iSAM2 only; False leaves out its final smoothed solution (one answer returned).
     """

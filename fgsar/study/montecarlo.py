@@ -53,7 +53,16 @@ RECEIVERS = tuple(_RECEIVER_KINDS)
 #: 0.69 (sgps) and 0.74 (cpgps) of the time with it).
 _EXTRA = {"batch": "batch-fixed", "isam2": "isam2-smoothed"}
 ESTIMATORS = tuple(n for e in _ESTIMATOR_NAMES for n in ((e, _EXTRA[e]) if e in _EXTRA else (e,)))
-RUN_FORMAT = 1
+#: A run file's format. 2 (2026-12-17): "ekf" is the full-order EKF (with IMU-bias states), the
+#: name "ekf-full" is gone and the EKF without IMU-bias states is "ekf-white-bias"; a run file of
+#: format 1 reads with its results renamed so (``_RENAMED_IN_2``).
+RUN_FORMAT = 2
+_RENAMED_IN_2 = {"ekf": "ekf-white-bias", "ekf-full": "ekf"}
+
+
+def _renamed_to_2(names):
+    """Estimator names of format 1 (a run file's or a manifest's) in format 2's."""
+    return [_RENAMED_IN_2.get(n, n) for n in names]
 
 
 @dataclass
@@ -125,7 +134,7 @@ def _error_path(out_dir, receiver, seed) -> Path:
 #: study keeps one run per task for the pool's balance.
 EKF_BLOCK_RUNS = 4
 EKF_BLOCK_FROM_RUNS = 16
-_EKF_NAMES = ("ekf", "ekf-full", "ekf-paper")
+_EKF_NAMES = ("ekf", "ekf-white-bias", "ekf-paper")
 
 
 def _simulate(scenario_path, receiver, seed, duration_s):
@@ -248,6 +257,8 @@ def read_run(path):
             if meta.get("format", 0) > RUN_FORMAT:
                 raise FgsarError(f"{path}: run file format {meta['format']} is newer than this fgsar reads ({RUN_FORMAT})")
             results = {name: {k: np.asarray(v[()]) for k, v in f[name].items()} for name in f.keys()}
+        if meta.get("format", 1) < 2:
+            results = dict(zip(_renamed_to_2(results), results.values()))
     except (OSError, KeyError, ValueError) as exc:
         raise FgsarError(f"{path}: not a readable fgsar run file ({exc})") from None
     return results, meta
@@ -459,11 +470,13 @@ _IDENTITY = ("scenario", "estimators", "duration_s", "lag_s", "capped")
 #: The manifest's format. 2 (2026-12-17): "isam2" is iSAM2's online answer only and
 #: "isam2-smoothed" its own estimator; a study of format 1 (no "format" key) computed both for
 #: "isam2", so its settings read as if "isam2-smoothed" was listed beside it (and capped alike).
-STUDY_FORMAT = 2
+#: 3 (2026-12-17): "ekf" is the full-order EKF; the estimators of a study of format 1 or 2 read
+#: renamed as its run files are (``RUN_FORMAT`` 2: "ekf" -> "ekf-white-bias", "ekf-full" -> "ekf").
+STUDY_FORMAT = 3
 
 
-def _as_format_2(manifest):
-    """A manifest's identity settings in format 2 (see ``STUDY_FORMAT``)."""
+def as_current_format(manifest):
+    """A manifest's identity settings in the current format (see ``STUDY_FORMAT``)."""
     m = dict(manifest)
     if m.get("format", 1) < 2 and "isam2" in m.get("estimators", []) and "isam2-smoothed" not in m["estimators"]:
         est = list(m["estimators"])
@@ -471,6 +484,9 @@ def _as_format_2(manifest):
         m["estimators"] = est
         m["capped"] = [c for cap in m.get("capped", []) for c in ([cap, ["isam2-smoothed", cap[1]]]
                                                                    if cap[0] == "isam2" else [cap])]
+    if m.get("format", 1) < 3:
+        m["estimators"] = _renamed_to_2(m.get("estimators", []))
+        m["capped"] = [[_RENAMED_IN_2.get(c[0], c[0]), c[1]] for c in m.get("capped", [])]
     return m
 
 
@@ -483,7 +499,7 @@ def _check_same_study(study):
         old = json.loads(path.read_text())
     except (OSError, ValueError):
         raise FgsarError(f"{path}: not a readable study manifest; use another --out") from None
-    old = _as_format_2(old)
+    old = as_current_format(old)
     new = {"scenario": str(Path(study.scenario).resolve()), "estimators": list(study.estimators),
            "duration_s": study.duration_s, "lag_s": study.lag_s, "capped": [list(c) for c in study.capped]}
     diff = [k for k in _IDENTITY if old.get(k, [] if k == "capped" else None) != new[k]]

@@ -1,4 +1,5 @@
-"""The classic baseline: the reference study's reduced-order error-state EKF.
+"""The classic baseline: the error-state EKF, full order by default, and the reference study's
+reduced-order filter (``paper_options``).
 
 Closed-loop (feedback) error-state extended Kalman filter driven by the
 Mission's IMU increments through :mod:`fgsar.models.strapdown`. Navigation error
@@ -14,8 +15,9 @@ INS (11)    dp_n (3), dv_n (3), psi_n (3); baro correlated error (Gauss-Markov);
             vertical-channel aiding state: the down specific-force error
             (Gauss-Markov with the accelerometer-bias sigma and tau; our
             reading of the paper's second barometric state, a CHOICE)
-IMU bias    optional (``imu_bias_states``): gyro bias (3) and accel bias (3),
-            Gauss-Markov with the spec's sigma and tau
+IMU bias    ``imu_bias_states``, on by default (off in ``white_bias_options`` and
+            the paper's filter): gyro bias (3) and accel bias (3), Gauss-Markov with
+            the spec's sigma and tau
 GPS         sgps / dgps: clock bias and drift (2; for dgps the rover-minus-station
             clock); cpgps: one single-difference float ambiguity per channel (m),
             observed only through double differences against the
@@ -60,8 +62,8 @@ from fgsar.estimators.ekf.filter import run
 from fgsar.estimators.ekf.options import (
     PAPER_WHITE_RANGE_ERROR_SCALE,
     EkfOptions,
-    full_options,
     paper_options,
+    white_bias_options,
 )
 
-__all__ = ["PAPER_WHITE_RANGE_ERROR_SCALE", "EkfOptions", "full_options", "paper_options", "run"]
+__all__ = ["PAPER_WHITE_RANGE_ERROR_SCALE", "EkfOptions", "paper_options", "run", "white_bias_options"]

@@ -254,8 +254,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         innov = [np.concatenate([w[r][np.isfinite(w[r])] for w in self.innov]) for r in range(R)] if self.innov else [np.zeros(0)] * R
         return [
             Estimate(
-                # The default EKF with IMU-bias states is the full-order one (``full_options``).
-                estimator="ekf-full" if L.gb is not None and self.opt.name == "ekf" else self.opt.name,
+                # The default EKF without its IMU-bias states is the white-bias one (``white_bias_options``).
+                estimator="ekf-white-bias" if L.gb is None and self.opt.name == "ekf" else self.opt.name,
                 receiver=self.receiver,
                 smoothed=0,
                 time_s=m0.gnss.time_s.copy(),

@@ -9,9 +9,20 @@ from dataclasses import dataclass
 class EkfOptions:
     """Structure and tuning of the EKF.
 
-    Tuning: the filter omits the IMU bias states (unless ``imu_bias_states``)
-    and treats their effect as white noise of PSD ``sigma_bias^2 *
-    bias_noise_time_s`` on velocity and attitude. ``bias_noise_time_s`` = 40 s
+    Structure: the full-order EKF by default, with the IMU's gyro and accelerometer
+    bias states (``imu_bias_states``; 32-34 states). For a static target its final
+    estimate then holds the whole-mission smoother's information
+    (``benchmarks/probe_ekf_bias_states.py``). The default since 2026-12-17 (before, the
+    filter left the bias states out; that variant is ``white_bias_options``,
+    ``--estimator ekf-white-bias``): at 1.00-1.08x the run time it was consistent in the
+    suite's Monte Carlo checks (``tests/test_ekf.py``, seeds 1-24, all nine pass) and on
+    the evaluation seeds 90001-90100 its target NEES after set 2 is inside the 95 % band
+    for every receiver (sgps 2.78, dgps 2.61, cpgps 2.99; the variant's dgps 2.46 is not;
+    ``benchmarks/results/probe-imu-maneuver-model.json``).
+
+    Tuning without the bias states (``white_bias_options``): the filter treats their
+    effect as white noise of PSD ``sigma_bias^2 * bias_noise_time_s`` on velocity and
+    attitude. ``bias_noise_time_s`` = 40 s
     is a CHOICE: the error-growth horizon over which a bias acts before the
     GPS updates absorb it into the attitude and velocity estimates, chosen in
     2026-12 on tuning seeds 1000-1011 before the filter knew the scale-factor and
@@ -40,7 +51,7 @@ class EkfOptions:
     misses, such as the elevation change of the mapping functions).
     """
 
-    imu_bias_states: bool = False
+    imu_bias_states: bool = True
     range_bias_states: bool = True
     station_tropo_state: bool = True  # dgps, cpgps
     bias_noise_time_s: float = 40.0
@@ -95,19 +106,20 @@ class EkfOptions:
 PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 20.0, "cpgps": 3.0}
 
 
-def full_options(**overrides) -> EkfOptions:
-    """Options of the full-order EKF (``--estimator ekf-full``): the default EKF with the IMU's
-    accelerometer and gyro bias states (32-34 states). For a static target its final estimate
-    holds the smoother's information, which the default's white-noise stand-in for the biases
-    (``bias_noise_time_s``) does not (``benchmarks/probe_ekf_bias_states.py``)."""
-    return EkfOptions(**(dict(imu_bias_states=True, name="ekf-full") | overrides))
+def white_bias_options(**overrides) -> EkfOptions:
+    """Options of the EKF without the IMU's bias states (``--estimator ekf-white-bias``; 26-28
+    states): their effect as white noise over ``bias_noise_time_s``. fgsar's default EKF until
+    2026-12-17, kept so that the figures stored before then can be reproduced; for a static
+    target its final estimate knows less than the smoother's (``benchmarks/probe_ekf_bias_states.py``)."""
+    return EkfOptions(**(dict(imu_bias_states=False, name="ekf-white-bias") | overrides))
 
 
 def paper_options(receiver, **overrides) -> EkfOptions:
     """Options of the paper's reduced-order filter (``--estimator ekf-paper``) for ``receiver``."""
     # The bias stand-in's horizon at the 40 s its white-noise scales were tuned with, whatever the
     # default EKF's.
-    base = dict(range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
+    # The paper's 11 INS states carry no IMU-bias states.
+    base = dict(imu_bias_states=False, range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
                 white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], bias_noise_time_s=40.0,
                 name="ekf-paper")
     base.update(overrides)
