@@ -252,12 +252,44 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     J^T (sigma^2 (I + 1 1^T))^-1 J per measurement type, J the rows' pose Jacobians. One row per
     double difference with the single-difference sigma (the graph before 2026-12-16) gives
     J^T J / sigma^2, for 4 channels 4 times too much along 1."""
+    info, want, _, _ = _pose_information_of_an_epoch(scenario, graph.GraphOptions(range_bias_states=atmosphere,
+                                                                                  dd_rows=False))
+    np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
+
+
+def test_double_difference_rows_hold_the_built_in_factors_information_and_answer(scenario):
+    """cpgps with the atmosphere variables: an epoch's double differences as one linear factor
+    (``dd_rows``, the default) on the pose, ambiguities, ionosphere and troposphere put on the
+    pose the information of GTSAM's double-difference factors on the carrier and code bias
+    variables (the test above: the shared reference's covariance), to 1e-3 (the built-in path's
+    0.1 mm ties), and the epoch has no bias variables; on a 300 s mission (seed 31) the batch and
+    iSAM2 online answers agree with the built-in path's to 1e-4 m (measured 5e-5 m; the batch
+    builds the rows again at its solution, ``relin_dd_position_m``)."""
+
+    info, want, mg, k = _pose_information_of_an_epoch(scenario, graph.GraphOptions())
+    np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
+    assert not [key for key in mg.initial.keys() if gtsam.Symbol(key).chr() in (ord("m"), ord("g"))]
+    m, _, _ = simulate(scenario.truncated(300.0), "cpgps", 31)
+    e = ekf.run(m)
+    off = graph.GraphOptions(dd_rows=False)
+    for on, of in ((graph.batch(m, init=e), graph.batch(m, off, init=e)),
+                   (graph.isam2(m, smoothed=False)[0], graph.isam2(m, off, smoothed=False)[0])):
+        assert np.max(np.abs(on.position_e_m - of.position_e_m)) < 1e-4
+        rel = np.sqrt(np.trace(on.position_cov_n_m2, axis1=1, axis2=2) / np.trace(of.position_cov_n_m2, axis1=1, axis2=2))
+        assert np.max(np.abs(rel - 1.0)) < 1e-3
+
+
+def _pose_information_of_an_epoch(scenario, opts):
+    """cpgps, 8 s, seed 5, epoch 5 (4 channels): the information the epoch's double differences
+    put on the pose with the ambiguities and atmosphere given, the per-epoch bias variables
+    eliminated; and what the shared reference's covariance gives, J^T (sigma^2 (I + 1 1^T))^-1 J
+    per measurement type from the built-in factors' pose rows J. Returns (info, want, graph, k)."""
     from factors import keys as K
     from fgsar.models.noise import code_sigma_m
 
     m, _, _ = simulate(scenario.truncated(8.0), "cpgps", 5)
-    opts = graph.GraphOptions(range_bias_states=atmosphere)
     mg = graph.build(m, ekf.run(m), opts)
+    builtin = mg if not mg.builder.dd_made else graph.build(m, ekf.run(m), dataclasses.replace(opts, dd_rows=False))
     k = 5
     used = np.flatnonzero(m.gnss.sv_id[k] > 0)
     assert used.size == 4
@@ -268,18 +300,29 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     rows = {"phase": [], "code": []}
     s = m.spec
     sig = {"phase": np.sqrt(2.0) * s.carrier_phase_sigma_m, "code": code_sigma_m(s, True)}
-    for i in range(mg.graph.size()):
-        f = mg.graph.at(i)
+    for i in range(builtin.graph.size()):
+        f = builtin.graph.at(i)
         if f is None or not set(f.keys()) <= mine or not set(f.keys()) - given - {K.X(k)}:
             continue  # another epoch's, or a factor on given variables only
         sub.add(f)
         if K.X(k) in f.keys():  # a double difference: its pose row, unwhitened
-            A = f.linearize(mg.initial).jacobian()[0][:, :6]
+            A = f.linearize(builtin.initial).jacobian()[0][:, :6]
             kind = "phase" if f.noiseModel().sigmas()[0] < 0.1 else "code"
             rows[kind].append(A[0] * sig[kind])
     assert len(rows["phase"]) == len(rows["code"]) == used.size - 1
+    want = np.zeros((6, 6))
+    for kind, J in rows.items():
+        J = np.array(J)
+        cov = sig[kind] ** 2 * (np.eye(len(J)) + np.ones((len(J), len(J))))
+        want += J.T @ np.linalg.solve(cov, J)
+    if mg.builder.dd_made:  # the rows: one factor, the given variables' columns dropped
+        jf = mg.graph.at(mg.builder.dd_index[k]).linearize(mg.initial)
+        keys = list(jf.keys())
+        col = sum(6 if key == K.X(k) else 1 for key in keys[: keys.index(K.X(k))])  # every other variable is scalar
+        A = jf.jacobian()[0][:, col : col + 6]
+        return A.T @ A, want, mg, k
     # Information on the pose, the given variables conditioned on, the per-epoch biases eliminated.
-    gfg = sub.linearize(mg.initial)
+    gfg = sub.linearize(builtin.initial)
     ks = [int(key) for key in sub.keyVector()]
     cond = [key for key in ks if key in given]
     free = [key for key in ks if key not in given and key != K.X(k)]
@@ -292,13 +335,8 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     x = slice(A.shape[1] - 6, None)  # the pose, last
     b = slice(len(cond), A.shape[1] - 6)  # the per-epoch biases; the given variables' columns dropped
     hx, hb, hxb = H[x, x], H[b, b], H[x, b]
-    info = hx - hxb @ np.linalg.solve(hb, hxb.T)
-    want = np.zeros((6, 6))
-    for kind, J in rows.items():
-        J = np.array(J)
-        cov = sig[kind] ** 2 * (np.eye(len(J)) + np.ones((len(J), len(J))))
-        want += J.T @ np.linalg.solve(cov, J)
-    np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
+    return hx - hxb @ np.linalg.solve(hb, hxb.T), want, mg, k
+
 
 
 @pytest.mark.parametrize("receiver", ["sgps", "dgps", "cpgps"])

@@ -78,12 +78,17 @@ def _relinearizing_gauss_newton(mg, options, ordering):
             if new_err < err:
                 values, err = new, new_err
             dp, dv = b.guess_offset(values)
-            if rebuilds < options.max_outer and (dp > options.relin_position_m or dv > options.relin_velocity_mps
-                                                 or b.sar_offset(values) > options.relin_sar_target_m):
-                for k, f in b.imu_factors_at(values):
-                    graph.replace(int(b.imu_index[k]), f)
-                for i, f in b.sar_factors_at(values):
-                    graph.replace(int(b.sar_index[i]), f)
+            imu = (dp > options.relin_position_m or dv > options.relin_velocity_mps
+                   or b.sar_offset(values) > options.relin_sar_target_m)
+            dd = b.dd_made and b.dd_offset(values) > options.relin_dd_position_m
+            if rebuilds < options.max_outer and (imu or dd):
+                if imu:
+                    for k, f in b.imu_factors_at(values):
+                        graph.replace(int(b.imu_index[k]), f)
+                    for i, f in b.sar_factors_at(values):
+                        graph.replace(int(b.sar_index[i]), f)
+                for k, f in b.dd_factors_at(values):  # cheap, and linearized where the IMU factors are
+                    graph.replace(int(b.dd_index[k]), f)
                 rebuilds += 1
                 err = graph.error(values)
                 continue

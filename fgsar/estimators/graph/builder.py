@@ -132,6 +132,13 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.imu_index = np.full(self.n, -1)
         self.sar_index = []
         self.imu_local = -1  # index of the IMU factor in the graph returned by the last step()
+        #: cpgps double-difference rows (``GnssRows._dd_rows``): epoch -> (channels, reference
+        #: first; their ambiguity variables; the noise; the antenna position they were linearized
+        #: at); ``dd_local`` the index of the last first()/step()'s rows in the graph it returned
+        #: (-1: none); ``dd_index`` epoch -> index in the whole graph (``build_all``).
+        self.dd_made: dict = {}
+        self.dd_local = -1
+        self.dd_index: dict = {}
         self.guess: dict[int, Nav] = {}  # the state guess each IMU factor k+1 was compensated with
         self._prepared: dict = {}
         #: SAR intervals: epoch -> (guess, compensated increments) of its newest IMU factor.
@@ -262,6 +269,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                 graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
         if pred_sigma_m is None:  # the alignment's position uncertainty
             pred_sigma_m = float(np.linalg.norm(m.alignment.position_sigma_m))
+        self.dd_local = -1
         extra = self._measurements(0, nav0, graph, None, pred_sigma_m)
         if extra.size():
             vals.insert(extra)
@@ -322,6 +330,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                 graph.add(f)
             if rx.station_corrected:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
+        self.dd_local = -1
         new_vals = self._measurements(k, nav_k, graph, slip_geometry, pred_sigma_m)
         if new_vals.size():
             vals.insert(new_vals)
@@ -370,6 +379,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.prepare(navs.__getitem__)
         graph, _ = self.first(navs[0], sig(0))
         self.sar_index = list(self.sar_local)
+        self.dd_index = {0: self.dd_local} if self.dd_local >= 0 else {}
         nav_prev = navs[0]
         self.imu_index = np.full(self.n, -1)
         for k in range(1, self.n):
@@ -377,6 +387,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             g_k, _, _ = self.step(k, nav_prev, nav_k, pred_sigma_m=sig(k))
             self.imu_index[k] = graph.size() + self.imu_local
             self.sar_index += [graph.size() + i for i in self.sar_local]
+            if self.dd_local >= 0:
+                self.dd_index[k] = graph.size() + self.dd_local
             graph.push_back(g_k)
             nav_prev = nav_k
         return graph

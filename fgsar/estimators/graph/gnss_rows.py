@@ -7,9 +7,10 @@ import numpy as np
 from factors import gnss as fgnss
 from factors import keys as K
 from factors import linear
+from factors import sar as fsar
 from fgsar.estimators.graph.options import AMBIGUITY_LINK_SIGMA_CYCLES, ZERO_SIGMA
 from fgsar.models import noise
-from fgsar.models.measurements import elevation
+from fgsar.models.measurements import elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
 
@@ -155,6 +156,10 @@ class GnssRows:
                 ids[np.setdiff1d(used, keep)] = 0
                 used = keep
         atm = opt.range_bias_states
+        # With the atmosphere variables and without the Huber option, the epoch's double
+        # differences are one linear factor on them (``_dd_rows``); else GTSAM's factors on the
+        # carrier and code biases M and G (below).
+        rows = atm and opt.huber_k is None and opt.dd_rows
         new_arcs = []
         slipped = self._cycle_slips(k, r_ant, ids, slip_geometry)
 
@@ -189,8 +194,9 @@ class GnssRows:
                 links.append((old, K.N(a, copy)))
             if atm:
                 self._new(extra, K.I(k, j), 0.0)
-                self._new(extra, K.M(k, j), arc_value(j))
-                self._new(extra, K.G(k, j), 0.0)
+                if not rows:
+                    self._new(extra, K.M(k, j), arc_value(j))
+                    self._new(extra, K.G(k, j), 0.0)
         if atm:
             self._new(extra, K.W(k), 0.0)
         elif ref >= 0:  # the reference's noise: a carrier bias on its arc, a code bias, a zero slot
@@ -223,6 +229,8 @@ class GnssRows:
                                               nz.station_tropo_sigma_m, at=at))
             for j in used:
                 self._range_error_link(k, j, K.I, sig2[j], graph, at)
+                if rows:
+                    continue
                 mj = float(m_trop[j])
                 tie_phase, tie_code = (sig_phase, sig_code) if j == ref else (tie_m, tie_m)
                 graph.add(linear.four_key_factor([(K.M(k, j), lam), (self.arc_key(int(self.arc[j])), -lam), (K.I(k, j), 1.0),
@@ -239,6 +247,12 @@ class GnssRows:
             self.arcs_at[k] = tuple(int(self.arc[j]) for j in used)
             self.arc_keys_at[k] = tuple(self.arc_key(a) for a in self.arcs_at[k])
             self.channels_at[k] = tuple(int(j) for j in used)
+            if rows:
+                chans = np.concatenate([[ref], used[used != ref]])
+                self.dd_made[k] = (chans, [self.arc_key(int(self.arc[j])) for j in chans], nz, None)
+                self.dd_local = graph.size()
+                graph.add(self._dd_rows(k, at))
+                used = used[:0]  # the rows hold every double difference
             for j in used:
                 if j == ref:
                     continue
@@ -259,6 +273,81 @@ class GnssRows:
                                                           s.gps_lever_arm_b_m, sig_code, r_ant,
                                                           opt.huber_k))
         self.prev_ids = ids.copy()
+
+    def dd_factors_at(self, values):
+        """Every epoch's double-difference rows linearized again at ``values``: yields (epoch, factor)."""
+        for k in sorted(self.dd_made):
+            yield k, self._dd_rows(k, values)
+
+    def dd_offset(self, values):
+        """Largest distance (m) of an antenna in ``values`` from where its double-difference rows
+        were linearized."""
+        lever = np.asarray(self.s.gps_lever_arm_b_m, dtype=float)
+        out = 0.0
+        for k, made in self.dd_made.items():
+            p = values.atPose3(K.X(k))
+            out = max(out, float(np.linalg.norm(np.asarray(p.translation()) + p.rotation().matrix() @ lever - made[3])))
+        return out
+
+    def _dd_rows(self, k, at):
+        """Epoch k's double differences (carrier and, with ``dd_code``, code; the channels of
+        ``dd_made[k]``, its reference first) as one linear factor on the pose, the arcs'
+        ambiguities, the channels' ionosphere ``I(k, j)`` and the station troposphere ``W(k)``,
+        linearized at ``at``.
+
+        The model of the built-in path, without its bias variables: carrier ``DD(range) + lambda
+        (N_j - N_ref) - (I_j - I_ref) + (m_j - m_ref) W``, code ``DD(range) + (I_j - I_ref) +
+        (m_j - m_ref) W`` (m), the range from the antenna (the pose and the lever arm) to the
+        Mission's satellite positions (receive-time ECEF: no Sagnac term). A kind's rows share
+        the reference channel's single-difference noise (covariance ``sigma^2 (I + 1 1^T)``, the
+        EKF's ``D D^T``) and are whitened together. The range is linear to 3e-8 m over a 1 m
+        move of the antenna, but the rows are linear in ``Pose3``'s tangent, whose translation
+        turns with the rotation (half the rotation offset times the translation offset: 1e-4 m
+        of double difference at 1.3 m and 0.3 mrad from the guess, measured): the batch smoother
+        builds them again at its solution (``dd_factors_at``, ``relin_dd_position_m``).
+        """
+        s, g = self.s, self.m.gnss
+        chans, akeys, nz, _ = self.dd_made[k]
+        lam = s.wavelength_m
+        pose = at.atPose3(K.X(k))
+        C = pose.rotation().matrix()
+        lever = np.asarray(s.gps_lever_arm_b_m, dtype=float)
+        r_ant = np.asarray(pose.translation()) + C @ lever
+        self.dd_made[k] = (chans, akeys, nz, r_ant)
+        sv_r, sv_b = g.rover.sv_position_e_m[k, chans], g.base.sv_position_e_m[k, chans]
+        rho_r, e = pseudorange(r_ant, sv_r, 0.0)  # e: d range / d r_ant (m)
+        rho_b = np.linalg.norm(sv_b - g.base_position_e_m, axis=-1)
+        sd_range = rho_r - rho_b
+        dd_range = sd_range[1:] - sd_range[0]
+        dr_pose = np.hstack([-C @ _skew(lever), C])  # d r_ant / d [omega_b, t_b]
+        A_pose = (e[1:] - e[0]) @ dr_pose  # (n - 1, 6)
+        m_trop = nz.station_tropo_partial[0, chans]
+        dm = m_trop[1:] - m_trop[0]
+        n = chans.size - 1
+        ikeys = [K.I(k, int(j)) for j in chans]
+        amb = np.array([at.atDouble(key) for key in akeys])
+        iono = np.array([at.atDouble(key) for key in ikeys])
+        w0 = at.atDouble(K.W(k))
+        d_amb = amb[1:] - amb[0]
+        d_iono = iono[1:] - iono[0]
+        sel = np.hstack([-np.ones((n, 1)), np.eye(n)])  # (n, n + 1): channel minus reference
+        # Whitening of the shared reference: L L^T = I + 1 1^T.
+        L_inv = np.linalg.inv(np.linalg.cholesky(np.eye(n) + np.ones((n, n))))
+        sd_phase = g.rover.carrier_phase_m[k, chans] - g.base.carrier_phase_m[k, chans]
+        kinds = [(sd_phase[1:] - sd_phase[0], dd_range + lam * d_amb - d_iono + dm * w0, lam, -1.0, nz.phase_sd_sigma_m)]
+        if self.opt.dd_code:
+            sd_code = g.rover.pseudorange_m[k, chans] - g.base.pseudorange_m[k, chans]
+            kinds.append((sd_code[1:] - sd_code[0], dd_range + d_iono + dm * w0, 0.0, 1.0, nz.code_sigma_m))
+        A_rows, b_rows = [], []
+        for z, h, a_amb, a_iono, sigma in kinds:
+            A = np.hstack([A_pose, a_amb * sel, a_iono * sel, dm[:, None]])
+            W_ = L_inv / float(sigma)
+            A_rows.append(W_ @ A)
+            b_rows.append(W_ @ (z - h))
+        A = np.vstack(A_rows)
+        terms = ([(K.X(k), A[:, :6])] + [(key, A[:, 6 + i : 7 + i]) for i, key in enumerate(akeys)]
+                 + [(key, A[:, 7 + n + i : 8 + n + i]) for i, key in enumerate(ikeys)] + [(K.W(k), A[:, -1:])])
+        return fsar.collection_factor(terms, np.concatenate(b_rows), np.ones(A.shape[0]), at)
 
     def _cycle_slips(self, k, r_ant, ids, slip_geometry):
         """Channels whose carrier phase jumped since the previous epoch (cpgps).
@@ -298,3 +387,9 @@ class GnssRows:
 
     def _station_trop_sigma(self):
         return noise.station_tropo_sigma_m(self.s, self.m.gnss.base_position_e_m)
+
+
+def _skew(v):
+    """The cross-product matrix of ``v`` (3,)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+

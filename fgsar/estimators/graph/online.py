@@ -57,6 +57,7 @@ class _Tracker:
             self.solver = gtsam.ISAM2(_isam2_params(options))
         self.persistent = [K.T(t) for t in self.tids]
         self.imu_index = {}
+        self.dd_index = {}  # epoch -> index of its double-difference rows in the solver (cpgps)
         self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
         self.last_target = None
         self.pred_sigma_m = None  # the last epoch's 3-D position sigma (m): the next prediction's, for the screen
@@ -101,6 +102,8 @@ class _Tracker:
                 new_idx = res.getNewFactorsIndices()
                 if k > 0:
                     self.imu_index[k] = new_idx[b.imu_local]
+                if b.dd_local >= 0:
+                    self.dd_index[k] = new_idx[b.dd_local]
                 first_block = len(b.sar_blocks) - len(b.sar_local)
                 for i, loc in enumerate(b.sar_local):
                     self.sar_index[first_block + i] = new_idx[loc]
@@ -269,10 +272,16 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
         dp, dv = b.guess_offset(values)
-        if dp <= options.relin_position_m and dv <= options.relin_velocity_mps and b.sar_offset(values) <= options.relin_sar_target_m:
+        dd = bool(b.dd_made) and b.dd_offset(values) > options.relin_dd_position_m
+        if (dp <= options.relin_position_m and dv <= options.relin_velocity_mps
+                and b.sar_offset(values) <= options.relin_sar_target_m and not dd):
             break
         for i, f in b.sar_factors_at(values):
             graph.replace(slot[int(tr.sar_index[i])], f)
+        # The double-difference rows were linearized at the online predictions (metres off in the
+        # first epochs after the alignment): at the solution they move it by centimetres (measured).
+        for k, f in b.dd_factors_at(values):
+            graph.replace(slot[int(tr.dd_index[k])], f)
         # Recompensate the IMU factors at the smoothed trajectory and solve the whole factor
         # set at once: swapping 1,200 factors inside the incremental tree costs 80 s a swap at
         # 600 epochs (measured).

@@ -87,6 +87,10 @@ class GraphOptions:
     relin_position_m: float = 0.25
     relin_velocity_mps: float = 0.02
     max_outer: int = 4
+    #: cpgps double-difference rows (``dd_rows``) are built again at the solution when an antenna
+    #: moved farther than this from where they were linearized (a CHOICE: at 2 cm and a milliradian
+    #: the tangent's rotation-translation coupling is below 1e-5 m of double difference).
+    relin_dd_position_m: float = 0.02
     isam2_max_outer: int = 4
     #: Marginal covariances of the aircraft at every epoch (batch, and the final
     #: smoothed iSAM2 solution). Off: NaN covariances, faster.
@@ -108,6 +112,12 @@ class GraphOptions:
     #: every epoch of its arc (up to 1,200 factors at 1,200 s), so both grew with the mission. A
     #: CHOICE of 60 s, the IMU bias segment's.
     ambiguity_span_s: float | None = 60.0
+    #: cpgps with the atmosphere variables (``range_bias_states``) and without ``huber_k``: an
+    #: epoch's double differences are one linear factor on the pose, the ambiguities, the
+    #: ionosphere and the station troposphere (``GnssRows._dd_rows``), instead of GTSAM's
+    #: double-difference factors on per-channel carrier and code bias variables tied to those
+    #: (False; the same model, 8 variables an epoch instead of about 16).
+    dd_rows: bool = True
     #: iSAM2 online: epochs between resolution attempts while some tracked double
     #: difference is still float (a CHOICE: 10 s; each attempt costs a joint marginal of
     #: the tracked arcs' ambiguities).
