@@ -30,6 +30,12 @@ option or without the atmosphere variables the graph keeps the built-in factors.
   built-in path add 2e-8 m^2 to each double difference's variance, a few parts per thousand of
   the carrier's); otherwise the built-in factors stay the default. Reported either way.
 
+Outcome (2026-12-17, twelfth session, ``benchmarks/results/probe-dd-rows.json``): the rule was met
+and the rows stay the default. iSAM2 online 10.5 -> 9.07 s (ratio 0.833; median epoch 7.1 -> 6.2
+ms, p99 32 -> 21 ms), fixed-lag 13.3 -> 9.28 s (0.674), batch 6.30 -> 6.78 s (median of the
+per-repetition ratios 0.901; the medians of the totals cross because one base repetition was slow);
+the answers within 6.5e-5 m (aircraft and target), the position sigmas within 2e-5 relative.
+
 ``python -m benchmarks.probe_dd_rows`` writes ``benchmarks/results/probe-dd-rows.json``.
 """
 
