@@ -76,26 +76,33 @@ def _one(receiver, out_path):
     np.savez(out_path, **out)
 
 
-def run(quick=False):
+def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False):
+    """The graph estimators' A/B (``_one`` on ``base_commit`` and this tree, alternated): a case per
+    estimator with its ratio against ``limits[name]``, the answers' largest differences against
+    1 mm (position, target) and ``sigma_rel_limit`` (position sigmas), iSAM2's median and p99
+    epoch; the decision (every limit held) and the results file ``name``."""
     t0 = time.perf_counter()
     cases, keep = [], True
-    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, base_commit)
     for rx, res in runs.items():
-        for name, limit in LIMITS.items():
-            case = timed_case(rx, name, res, limit)
+        for est, limit in limits.items():
+            case = timed_case(rx, est, res, limit)
             diff = case["max_difference"]
             if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
-                    or diff["position_sigma_rel_max"] >= 1e-3):
+                    or diff["position_sigma_rel_max"] >= sigma_rel_limit):
                 keep = False
-            if name == "isam2":
+            if est == "isam2":
                 ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
                 p99 = {lab: [float(np.percentile(d["isam2/epoch_compute_time_s"][1:], 99)) * 1e3 for d in res[lab]]
                        for lab in res}
                 case["epoch_median_ms"] = {lab: float(np.median(v)) for lab, v in ep.items()}
                 case["epoch_p99_ms"] = {lab: float(np.median(v)) for lab, v in p99.items()}
             cases.append(case)
-    return write_decision("probe-ambiguity-spans", __doc__, cases, t0, keep, BASE_COMMIT)
+    return write_decision(name, doc, cases, t0, keep, base_commit)
 
+
+def run(quick=False):
+    return decide("probe-ambiguity-spans", __doc__, LIMITS, BASE_COMMIT, quick=quick)
 
 if __name__ == "__main__":
     print(run().read_text())

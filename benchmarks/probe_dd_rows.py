@@ -41,40 +41,14 @@ the answers within 6.5e-5 m (aircraft and target), the position sigmas within 2e
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
-from benchmarks.probe_ambiguity_spans import _one
-from benchmarks.probe_coarse_preintegration import alternated, write_decision
-from benchmarks.probe_online_reads import timed_case
+from benchmarks.probe_ambiguity_spans import decide
 
 BASE_COMMIT = "32c6ca6"
-SEED, DURATION_S, REPEAT = 6000, 1200.0, 3
-RECEIVERS = ("cpgps",)
-LIMITS = {"isam2": 0.90, "fixed-lag": 0.90, "batch": 1.05}
+LIMITS = {"isam2": 0.90, "fixed-lag": 0.90, "batch": 1.05}  # the mission, seed and repetitions: probe_ambiguity_spans's
 
 
 def run(quick=False):
-    t0 = time.perf_counter()
-    cases, keep = [], True
-    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, BASE_COMMIT)
-    for rx, res in runs.items():
-        for name, limit in LIMITS.items():
-            case = timed_case(rx, name, res, limit)
-            diff = case["max_difference"]
-            if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
-                    or diff["position_sigma_rel_max"] >= 5e-3):
-                keep = False
-            if name == "isam2":
-                ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
-                p99 = {lab: [float(np.percentile(d["isam2/epoch_compute_time_s"][1:], 99)) * 1e3 for d in res[lab]]
-                       for lab in res}
-                case["epoch_median_ms"] = {lab: float(np.median(v)) for lab, v in ep.items()}
-                case["epoch_p99_ms"] = {lab: float(np.median(v)) for lab, v in p99.items()}
-            cases.append(case)
-    return write_decision("probe-dd-rows", __doc__, cases, t0, keep, BASE_COMMIT)
-
+    return decide("probe-dd-rows", __doc__, LIMITS, BASE_COMMIT, sigma_rel_limit=5e-3, quick=quick)
 
 if __name__ == "__main__":
     print(run().read_text())

@@ -5,20 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from fgsar.models import earth
-from fgsar.models.attitude import cross
+from fgsar.models.attitude import cross, skew
 from fgsar.models.noise import bias_instability_psd, maneuver_imu_psd
-
-
-def _skew(v):
-    """Batched cross-product matrices, (..., 3) -> (..., 3, 3)."""
-    out = np.zeros(v.shape + (3,))  # filled in place: a third of the time of nested np.stack (measured)
-    out[..., 0, 1] = -v[..., 2]
-    out[..., 0, 2] = v[..., 1]
-    out[..., 1, 0] = v[..., 2]
-    out[..., 1, 2] = -v[..., 0]
-    out[..., 2, 0] = -v[..., 1]
-    out[..., 2, 1] = v[..., 0]
-    return out
 
 
 def _expm(A, order=8):
@@ -64,14 +52,14 @@ class Dynamics:
         I3 = np.eye(3)
         F[:, L.p, L.v] = I3
         # Velocity error: f x psi, Coriolis/transport, vertical gravity gradient.
-        F[:, L.v, L.psi] = _skew(f_n)
-        F[:, L.v, L.v] = -_skew(2 * w_ie + w_en)
+        F[:, L.v, L.psi] = skew(f_n)
+        F[:, L.v, L.v] = -skew(2 * w_ie + w_en)
         # d(omega_en)/d(dv): M dv
         M = np.zeros((R, 3, 3))
         M[:, 0, 1] = 1.0 / re
         M[:, 1, 0] = -1.0 / rn
         M[:, 2, 1] = -np.tan(lat) / re
-        F[:, L.v, L.v] += _skew(v_n) @ M
+        F[:, L.v, L.v] += skew(v_n) @ M
         g = earth.normal_gravity(lat, h)
         F[:, L.v.start + 2, L.p.start + 2] = 2.0 * g / earth.A_M
         F[:, L.v.start + 2, L.fd.start] = 1.0
@@ -79,7 +67,7 @@ class Dynamics:
         dwie = np.stack([-earth.OMEGA_IE_RPS * np.sin(lat), np.zeros(R), -earth.OMEGA_IE_RPS * np.cos(lat)], -1) / rn[:, None]
         F[:, L.v, L.p.start] += 2.0 * cross(v_n, dwie)  # -(2 d omega_ie) x v
         # Attitude error: -omega_in x psi + d(omega_in) - C_nb d(omega_ib)
-        F[:, L.psi, L.psi] = -_skew(w_in)
+        F[:, L.psi, L.psi] = -skew(w_in)
         F[:, L.psi, L.v] = M
         F[:, L.psi, L.p.start] += dwie
         # Baro and vertical aiding: Gauss-Markov.

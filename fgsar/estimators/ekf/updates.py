@@ -7,9 +7,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fgsar.estimators.ekf.dynamics import _skew
 from fgsar.models import earth, strapdown
-from fgsar.models.attitude import cross
+from fgsar.models.attitude import cross, skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
@@ -134,7 +133,7 @@ class Updates:
         """Rows for the nav errors of a measurement with dh/dr_ant = d_r_e (R, k, 3)."""
         d_n = np.einsum("rij,rkj->rki", c_ne, d_r_e)
         Hp = -d_n
-        Hpsi = -np.einsum("rki,rij->rkj", d_n, _skew(l_n))
+        Hpsi = -np.einsum("rki,rij->rkj", d_n, skew(l_n))
         return Hp, Hpsi
 
     # ---------------------------------------------------------------- SAR

@@ -10,6 +10,7 @@ from factors import linear
 from factors import sar as fsar
 from fgsar.estimators.graph.options import AMBIGUITY_LINK_SIGMA_CYCLES, ZERO_SIGMA
 from fgsar.models import noise
+from fgsar.models.attitude import skew
 from fgsar.models.measurements import elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
@@ -319,7 +320,7 @@ class GnssRows:
         rho_b = np.linalg.norm(sv_b - g.base_position_e_m, axis=-1)
         sd_range = rho_r - rho_b
         dd_range = sd_range[1:] - sd_range[0]
-        dr_pose = np.hstack([-C @ _skew(lever), C])  # d r_ant / d [omega_b, t_b]
+        dr_pose = np.hstack([-C @ skew(lever), C])  # d r_ant / d [omega_b, t_b]
         A_pose = (e[1:] - e[0]) @ dr_pose  # (n - 1, 6)
         m_trop = nz.station_tropo_partial[0, chans]
         dm = m_trop[1:] - m_trop[0]
@@ -387,9 +388,3 @@ class GnssRows:
 
     def _station_trop_sigma(self):
         return noise.station_tropo_sigma_m(self.s, self.m.gnss.base_position_e_m)
-
-
-def _skew(v):
-    """The cross-product matrix of ``v`` (3,)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-

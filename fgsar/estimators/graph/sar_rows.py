@@ -10,15 +10,10 @@ from factors import keys as K
 from factors import linear, sar
 from fgsar.estimators.graph.nav import Nav
 from fgsar.models import earth
+from fgsar.models.attitude import skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
-
-def _skew3(v):
-    """Cross-product matrices of (n, 3) vectors, (n, 3, 3)."""
-    z = np.zeros(v.shape[0])
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
-                     np.stack([-v[:, 1], v[:, 0], z], -1)], -2)
 
 class SarRows:
     """The builder's SAR part (a mixin of :class:`GraphBuilder`)."""
@@ -79,7 +74,7 @@ class SarRows:
         dv_pose = np.concatenate([J_vw, np.zeros((n, 3, 3))], axis=2)
         # Velocity: d r / d v0 = tau (I - [w x] tau), d v / d v0 = I - 2 [w x] tau (the Coriolis term).
         eye = np.eye(3)
-        w_x = _skew3(earth.OMEGA_IE_E[None])[0]
+        w_x = skew(earth.OMEGA_IE_E[None])[0]
         dr_vel = tau[:, None, None] * eye - tau[:, None, None] ** 2 * w_x
         dv_vel = eye - 2.0 * tau[:, None, None] * w_x
         A_pose = np.empty((n, 2, 6))
@@ -146,8 +141,8 @@ class SarRows:
         cor = 2.0 * np.cross(earth.OMEGA_IE_E, v0)
         sf_v = dv_sf + cor * tau[:, None]
         sf_r = dr_sf + 0.5 * cor * tau[:, None] ** 2
-        J_rw = -np.einsum("ij,njk->nik", C0, _skew3(l_b + sf_r @ C0))
-        J_vw = -np.einsum("ij,njk->nik", C0, _skew3(wl_b + sf_v @ C0))
+        J_rw = -np.einsum("ij,njk->nik", C0, skew(l_b + sf_r @ C0))
+        J_vw = -np.einsum("ij,njk->nik", C0, skew(wl_b + sf_v @ C0))
         return r_a, v_a, J_rw, J_vw, tau
 
     def sar_factors_at(self, values):
