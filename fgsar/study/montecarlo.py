@@ -338,13 +338,26 @@ def _worker_init():
         os._exit(1)
 
 
+#: Seconds a stopped study's workers have to end on SIGTERM before they are killed (a CHOICE: a
+#: worker ends at once unless SIGTERM finds it before ``_worker_init`` reset the handler it
+#: inherited, when it ends only at its next Python instruction).
+STOP_GRACE_S = 2.0
+
+
 def _stop_pool(pool, futures):
     """Stop a pool now: cancel the queued runs, end the running ones (their temporary files are
-    dropped at the next start; no run file is half written)."""
+    dropped at the next start; no run file is half written); a worker still alive after
+    ``STOP_GRACE_S`` is killed."""
     for fut in futures:
         fut.cancel()
-    for proc in list(getattr(pool, "_processes", {}).values()):
+    procs = list(getattr(pool, "_processes", {}).values())
+    for proc in procs:
         proc.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
     pool.shutdown(wait=False, cancel_futures=True)
 
 
