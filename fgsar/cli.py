@@ -260,12 +260,29 @@ def _cmd_estimate(args) -> int:
     return 0
 
 
+#: Estimator names that changed, with what a user of the old name should use now.
+_RENAMED = {"ekf-full": "the full-order EKF is 'ekf', the default, since 2026-12-17 "
+                        "(the EKF without IMU-bias states is 'ekf-white-bias')"}
+
+
 def _names(text, allowed, what):
     items = tuple(x.strip() for x in text.split(",") if x.strip())
     bad = [x for x in items if x not in allowed]
+    renamed = [f"{x}: {_RENAMED[x]}" for x in bad if x in _RENAMED]
+    if renamed:
+        raise argparse.ArgumentTypeError("; ".join(renamed))
     if bad or not items:
         raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(bad) or '(none)'}; expected some of {','.join(allowed)}")
     return items
+
+
+def _one_name(allowed, what):
+    """An argparse type for one name of ``allowed`` (a renamed one is refused saying what it is now)."""
+    def check(text):
+        if "," in text:
+            raise argparse.ArgumentTypeError(f"one {what}, not a list")
+        return _names(text, allowed, what)[0]
+    return check
 
 
 def _run_study(study, workers, dask):
@@ -421,9 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")
     p.add_argument("mission", help="Mission HDF5 file (simulated or recorded)")
-    p.add_argument("--estimator", default="ekf", choices=estimators.ESTIMATORS,
-                   help="estimator (default ekf, the full-order EKF; ekf-paper: the paper's reduced-order filter; "
-                        "ekf-white-bias: the EKF without IMU-bias states, the default until 2026-12-17)")
+    p.add_argument("--estimator", default="ekf", type=_one_name(estimators.ESTIMATORS, "estimator"), metavar="NAME",
+                   help=f"one of {','.join(estimators.ESTIMATORS)} (default ekf, the full-order EKF; ekf-paper: the "
+                        "paper's reduced-order filter; ekf-white-bias: the EKF without IMU-bias states, the default "
+                        "until 2026-12-17)")
     p.add_argument("--no-height-constraint", dest="height_constraint", action="store_false",
                    help="ignore the Mission's terrain height at the targets (/targets/terrain_height_m), used by default")
     p.add_argument("--lag", type=_positive_float, default=60.0, metavar="S", help="fixed-lag window (default 60 s)")

@@ -97,6 +97,19 @@ def test_missing_file_and_bad_flag(tmp_path, capsys):
     assert code == 2
 
 
+def test_a_renamed_estimator_is_refused_saying_what_it_is_now(tmp_path, capsys):
+    """``ekf-full`` (the full-order EKF's name until 2026-12-17) is refused by ``estimate`` and
+    ``study`` with one line naming today's ``ekf``; an unknown name lists the estimators."""
+    for argv in (["estimate", str(tmp_path / "m.h5"), "--estimator", "ekf-full", "--out", str(tmp_path / "e.h5")],
+                 ["study", str(SCENARIOS / "u2_racetrack.toml"), "--estimators", "ekf-full,batch", "--out",
+                  str(tmp_path / "s")]):
+        code, _, err = _run(argv, capsys)
+        assert code == 2 and "ekf-full: the full-order EKF is 'ekf'" in err and len(err.strip().splitlines()) == 1
+    code, _, err = _run(["estimate", str(tmp_path / "m.h5"), "--estimator", "ekff", "--out", str(tmp_path / "e.h5")], capsys)
+    assert code == 2 and "unknown estimator ekff; expected some of ekf,ekf-white-bias,ekf-paper" in err
+    assert not (tmp_path / "s").exists() and not (tmp_path / "e.h5").exists()
+
+
 def test_console_script_exit_status(tmp_path):
     # The installed entry point, as a user runs it: non-zero exit, no traceback.
     proc = subprocess.run(
