@@ -77,10 +77,7 @@ def _relinearizing_gauss_newton(mg, options, ordering):
             converged = new_err >= err or err - new_err <= 1e-8 * err
             if new_err < err:
                 values, err = new, new_err
-            dp, dv = b.guess_offset(values)
-            imu = (dp > options.relin_position_m or dv > options.relin_velocity_mps
-                   or b.sar_offset(values) > options.relin_sar_target_m)
-            dd = b.dd_made and b.dd_offset(values) > options.relin_dd_position_m
+            imu, dd = b.rebuild_due(values)
             if rebuilds < options.max_outer and (imu or dd):
                 if imu:
                     for k, f in b.imu_factors_at(values):

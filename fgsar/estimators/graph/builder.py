@@ -398,6 +398,16 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return max((float(np.linalg.norm(values.atPoint3(K.T(t)) - p)) for t, p in self.sar_lin_targets.items()),
                    default=0.0)
 
+    def rebuild_due(self, values):
+        """Whether the factors linearized at a guess should be built again at ``values``:
+        ``(imu, dd)``, the IMU and SAR factors (the solution moved more than ``relin_position_m``,
+        ``relin_velocity_mps`` or ``relin_sar_target_m`` from their guesses) and the cpgps
+        double-difference rows (an antenna moved more than ``relin_dd_position_m``)."""
+        opt = self.opt
+        dp, dv = self.guess_offset(values)
+        imu = dp > opt.relin_position_m or dv > opt.relin_velocity_mps or self.sar_offset(values) > opt.relin_sar_target_m
+        return imu, bool(self.dd_made) and self.dd_offset(values) > opt.relin_dd_position_m
+
     def guess_offset(self, values):
         """Largest position (m) and velocity (m/s) difference between ``values`` and the guesses
         the IMU factors were compensated with."""

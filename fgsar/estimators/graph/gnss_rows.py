@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from factors import gnss as fgnss
@@ -332,8 +334,7 @@ class GnssRows:
         d_amb = amb[1:] - amb[0]
         d_iono = iono[1:] - iono[0]
         sel = np.hstack([-np.ones((n, 1)), np.eye(n)])  # (n, n + 1): channel minus reference
-        # Whitening of the shared reference: L L^T = I + 1 1^T.
-        L_inv = np.linalg.inv(np.linalg.cholesky(np.eye(n) + np.ones((n, n))))
+        L_inv = _shared_reference_whitening(n)
         sd_phase = g.rover.carrier_phase_m[k, chans] - g.base.carrier_phase_m[k, chans]
         kinds = [(sd_phase[1:] - sd_phase[0], dd_range + lam * d_amb - d_iono + dm * w0, lam, -1.0, nz.phase_sd_sigma_m)]
         if self.opt.dd_code:
@@ -388,3 +389,12 @@ class GnssRows:
 
     def _station_trop_sigma(self):
         return noise.station_tropo_sigma_m(self.s, self.m.gnss.base_position_e_m)
+
+
+@functools.lru_cache(maxsize=16)
+def _shared_reference_whitening(n):
+    """``L^-1`` with ``L L^T = I + 1 1^T`` (n double differences sharing their reference), read-only."""
+    out = np.linalg.inv(np.linalg.cholesky(np.eye(n) + np.ones((n, n))))
+    out.flags.writeable = False
+    return out
+

@@ -271,10 +271,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     tree, iterations = None, 0
     whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
-        dp, dv = b.guess_offset(values)
-        dd = bool(b.dd_made) and b.dd_offset(values) > options.relin_dd_position_m
-        if (dp <= options.relin_position_m and dv <= options.relin_velocity_mps
-                and b.sar_offset(values) <= options.relin_sar_target_m and not dd):
+        if not any(b.rebuild_due(values)):
             break
         for i, f in b.sar_factors_at(values):
             graph.replace(slot[int(tr.sar_index[i])], f)
