@@ -76,20 +76,22 @@ def _one(receiver, out_path):
     np.savez(out_path, **out)
 
 
-def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False):
-    """The graph estimators' A/B (``_one`` on ``base_commit`` and this tree, alternated): a case per
-    estimator with its ratio against ``limits[name]``, the answers' largest differences against
-    1 mm (position, target) and ``sigma_rel_limit`` (position sigmas), iSAM2's median and p99
-    epoch; the decision (every limit held) and the results file ``name``."""
+def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False, receivers=RECEIVERS,
+           position_limit_m=1e-3):
+    """The graph estimators' A/B (``_one`` on ``base_commit`` and this tree, alternated, on each of
+    ``receivers``): a case per receiver and estimator with its ratio against ``limits[name]``,
+    the answers' largest differences against ``position_limit_m`` (position, target) and
+    ``sigma_rel_limit`` (position sigmas), iSAM2's median and p99 epoch; the decision (every
+    limit held) and the results file ``name``."""
     t0 = time.perf_counter()
     cases, keep = [], True
-    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, RECEIVERS, 1 if quick else REPEAT, base_commit)
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, receivers, 1 if quick else REPEAT, base_commit)
     for rx, res in runs.items():
         for est, limit in limits.items():
             case = timed_case(rx, est, res, limit)
             diff = case["max_difference"]
-            if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= 1e-3 or diff["target_max_m"] >= 1e-3
-                    or diff["position_sigma_rel_max"] >= sigma_rel_limit):
+            if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= position_limit_m
+                    or diff["target_max_m"] >= position_limit_m or diff["position_sigma_rel_max"] >= sigma_rel_limit):
                 keep = False
             if est == "isam2":
                 ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
