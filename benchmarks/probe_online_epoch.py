@@ -36,6 +36,14 @@ Protocol:
   for a relinearization threshold crossed one update apart); otherwise
   both are reverted. Reported either way.
 
+Outcome (2026-12-17, thirteenth session, 4.9 min; ``benchmarks/results/probe-online-epoch.json``):
+the rule failed on two counts and both changes were reverted. iSAM2 online: sgps 1.004 (the
+repetitions 0.91, 1.00, 1.03; median epoch 3.71 -> 3.66 ms), cpgps 0.891 (4.83 -> 4.29 ms);
+fixed-lag 0.973 and 0.961; batch 0.964 and 1.013. The online answers agreed to 1.5e-8 m
+(targets 2.7e-7 m), but the sgps batch's moved by 8.2e-6 m (target 1.2e-5 m, over the 1e-5 m
+limit): round-off in the compensation changed where its Gauss-Newton iteration stopped. Not
+retried this session.
+
 ``python -m benchmarks.probe_online_epoch`` writes ``benchmarks/results/probe-online-epoch.json``.
 """
 

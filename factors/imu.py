@@ -39,8 +39,6 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from fgsar.models.attitude import cross
-
 
 def plain_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, integration_sigma_m=1e-6,
                  gyro_extra_psd=None, accel_extra_psd=None):
@@ -69,20 +67,13 @@ def earth_frame_increments(dtheta_b, dv_b, dt_s, C_eb, v_e, omega_ie_e):
     C_eb : (n, 3, 3), v_e : (n, 3)  attitude and velocity (INS solution) during each sample
     omega_ie_e : (3,)  Earth rate in ECEF
     """
+    dt = np.asarray(dt_s, dtype=float)[:, None]
     c_be = np.swapaxes(np.asarray(C_eb, dtype=float), -1, -2)
     w_ie_b = np.einsum("nij,j->ni", c_be, omega_ie_e)
     cor_b = np.einsum("nij,nj->ni", c_be, 2.0 * np.cross(omega_ie_e, v_e))
-    return earth_frame_increments_b(dtheta_b, dv_b, dt_s, w_ie_b, cor_b)
-
-
-def earth_frame_increments_b(dtheta_b, dv_b, dt_s, w_ie_b, cor_b):
-    """:func:`earth_frame_increments` from the Earth rate ``w_ie_b`` (rad/s) and the Coriolis
-    acceleration ``cor_b`` (``2 omega_ie x v_e``, m/s^2) already resolved in body axes, (n, 3)."""
-    dt = np.asarray(dt_s, dtype=float)[:, None]
     dth = np.asarray(dtheta_b, dtype=float) - w_ie_b * dt
     dv = np.asarray(dv_b, dtype=float) - cor_b * dt
-    return dth, dv + 0.5 * cross(dth, dv)
-
+    return dth, dv + 0.5 * np.cross(dth, dv)
 
 
 @dataclass

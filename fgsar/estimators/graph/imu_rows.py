@@ -12,10 +12,6 @@ from fgsar.models import earth
 from fgsar.models.attitude import cross
 from fgsar.models.noise import maneuver_imu_psd
 
-#: Intervals whose guess-independent sample part (``ImuRows._sample_part``) is computed at once
-#: when the online estimators ask for one (a CHOICE: 50 s of 100 Hz samples, under 1 MB at a time).
-SAMPLE_PART_INTERVALS = 50
-
 
 class ImuRows:
     """The builder's IMU part (a mixin of :class:`GraphBuilder`).
@@ -29,7 +25,6 @@ class ImuRows:
     """
 
     _raw_all = None  # RawBlocks of every interval of a complete Mission (``_raw``)
-    _part_block = None  # (first, end, part, heads): ``_sample_part``'s block of intervals
 
     def _raw(self, ks):
         """``(raw, first, count)``: RawBlocks holding intervals ``ks`` and each one's first block
@@ -89,35 +84,17 @@ class ImuRows:
         cuts = np.cumsum(n_out)[:-1]
         return list(zip(g_e, acc_psd, gyr_psd, zip(np.split(acc, cuts), np.split(gyro, cuts), np.split(dt, cuts))))
 
-    def _sample_part(self, ks):
-        """The guess-independent part of :meth:`_compensate` for the intervals ending at keyframes
-        ``ks``: ``(counts, dt, dtheta_b, dv_b, rel, s_b, tau)`` over their samples, with ``rel``
-        (N, 3, 3) the body attitude at each sample's start in the interval's start frame, ``s_b``
-        the specific-force velocity to the sample's middle in that frame (m/s) and ``tau`` the
-        time from the interval's start to it (s).
+    def _compensate(self, ks, C_prev, r_prev, v_prev):
+        """Earth-frame increments of the intervals ending at keyframes ``ks``, sample by sample
+        (vectorized): the IMU factors' with ``imu_block_samples`` 1, and the SAR rows' placement
+        of their samples.
 
-        For a complete Mission a single interval (the online estimators, one an epoch) comes from
-        a block of ``SAMPLE_PART_INTERVALS`` intervals computed at once and kept until the next
-        block is asked for (the same arithmetic as the interval alone, vectorized)."""
+        ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
+        """
         ks = np.asarray(ks)
-        if ks.size == 1 and self.n_final > 0:
-            k = int(ks[0])
-            blk = self._part_block
-            if blk is None or not blk[0] <= k < blk[1]:
-                lo = k
-                hi = min(lo + SAMPLE_PART_INTERVALS, self.n)
-                part = self._sample_part_of(np.arange(lo, hi))
-                heads = np.concatenate([[0], np.cumsum(part[0])])
-                blk = self._part_block = (lo, hi, part, heads)
-            lo, _, part, heads = blk
-            i = k - lo
-            sl = slice(int(heads[i]), int(heads[i + 1]))
-            counts, rest = part[0], part[1:]
-            return (counts[i : i + 1],) + tuple(x[sl] for x in rest)
-        return self._sample_part_of(ks)
-
-    def _sample_part_of(self, ks):
         sidx, counts, dt = self._samples(ks)
+        owner = np.repeat(np.arange(ks.size), counts)
         first = np.repeat(np.cumsum(counts) - counts, counts)
         imu = self.m.imu
         dth = imu.dtheta_b_rad[sidx]
@@ -129,47 +106,20 @@ class ImuRows:
             return c - x - start
 
         rel = Rotation.from_rotvec(excl_cumsum(dth)).as_matrix()
-        dv_s = np.einsum("nij,nj->ni", rel, dv)  # the increments in the interval's start frame
-        s_b = excl_cumsum(dv_s) + 0.5 * dv_s
-        tau = excl_cumsum(dt[:, None])[:, 0] + 0.5 * dt
-        return counts, dt, dth, dv, rel, s_b, tau
-
-    def _compensate(self, ks, C_prev, r_prev, v_prev):
-        """Earth-frame increments of the intervals ending at keyframes ``ks``, sample by sample
-        (vectorized): the IMU factors' with ``imu_block_samples`` 1, and the SAR rows' placement
-        of their samples.
-
-        ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
-        """
-        ks = np.asarray(ks)
-        counts, dt, dth, dv, rel, s_b, tau = self._sample_part(ks)
-        C_prev, r_prev, v_prev = np.asarray(C_prev), np.asarray(r_prev), np.asarray(v_prev)
+        c_eb = np.asarray(C_prev)[owner] @ rel
         span = self.t[ks] - self.t[ks - 1]
-        g_e = earth.gravity_ecef(r_prev + 0.5 * span[:, None] * v_prev)
-        # Velocity along the interval from the increments themselves (causal), for the Coriolis
-        # term; the Earth rate and the Coriolis acceleration are resolved in the interval's start
-        # body frame first and turned to each sample's with ``rel`` (fimu.earth_frame_increments).
-        if ks.size == 1:
-            C0 = C_prev[0]
-            v_e = v_prev[0] + s_b @ C0.T + g_e[0] * tau[:, None]
-            w0 = C0.T @ earth.OMEGA_IE_E
-            cor0 = (2.0 * cross(earth.OMEGA_IE_E, v_e)) @ C0
-        else:
-            owner = np.repeat(np.arange(ks.size), counts)
-            C0 = C_prev[owner]
-            v_e = v_prev[owner] + np.einsum("nij,nj->ni", C0, s_b) + g_e[owner] * tau[:, None]
-            w0 = np.einsum("nji,j->ni", C0, earth.OMEGA_IE_E)
-            cor0 = np.einsum("nji,nj->ni", C0, 2.0 * cross(earth.OMEGA_IE_E, v_e))
-        w_ie_b = np.einsum("nji,nj->ni", rel, np.broadcast_to(w0, rel.shape[:2]))
-        cor_b = np.einsum("nji,nj->ni", rel, cor0)
-        dth_e, dv_c = fimu.earth_frame_increments_b(dth, dv, dt, w_ie_b, cor_b)
+        g_e = earth.gravity_ecef(np.asarray(r_prev) + 0.5 * span[:, None] * np.asarray(v_prev))
+        # Velocity along the interval from the increments themselves (causal), for the Coriolis term.
+        tau = excl_cumsum(dt[:, None])[:, 0] + 0.5 * dt
+        dv_e = np.einsum("nij,nj->ni", c_eb, dv)
+        v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
+        dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
         # The manoeuvre noise of each interval, from its mean specific force and rate and the
         # local down direction in body axes at its start.
         heads = np.cumsum(counts) - counts
         span_s = np.add.reduceat(dt, heads)[:, None]
-        lla = earth.ecef_to_geodetic(r_prev)
-        down_b = np.einsum("nji,nj->ni", C_prev, earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
+        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
+        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
         acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
                                     down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
