@@ -25,6 +25,18 @@ the issue asks of it.
   the ratio of the RMS true error to the RMS sigma in the last bin exceeds the first bin's
   (200-300 s) by more than 20 %; otherwise not. Reported for every receiver and both EKFs.
 
+Outcome (2026-12-17, thirteenth session, 8 min; ``benchmarks/results/probe-paper-error-growth.json``):
+by the rule, reproduced for ``ekf-paper`` on sgps only, and only just: its 3-D RMS error grows by
+3.7 +- 1.7 ft per 1,000 s (2.2 standard errors) while its sigma falls by 3.6, and the error over
+sigma goes from 0.90 (200-300 s) to 1.08 in the last bin (+20.2 %, the rule's 20 %). The growth
+is vertical: the RMS down error rises from 13-16 ft to 19-20 ft after 800 s against a flat 13 ft
+sigma, and the position NEES from 2.4-2.8 to 3.7-3.9. The paper's own statistic, the Monte Carlo
+mean error, shows no drift beyond 2 standard errors on any axis, so the paper's "slope" is matched
+in the RMS error, not in the mean. The full-order ``ekf`` does not show it (sgps error over sigma
+1.06 -> 0.97, NEES 2.7-3.2 throughout). Not reproduced elsewhere by the rule, though
+``ekf-paper`` on cpgps also turns over-confident (NEES 2.9 -> 4.1 from 300 s, its vertical sigma
+falling faster than its error) with a falling error (slope -0.8 +- 0.4).
+
 ``python -m benchmarks.probe_paper_error_growth`` writes
 ``benchmarks/results/probe-paper-error-growth.json``.
 """
