@@ -87,6 +87,14 @@ class GraphOptions:
     relin_position_m: float = 0.25
     relin_velocity_mps: float = 0.02
     max_outer: int = 4
+    #: The batch smoother's Gauss-Newton iteration has converged after a step that turns no
+    #: attitude by more than this and moves no pose by more than ``converge_translation_m``
+    #: (``batch._small_step``; a CHOICE: the models are nonlinear in the attitude only, and the
+    #: step after one of 1e-5 rad is of order 1e-10 rad; the translation bound is the outer
+    #: relinearization's ``relin_position_m``), as well as after one that lowers the error by
+    #: less than 1e-8 relative.
+    converge_rotation_rad: float = 1e-5
+    converge_translation_m: float = 0.25
     #: cpgps double-difference rows (``dd_rows``) are built again at the solution when an antenna
     #: moved farther than this from where they were linearized (a CHOICE: at 2 cm and a milliradian
     #: the tangent's rotation-translation coupling is below 1e-5 m of double difference).
