@@ -25,6 +25,12 @@ covariances, as the third's did. Measured on the tuning seed: 2 eliminations ins
   every position and target difference is below 1e-4 m and the position sigmas within 1e-4
   relative; otherwise it is switched off (``converge_rotation_rad`` 0). Reported either way.
 
+Outcome (2026-12-17, thirteenth session, 7.0 min; ``benchmarks/results/probe-batch-step.json``): the
+rule was met and the criterion stays on. Batch sgps 3.47 -> 3.13 s (ratio 0.897), dgps 4.13 ->
+3.62 s (0.882), cpgps 4.86 -> 4.56 s (0.914); answers within 8.2e-6 m (targets 1.2e-5 m; cpgps
+identical, its base's third step had not lowered the error either), position sigmas within
+8e-7 relative.
+
 ``python -m benchmarks.probe_batch_step`` writes ``benchmarks/results/probe-batch-step.json``.
 """
 
