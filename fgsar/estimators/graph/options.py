@@ -92,7 +92,7 @@ class GraphOptions:
     #: (``batch._small_step``; a CHOICE: the models are nonlinear in the attitude only, and the
     #: step after one of 1e-5 rad is of order 1e-10 rad; the translation bound is the outer
     #: relinearization's ``relin_position_m``), as well as after one that lowers the error by
-    #: less than 1e-8 relative.
+    #: less than 1e-8 relative (0: only the latter). Pre-registered: ``benchmarks/probe_batch_step.py``.
     converge_rotation_rad: float = 1e-5
     converge_translation_m: float = 0.25
     #: cpgps double-difference rows (``dd_rows``) are built again at the solution when an antenna
