@@ -257,6 +257,22 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
 
 
+def test_batch_stops_after_a_small_step_with_the_same_answer(scenario):
+    """The batch smoother's small-step convergence (``converge_rotation_rad``, on by default) saves
+    the elimination that only confirmed convergence: on a 300 s sgps mission (seed 31) it takes
+    fewer linearizations than with the criterion off, and its answer and sigmas are the same to
+    1e-4 m and 1e-4 relative (pre-registered at 1,200 s: ``benchmarks/probe_batch_step.py``)."""
+    m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
+    e = ekf.run(m)
+    on = graph.batch(m, init=e)
+    off = graph.batch(m, graph.GraphOptions(converge_rotation_rad=0.0), init=e)
+    assert on.solver_iterations < off.solver_iterations
+    assert np.max(np.abs(on.position_e_m - off.position_e_m)) < 1e-4
+    assert np.max(np.abs(on.target_position_e_m - off.target_position_e_m)) < 1e-4
+    rel = np.sqrt(np.trace(on.position_cov_n_m2, axis1=1, axis2=2) / np.trace(off.position_cov_n_m2, axis1=1, axis2=2))
+    assert np.max(np.abs(rel - 1.0)) < 1e-4
+
+
 def test_double_difference_rows_hold_the_built_in_factors_information_and_answer(scenario):
     """cpgps with the atmosphere variables: an epoch's double differences as one linear factor
     (``dd_rows``, the default) on the pose, ambiguities, ionosphere and troposphere put on the
