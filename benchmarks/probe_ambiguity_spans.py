@@ -81,8 +81,8 @@ def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False, re
     """The graph estimators' A/B (``_one`` on ``base_commit`` and this tree, alternated, on each of
     ``receivers``): a case per receiver and estimator with its ratio against ``limits[name]``,
     the answers' largest differences against ``position_limit_m`` (position, target) and
-    ``sigma_rel_limit`` (position sigmas), iSAM2's median and p99 epoch; the decision (every
-    limit held) and the results file ``name``."""
+    ``sigma_rel_limit`` (position sigmas), the online estimators' median and p99 epoch; the
+    decision (every limit held) and the results file ``name``."""
     t0 = time.perf_counter()
     cases, keep = [], True
     runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, receivers, 1 if quick else REPEAT, base_commit)
@@ -93,10 +93,10 @@ def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False, re
             if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= position_limit_m
                     or diff["target_max_m"] >= position_limit_m or diff["position_sigma_rel_max"] >= sigma_rel_limit):
                 keep = False
-            if est == "isam2":
-                ep = {lab: [float(np.median(d["isam2/epoch_compute_time_s"][1:])) * 1e3 for d in res[lab]] for lab in res}
-                p99 = {lab: [float(np.percentile(d["isam2/epoch_compute_time_s"][1:], 99)) * 1e3 for d in res[lab]]
-                       for lab in res}
+            if est in ("isam2", "fixed-lag"):  # the online estimators' epochs
+                key = f"{est}/epoch_compute_time_s"
+                ep = {lab: [float(np.median(d[key][1:])) * 1e3 for d in res[lab]] for lab in res}
+                p99 = {lab: [float(np.percentile(d[key][1:], 99)) * 1e3 for d in res[lab]] for lab in res}
                 case["epoch_median_ms"] = {lab: float(np.median(v)) for lab, v in ep.items()}
                 case["epoch_p99_ms"] = {lab: float(np.median(v)) for lab, v in p99.items()}
             cases.append(case)
