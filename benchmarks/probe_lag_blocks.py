@@ -23,6 +23,12 @@ on the window beyond relinearization, since marginalization keeps the informatio
   marginalization is the smoother's longest update; its p99 was 25 ms (sgps) and 37 ms (cpgps)
   at 10 s in ``graph.json``). Reported either way.
 
+Outcome (2026-12-17, thirteenth session, 4.7 min; ``benchmarks/results/probe-lag-blocks.json``): the
+rule failed on cpgps and 10 s stays the default. Fixed-lag sgps 6.07 -> 5.18 s (ratio 0.847;
+median epoch 3.14 -> 2.88 ms, p99 25 -> 31 ms), cpgps 7.51 -> 7.18 s (0.956 against the rule's
+0.95; median epoch 4.18 -> 4.44 ms, p99 38 -> 37 ms); the answers within 4.1e-7 m, the sigmas
+within 2e-10 relative. ``lag_marginalize_every_s`` 30 remains an option.
+
 ``python -m benchmarks.probe_lag_blocks`` writes ``benchmarks/results/probe-lag-blocks.json``.
 """
 
