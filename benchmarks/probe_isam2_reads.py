@@ -20,6 +20,13 @@ their other part. This probe measures it alone.
   and target difference is below 1e-6 m and the position sigmas within 1e-6 relative; otherwise
   they are reverted. Reported either way.
 
+Outcome (2026-12-17, thirteenth session, 4.5 min; ``benchmarks/results/probe-isam2-reads.json``): the
+rule failed on sgps and the reads were reverted. iSAM2 online sgps 4.70 -> 4.63 s (median of the
+per-repetition ratios 1.033; median epoch 3.02 -> 2.99 ms), cpgps 6.70 -> 6.30 s (0.941; 4.55 ->
+4.38 ms, p99 16.5 -> 14.8 ms); the answers identical (positions and targets to the bit, sigmas to
+1e-15). Measured three times now, the one-marginal reads save 6-8 % on cpgps and nothing
+measurable on sgps, where the marginals sit in a smaller root clique.
+
 ``python -m benchmarks.probe_isam2_reads`` writes ``benchmarks/results/probe-isam2-reads.json``.
 """
 

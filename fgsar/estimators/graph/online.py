@@ -115,22 +115,20 @@ class _Tracker:
         if self.fixed_lag:
             pose = solver.calculateEstimatePose3(K.X(k))
             nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
-            cov, cov_v = solver.marginalCovariance(K.X(k)), solver.marginalCovariance(K.V(k))
         else:  # the linearization point (0.01 ms to read at 1,200 epochs, measured) plus the delta
             theta = solver.getLinearizationPoint()  # (a fix's update may relinearize the new variables)
-            d_x, cov = self._delta_cov(K.X(k))
-            d_v, cov_v = self._delta_cov(K.V(k))
-            pose = theta.atPose3(K.X(k)).retract(d_x)
-            nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + d_v)
+            pose = theta.atPose3(K.X(k)).retract(self._delta(K.X(k)))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + self._delta(K.V(k)))
         self.nav = nav
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
+        cov = solver.marginalCovariance(K.X(k))
         self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
         out = {
             "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
             "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
-            "velocity_cov_n_m2ps2": c_en.T @ cov_v @ c_en,
+            "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
         }
         # The target moves with every epoch's data (through its correlation with the aircraft
         # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
@@ -141,13 +139,9 @@ class _Tracker:
             if self.fixed_lag:
                 best = solver.getISAM2().calculateBestEstimate()
                 pos = [best.atPoint3(K.T(t)) for t in self.tids]
-                covs = [solver.marginalCovariance(K.T(t)) for t in self.tids]
             else:
-                theta = solver.getLinearizationPoint()
-                reads = [self._delta_cov(K.T(t)) for t in self.tids]
-                pos = [theta.atPoint3(K.T(t)) + d for t, (d, _) in zip(self.tids, reads)]
-                covs = [c for _, c in reads]
-            self.last_target = (np.array(pos), np.array(covs))
+                pos = [self.solver.getLinearizationPoint().atPoint3(K.T(t)) + self._delta(K.T(t)) for t in self.tids]
+            self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
         out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
@@ -228,12 +222,6 @@ class _Tracker:
     def _delta(self, key):
         """The current delta of one variable from the tree (the mean of its marginal)."""
         return self.solver.marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
-
-    def _delta_cov(self, key):
-        """The current delta and the covariance of one variable from one marginal (GTSAM's
-        ``marginalCovariance`` is the inverse of the same marginal's information)."""
-        mf = self.solver.marginalFactor(key, gtsam.EliminateQR)
-        return mf.solve(gtsam.VectorValues()).at(key), np.linalg.inv(mf.information())
 
     def _bias(self, key):
         return self.solver.getLinearizationPoint().atConstantBias(key).retract(self._delta(key))
