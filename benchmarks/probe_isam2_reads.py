@@ -25,7 +25,7 @@ rule failed on sgps and the reads were reverted. iSAM2 online sgps 4.70 -> 4.63 
 per-repetition ratios 1.033; median epoch 3.02 -> 2.99 ms), cpgps 6.70 -> 6.30 s (0.941; 4.55 ->
 4.38 ms, p99 16.5 -> 14.8 ms); the answers identical (positions and targets to the bit, sigmas to
 1e-15). Measured three times now, the one-marginal reads save 6-8 % on cpgps and nothing
-measurable on sgps, where the marginals sit in a smaller root clique.
+measurable on sgps (not explained).
 
 ``python -m benchmarks.probe_isam2_reads`` writes ``benchmarks/results/probe-isam2-reads.json``.
 """
