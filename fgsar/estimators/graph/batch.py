@@ -55,14 +55,14 @@ def _relinearizing_gauss_newton(mg, options, ordering):
     ``relin_velocity_mps`` from the guesses the IMU factors were compensated with (or a target
     farther than ``relin_sar_target_m`` from its SAR factors' point), those factors are rebuilt
     at the new solution (at most ``max_outer`` times) and the iteration goes on with them, instead
-    of first converging on the old factors (measured, sgps 600 s: 5 eliminations -> 3).
+    of first converging on the old factors (measured, sgps 600 s: 5 eliminations -> 3; with the
+    small-step test below, 2 on the U-2 missions of 1,200 s).
     Converged, with no rebuild due: a step that lowers the error by less than 1e-8 relative (as
     :func:`~fgsar.estimators.graph.solve._gauss_newton`), or one that turns no attitude by more
     than ``converge_rotation_rad`` and moves no pose by more than ``converge_translation_m``
     (:func:`_small_step`); ``tree`` is the elimination at the point one converged step from the
-    solution (its covariances). Where a step would raise the
-    error, Levenberg-Marquardt (QR) takes over from there. Returns ``(values, tree or None,
-    linearizations)``.
+    solution (its covariances). Where a step would raise the error, Levenberg-Marquardt (QR)
+    takes over from there. Returns ``(values, tree or None, linearizations)``.
     """
     b, graph = mg.builder, mg.graph
     values = mg.initial
