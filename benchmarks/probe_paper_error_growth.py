@@ -31,8 +31,8 @@ by the rule, reproduced for ``ekf-paper`` on sgps only, and only just: its 3-D R
 sigma goes from 0.90 (200-300 s) to 1.08 in the last bin (+20.2 %, the rule's 20 %). The growth
 is vertical: the RMS down error rises from 13-16 ft to 19-20 ft after 800 s against a flat 13 ft
 sigma, and the position NEES from 2.4-2.8 to 3.7-3.9. The paper's own statistic, the Monte Carlo
-mean error, shows no drift beyond 2 standard errors on any axis, so the paper's "slope" is matched
-in the RMS error, not in the mean. The full-order ``ekf`` does not show it (sgps error over sigma
+mean error, does not grow (within 2.2 standard errors of zero on every axis, the largest, down,
+in the first 300 s), so the paper's "slope" is matched in the RMS error, not in the mean. The full-order ``ekf`` does not show it (sgps error over sigma
 1.06 -> 0.97, NEES 2.7-3.2 throughout). Not reproduced elsewhere by the rule, though
 ``ekf-paper`` on cpgps also turns over-confident (NEES 2.9 -> 4.1 from 300 s, its vertical sigma
 falling faster than its error) with a falling error (slope -0.8 +- 0.4).
