@@ -29,7 +29,7 @@ Outcome (2026-12-17, thirteenth session, 8 min; ``benchmarks/results/probe-paper
 by the rule, reproduced for ``ekf-paper`` on sgps only, and only just: its 3-D RMS error grows by
 3.7 +- 1.7 ft per 1,000 s (2.2 standard errors) while its sigma falls by 3.6, and the error over
 sigma goes from 0.90 (200-300 s) to 1.08 in the last bin (+20.2 %, the rule's 20 %). The growth
-is vertical: the RMS down error rises from 13-16 ft to 19-20 ft after 800 s against a flat 13 ft
+is vertical: the RMS down error rises from 13-16 ft to 18-20 ft after 800 s against a flat 13 ft
 sigma, and the position NEES from 2.4-2.8 to 3.7-3.9. The paper's own statistic, the Monte Carlo
 mean error, does not grow (within 2.2 standard errors of zero on every axis, the largest, down,
 in the first 300 s), so the paper's "slope" is matched in the RMS error, not in the mean. The full-order ``ekf`` does not show it (sgps error over sigma
