@@ -7,7 +7,6 @@ import time
 import gtsam
 import numpy as np
 
-from factors import keys as K
 from fgsar.data.estimate import Estimate
 from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
@@ -16,7 +15,7 @@ from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.options import GraphOptions
-from fgsar.estimators.graph.solve import _solve_whole, _unconstrained_message, check_determined
+from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
 
 def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estimate | None = None) -> Estimate:
@@ -99,16 +98,3 @@ def _relinearizing_gauss_newton(mg, options, ordering):
         raise FgsarError(_unconstrained_message(exc)) from None
     return values, tree, it
 
-
-def _small_step(delta, n_epochs, options):
-    """Whether the Gauss-Newton step ``delta`` turns every attitude by less than
-    ``converge_rotation_rad`` and moves every pose by less than ``converge_translation_m``: the
-    graph is nonlinear in the attitude only (the IMU factors), so the step after such a one is of
-    the order of its rotation squared (measured, U-2 missions of 1,200 s, seed 1000: after a step
-    of 3.7e-6 rad and 4.7 cm the next moved no pose by more than 5.5e-6 m)."""
-    rot = trans = 0.0
-    for k in range(n_epochs):
-        d = delta.at(K.X(k))
-        rot = max(rot, float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
-        trans = max(trans, float(d[3] * d[3] + d[4] * d[4] + d[5] * d[5]))
-    return rot < options.converge_rotation_rad**2 and trans < options.converge_translation_m**2

@@ -269,7 +269,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
             slot[i] = graph.size()
             graph.add(factors.at(i))
     tree, iterations = None, 0
-    whole = lambda values: _solve_whole(graph, values, options)  # noqa: E731  (as the batch smoother)
+    whole = lambda values: _solve_whole(graph, values, options, n_epochs=n)  # noqa: E731  (as the batch smoother)
     for _ in range(options.isam2_max_outer):
         if not any(b.rebuild_due(values)):
             break

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from factors import keys as K
 from fgsar.data.mission import Mission
 from fgsar.errors import FgsarError
 
@@ -54,7 +55,7 @@ def _unconstrained_message(err):
 ROUNDING_REL = 1e-6
 
 
-def _gauss_newton(graph, values, max_iterations, ordering=None):
+def _gauss_newton(graph, values, max_iterations, ordering=None, small_step=None):
     """Gauss-Newton on the whole graph with multifrontal QR.
 
     Returns ``(values, tree, iterations)``: the solution and the elimination made at the last
@@ -65,7 +66,8 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
     take 3 iterations from the EKF's trajectory and agree to 4 um; the time is the QR
     elimination, so undamped steps cost the same, and the last elimination serves the
     covariances). A step that raises the error by less than ``ROUNDING_REL`` counts as converged
-    to rounding, not as a failed step.
+    to rounding, not as a failed step. ``small_step(delta)``, if given, also ends the iteration
+    after a step it deems small (:func:`_small_step`).
     """
     if ordering is None:
         ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
@@ -73,25 +75,28 @@ def _gauss_newton(graph, values, max_iterations, ordering=None):
     tree = None
     for it in range(1, max_iterations + 1):
         tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
-        new = values.retract(tree.optimize())
+        delta = tree.optimize()
+        new = values.retract(delta)
         new_err = graph.error(new)
         if not np.isfinite(new_err) or new_err > err * (1.0 + ROUNDING_REL):
             return values, None, it
         if new_err >= err:  # converged to rounding: ``tree`` is linearized at ``values`` itself
             return values, tree, it
-        done = err - new_err <= 1e-8 * err
+        done = err - new_err <= 1e-8 * err or (small_step is not None and small_step(delta))
         values, err = new, new_err
         if done:
             break
     return values, tree, it
 
 
-def _solve_whole(graph, values, options, ordering=None):
+def _solve_whole(graph, values, options, ordering=None, n_epochs=None):
     """Gauss-Newton on the whole graph, Levenberg-Marquardt (QR) from where a Gauss-Newton step
     would raise the error; returns ``(values, tree or None, iterations)`` (see :func:`_gauss_newton`;
-    ``iterations`` counts the linearizations of both)."""
+    ``iterations`` counts the linearizations of both). With ``n_epochs`` (the graph's keyframes),
+    a small step (:func:`_small_step`) also ends the Gauss-Newton iteration."""
+    small = None if n_epochs is None else (lambda delta: _small_step(delta, n_epochs, options))
     try:
-        values, tree, iterations = _gauss_newton(graph, values, options.max_iterations, ordering)
+        values, tree, iterations = _gauss_newton(graph, values, options.max_iterations, ordering, small)
         if tree is None:
             params = gtsam.LevenbergMarquardtParams()
             params.setMaxIterations(options.max_iterations)
@@ -120,3 +125,17 @@ def _isam2_params(options):
     p.setRelinearizeThreshold(tm)
     p.setOptimizationParams(gtsam.ISAM2GaussNewtonParams(o.wildfire))
     return p
+
+
+def _small_step(delta, n_epochs, options):
+    """Whether the Gauss-Newton step ``delta`` turns every attitude by less than
+    ``converge_rotation_rad`` and moves every pose by less than ``converge_translation_m``: the
+    graph is nonlinear in the attitude only (the IMU factors), so the step after such a one is of
+    the order of its rotation squared (measured, U-2 missions of 1,200 s, seed 1000: after a step
+    of 3.7e-6 rad and 4.7 cm the next moved no pose by more than 5.5e-6 m)."""
+    rot = trans = 0.0
+    for k in range(n_epochs):
+        d = delta.at(K.X(k))
+        rot = max(rot, float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+        trans = max(trans, float(d[3] * d[3] + d[4] * d[4] + d[5] * d[5]))
+    return rot < options.converge_rotation_rad**2 and trans < options.converge_translation_m**2
