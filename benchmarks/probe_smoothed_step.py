@@ -21,6 +21,12 @@ elimination instead of two; iSAM2 with its smoothed answer sgps 6.74-6.97 -> 6.3
   relative; otherwise ``_online`` goes back to ``_solve_whole`` without ``n_epochs``. Reported
   either way.
 
+Outcome (2026-12-17, thirteenth session, 2.1 min; ``benchmarks/results/probe-smoothed-step.json``):
+the rule was met and the test stays. iSAM2 with its smoothed answer sgps 6.95 -> 6.71 s (median
+of the per-repetition ratios 0.938), cpgps 8.51 -> 8.40 s (0.967, just under the rule's 0.97; the
+repetitions 1.09, 0.97, 0.81: a noisy pass); the smoothed answers within 5.4e-7 m, the sigmas
+within 1.2e-7 relative.
+
 ``python -m benchmarks.probe_smoothed_step`` writes ``benchmarks/results/probe-smoothed-step.json``.
 """
 

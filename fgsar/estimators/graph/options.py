@@ -87,7 +87,8 @@ class GraphOptions:
     relin_position_m: float = 0.25
     relin_velocity_mps: float = 0.02
     max_outer: int = 4
-    #: The batch smoother's Gauss-Newton iteration has converged after a step that turns no
+    #: The batch smoother's Gauss-Newton iteration (and iSAM2's smoothed solve's, since
+    #: ``benchmarks/probe_smoothed_step.py``) has converged after a step that turns no
     #: attitude by more than this and moves no pose by more than ``converge_translation_m``
     #: (``batch._small_step``; a CHOICE: the models are nonlinear in the attitude only, and the
     #: step after one of 1e-5 rad is of order 1e-10 rad; the translation bound is the outer
