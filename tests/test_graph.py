@@ -257,15 +257,20 @@ def test_double_differences_carry_the_shared_reference_noise(scenario, atmospher
     np.testing.assert_allclose(info[3:, 3:], want[3:, 3:], rtol=1e-3, atol=1e-6 * np.abs(want).max())
 
 
-def test_batch_stops_after_a_small_step_with_the_same_answer(scenario):
-    """The batch smoother's small-step convergence (``converge_rotation_rad``, on by default) saves
-    the elimination that only confirmed convergence: on a 300 s sgps mission (seed 31) it takes
-    fewer linearizations than with the criterion off, and its answer and sigmas are the same to
-    1e-4 m and 1e-4 relative (pre-registered at 1,200 s: ``benchmarks/probe_batch_step.py``)."""
+@pytest.mark.parametrize("solver", ["batch", "isam2-smoothed"])
+def test_whole_solves_stop_after_a_small_step_with_the_same_answer(scenario, solver):
+    """The small-step convergence (``converge_rotation_rad``, on by default) of the batch smoother
+    and of iSAM2's smoothed solve saves the elimination that only confirmed convergence: on a
+    300 s sgps mission (seed 31) each takes fewer linearizations than with the test off, and its
+    answer and sigmas are the same to 1e-4 m and 1e-4 relative (pre-registered at 1,200 s:
+    ``benchmarks/probe_batch_step.py``, ``probe_smoothed_step.py``)."""
     m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
-    e = ekf.run(m)
-    on = graph.batch(m, init=e)
-    off = graph.batch(m, graph.GraphOptions(converge_rotation_rad=0.0), init=e)
+    off_opts = graph.GraphOptions(converge_rotation_rad=0.0)
+    if solver == "batch":
+        e = ekf.run(m)
+        on, off = graph.batch(m, init=e), graph.batch(m, off_opts, init=e)
+    else:
+        on, off = graph.isam2(m)[1], graph.isam2(m, off_opts)[1]
     assert on.solver_iterations < off.solver_iterations
     assert np.max(np.abs(on.position_e_m - off.position_e_m)) < 1e-4
     assert np.max(np.abs(on.target_position_e_m - off.target_position_e_m)) < 1e-4
