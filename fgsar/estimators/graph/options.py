@@ -90,7 +90,7 @@ class GraphOptions:
     #: The batch smoother's Gauss-Newton iteration (and iSAM2's smoothed solve's, since
     #: ``benchmarks/probe_smoothed_step.py``) has converged after a step that turns no
     #: attitude by more than this and moves no pose by more than ``converge_translation_m``
-    #: (``batch._small_step``; a CHOICE: the models are nonlinear in the attitude only, and the
+    #: (``solve._small_step``; a CHOICE: the models are nonlinear in the attitude only, and the
     #: step after one of 1e-5 rad is of order 1e-10 rad; the translation bound is the outer
     #: relinearization's ``relin_position_m``), as well as after one that lowers the error by
     #: less than 1e-8 relative (0: only the latter). Pre-registered: ``benchmarks/probe_batch_step.py``.
