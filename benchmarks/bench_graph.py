@@ -126,6 +126,14 @@ def run(quick=False):
     for c in cases:
         with ctx.Pool(1) as pool:
             results.append(pool.apply(_case, (c,)))
+    if not quick:  # where the time goes: one profiled run of each estimator, sgps and cpgps, 1,200 s
+        from benchmarks.goals import where_time_goes
+
+        for receiver in ("sgps", "cpgps"):
+            with ctx.Pool(1) as pool:
+                prof = pool.apply(where_time_goes, (receiver, 1200.0, SEED))
+            results.append({"case": f"where the time goes (cProfile), {prof.pop('mission')}", "median_s": float("nan"),
+                            "min_s": float("nan"), "max_s": float("nan")} | prof)
     sg = {r["case"].split(" ")[1]: r for r in results if r["case"].startswith("sgps") and "all in view" not in r["case"]}
     lengths = sorted((float(k), v["batch_s"]) for k, v in sg.items())
     if len(lengths) >= 2:
@@ -140,6 +148,11 @@ def run(quick=False):
             results.append({"case": f"sgps batch time per epoch, {a1:.0f} s over {a0:.0f} s (1 = linear)",
                             "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                             "slope": float((b1 / a1) / (b0 / a0))})
+    if not quick:
+        from benchmarks.goals import assess_graph
+
+        results.append({"case": "issue 20's graph goals, on this run", "median_s": float("nan"), "min_s": float("nan"),
+                        "max_s": float("nan"), "goals": assess_graph(results)})
     return write("graph", results, f"Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
                  f"process per case, {reps} repetition(s) in it; peak RSS includes the Python interpreter and the "
                  "imports.")

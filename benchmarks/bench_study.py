@@ -1,11 +1,17 @@
 """Monte Carlo throughput: the three-receiver study on the local process pool with 1 and 2
 workers, runs per minute and the scaling efficiency, measured in one run (issue 8); and, in the
 first repetition, the same four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a
-large study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 1 worker (issue 20)."""
+large study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 1 worker (issue 20). Then issue
+20's acceptance command itself, ``ACCEPTANCE_REPEAT`` times, with where its time went (each
+run's estimator times and wall time from its run file, and the report re-rendered), and issue
+20's study goals against these figures (``benchmarks.goals``)."""
 
 from __future__ import annotations
 
+import json
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -15,6 +21,50 @@ from benchmarks.harness import write
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 REPEAT = 2  # passes of each pool size (a CHOICE: about 16 minutes on 2 cores)
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the issue's 15-minute target
+ACCEPTANCE_REPEAT = 2  # a CHOICE: about 2.5 minutes
+#: Issue 20's acceptance command (goal: 18 s on this machine, its report included).
+ACCEPTANCE = ("study", str(SCENARIO), "--runs", "2", "--duration", "1200", "--estimators", ",".join(ESTIMATORS),
+              "--workers", "2")
+
+
+def _fgsar(*args):
+    """``fgsar ARGS`` in a fresh interpreter, as a user runs it; its wall time (s)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "fgsar", *args], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _run_times(out):
+    """Per run of a study directory: its wall time and each estimator's compute time (s)."""
+    import h5py
+
+    rows = []
+    for path in sorted(Path(out, "runs").glob("*/run-*.h5")):
+        with h5py.File(path, "r") as f:
+            meta = json.loads(f.attrs["meta"])
+            rows.append({"receiver": meta["receiver"], "wall_s": meta["wall_s"]}
+                        | {name: float(f[name]["compute_time_s"][()]) for name in ESTIMATORS})
+    return rows
+
+
+def acceptance_case(reps=ACCEPTANCE_REPEAT):
+    """Issue 20's acceptance command, ``reps`` times: its wall time and where it went."""
+    walls, runs, reports = [], [], []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = str(Path(tmp, "study"))
+            walls.append(_fgsar(*ACCEPTANCE, "--out", out))
+            runs += _run_times(out)
+            reports.append(_fgsar("report", out))
+    per_run = {name: statistics.median(r[name] for r in runs) for name in ESTIMATORS}
+    wall = statistics.median(r["wall_s"] for r in runs)
+    return {"case": "acceptance command: fgsar " + " ".join(ACCEPTANCE[:1] + ("SCENARIO",) + ACCEPTANCE[2:]),
+            "median_s": statistics.median(walls), "min_s": min(walls), "max_s": max(walls), "repeat": reps,
+            "runs": len(runs) // reps,
+            "per_run_median_s": {"wall": wall} | per_run | {"simulation and the rest": wall - sum(per_run.values())},
+            "report_rerendered_s": statistics.median(reports),
+            "note": "per run: one worker's wall time for one mission (simulate, four estimators, scoring, "
+                    "writing); the command's 6 runs go 3 to each of its 2 workers, then the report"}
 
 
 def _study(out, seeds, duration_s):
@@ -89,5 +139,11 @@ def run(quick=False):
     results.append({"case": f"projected 300-run study with EKF blocks ({duration_s:.0f} s missions, 2 workers), minutes",
                     "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                     "projected_minutes": 300.0 / (rate_blk * 2.0 * statistics.median(eff))})
+    if not quick:
+        from benchmarks.goals import assess_study
+
+        results.append(acceptance_case())
+        results.append({"case": "issue 20's study goals, on this run", "median_s": float("nan"), "min_s": float("nan"),
+                        "max_s": float("nan"), "goals": assess_study(results)})
     return write("study", results, f"Seeds from 1000 (10 apart per repetition); {reps} repetition(s), 1 and 2 "
                  "workers alternating; with 2 workers twice the runs, so both pools are full.")

@@ -1,0 +1,181 @@
+"""Issue 20's speed goals against one benchmark run's own figures, and where the time goes.
+
+``assess`` reads the cases of ``graph.json`` / ``study.json`` as a benchmark run has just measured
+them and states, per goal, the figure, the goal and whether it was met; for a goal missed, the
+next lever, as the design notes have measured it (``docs/design-notes.md``). ``where_time_goes``
+profiles one run of each estimator (cProfile, one fresh process) and gives, for its entry
+function, the share of each function it calls, two levels deep: the profile a missed goal is
+explained by, taken in the same benchmark run. cProfile's own cost per Python call inflates the
+shares of Python-heavy parts (by about a third, measured against the unprofiled total), so the
+shares rank, they do not time.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import time
+
+#: The next lever for each goal, where it is missed: what the design notes measured, not a plan.
+NEXT_LEVER = {
+    "batch": "The per-epoch Python work of building the graph (IMU compensation and preintegration "
+             "from Python, pseudorange rows) and the QR eliminations. Two eliminations remain "
+             "(the small-step test). Cholesky reports an indeterminate system (the stiff inertial "
+             "chain). Next: the builder in compiled code (GTSAM's wheel ships no C++ headers, so it "
+             "needs GTSAM built from source), or imu_block_samples 10 (batch 0.76 / 0.91 of the "
+             "time on sgps / cpgps, probe-coarse-preintegration.json; not the default because it "
+             "slowed iSAM2 by 8-10 %).",
+    "memory": "The figure is the peak RSS of the case's process, with the EKF and (to 3,700 s) "
+              "iSAM2 in it. Memory was not profiled by section.",
+    "isam2": "GTSAM's per-update cost (the relinearization check every 10th update, target "
+             "refreshes, the collection epochs) and the builder's Python work an epoch. Next: the "
+             "builder in compiled code.",
+    "fixed-lag": "The same builder as iSAM2, GTSAM's update with its marginalization every 10 s, and "
+                 "reads through calculateEstimate over the window. Next: the builder in compiled "
+                 "code. Marginalizing in 30 s blocks failed its pre-registered rule on cpgps "
+                 "(probe-lag-blocks.json).",
+    "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
+             "breakdown). Each estimator alone is within 6 s on one core; together they are not. "
+             "Next: the estimators' per-epoch Python work in compiled code.",
+}
+
+
+def _goal(name, figure, goal, unit, lever=None, note=""):
+    met = figure is not None and figure <= goal
+    out = {"goal": name, "figure": None if figure is None else round(float(figure), 4), "limit": goal,
+           "unit": unit, "met": bool(met)}
+    if note:
+        out["note"] = note
+    if not met and lever:
+        out["next_lever"] = NEXT_LEVER[lever]
+    return out
+
+
+def _find(cases, prefix):
+    for c in cases:
+        if c["case"].startswith(prefix):
+            return c
+    return None
+
+
+def assess_graph(cases):
+    """Issue 20's goals on the graph benchmark's cases (``bench_graph.run``)."""
+    s12, s37 = _find(cases, "sgps, 1200 s (1201 epochs, 4"), _find(cases, "sgps, 3700 s")
+    s148, cp12 = _find(cases, "sgps, 14800 s"), _find(cases, "cpgps, 1200 s")
+    per_epoch = _find(cases, "sgps batch time per epoch")
+
+    def get(case, *path):
+        for p in path:
+            if case is None:
+                return None
+            case = case.get(p)
+        return case
+
+    gib = lambda mib: None if mib is None else mib / 1024  # noqa: E731
+    return [
+        _goal("batch, sgps 1,200 s", get(s12, "batch_s"), 1.5, "s", "batch"),
+        _goal("batch, sgps 3,700 s", get(s37, "batch_s"), 5.0, "s", "batch"),
+        _goal("batch per epoch, 14,800 s over 1,200 s", get(per_epoch, "slope"), 1.2, "ratio", "batch"),
+        _goal("peak memory, sgps 3,700 s", gib(get(s37, "peak_rss_mib")), 0.6, "GiB", "memory",
+              "the case's process: EKF, batch, iSAM2"),
+        _goal("peak memory, sgps 14,800 s", gib(get(s148, "peak_rss_mib")), 2.0, "GiB", "memory",
+              "the case's process: EKF, batch"),
+        _goal("iSAM2 epoch, cpgps 1,200 s, median", get(cp12, "isam2_epoch_ms", "median"), 5.0, "ms", "isam2"),
+        _goal("iSAM2 epoch, cpgps 1,200 s, p99", get(cp12, "isam2_epoch_ms", "p99"), 30.0, "ms", "isam2"),
+        _goal("iSAM2 epoch, sgps 1,200 s, median", get(s12, "isam2_epoch_ms", "median"), 3.0, "ms", "isam2"),
+        _goal("iSAM2 epoch, sgps 1,200 s, p99", get(s12, "isam2_epoch_ms", "p99"), 30.0, "ms", "isam2"),
+        _goal("fixed-lag total over batch total, sgps 1,200 s",
+              None if s12 is None else s12["fixed_lag_s"] / s12["batch_s"], 1.0, "ratio", "fixed-lag",
+              "the batch's total without the EKF it starts from"),
+    ]
+
+
+def assess_study(cases):
+    """Issue 20's goals on the study benchmark's cases (``bench_study.run``)."""
+    one = _find(cases, "3 runs")
+    proj = _find(cases, "projected 300-run study with EKF blocks")
+    acc = _find(cases, "acceptance command")
+    return [
+        _goal("four-estimator 1,200 s run, one core", None if one is None else 60.0 / one["runs_per_minute"], 6.0,
+              "s", "study", "from the 1-worker rate"),
+        _goal("300-run study, 2 workers (projected, EKF blocks)", None if proj is None else proj["projected_minutes"],
+              15.0, "min", "study"),
+        _goal("the acceptance command", None if acc is None else acc["median_s"], 18.0, "s", "study",
+              "fgsar study ... --runs 2 --duration 1200 --estimators ekf,batch,isam2,fixed-lag --workers 2, "
+              "its report included"),
+    ]
+
+
+def _name(key):
+    file, line, func = key
+    return f"{file.rsplit('/', 1)[-1]}:{line}:{func}" if file != "~" else func.removeprefix("<built-in method ").rstrip(">")
+
+
+def _callees(st, key, total, min_share):
+    rows = []
+    for callee, (_cc, _nc, _tt, _ct, callers) in st.stats.items():
+        if key in callers and callers[key][3] / total >= min_share:
+            rows.append((callers[key][3], callee))
+    return sorted(rows, reverse=True)
+
+
+def _children(st, key, total, depth, min_share):
+    """The functions ``key`` calls, with the time spent in them from ``key`` (cProfile's
+    per-caller cumulative time), largest first, ``depth`` levels; a callee that spends 85 % or
+    more of its time in one function of its own is followed into it (named ``a > b``)."""
+    out = []
+    for ct, callee in _callees(st, key, total, min_share):
+        names = [_name(callee)]
+        while True:
+            sub = _callees(st, callee, total, min_share)
+            if not sub or sub[0][0] < 0.85 * ct:
+                break
+            callee = sub[0][1]
+            names.append(_name(callee))
+        row = {"function": " > ".join(names), "share": round(ct / total, 3)}
+        if depth > 1:
+            sub = _children(st, callee, total, depth - 1, min_share)
+            if sub:
+                row["calls"] = sub
+        out.append(row)
+    return out
+
+
+def where_time_goes(receiver="sgps", duration_s=1200.0, seed=6000, min_share=0.03):
+    """One profiled run of each of the study's four estimators on one mission (the graph
+    benchmark's): the unprofiled and profiled totals and, from each estimator's entry function,
+    the shares of what it calls (two levels, at least ``min_share`` of the profiled total)."""
+    from benchmarks.bench_graph import _scenario
+    from fgsar.estimators import estimate
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.simulation.simulate import simulate
+
+    t0 = time.perf_counter()
+    m, _, _ = simulate(_scenario(duration_s), receiver, seed)
+    out = {"mission": f"{receiver}, {duration_s:.0f} s, seed {seed}", "simulate_s": round(time.perf_counter() - t0, 3)}
+    (e,) = estimate(m, "ekf")
+    calls = {"ekf": lambda: estimate(m, "ekf"), "batch": lambda: estimate(m, "batch", init=e),
+             "isam2": lambda: estimate(m, "isam2", GraphOptions(), smoothed=False),
+             "fixed-lag": lambda: estimate(m, "fixed-lag")}
+    for name, call in calls.items():
+        t0 = time.perf_counter()
+        call()
+        plain = time.perf_counter() - t0
+        prof = cProfile.Profile()
+        t0 = time.perf_counter()
+        prof.runcall(call)
+        profiled = time.perf_counter() - t0
+        st = pstats.Stats(prof)
+        key = next(k for k in st.stats if k[2] == "estimate" and k[0].endswith("estimators/__init__.py"))
+        total = st.stats[key][3]
+        path = []
+        while True:  # through the wrappers: down while one callee holds 85 % of the time or more
+            top = _callees(st, key, total, 0.85)
+            if not top:
+                break
+            key = top[0][1]
+            path.append(_name(key))
+        out[name] = {"unprofiled_s": round(plain, 3), "profiled_s": round(profiled, 3), "through": " > ".join(path),
+                     "share_of_through": round(st.stats[key][3] / total, 3),
+                     "calls": _children(st, key, total, 3, min_share)}
+    return out
