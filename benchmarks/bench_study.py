@@ -1,6 +1,6 @@
 """Monte Carlo throughput: the three-receiver study on the local process pool with 1 and 2
-workers, runs per minute and the scaling efficiency, measured in one run (issue 8); and, in the
-first repetition, the same four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a
+workers, runs per minute and the scaling efficiency, measured in one run (issue 8); and, in each
+repetition, the same four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a
 large study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 1 worker (issue 20). Then issue
 20's acceptance command itself, ``ACCEPTANCE_REPEAT`` times, with where its time went (each
 run's estimator times and wall time from its run file, and the report re-rendered), and issue
@@ -19,7 +19,7 @@ from pathlib import Path
 from benchmarks.harness import write
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
-REPEAT = 2  # passes of each pool size (a CHOICE: about 16 minutes on 2 cores)
+REPEAT = 2  # passes of each pool size and of the blocked runs (a CHOICE: about 13 minutes on 2 cores)
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the issue's 15-minute target
 ACCEPTANCE_REPEAT = 2  # a CHOICE: about 2.5 minutes
 #: Issue 20's acceptance command (goal: 18 s on this machine, its report included).
@@ -83,7 +83,7 @@ def run(quick=False):
     results = []
     rates = {1: [], 2: []}
     walls = {1: [], 2: []}
-    blocked = None
+    blocked = []
     for rep in range(reps):  # 1 worker, 2 workers, 1 worker, ...: a slow spell falls on both
         for workers in (1, 2):
             n_seeds = per_receiver * workers  # with 2 workers twice the runs, so both pools are full
@@ -97,21 +97,23 @@ def run(quick=False):
                 raise RuntimeError(f"study benchmark: {len(failed)} runs failed")
             walls[workers].append(wall)
             rates[workers].append(len(done) / wall * 60.0)
-        if rep == 0:  # one block of EKF_BLOCK_RUNS runs per receiver, 1 worker
-            n_seeds = montecarlo.EKF_BLOCK_RUNS
-            saved = montecarlo.EKF_BLOCK_FROM_RUNS
-            montecarlo.EKF_BLOCK_FROM_RUNS = n_seeds  # as in a study of 16 or more runs a receiver
-            try:
-                with tempfile.TemporaryDirectory() as tmp:
-                    st = _study(tmp, range(2000, 2000 + n_seeds), duration_s)
-                    t0 = time.perf_counter()
-                    done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
-                    wall = time.perf_counter() - t0
-            finally:
-                montecarlo.EKF_BLOCK_FROM_RUNS = saved
-            if failed:
-                raise RuntimeError(f"study benchmark: {len(failed)} blocked runs failed")
-            blocked = (len(done), wall)
+        # One block of EKF_BLOCK_RUNS runs per receiver, 1 worker, every repetition (a single
+        # pass ran at 0.89 of the run-by-run rate on 2026-12-20 where the paired probe measured
+        # the EKF blocks 0.375 of the time, probe-ekf-blocks.json: one pass is noise).
+        n_seeds = montecarlo.EKF_BLOCK_RUNS
+        saved = montecarlo.EKF_BLOCK_FROM_RUNS
+        montecarlo.EKF_BLOCK_FROM_RUNS = n_seeds  # as in a study of 16 or more runs a receiver
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                st = _study(tmp, range(2000 + 10 * rep, 2000 + 10 * rep + n_seeds), duration_s)
+                t0 = time.perf_counter()
+                done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
+                wall = time.perf_counter() - t0
+        finally:
+            montecarlo.EKF_BLOCK_FROM_RUNS = saved
+        if failed:
+            raise RuntimeError(f"study benchmark: {len(failed)} blocked runs failed")
+        blocked.append((len(done), wall))
     for workers in (1, 2):
         n_runs = 3 * per_receiver * workers
         results.append({"case": f"{n_runs} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
@@ -119,11 +121,14 @@ def run(quick=False):
                         "min_s": min(walls[workers]), "max_s": max(walls[workers]), "repeat": reps,
                         "runs_per_minute": statistics.median(rates[workers]),
                         "runs_per_minute_each": rates[workers]})
-    n_blk, wall_blk = blocked
-    rate_blk = n_blk / wall_blk * 60.0
+    n_blk = blocked[0][0]
+    walls_blk = [w for _, w in blocked]
+    rates_blk = [n / w * 60.0 for n, w in blocked]
+    rate_blk = statistics.median(rates_blk)
     results.append({"case": f"{n_blk} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
-                            f"EKFs in blocks of {n_blk // 3}, 1 worker", "median_s": wall_blk, "min_s": wall_blk,
-                    "max_s": wall_blk, "repeat": 1, "runs_per_minute": rate_blk,
+                            f"EKFs in blocks of {n_blk // 3}, 1 worker", "median_s": statistics.median(walls_blk),
+                    "min_s": min(walls_blk), "max_s": max(walls_blk), "repeat": len(blocked),
+                    "runs_per_minute": rate_blk, "runs_per_minute_each": rates_blk,
                     "over_run_by_run_1_worker": rate_blk / statistics.median(rates[1])})
     eff = [r2 / r1 / 2.0 for r1, r2 in zip(rates[1], rates[2])]  # paired per repetition
     results.append({"case": "scaling efficiency, 2 workers over 1 (rate ratio / 2)", "median_s": float("nan"),
