@@ -278,6 +278,41 @@ def test_whole_solves_stop_after_a_small_step_with_the_same_answer(scenario, sol
     assert np.max(np.abs(rel - 1.0)) < 1e-4
 
 
+def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenario, monkeypatch):
+    """The batch smoother compensates its IMU intervals ``PREPARE_INTERVALS`` at a time (its peak
+    memory, ``benchmarks/probe_batch_memory.py``): with blocks of 7 intervals on a 300 s sgps
+    mission (seed 31) every interval of the build and of each rebuild comes from a block pass
+    (300 intervals: ceil(300 / 7) = 43 passes, none of one interval alone), and the answer and
+    covariances are those of one pass over the whole mission to 1e-6 m and 1e-9 of the largest
+    covariance (the within-interval sums are taken per block: rounding only; measured 7e-10 m^2
+    on covariances of 11 m^2)."""
+    from fgsar.estimators.graph import imu_rows
+
+    m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
+    e = ekf.run(m)
+    passes = []
+    real = imu_rows.ImuRows._intervals
+
+    def counted(self, ks, *args):
+        passes.append(len(ks))
+        return real(self, ks, *args)
+
+    monkeypatch.setattr(imu_rows.ImuRows, "_intervals", counted)
+    monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 7)
+    blocks = graph.batch(m, init=e)
+    n_builds = len(passes) // 43
+    assert len(passes) == 43 * n_builds and n_builds >= 2  # the build and at least one rebuild
+    assert max(passes) == 7 and passes[:43].count(7) == 42 and passes[42] == 300 - 42 * 7
+    monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 10**6)
+    passes.clear()
+    whole = graph.batch(m, init=e)
+    assert passes == [300] * n_builds
+    assert np.max(np.abs(blocks.position_e_m - whole.position_e_m)) < 1e-6
+    assert np.max(np.abs(blocks.target_position_e_m - whole.target_position_e_m)) < 1e-6
+    scale = np.abs(whole.position_cov_n_m2).max()  # the QR sweep's rounding on this stiff chain: 1e-10 of it
+    np.testing.assert_allclose(blocks.position_cov_n_m2, whole.position_cov_n_m2, rtol=1e-6, atol=1e-9 * scale)
+
+
 def test_double_difference_rows_hold_the_built_in_factors_information_and_answer(scenario):
     """cpgps with the atmosphere variables: an epoch's double differences as one linear factor
     (``dd_rows``, the default) on the pose, ambiguities, ionosphere and troposphere put on the

@@ -70,11 +70,13 @@ def _relinearizing_gauss_newton(mg, options, ordering):
     try:
         while it < options.max_iterations:
             it += 1
+            tree = None  # the last elimination goes before the next is made (two would coexist)
             tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
             delta = tree.optimize()
             new = values.retract(delta)
             new_err = graph.error(new)
             if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
+                tree = None
                 values, tree, its = _solve_whole(graph, values, options, ordering)
                 return values, tree, it + its
             converged = new_err >= err or err - new_err <= 1e-8 * err or _small_step(delta, mg.n_epochs, options)

@@ -376,7 +376,6 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         screen at epoch 0 only, with the alignment's sigma)."""
         navs = [guesses(k) for k in range(self.n)]
         sig = (lambda k: None) if sigmas is None else sigmas
-        self.prepare(navs.__getitem__)
         graph, _ = self.first(navs[0], sig(0))
         self.sar_index = list(self.sar_local)
         self.dd_index = {0: self.dd_local} if self.dd_local >= 0 else {}
@@ -384,6 +383,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.imu_index = np.full(self.n, -1)
         for k in range(1, self.n):
             nav_k = navs[k]
+            self.prepare_block(navs.__getitem__, k)
             g_k, _, _ = self.step(k, nav_prev, nav_k, pred_sigma_m=sig(k))
             self.imu_index[k] = graph.size() + self.imu_local
             self.sar_index += [graph.size() + i for i in self.sar_local]

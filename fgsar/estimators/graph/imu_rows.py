@@ -12,6 +12,11 @@ from fgsar.models import earth
 from fgsar.models.attitude import cross
 from fgsar.models.noise import maneuver_imu_psd
 
+# Intervals compensated in one vectorized pass (a CHOICE: 256 one-second intervals are about
+# 26,000 samples, a few MB a pass; the whole mission in one pass held its transient arrays at
+# once, 180 MiB at 3,700 s, measured).
+PREPARE_INTERVALS = 256
+
 
 class ImuRows:
     """The builder's IMU part (a mixin of :class:`GraphBuilder`).
@@ -137,9 +142,10 @@ class ImuRows:
         return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt), (dth_e, dv_c, dt, g_e))
                 for dth_e, dv_c, dt, g_e, acc, gyr in self._compensate(ks, C_prev, r_prev, v_prev)]
 
-    def prepare(self, guesses):
-        """Compensate every interval at once from ``guesses(k) -> Nav`` (the batch path)."""
-        ks = np.arange(1, self.n)
+    def prepare(self, guesses, ks):
+        """Compensate the intervals ending at keyframes ``ks`` in one vectorized pass from
+        ``guesses(k) -> Nav`` (the batch path); :meth:`preintegrate` takes them from here."""
+        ks = np.asarray(ks)
         if ks.size:
             navs = [guesses(k - 1) for k in ks]
             out = self._intervals(ks, np.stack([g.C_eb for g in navs]), np.stack([g.r_e for g in navs]),
@@ -186,6 +192,12 @@ class ImuRows:
         """Every interval's IMU factor recompensated at the trajectory in ``values`` (all
         intervals compensated in one vectorized pass): yields ``(k, factor)`` for k = 1..n-1."""
         navs = [Nav.from_values(values, k) for k in range(self.n - 1)]
-        self.prepare(navs.__getitem__)
         for k in range(1, self.n):
+            self.prepare_block(navs.__getitem__, k)
             yield k, self.imu_factor(k, navs[k - 1])
+
+    def prepare_block(self, guesses, k):
+        """At the first interval of each block of ``PREPARE_INTERVALS``, compensate the block
+        (:meth:`prepare`): the whole mission a block at a time."""
+        if (k - 1) % PREPARE_INTERVALS == 0:
+            self.prepare(guesses, np.arange(k, min(k + PREPARE_INTERVALS, self.n)))

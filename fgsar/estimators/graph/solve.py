@@ -74,6 +74,7 @@ def _gauss_newton(graph, values, max_iterations, ordering=None, small_step=None)
     err = graph.error(values)
     tree = None
     for it in range(1, max_iterations + 1):
+        tree = None  # the last elimination goes before the next is made (two would coexist)
         tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
         delta = tree.optimize()
         new = values.retract(delta)
