@@ -73,6 +73,8 @@ def _case(args):
         (b,) = estimate(m, "batch", init=e)
         t_batch.append(time.perf_counter() - t0)
         its.append(b.solver_iterations)
+        if "batch_peak_rss_mib" not in out:  # the process's peak through the simulation, EKF and batch
+            out["batch_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         if with_isam2:
             t0 = time.perf_counter()
             on, sm = estimate(m, "isam2")
@@ -108,7 +110,7 @@ def _case(args):
         out["fixed_lag_s"] = _stats(t_fl)["median"]
         out["fixed_lag_epoch_ms"] = _median_of(ep_fl)
         out["fixed_lag_real_time_factor"] = float(duration / np.median(fl_online))
-    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # with iSAM2, fixed-lag
     return out
 
 
@@ -155,7 +157,8 @@ def run(quick=False):
                         "max_s": float("nan"), "goals": assess_graph(results)})
     return write("graph", results, f"Seed 6000; EKF, batch, iSAM2 (online + smoothed), fixed-lag 60 s; one fresh "
                  f"process per case, {reps} repetition(s) in it; peak RSS includes the Python interpreter and the "
-                 "imports.")
+                 "imports: batch_peak_rss_mib is the process's peak after its first batch (simulation, EKF, "
+                 "batch), peak_rss_mib after every estimator of the case.")
 
 
 def run_long():

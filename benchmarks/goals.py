@@ -25,8 +25,10 @@ NEXT_LEVER = {
              "needs GTSAM built from source), or imu_block_samples 10 (batch 0.76 / 0.91 of the "
              "time on sgps / cpgps, probe-coarse-preintegration.json; not the default because it "
              "slowed iSAM2 by 8-10 %).",
-    "memory": "The figure is the peak RSS of the case's process, with the EKF and (to 3,700 s) "
-              "iSAM2 in it. Memory was not profiled by section.",
+    "memory": "The process's peak through the batch holds the imports (117 MiB), the simulation "
+              "(130 MiB at 3,700 s) and the batch's graph, its QR Bayes tree and its IMU compensation "
+              "pass (probe-batch-memory.json). Next: the simulation's arrays released before the "
+              "estimators, and a smaller tree (fewer variables an epoch).",
     "isam2": "GTSAM's per-update cost (the relinearization check every 10th update, target "
              "refreshes, the collection epochs) and the builder's Python work an epoch. Next: the "
              "builder in compiled code.",
@@ -76,10 +78,10 @@ def assess_graph(cases):
         _goal("batch, sgps 1,200 s", get(s12, "batch_s"), 1.5, "s", "batch"),
         _goal("batch, sgps 3,700 s", get(s37, "batch_s"), 5.0, "s", "batch"),
         _goal("batch per epoch, 14,800 s over 1,200 s", get(per_epoch, "slope"), 1.2, "ratio", "batch"),
-        _goal("peak memory, sgps 3,700 s", gib(get(s37, "peak_rss_mib")), 0.6, "GiB", "memory",
-              "the case's process: EKF, batch, iSAM2"),
-        _goal("peak memory, sgps 14,800 s", gib(get(s148, "peak_rss_mib")), 2.0, "GiB", "memory",
-              "the case's process: EKF, batch"),
+        _goal("batch peak memory, sgps 3,700 s", gib(get(s37, "batch_peak_rss_mib")), 0.6, "GiB", "memory",
+              "the case's process through its first batch: imports, simulation, EKF, batch"),
+        _goal("batch peak memory, sgps 14,800 s", gib(get(s148, "batch_peak_rss_mib")), 2.0, "GiB", "memory",
+              "the case's process through its first batch: imports, simulation, EKF, batch"),
         _goal("iSAM2 epoch, cpgps 1,200 s, median", get(cp12, "isam2_epoch_ms", "median"), 5.0, "ms", "isam2"),
         _goal("iSAM2 epoch, cpgps 1,200 s, p99", get(cp12, "isam2_epoch_ms", "p99"), 30.0, "ms", "isam2"),
         _goal("iSAM2 epoch, sgps 1,200 s, median", get(s12, "isam2_epoch_ms", "median"), 3.0, "ms", "isam2"),

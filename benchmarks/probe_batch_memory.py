@@ -27,6 +27,12 @@ taken within a block, so the answers may move by rounding.
   reverted. Reported either way. Issue 20's goal is then judged on ``graph.json`` rerun, whose
   3,700 s case will report the peak through the batch beside the whole process's.
 
+Outcome (2026-12-20, fifteenth session, 7.1 min; ``benchmarks/results/probe-batch-memory.json``):
+the rule was met and the change stays. Peak through the batch, sgps 3,700 s 737 -> 530 MiB (ratio
+0.718), 14,800 s 2,487 -> 1,651 MiB (0.664); batch time 8.29 -> 7.34 s (ratio 0.825) and 42.1 ->
+35.0 s (0.831), faster too (not predicted; smaller transient arrays, not profiled); answers within
+2.4e-8 m (targets 1.7e-8 m), position sigmas within 1.2e-10 relative.
+
 ``python -m benchmarks.probe_batch_memory`` writes ``benchmarks/results/probe-batch-memory.json``.
 """
 

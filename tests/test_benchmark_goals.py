@@ -11,11 +11,14 @@ from benchmarks import goals
 def test_goals_are_met_only_at_or_under_the_limit():
     cases = [{"case": "sgps, 1200 s (1201 epochs, 4 channels)", "batch_s": 1.5, "fixed_lag_s": 1.6,
               "isam2_epoch_ms": {"median": 3.01, "p99": 12.0}},
-             {"case": "sgps, 3700 s (3701 epochs, 4 channels)", "batch_s": 5.2, "peak_rss_mib": 600.0}]
+             {"case": "sgps, 3700 s (3701 epochs, 4 channels)", "batch_s": 5.2, "batch_peak_rss_mib": 600.0,
+              "peak_rss_mib": 1100.0}]
     got = {g["goal"]: g for g in goals.assess_graph(cases)}
     assert got["batch, sgps 1,200 s"]["met"] and "next_lever" not in got["batch, sgps 1,200 s"]
     assert not got["batch, sgps 3,700 s"]["met"] and got["batch, sgps 3,700 s"]["next_lever"]
-    assert got["peak memory, sgps 3,700 s"]["met"]  # 600 MiB under 0.6 GiB
+    # 600 MiB through the batch is under 0.6 GiB; the whole process's peak (with iSAM2) is not the batch's
+    assert got["batch peak memory, sgps 3,700 s"]["met"]
+    assert not got["batch peak memory, sgps 14,800 s"]["met"]  # no 14,800 s case: no figure
     assert not got["iSAM2 epoch, sgps 1,200 s, median"]["met"] and got["iSAM2 epoch, sgps 1,200 s, p99"]["met"]
     assert not got["fixed-lag total over batch total, sgps 1,200 s"]["met"]  # 1.6 / 1.5
     absent = got["iSAM2 epoch, cpgps 1,200 s, median"]  # no cpgps case: no figure, not met
