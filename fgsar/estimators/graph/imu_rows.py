@@ -189,8 +189,9 @@ class ImuRows:
         return self._imu(k, self.preintegrate(k, nav_prev))
 
     def imu_factors_at(self, values):
-        """Every interval's IMU factor recompensated at the trajectory in ``values`` (all
-        intervals compensated in one vectorized pass): yields ``(k, factor)`` for k = 1..n-1."""
+        """Every interval's IMU factor recompensated at the trajectory in ``values`` (the
+        intervals compensated ``PREPARE_INTERVALS`` at a time, :meth:`prepare_block`): yields
+        ``(k, factor)`` for k = 1..n-1."""
         navs = [Nav.from_values(values, k) for k in range(self.n - 1)]
         for k in range(1, self.n):
             self.prepare_block(navs.__getitem__, k)
