@@ -25,10 +25,10 @@ NEXT_LEVER = {
              "needs GTSAM built from source), or imu_block_samples 10 (batch 0.76 / 0.91 of the "
              "time on sgps / cpgps, probe-coarse-preintegration.json; not the default because it "
              "slowed iSAM2 by 8-10 %).",
-    "memory": "The process's peak through the batch holds the imports (117 MiB), the simulation "
-              "(130 MiB at 3,700 s) and the batch's graph, its QR Bayes tree and its IMU compensation "
-              "pass (probe-batch-memory.json). Next: the simulation's arrays released before the "
-              "estimators, and a smaller tree (fewer variables an epoch).",
+    "memory": "At 3,700 s the process's peak through the batch holds the imports (117 MiB; the "
+              "simulation peaks at 250 MiB with them) and the batch's QR Bayes tree (+200 MiB), as "
+              "measured by stage in probe-batch-memory.json's notes. Next: the tree, the largest "
+              "part of the batch's own; not measured further.",
     "isam2": "GTSAM's per-update cost (the relinearization check every 10th update, target "
              "refreshes, the collection epochs) and the builder's Python work an epoch. Next: the "
              "builder in compiled code.",

@@ -301,8 +301,7 @@ def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenar
     monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 7)
     blocks = graph.batch(m, init=e)
     n_builds = len(passes) // 43
-    assert len(passes) == 43 * n_builds and n_builds >= 2  # the build and at least one rebuild
-    assert max(passes) == 7 and passes[:43].count(7) == 42 and passes[42] == 300 - 42 * 7
+    assert n_builds >= 2 and passes == ([7] * 42 + [6]) * n_builds  # the build and each rebuild
     monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 10**6)
     passes.clear()
     whole = graph.batch(m, init=e)
