@@ -28,7 +28,7 @@ from analysis.paper_tables import (  # noqa: E402
     targeting_table,
 )
 from analysis.verdict import PAIRED_KEYS, verdict  # noqa: E402
-from fgsar.data.io import atomic_path  # noqa: E402
+from fgsar.data.io import atomic_path, parallel_outputs  # noqa: E402
 from fgsar.study.montecarlo import as_current_format, load_study  # noqa: E402
 from fgsar.units import FT_M  # noqa: E402
 
@@ -407,74 +407,84 @@ def _ground_track_figure(scenario_path, duration_s, fig_dir):
     return ("ground track and SAR look geometry", path)
 
 
-def _figures(runs, fig_dir, scenario_path=None):
+def _position_figure(receiver, items, names, fig_dir):
+    """Ensemble RMS position error and estimator sigma per axis against mission time."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    for name in names:
+        t = items[0][0][name]["time_s"]
+        e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res]) / FT_M
+        s = np.stack([res[name]["position_sigma_m"] for res, _ in items if name in res]) / FT_M
+        for i, ax in enumerate(axes):
+            (line,) = ax.plot(t, np.sqrt(np.mean(e[:, :, i] ** 2, axis=0)), lw=1.0, label=f"{name} RMS error")
+            ax.plot(t, np.sqrt(np.mean(s[:, :, i] ** 2, axis=0)), lw=0.8, ls="--", color=line.get_color(),
+                    label=f"{name} sigma")
+    for i, ax in enumerate(axes):
+        ax.set_ylabel(f"{'NED'[i]} position (ft)")
+        with_metres(ax)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[-1].set_xlabel("mission time (s)")
+    fig.suptitle(f"{receiver}: ensemble RMS position error (solid) and estimator sigma (dashed), {len(items)} runs")
+    path = fig_dir / f"position_{receiver}.png"
+    _save_png(fig, path)
+    return (f"{receiver}: aircraft position", path)
+
+
+def _target_figure(receiver, items, names, fig_dir):
+    """Target error norm over time (online estimators) and the smoothed answers, per target."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    per_target = _target_looks(items[0][1])
+    for c, name in enumerate(names):
+        t = items[0][0][name]["time_s"]
+        for j, tid, _ in per_target:
+            e = [res[name]["target_n_m"][:, j] for res, _ in items if name in res and res[name]["target_n_m"].shape[1] > j]
+            if e:
+                e = np.stack(e) / FT_M
+                ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, color=f"C{c}",
+                        ls=("-", "--", "-.", ":")[j % 4], label=name if len(per_target) == 1 else f"{name}, target {tid}")
+    for lk in items[0][1]["look_times_s"]:
+        ax.axvline(lk, color="k", lw=0.6, ls=":")
+    _time_axes(ax, "RMS 3-D target error (ft)", f"{receiver}: target error (dotted: SAR looks)")
+    with_metres(ax)
+    path = fig_dir / f"target_{receiver}.png"
+    _save_png(fig, path, bbox_inches="tight")
+    return (f"{receiver}: target", path)
+
+
+def _nees_figure(receiver, items, names, fig_dir):
+    """Position NEES over time against the two-sided 95 % band for the run count."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for name in names:
+        t = items[0][0][name]["time_s"]
+        e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res])
+        c = np.stack([res[name]["position_cov_n_m2"] for res, _ in items if name in res])
+        if np.all(np.isfinite(c)):
+            runs_of = "" if e.shape[0] == len(items) else f" ({e.shape[0]} runs: its own band is wider)"
+            ax.plot(t, nees(e, c).mean(axis=0), lw=0.8, label=name + runs_of)
+    lo, hi = nees_band(len(items), 3)
+    ax.axhspan(lo, hi, color="0.85", label="95 % band")
+    ax.set_yscale("log")
+    _time_axes(ax, "mean position NEES (3 dof)", f"{receiver}: position NEES over {len(items)} runs")
+    path = fig_dir / f"nees_{receiver}.png"
+    _save_png(fig, path, bbox_inches="tight")
+    return (f"{receiver}: position NEES", path)
+
+
+def _figures(runs, fig_dir, scenario_path=None, workers=None):
+    """Every figure of the report, drawn on ``workers`` processes (``parallel_outputs``; None:
+    the available cores): [(title, path)] in the page's order."""
     fig_dir.mkdir(parents=True, exist_ok=True)
-    out = []
+    jobs = []
     if scenario_path is not None:
         meta = next(iter(runs.values()))[0][1]
-        track = _ground_track_figure(scenario_path, meta["duration_s"], fig_dir)
-        if track is not None:
-            out.append(track)
+        jobs.append((_ground_track_figure, (scenario_path, meta["duration_s"], fig_dir)))
     for receiver, items in runs.items():
         names = [n for n in ORDER if n in items[0][0]]
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
-        for name in names:
-            t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res]) / FT_M
-            s = np.stack([res[name]["position_sigma_m"] for res, _ in items if name in res]) / FT_M
-            for i, ax in enumerate(axes):
-                (line,) = ax.plot(t, np.sqrt(np.mean(e[:, :, i] ** 2, axis=0)), lw=1.0, label=f"{name} RMS error")
-                ax.plot(t, np.sqrt(np.mean(s[:, :, i] ** 2, axis=0)), lw=0.8, ls="--", color=line.get_color(),
-                        label=f"{name} sigma")
-        for i, ax in enumerate(axes):
-            ax.set_ylabel(f"{'NED'[i]} position (ft)")
-            with_metres(ax)
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=7, ncol=2)
-        axes[-1].set_xlabel("mission time (s)")
-        fig.suptitle(f"{receiver}: ensemble RMS position error (solid) and estimator sigma (dashed), {len(items)} runs")
-        path = fig_dir / f"position_{receiver}.png"
-        _save_png(fig, path)
-        out.append((f"{receiver}: aircraft position", path))
-        # Target error norm over time (online estimators) and the smoothed answers, per target.
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        per_target = _target_looks(items[0][1])
-        for c, name in enumerate(names):
-            t = items[0][0][name]["time_s"]
-            for j, tid, _ in per_target:
-                e = [res[name]["target_n_m"][:, j] for res, _ in items if name in res and res[name]["target_n_m"].shape[1] > j]
-                if e:
-                    e = np.stack(e) / FT_M
-                    ax.plot(t, np.sqrt(np.mean(np.sum(e**2, axis=-1), axis=0)), lw=1.0, color=f"C{c}",
-                            ls=("-", "--", "-.", ":")[j % 4], label=name if len(per_target) == 1 else f"{name}, target {tid}")
-        for lk in items[0][1]["look_times_s"]:
-            ax.axvline(lk, color="k", lw=0.6, ls=":")
-        _time_axes(ax, "RMS 3-D target error (ft)", f"{receiver}: target error (dotted: SAR looks)")
-        with_metres(ax)
-        path = fig_dir / f"target_{receiver}.png"
-        _save_png(fig, path, bbox_inches="tight")
-        out.append((f"{receiver}: target", path))
-        # Position NEES over time against the two-sided 95 % band for the run count.
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        for name in names:
-            t = items[0][0][name]["time_s"]
-            e = np.stack([res[name]["position_n_m"] for res, _ in items if name in res])
-            c = np.stack([res[name]["position_cov_n_m2"] for res, _ in items if name in res])
-            if np.all(np.isfinite(c)):
-                runs_of = "" if e.shape[0] == len(items) else f" ({e.shape[0]} runs: its own band is wider)"
-                ax.plot(t, nees(e, c).mean(axis=0), lw=0.8, label=name + runs_of)
-        lo, hi = nees_band(len(items), 3)
-        ax.axhspan(lo, hi, color="0.85", label="95 % band")
-        ax.set_yscale("log")
-        _time_axes(ax, "mean position NEES (3 dof)", f"{receiver}: position NEES over {len(items)} runs")
-        path = fig_dir / f"nees_{receiver}.png"
-        _save_png(fig, path, bbox_inches="tight")
-        out.append((f"{receiver}: position NEES", path))
-        extras = [_ellipse_figure(receiver, items, names, fig_dir, j, tid, lks) for j, tid, lks in per_target]
-        for extra in (*extras, _compute_time_figure(receiver, items, names, fig_dir)):
-            if extra is not None:
-                out.append(extra)
-    return out
+        args = (receiver, items, names, fig_dir)
+        jobs += [(_position_figure, args), (_target_figure, args), (_nees_figure, args)]
+        jobs += [(_ellipse_figure, (*args, j, tid, lks)) for j, tid, lks in _target_looks(items[0][1])]
+        jobs.append((_compute_time_figure, args))
+    return [out for out in parallel_outputs(jobs, workers) if out is not None]
 
 
 #: A check the page runs on itself once loaded: figures that failed to load and tables without
@@ -515,23 +525,24 @@ def render(template, **context):
     return env.get_template(template).render(page_check=PAGE_CHECK, **context)
 
 
-def write_report(out_dir):
+def write_report(out_dir, workers=None):
     """Write report.html, tables.md, tables CSV and figures into ``out_dir``; returns (path, headline).
-    All of them or none (``fgsar.data.io.output_set``)."""
+    All of them or none (``fgsar.data.io.output_set``). The figures are drawn on ``workers``
+    processes (None: the available cores)."""
     from fgsar.data.io import output_set
 
     with output_set():
-        return _write_report(out_dir)
+        return _write_report(out_dir, workers)
 
 
-def _write_report(out_dir):
+def _write_report(out_dir, workers=None):
     out = Path(out_dir)
     rows, meta, runs, failures = summarize(out)
     tables = _tables(rows)
     manifest = {}
     if (out / "study.json").exists():
         manifest = as_current_format(json.loads((out / "study.json").read_text()))
-    figs = _figures(runs, out / "figures", manifest.get("scenario"))
+    figs = _figures(runs, out / "figures", manifest.get("scenario"), workers)
     md = []
     for title, header, body in tables:
         md.append(f"### {title}\n")

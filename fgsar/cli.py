@@ -365,13 +365,14 @@ def _cmd_study(args) -> int:
         seeds=tuple(range(args.seed0, args.seed0 + args.runs)), duration_s=args.duration, lag_s=args.lag,
     )
     _, failed = _run_study(study, args.workers, args.dask)
-    return _report(args.out, failed)
+    return _report(args.out, failed, args.workers)
 
 
-def _report(out_dir, failed=()):
+def _report(out_dir, failed=(), workers=None):
+    """Write the study's report (its figures drawn on ``workers`` processes; None: every core)."""
     from analysis.report import write_report
 
-    path, headline = write_report(out_dir)
+    path, headline = write_report(out_dir, workers)
     print(headline)
     print(f"report: {path}")
     if failed:
@@ -405,7 +406,7 @@ def _cmd_demo(args) -> int:
         capped=(("isam2", min(args.runs, args.isam2_runs)), ("isam2-smoothed", min(args.runs, args.isam2_runs))),
     )
     _, failed = _run_study(study, args.workers, None)
-    return _report(args.out, failed)
+    return _report(args.out, failed, args.workers)
 
 
 def build_parser() -> argparse.ArgumentParser:

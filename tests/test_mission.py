@@ -137,6 +137,40 @@ def test_optional_spec_attribute_defaults_and_required_ones_are_named(mission_fi
         read_mission(mission_file)
 
 
+def _write_text(path, text, fail=False):
+    """A job for ``parallel_outputs``: write ``text`` to ``path`` through ``atomic_path``."""
+    from fgsar.data import io
+
+    with io.atomic_path(path) as tmp:
+        tmp.write_text(text)
+        if fail:
+            raise OSError(28, "No space left on device")
+    return path.name
+
+
+def test_parallel_outputs_stand_or_fall_with_their_set(tmp_path):
+    """``fgsar.data.io.parallel_outputs`` on two forked workers: the results in the jobs' order;
+    inside an ``output_set`` the files appear only when the set ends, and one job's failure leaves
+    no file of any job and no temporary file; without a set the files are there on return."""
+    from fgsar.data import io
+
+    jobs = [(_write_text, (tmp_path / f"f{i}.txt", f"text {i}")) for i in range(5)]
+    with io.output_set():
+        assert io.parallel_outputs(jobs, workers=2) == [f"f{i}.txt" for i in range(5)]
+        assert not any(p.suffix == ".txt" for p in tmp_path.iterdir())  # not yet: the set decides
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"f{i}.txt" for i in range(5)]
+    assert (tmp_path / "f3.txt").read_text() == "text 3"
+    for p in tmp_path.iterdir():
+        p.unlink()
+    bad = jobs[:2] + [(_write_text, (tmp_path / "f2.txt", "half", True))] + jobs[3:]
+    with pytest.raises(OSError, match="No space left"):
+        with io.output_set():
+            io.parallel_outputs(bad, workers=2)
+    assert not list(tmp_path.iterdir())
+    assert io.parallel_outputs(jobs[:3], workers=2) == ["f0.txt", "f1.txt", "f2.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f0.txt", "f1.txt", "f2.txt"]
+
+
 def test_outputs_of_one_command_stand_or_fall_together(tmp_path, simulated, monkeypatch, capsys):
     """``fgsar.data.io.output_set``: a failure at the second output leaves neither file (not a
     first one that looks complete), and no temporary file; without a failure both are there."""

@@ -175,3 +175,31 @@ def test_each_target_gets_its_ellipses_after_its_own_collections(tmp_path):
     assert {"ellipses_dgps.png", "ellipses_dgps_target2.png", "target_dgps.png"} <= names
     assert [title for title, _ in out if "ellipses" in title] == [
         "dgps: target 1 error ellipses after each of its SAR sets", "dgps: target 2 error ellipses after each of its SAR sets"]
+
+
+def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path):
+    """The report's figures on two forked workers (``parallel_outputs``): the same titles, in the
+    same order, and byte-identical files as drawn one by one, and no temporary file left."""
+    from analysis.report import _figures
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 61.0)
+    meta = {"look_times_s": [20.0, 50.0], "target_ids": [1], "look_target_ids": [1, 1]}
+
+    def run():
+        cov = np.broadcast_to(np.eye(3) * 4.0, (t.size, 3, 3)).copy()
+        return {"ekf": {"time_s": t, "position_n_m": rng.normal(size=(t.size, 3)),
+                        "position_sigma_m": np.ones((t.size, 3)), "position_cov_n_m2": cov,
+                        "target_n_m": rng.normal(size=(t.size, 1, 3)),
+                        "target_cov_n_m2": np.broadcast_to(np.eye(3), (t.size, 1, 3, 3)).copy(),
+                        "epoch_compute_time_s": np.full(t.size, 1e-3)}}
+
+    runs = {rx: [(run(), meta) for _ in range(3)] for rx in ("sgps", "dgps")}
+    one, two = tmp_path / "one", tmp_path / "two"
+    serial = _figures(runs, one, workers=1)
+    parallel = _figures(runs, two, workers=2)
+    assert len(serial) == 10
+    assert [(title, p.name) for title, p in parallel] == [(title, p.name) for title, p in serial]
+    for (_, a), (_, b) in zip(serial, parallel):
+        assert a.parent == one and b.parent == two and a.read_bytes() == b.read_bytes()
+    assert sorted(p.name for p in two.iterdir()) == sorted(p.name for _, p in serial)

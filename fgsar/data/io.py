@@ -64,3 +64,77 @@ def atomic_path(path):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def available_cores():
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+#: The jobs of the running :func:`parallel_outputs` (forked workers inherit them: nothing pickled).
+_JOBS = None
+
+
+def _run_job(i):
+    """Job ``i`` of ``_JOBS`` in a forked worker, its :func:`atomic_path` writes collected:
+    ``("ok", result, [(temporary, final), ...])`` or ``("error", exception)``, its files removed."""
+    import pickle
+
+    fn, args = _JOBS[i]
+    files = []
+    token = _SET.set(files)
+    try:
+        return "ok", fn(*args), files
+    except BaseException as err:  # noqa: BLE001  (carried to the parent, which raises it)
+        for tmp, _ in files:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        try:
+            pickle.dumps(err)
+        except Exception:  # noqa: BLE001
+            err = RuntimeError(f"{type(err).__name__}: {err}")
+        return "error", err
+    finally:
+        _SET.reset(token)
+
+
+def parallel_outputs(jobs, workers=None):
+    """Run ``jobs`` (``(function, args)``, each writing its files through :func:`atomic_path`) on
+    ``workers`` forked processes (None: :func:`available_cores`); their results in order.
+
+    The files are renamed into place as if written here: at the end of the enclosing
+    :func:`output_set` (all or none), or, without one, when the jobs are done. A job's error is
+    raised here after every job has ended (its own files removed). With one worker, one job, or
+    no ``fork`` start method, the jobs run here one by one.
+    """
+    import multiprocessing as mp
+
+    global _JOBS
+    workers = min(available_cores() if workers is None else int(workers), len(jobs))
+    if workers <= 1 or "fork" not in mp.get_all_start_methods():
+        return [fn(*args) for fn, args in jobs]
+    _JOBS = jobs
+    try:
+        with mp.get_context("fork").Pool(workers) as pool:
+            done = pool.map(_run_job, range(len(jobs)), chunksize=1)
+    finally:
+        _JOBS = None
+    pending = _SET.get()
+    results, error = [], None
+    for status, *rest in done:
+        if status == "ok":
+            result, files = rest
+            if pending is None:
+                for tmp, path in files:
+                    os.replace(tmp, path)
+            else:
+                pending.extend(files)
+            results.append(result)
+        elif error is None:
+            error = rest[0]
+    if error is not None:
+        raise error
+    return results
