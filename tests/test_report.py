@@ -177,10 +177,14 @@ def test_each_target_gets_its_ellipses_after_its_own_collections(tmp_path):
         "dgps: target 1 error ellipses after each of its SAR sets", "dgps: target 2 error ellipses after each of its SAR sets"]
 
 
-def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path):
+def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path, capfd):
     """The report's figures on two forked workers (``parallel_outputs``): the same titles, in the
-    same order, and byte-identical files as drawn one by one, and no temporary file left."""
+    same order, and byte-identical files as drawn one by one, and no temporary file left; under
+    the command line's SIGTERM handler the workers end without a traceback."""
+    import signal
+
     from analysis.report import _figures
+    from fgsar.cli import _sigterm_as_interrupt
 
     rng = np.random.default_rng(7)
     t = np.arange(0.0, 61.0)
@@ -197,7 +201,12 @@ def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path):
     runs = {rx: [(run(), meta) for _ in range(3)] for rx in ("sgps", "dgps")}
     one, two = tmp_path / "one", tmp_path / "two"
     serial = _figures(runs, one, workers=1)
-    parallel = _figures(runs, two, workers=2)
+    previous = _sigterm_as_interrupt()
+    try:
+        parallel = _figures(runs, two, workers=2)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert "Traceback" not in capfd.readouterr().err
     assert len(serial) == 10
     assert [(title, p.name) for title, p in parallel] == [(title, p.name) for title, p in serial]
     for (_, a), (_, b) in zip(serial, parallel):

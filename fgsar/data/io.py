@@ -78,6 +78,15 @@ def available_cores():
 _JOBS = None
 
 
+def _worker_signals():
+    """A forked worker's signals: SIGTERM ends it (not the command line's KeyboardInterrupt, which
+    it inherited), Ctrl-C is the parent's to handle."""
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_job(i):
     """Job ``i`` of ``_JOBS`` in a forked worker, its :func:`atomic_path` writes collected:
     ``("ok", result, [(temporary, final), ...])`` or ``("error", exception)``, its files removed."""
@@ -117,10 +126,15 @@ def parallel_outputs(jobs, workers=None):
     if workers <= 1 or "fork" not in mp.get_all_start_methods():
         return [fn(*args) for fn, args in jobs]
     _JOBS = jobs
+    pool = mp.get_context("fork").Pool(workers, initializer=_worker_signals)
     try:
-        with mp.get_context("fork").Pool(workers) as pool:
-            done = pool.map(_run_job, range(len(jobs)), chunksize=1)
+        done = pool.map(_run_job, range(len(jobs)), chunksize=1)
+        pool.close()  # the workers end on their own (a terminated worker would print a traceback)
+    except BaseException:
+        pool.terminate()
+        raise
     finally:
+        pool.join()
         _JOBS = None
     pending = _SET.get()
     results, error = [], None
