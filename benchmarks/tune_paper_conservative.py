@@ -31,6 +31,17 @@ graph. This protocol applies that rule, and evaluates it on seeds no run has use
   scales' figures on the fresh seeds also test the earlier reading that the dgps miss on
   90001-90100 is sampling: if so, its NEES on 92001-92100 should fall inside the band.
 
+Outcome (2026-12-20, sixteenth session, 8.3 min on 2 cores; ``tune-paper-conservative.json``):
+chosen sgps 200 (tuning: 141 gave target NEES 4.03, 200 gave 3.34 and aircraft 2.05), dgps 20
+(14: target 3.67, just above the edge 3.65), cpgps 2. On the evaluation seeds: sgps 200 against
+100, target NEES 2.90 against 4.09, aircraft 2.12 against 2.77, RMS 3-D target after set 2 39.0
+against 37.4 ft (ratio 1.044, 1.031-1.058): adopted; cpgps 2 against 3, target 2.72 / 2.62,
+aircraft 3.41 / 3.31, RMS 10.1 / 10.6 ft (0.945, 0.915-0.973): adopted; dgps 20 (present),
+target 2.60, inside the band (2.49 on 90001-90100: the sampling reading holds on these seeds),
+aircraft 2.14. Misses, as the rule names them: the aircraft NEES of sgps at 200 (2.12) and of
+dgps at 20 (2.14) are below the band (conservative), and sgps at 100 was over-confident on the
+target (4.09).
+
 ``python -m benchmarks.tune_paper_conservative`` writes
 ``benchmarks/results/tune-paper-conservative.json``.
 """

@@ -101,9 +101,16 @@ class EkfOptions:
 #: seeds 2000-2059, the larger of |ln(NEES / 3)| of the aircraft position and the target after set
 #: 2; evaluation seeds 90001-90100): dgps 10 -> 20 (aircraft position NEES 3.84 -> 2.79, target
 #: 2.68 -> 2.49, RMS 3-D target after set 2 16.0 -> 16.2 ft), cpgps 10 -> 3 (aircraft 3.36 -> 3.77,
-#: target 2.36 -> 2.86, RMS 15.0 -> 10.5 ft); sgps stays 100 (200 was chosen on the tuning seeds
-#: and did worse on the evaluation seeds by the rule: aircraft NEES 1.94).
-PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 100.0, "dgps": 20.0, "cpgps": 3.0}
+#: target 2.36 -> 2.86, RMS 15.0 -> 10.5 ft); sgps stayed 100 (200 was chosen on the tuning seeds
+#: and did worse on the evaluation seeds by that rule: aircraft NEES 1.94).
+#: Retuned 2026-12-20 by a pre-registered conservative rule (``benchmarks/tune_paper_conservative.py``:
+#: the least scale on the tuning seeds 2000-2059 whose target and aircraft NEES are both at or below
+#: their band's upper edge, so that the reduced-order filter is nowhere over-confident; evaluated on
+#: fresh seeds 92001-92100): sgps 100 -> 200 (target NEES after set 2 4.09 -> 2.90, aircraft 2.77 ->
+#: 2.12, conservative; RMS 3-D target after set 2 37.4 -> 39.0 ft, paired ratio 1.044, 1.031-1.058),
+#: cpgps 3 -> 2 (target 2.62 -> 2.72, aircraft 3.31 -> 3.41; RMS 10.6 -> 10.1 ft, 0.945,
+#: 0.915-0.973); dgps stays 20 (its target NEES on the fresh seeds 2.60, inside the band).
+PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 200.0, "dgps": 20.0, "cpgps": 2.0}
 
 
 def white_bias_options(**overrides) -> EkfOptions:
