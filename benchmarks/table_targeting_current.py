@@ -3,9 +3,9 @@ batch smoother on the first 50, and the smoother against each EKF on the same ru
 
 A measurement, not a decision: it reruns ``probe_imu_maneuver_model``'s runs and figures (seeds
 90001-90100, the default U-2 scenario at 700 s; RMS 3-D target after set 1 and set 2, target NEES
-after set 2 with its band, aircraft RMS and position NEES) on the code as it stands, after the
-2026-12-17 retune of ``ekf-paper`` (``tune_ekf_target_nees``) and the graph's block preintegration
-(``probe_coarse_preintegration``), and adds the paired 95 % interval of the RMS ratio of the final
+after set 2 with its band, aircraft RMS and position NEES) on the code as it stands (since
+2026-12-20 with ``ekf-paper``'s conservative retune, ``tune_paper_conservative``: scales sgps 200,
+dgps 20, cpgps 2), and adds the paired 95 % interval of the RMS ratio of the final
 target, batch over each EKF, on the runs both have (the first 50).
 
 ``python -m benchmarks.table_targeting_current`` writes ``benchmarks/results/targeting-current.json``.
