@@ -26,6 +26,15 @@ before.
   acceptance case's median ratio below 1.0, and every figure, ``report.html`` and ``tables.md``
   are byte-identical between base and new; otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-20, sixteenth session, 10.0 min; ``probe-report-parallel.json``): kept by the
+rule. ``fgsar report`` 7.86 -> 4.70 s (median ratio 0.627; base 5.9-8.0 s, new 4.3-5.3 s); all 18
+outputs byte-identical over the ten renders; the acceptance command 77.4 -> 58.9 s (ratio 0.84),
+but its base repetitions ran 58.3 to 77.6 s, so most of that ratio is the machine's noise: the
+report's own saving is about 3 s of the command's 55-65 s. The first start of this probe was
+stopped after a forked worker, terminated at the pool's end under the command line's SIGTERM
+handler, printed a KeyboardInterrupt traceback (once in nine reports); the workers now restore
+SIGTERM's default and end by close and join, and the probe ran again from the start on that code.
+
 ``python -m benchmarks.probe_report_parallel`` writes ``benchmarks/results/probe-report-parallel.json``.
 """
 
