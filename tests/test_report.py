@@ -152,6 +152,17 @@ def test_lengths_are_drawn_in_feet_with_metres_on_the_secondary_axis():
     plt.close(fig)
 
 
+def _synthetic_run(rng, t, targets):
+    """One run's "ekf" arrays as the report's figures read them: random errors at times ``t``
+    for ``targets`` targets (synthetic: the figures' inputs, not an estimator's output)."""
+    cov = np.broadcast_to(np.eye(3) * 4.0, (t.size, 3, 3)).copy()
+    return {"ekf": {"time_s": t, "position_n_m": rng.normal(size=(t.size, 3)),
+                    "position_sigma_m": np.ones((t.size, 3)), "position_cov_n_m2": cov,
+                    "target_n_m": rng.normal(size=(t.size, targets, 3)),
+                    "target_cov_n_m2": np.broadcast_to(np.eye(3), (t.size, targets, 3, 3)).copy(),
+                    "epoch_compute_time_s": np.full(t.size, 1e-3)}}
+
+
 def test_each_target_gets_its_ellipses_after_its_own_collections(tmp_path):
     """Two targets (as in the fighter scenario): each gets an ellipse figure at the end times of
     its own collections, and the target figure draws both (synthetic runs: the figures' inputs)."""
@@ -162,15 +173,7 @@ def test_each_target_gets_its_ellipses_after_its_own_collections(tmp_path):
     meta = {"look_times_s": [20.0, 40.0, 60.0, 80.0], "target_ids": [1, 2], "look_target_ids": [1, 2, 1, 2]}
     assert _target_looks(meta) == [(0, 1, [20.0, 60.0]), (1, 2, [40.0, 80.0])]
 
-    def run():
-        cov = np.broadcast_to(np.eye(3) * 4.0, (t.size, 3, 3)).copy()
-        return {"ekf": {"time_s": t, "position_n_m": rng.normal(size=(t.size, 3)),
-                        "position_sigma_m": np.ones((t.size, 3)), "position_cov_n_m2": cov,
-                        "target_n_m": rng.normal(size=(t.size, 2, 3)),
-                        "target_cov_n_m2": np.broadcast_to(np.eye(3), (t.size, 2, 3, 3)).copy(),
-                        "epoch_compute_time_s": np.full(t.size, 1e-3)}}
-
-    out = _figures({"dgps": [(run(), meta) for _ in range(4)]}, tmp_path)
+    out = _figures({"dgps": [(_synthetic_run(rng, t, 2), meta) for _ in range(4)]}, tmp_path)
     names = {p.name for _, p in out}
     assert {"ellipses_dgps.png", "ellipses_dgps_target2.png", "target_dgps.png"} <= names
     assert [title for title, _ in out if "ellipses" in title] == [
@@ -190,15 +193,7 @@ def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path, capfd
     t = np.arange(0.0, 61.0)
     meta = {"look_times_s": [20.0, 50.0], "target_ids": [1], "look_target_ids": [1, 1]}
 
-    def run():
-        cov = np.broadcast_to(np.eye(3) * 4.0, (t.size, 3, 3)).copy()
-        return {"ekf": {"time_s": t, "position_n_m": rng.normal(size=(t.size, 3)),
-                        "position_sigma_m": np.ones((t.size, 3)), "position_cov_n_m2": cov,
-                        "target_n_m": rng.normal(size=(t.size, 1, 3)),
-                        "target_cov_n_m2": np.broadcast_to(np.eye(3), (t.size, 1, 3, 3)).copy(),
-                        "epoch_compute_time_s": np.full(t.size, 1e-3)}}
-
-    runs = {rx: [(run(), meta) for _ in range(3)] for rx in ("sgps", "dgps")}
+    runs = {rx: [(_synthetic_run(rng, t, 1), meta) for _ in range(3)] for rx in ("sgps", "dgps")}
     one, two = tmp_path / "one", tmp_path / "two"
     serial = _figures(runs, one, workers=1)
     previous = _sigterm_as_interrupt()
