@@ -365,7 +365,9 @@ def _cmd_study(args) -> int:
         seeds=tuple(range(args.seed0, args.seed0 + args.runs)), duration_s=args.duration, lag_s=args.lag,
     )
     _, failed = _run_study(study, args.workers, args.dask)
-    return _report(args.out, failed, args.workers)
+    # After a Dask cluster (whose client may leave threads behind) the figures are drawn here, one
+    # by one: forking a process with threads is not safe.
+    return _report(args.out, failed, 1 if args.dask else args.workers)
 
 
 def _report(out_dir, failed=(), workers=None):
