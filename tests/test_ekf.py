@@ -38,14 +38,19 @@ def window_scenario(u2_scenario):
 def mc(window_scenario):
     from fgsar.simulation.simulate import simulate
 
-    cache = {}
+    cache, sims = {}, {}
 
-    def get(receiver):
-        if receiver not in cache:
-            sims = [simulate(window_scenario, receiver, seed) for seed in range(1, RUNS + 1)]
-            ests = ekf.run([m for m, _, _ in sims])
-            cache[receiver] = [run_errors(e, t) for e, (_, t, _) in zip(ests, sims)], ests
-        return cache[receiver]
+    def get(receiver, options=None):
+        """(RunErrors, Estimates) of the EKF with ``options`` (None: the default) on the receiver's
+        RUNS missions (simulated once per receiver)."""
+        key = (receiver, options)
+        if key not in cache:
+            if receiver not in sims:
+                sims[receiver] = [simulate(window_scenario, receiver, seed) for seed in range(1, RUNS + 1)]
+            got = sims[receiver]
+            ests = ekf.run([m for m, _, _ in got]) if options is None else ekf.run([m for m, _, _ in got], options)
+            cache[key] = [run_errors(e, t) for e, (_, t, _) in zip(ests, got)], ests
+        return cache[key]
 
     return get
 
@@ -76,6 +81,22 @@ def test_target_consistency_and_nees(mc, receiver):
     lo, hi = nees_band(RUNS, 3)
     mean_nees = nees(e, c).mean()
     assert lo <= mean_nees <= hi, f"{receiver} target NEES {mean_nees:.2f} outside [{lo:.2f}, {hi:.2f}]"
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("receiver", RECEIVERS)
+def test_paper_filter_is_not_over_confident_on_the_target(mc, receiver):
+    """``ekf-paper`` on the same RUNS missions: its mean target NEES after both collections at or
+    below the upper edge of the chi-square 95 % band (24 x 3 degrees of freedom), the rule its
+    white range-error scale was tuned by (``benchmarks/tune_paper_conservative.py``, tuning seeds
+    2000-2059 at the shipped collection rate; these seeds and the suite's thinned collections
+    were not used there). One-sided: the reduced-order filter is allowed to be conservative."""
+    errs, _ = mc(receiver, ekf.paper_options(receiver))
+    e = np.stack([r.target_n_m[-1, 0] for r in errs])[:, None]
+    c = np.stack([r.target_cov_n_m2[-1, 0] for r in errs])[:, None]
+    hi = nees_band(RUNS, 3)[1]
+    mean_nees = nees(e, c).mean()
+    assert mean_nees <= hi, f"ekf-paper {receiver} target NEES {mean_nees:.2f} above {hi:.2f}"
 
 
 @pytest.mark.statistical
