@@ -384,7 +384,7 @@ def _report(out_dir, failed=(), workers=None):
 
 
 def _cmd_report(args) -> int:
-    return _report(args.dir)
+    return _report(args.dir, workers=args.workers)
 
 
 #: The demo's runs: enough EKF and batch runs for paired intervals that are numbers (a bootstrap
@@ -491,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="re-render a study's report from its stored runs")
     p.add_argument("dir", help="study directory written by 'fgsar study' or 'fgsar demo'")
+    p.add_argument("--workers", type=_count, help="processes drawing the figures (default: all cores)")
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("demo", help="the main job: the U-2 study, three receivers, EKF vs batch vs iSAM2, and its report")

@@ -120,7 +120,12 @@ def test_cli_study_and_report(tmp_path, capsys):
     assert (out / "table2.csv").read_text().splitlines()[1].startswith("sgps,74 (40 / 27 / 7),75 (39 / 30 / 6),18,")
     assert any(r.startswith("sgps,ekf,2,") for r in rows) and any(r.startswith("sgps,batch,2,") for r in rows)
     os.remove(out / "report.html")
+    figure = (out / "figures" / "position_sgps.png").read_bytes()
     assert main(["report", str(out)]) == 0 and (out / "report.html").exists()
+    # The figures drawn on two processes (the default, every core) and on one are the same files.
+    assert main(["report", str(out), "--workers", "2"]) == 0
+    assert (out / "figures" / "position_sgps.png").read_bytes() == figure
+    assert main(["report", str(out), "--workers", "0"]) == 2
 
 
 def test_cli_study_bad_input(tmp_path, capsys):
