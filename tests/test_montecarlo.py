@@ -255,7 +255,11 @@ def test_a_stopped_study_stops_its_workers(tmp_path, how):
 
     argv = ["study", SCENARIO, "--receivers", "sgps", "--estimators", "ekf,batch", "--runs", "20", "--duration", "300",
             "--workers", "2", "--out", str(tmp_path / "s")]
-    code = f"from fgsar.cli import main; import sys; sys.exit(main({argv!r}))"
+    # Ctrl-C as at a terminal: SIGINT raises KeyboardInterrupt in the study. A shell runs a
+    # background job with SIGINT ignored, and Python keeps an inherited SIG_IGN, so a suite
+    # started with ``&`` would otherwise see the study run to its end (seen 2026-12-20).
+    code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            f"from fgsar.cli import main; sys.exit(main({argv!r}))")
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         t0 = time.monotonic()
