@@ -120,6 +120,24 @@ PAIRED_BOOTSTRAP_RESAMPLES = 4000
 PAIRED_BOOTSTRAP_SEED = 0
 
 
+def mean_interval(x, confidence=0.95):
+    """A bootstrap (BCa) confidence interval of the mean of per-run values ``x`` (1-D), with the
+    paired bootstrap's resamples and seed: (mean, low, high); NaNs for fewer than 3 runs.
+
+    Beside :func:`nees_band` for a mean NEES: the band assumes each run's NEES is chi-square
+    (variance ``2 dim``), this interval uses the runs' own spread, so where they spread wider
+    (an estimator whose errors are not Gaussian with its covariance) it is the wider one.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError("mean_interval: x must be 1-D")
+    if x.size < 3:
+        return float("nan"), float("nan"), float("nan")
+    res = bootstrap((x,), np.mean, vectorized=True, n_resamples=PAIRED_BOOTSTRAP_RESAMPLES,
+                    confidence_level=confidence, method="BCa", rng=np.random.default_rng(PAIRED_BOOTSTRAP_SEED))
+    return float(np.mean(x)), float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
 def paired_rms_ratio(sq_a, sq_b, confidence=0.95):
     """RMS of A over RMS of B from per-run squared errors on the same runs, with a paired
     bootstrap (BCa) confidence interval: (ratio, low, high).

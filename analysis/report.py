@@ -78,7 +78,8 @@ def summarize(out_dir):
                 k2 = int(np.searchsorted(errs[0].time_s, looks[1]))
                 te = np.stack([r.target_n_m[k2, 0] for r in errs])
                 tc = np.stack([r.target_cov_n_m2[k2, 0] for r in errs])
-                row["target_nees"] = float(nees(te[:, None], tc[:, None]).mean())
+                row["target_nees_runs"] = nees(te[:, None], tc[:, None])[:, 0]  # per run, after set 2
+                row["target_nees"] = float(row["target_nees_runs"].mean())
             row["more_targets"] = {}
             for j in range(1, len(tids)):  # further targets: their own collections
                 lj = looks_of(j)

@@ -26,6 +26,10 @@ items). A pre-registered comparison: this protocol was committed before its firs
       estimators' models or linearizations, with the sigma ratio of the two on the same runs;
   (c) issue 18's acceptance for these estimators: target NEES after set 2 inside its band;
   a miss is reported as a miss.
+- added 2026-12-20, after the runs of afc8e64, descriptive only (no rule reads it): per cell the
+  variance of the runs' target NEES after set 2 (6 for chi-square(3)) and a BCa 95 % interval of
+  their mean (``analysis.metrics.mean_interval``), to show whether a mean outside the band comes
+  with a spread wider than the band assumes. Rule (c) stays the band.
 
 ``--quick``: one block of 2 seeds into a temporary directory; its figures mean nothing.
 """
@@ -84,6 +88,7 @@ def figures(out_dir, seeds):
     """The protocol's figures from the study directory, using only ``seeds``."""
     import shutil
 
+    from analysis.metrics import mean_interval
     from analysis.report import summarize
     from analysis.verdict import PAIRED_KEYS, verdict
 
@@ -106,6 +111,10 @@ def figures(out_dir, seeds):
             for k in ("rms_initial_ft", "rms_final_ft", "initial_ft", "final_ft", "improvement_pct", "target_nees"):
                 if k in r:
                     case[k] = np.round(np.asarray(r[k], dtype=float), 3).tolist()
+            if "target_nees_runs" in r:  # descriptive (added 2026-12-20): the runs' own spread
+                x = np.asarray(r["target_nees_runs"], dtype=float)
+                case["target_nees_run_variance"] = round(float(np.var(x, ddof=1)), 3)  # chi-square(3): 6
+                case["target_nees_bootstrap95"] = _f(mean_interval(x)[1:])
             for base, key in PAIRED_KEYS.items():
                 if key in r:
                     case[f"over_{base}"] = {k: _f(v) if isinstance(v, tuple) else v for k, v in r[key].items()}

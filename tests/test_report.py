@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from analysis.metrics import paired_rms_ratio, run_errors
+from analysis.metrics import mean_interval, nees, nees_band, paired_rms_ratio, run_errors
 from analysis.report import summarize, write_report
 from analysis.verdict import PAIRED_KEYS
 from fgsar.study import montecarlo
@@ -128,6 +128,24 @@ def test_paired_rms_ratio_calls_a_tie_a_tie():
     assert lo < 1.0 < hi
     assert paired_rms_ratio(b, b) == (1.0, 1.0, 1.0)
     assert np.all(np.isnan(paired_rms_ratio(a[:2], b[:2])))
+
+
+def test_mean_interval_of_nees_follows_the_runs_spread():
+    """Seed 13, 100 runs of a 3-D error. Consistent (Gaussian with its covariance): the mean NEES
+    interval holds 3 and is about as wide as the chi-square band (ratio 0.7-1.4). Each run's
+    covariance off by a random factor of mean 1 (chi-square(2) / 2; the run's NEES then has
+    variance 21, not 6): the interval still holds 3 but is wider than the band (ratio > 1.4, about
+    sqrt(21 / 6) = 1.9 expected), which the band cannot show. Fewer than 3 runs: NaN."""
+    rng = np.random.default_rng(13)
+    cov = np.broadcast_to(np.diag([4.0, 9.0, 1.0]), (100, 1, 3, 3))
+    err = rng.multivariate_normal(np.zeros(3), cov[0, 0], 100)[:, None]
+    lo_b, hi_b = nees_band(100, 3)
+    for scale, (w_lo, w_hi) in ((np.ones(100), (0.7, 1.4)), (rng.chisquare(2, 100) / 2.0, (1.4, np.inf))):
+        x = nees(err * np.sqrt(scale)[:, None, None], cov)[:, 0]
+        mean, lo, hi = mean_interval(x)
+        assert lo < 3.0 < hi and lo < mean < hi
+        assert w_lo < (hi - lo) / (hi_b - lo_b) < w_hi
+    assert np.all(np.isnan(mean_interval(np.ones(2))))
 
 
 def test_lengths_are_drawn_in_feet_with_metres_on_the_secondary_axis():
