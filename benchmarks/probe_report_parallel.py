@@ -72,7 +72,7 @@ def _one(case, out_path):
     with tempfile.TemporaryDirectory() as tmp:
         if case == "report":
             d = Path(tmp) / "study"
-            shutil.copytree(STUDY_DIR, d)
+            shutil.copytree(STUDY_DIR, d)  # noqa: F821 - defined by the script alternated() writes
             shutil.rmtree(d / "figures")
             from fgsar.cli import main
 
