@@ -51,7 +51,6 @@ from __future__ import annotations
 import time
 from multiprocessing import get_context
 
-
 from benchmarks.harness import write
 from benchmarks.tune_ekf_target_nees import _block, _sel, _summary
 
