@@ -79,6 +79,8 @@ def summarize(out_dir):
                 te = np.stack([r.target_n_m[k2, 0] for r in errs])
                 tc = np.stack([r.target_cov_n_m2[k2, 0] for r in errs])
                 row["target_nees_runs"] = nees(te[:, None], tc[:, None])[:, 0]  # per run, after set 2
+                # per NED axis: mean squared error over mean variance (1 where the sigmas are right)
+                row["target_sq_over_var_ned"] = np.mean(te**2, axis=0) / np.mean(np.diagonal(tc, axis1=1, axis2=2), axis=0)
                 row["target_nees"] = float(row["target_nees_runs"].mean())
             row["more_targets"] = {}
             for j in range(1, len(tids)):  # further targets: their own collections

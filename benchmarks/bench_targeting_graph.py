@@ -29,7 +29,9 @@ items). A pre-registered comparison: this protocol was committed before its firs
 - added 2026-12-20, after the runs of afc8e64, descriptive only (no rule reads it): per cell the
   variance of the runs' target NEES after set 2 (6 for chi-square(3)) and a BCa 95 % interval of
   their mean (``analysis.metrics.mean_interval``), to show whether a mean outside the band comes
-  with a spread wider than the band assumes. Rule (c) stays the band.
+  with a spread wider than the band assumes, and per NED axis the mean squared target error over
+  the mean variance after set 2 (1 where the sigmas are right). Rule (c) stays the band.
+  ``analyse(out_dir)`` recomputes every figure from a study directory's run files.
 
 ``--quick``: one block of 2 seeds into a temporary directory; its figures mean nothing.
 """
@@ -115,6 +117,7 @@ def figures(out_dir, seeds):
                 x = np.asarray(r["target_nees_runs"], dtype=float)
                 case["target_nees_run_variance"] = round(float(np.var(x, ddof=1)), 3)  # chi-square(3): 6
                 case["target_nees_bootstrap95"] = _f(mean_interval(x)[1:])
+                case["target_sq_over_var_ned"] = _f(r["target_sq_over_var_ned"])
             for base, key in PAIRED_KEYS.items():
                 if key in r:
                     case[f"over_{base}"] = {k: _f(v) if isinstance(v, tuple) else v for k, v in r[key].items()}
