@@ -30,7 +30,8 @@ items). A pre-registered comparison: this protocol was committed before its firs
   variance of the runs' target NEES after set 2 (6 for chi-square(3)) and a BCa 95 % interval of
   their mean (``analysis.metrics.mean_interval``), to show whether a mean outside the band comes
   with a spread wider than the band assumes, and per NED axis the mean squared target error over
-  the mean variance after set 2 (1 where the sigmas are right). Rule (c) stays the band.
+  the mean variance after set 2 (1 where the sigmas are right), and the same ratio for the
+  aircraft position and velocity during each collection. Rule (c) stays the band.
   ``analyse(out_dir)`` recomputes every figure from a study directory's run files.
 
 ``--quick``: one block of 2 seeds into a temporary directory; its figures mean nothing.
@@ -38,6 +39,7 @@ items). A pre-registered comparison: this protocol was committed before its firs
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -86,15 +88,12 @@ def _f(x):
     return None if x is None else [round(float(v), 4) for v in x]
 
 
-def figures(out_dir, seeds):
-    """The protocol's figures from the study directory, using only ``seeds``."""
+@contextlib.contextmanager
+def _view(out_dir, seeds):
+    """A temporary study directory holding only the run files of ``seeds`` (symbolic links)."""
     import shutil
 
-    from analysis.metrics import mean_interval
-    from analysis.report import summarize
-    from analysis.verdict import PAIRED_KEYS, verdict
-
-    with tempfile.TemporaryDirectory() as tmp:  # a view holding only the complete blocks
+    with tempfile.TemporaryDirectory() as tmp:
         view = Path(tmp)
         (view / "runs").mkdir()
         shutil.copy(Path(out_dir) / "study.json", view / "study.json")
@@ -102,7 +101,48 @@ def figures(out_dir, seeds):
             (view / "runs" / r).mkdir()
             for s in seeds:
                 (view / "runs" / r / f"run-{s:05d}.h5").symlink_to(Path(out_dir).resolve() / "runs" / r / f"run-{s:05d}.h5")
+        yield view
+
+
+def collection_navigation(view):
+    """Per receiver and estimator, for each SAR collection of the scenario (its samples' span): the
+    mean squared aircraft position and velocity error over the mean variance per NED axis (1 where
+    the sigmas are right; descriptive, added 2026-12-20)."""
+    from analysis.report import _errors
+    from fgsar.scenario import load_scenario
+    from fgsar.study.montecarlo import load_study
+
+    spans = [(lk.time_s, lk.time_s + (lk.count - 1) * lk.interval_s) for lk in load_scenario(SCENARIO).sar.looks]
+    runs, _ = load_study(view)
+    cases = []
+    for rcv, items in runs.items():
+        for name in [n for n in items[0][0] if n in ESTIMATORS.split(",")]:
+            errs = [_errors(res[name]) for res, _ in items if name in res]
+            t = errs[0].time_s
+            out = {}
+            for i, (a, b) in enumerate(spans):
+                w = (t >= a) & (t <= b)
+                def ratio(e, s, w=w):
+                    return _f(np.mean(np.stack([x[w] for x in e]) ** 2, axis=(0, 1))
+                              / np.mean(np.stack([x[w] for x in s]) ** 2, axis=(0, 1)))
+
+                out[f"collection_{i + 1}"] = {
+                    "position_sq_over_var_ned": ratio([r.position_n_m for r in errs], [r.position_sigma_m for r in errs]),
+                    "velocity_sq_over_var_ned": ratio([r.velocity_n_mps for r in errs], [r.velocity_sigma_mps for r in errs])}
+            cases.append({"case": f"{rcv}/{name} navigation during the collections", "median_s": 0.0, "min_s": 0.0,
+                          "max_s": 0.0, "runs": len(errs), **out})
+    return cases
+
+
+def figures(out_dir, seeds):
+    """The protocol's figures from the study directory, using only ``seeds``."""
+    from analysis.metrics import mean_interval
+    from analysis.report import summarize
+    from analysis.verdict import PAIRED_KEYS, verdict
+
+    with _view(out_dir, seeds) as view:  # only the complete blocks
         rows, meta, _, _ = summarize(view)
+        nav = collection_navigation(view)
     cases = []
     for rcv, ests in rows.items():
         for name, r in ests.items():
@@ -126,7 +166,7 @@ def figures(out_dir, seeds):
     cases.append({"case": "verdict", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, "seeds": [seeds[0], seeds[-1]],
                   "runs_per_receiver": len(seeds), "sentences": sentences,
                   "records": json.loads(json.dumps(records, default=lambda o: _f(o) if isinstance(o, tuple) else float(o)))})
-    return cases
+    return cases + nav
 
 
 def run(quick=False, out_dir=None):
