@@ -1,0 +1,103 @@
+"""Development look (issue 18, 2026-12-20; not a decision, not pre-registered): where the dgps
+target's extra variance comes from.
+
+On the evaluation seeds every dgps estimator's target covariance after set 2 is 1.2-1.6 times its
+squared error on every axis while the aircraft's sigmas hold (``docs/sar.md``, "The dgps target
+NEES"). Here the truth is simulated without one error source at a time and the full-order EKF
+runs as shipped (the Mission's ``spec``, what the filter assumes, is the shipped scenario's), so
+the drop of the mean squared target error shows that source's share of the real error, against
+the same filter covariance. Seeds 1-40 (40 runs a variant; the same draws of every other error
+in each variant, so the variants are paired), ``scenarios/u2_racetrack.toml`` cut at 700 s.
+Variants: ``default``; ``sar-off`` (SAR noise and biases); ``slow-off`` (ionosphere, its
+gradient and the troposphere); ``imu-off`` (IMU biases, scale factors and misalignments; the
+random walks kept); ``code-off`` (rover and station code noise); cpgps ``default`` and
+``sar-off`` beside. With 40 runs each ratio has a sampling sigma of about 0.22 (chi-square(1)),
+differences between variants less (paired). Outcome in ``docs/sar.md``.
+
+``python -m benchmarks.dev_dgps_target_split`` writes ``benchmarks/results/dev-dgps-target-split.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
+DURATION_S = 700.0
+SEEDS = tuple(range(1, 41))
+VARIANTS = {"dgps": ("default", "sar-off", "slow-off", "imu-off", "code-off"), "cpgps": ("default", "sar-off")}
+TINY = 1e-9  # a sigma that removes an error source (some draws divide by it)
+_SPEC = {}  # receiver -> the shipped scenario's SensorSpec (a worker's cache)
+
+
+def _truth_scenario(sc, variant):
+    if variant == "sar-off":
+        er = dataclasses.replace(sc.sar.errors, range_clock_sigma_m=TINY, propagation_speed_sigma=TINY,
+                                 doppler_sigma_mps=TINY, frequency_sigma=TINY, range_noise_sigma_m=TINY,
+                                 range_rate_noise_sigma_mps=TINY)
+        return dataclasses.replace(sc, sar=dataclasses.replace(sc.sar, errors=er))
+    if variant in ("slow-off", "code-off"):
+        ge = sc.gps.errors
+        ge = (dataclasses.replace(ge, iono_gradient_sigma=TINY, tropo_zenith_sigma_m=TINY, iono_zenith_sigma_m=TINY)
+              if variant == "slow-off" else dataclasses.replace(ge, code_loop_sigma_m=TINY, base_code_sigma_m=TINY))
+        return dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, errors=ge))
+    if variant == "imu-off":
+        im = dataclasses.replace(sc.imu, gyro_turn_on_sigma_rps=0.0, gyro_gm_sigma_rps=0.0, gyro_scale_factor_sigma=0.0,
+                                 gyro_misalignment_sigma_rad=0.0, accel_turn_on_sigma_mps2=0.0, accel_gm_sigma_mps2=0.0,
+                                 accel_scale_factor_sigma=0.0, accel_misalignment_sigma_rad=0.0)
+        return dataclasses.replace(sc, imu=im)
+    return sc
+
+
+def _one(args):
+    """One run: (receiver, variant, seed, target error (3,) NED after set 2, its covariance)."""
+    receiver, variant, seed = args
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    from analysis.metrics import run_errors
+    from fgsar.estimators import estimate
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    sc = load_scenario(SCENARIO).truncated(DURATION_S)
+    m, tr, _ = simulate(_truth_scenario(sc, variant), receiver, seed)
+    if variant != "default":
+        if receiver not in _SPEC:
+            _SPEC[receiver] = simulate(sc, receiver, seed)[0].spec
+        m = dataclasses.replace(m, spec=_SPEC[receiver])
+    (e,) = estimate(m, "ekf")
+    r = run_errors(e, tr)
+    last = sc.sar.looks[-1]
+    k = int(np.searchsorted(r.time_s, last.time_s + (last.count - 1) * last.interval_s))
+    return receiver, variant, seed, r.target_n_m[k, 0], r.target_cov_n_m2[k, 0]
+
+
+def run():
+    t0 = time.perf_counter()
+    tasks = [(rx, v, s) for rx, vs in VARIANTS.items() for v in vs for s in SEEDS]
+    with get_context("spawn").Pool(2) as pool:
+        res = pool.map(_one, tasks, chunksize=4)
+    cases = []
+    for rx, vs in VARIANTS.items():
+        for v in vs:
+            te = np.stack([e for x, vv, _, e, _ in res if (x, vv) == (rx, v)])
+            var = np.stack([np.diag(c) for x, vv, _, _, c in res if (x, vv) == (rx, v)])
+            cases.append({"case": f"{rx} {v}", "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
+                          "runs": int(te.shape[0]),
+                          "target_sq_over_var_ned": np.round(np.mean(te**2, axis=0) / np.mean(var, axis=0), 3).tolist(),
+                          "target_rms_ned_m": np.round(np.sqrt(np.mean(te**2, axis=0)), 3).tolist(),
+                          "target_sigma_ned_m": np.round(np.sqrt(np.mean(var, axis=0)), 3).tolist()})
+    seconds = time.perf_counter() - t0
+    cases.append({"case": "all", "median_s": seconds, "min_s": seconds, "max_s": seconds})
+    return write("dev-dgps-target-split", cases, __doc__.split("\n\n")[1].strip())
+
+
+if __name__ == "__main__":
+    print(run().read_text())
