@@ -11,8 +11,12 @@ in each variant, so the variants are paired), ``scenarios/u2_racetrack.toml`` cu
 Variants: ``default``; ``sar-off`` (SAR noise and biases); ``slow-off`` (ionosphere, its
 gradient and the troposphere); ``imu-off`` (IMU biases, scale factors and misalignments; the
 random walks kept); ``code-off`` (rover and station code noise); cpgps ``default`` and
-``sar-off`` beside. With 40 runs each ratio has a sampling sigma of about 0.22 (chi-square(1)),
-differences between variants less (paired). Outcome in ``docs/sar.md``.
+``sar-off`` beside. Each variant is run twice: the filter assuming the shipped models (the truth's
+share of that source is the drop of the mean squared error from ``default``), and, as
+``<variant> known``, the filter told of it too (its spec from the same truth scenario; the
+filter's share is the drop of its mean variance). The two shares side by side say which source
+the filter over-counts in the target. With 40 runs each ratio has a sampling sigma of about 0.22
+(chi-square(1)), differences between paired variants less. Outcome in ``docs/sar.md``.
 
 ``python -m benchmarks.dev_dgps_target_split`` writes ``benchmarks/results/dev-dgps-target-split.json``.
 """
@@ -58,6 +62,8 @@ def _truth_scenario(sc, variant):
 def _one(args):
     """One run: (receiver, variant, seed, target error (3,) NED after set 2, its covariance)."""
     receiver, variant, seed = args
+    known = variant.endswith(" known")
+    variant = variant.removesuffix(" known")
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
@@ -68,7 +74,7 @@ def _one(args):
 
     sc = load_scenario(SCENARIO).truncated(DURATION_S)
     m, tr, _ = simulate(_truth_scenario(sc, variant), receiver, seed)
-    if variant != "default":
+    if variant != "default" and not known:
         if receiver not in _SPEC:
             _SPEC[receiver] = simulate(sc, receiver, seed)[0].spec
         m = dataclasses.replace(m, spec=_SPEC[receiver])
@@ -76,16 +82,17 @@ def _one(args):
     r = run_errors(e, tr)
     last = sc.sar.looks[-1]
     k = int(np.searchsorted(r.time_s, last.time_s + (last.count - 1) * last.interval_s))
-    return receiver, variant, seed, r.target_n_m[k, 0], r.target_cov_n_m2[k, 0]
+    return receiver, variant + (" known" if known else ""), seed, r.target_n_m[k, 0], r.target_cov_n_m2[k, 0]
 
 
 def run():
     t0 = time.perf_counter()
-    tasks = [(rx, v, s) for rx, vs in VARIANTS.items() for v in vs for s in SEEDS]
+    variants = {rx: vs + tuple(f"{v} known" for v in vs if v != "default") for rx, vs in VARIANTS.items()}
+    tasks = [(rx, v, s) for rx, vs in variants.items() for v in vs for s in SEEDS]
     with get_context("spawn").Pool(2) as pool:
         res = pool.map(_one, tasks, chunksize=4)
     cases = []
-    for rx, vs in VARIANTS.items():
+    for rx, vs in variants.items():
         for v in vs:
             te = np.stack([e for x, vv, _, e, _ in res if (x, vv) == (rx, v)])
             var = np.stack([np.diag(c) for x, vv, _, _, c in res if (x, vv) == (rx, v)])
@@ -94,6 +101,17 @@ def run():
                           "target_sq_over_var_ned": np.round(np.mean(te**2, axis=0) / np.mean(var, axis=0), 3).tolist(),
                           "target_rms_ned_m": np.round(np.sqrt(np.mean(te**2, axis=0)), 3).tolist(),
                           "target_sigma_ned_m": np.round(np.sqrt(np.mean(var, axis=0)), 3).tolist()})
+    for rx, vs in VARIANTS.items():  # each source's share of the default's target variance, per axis
+        fig = {c["case"]: c for c in cases}
+        base = fig[f"{rx} default"]
+        ms0, var0 = np.square(base["target_rms_ned_m"]), np.square(base["target_sigma_ned_m"])
+        for v in vs[1:]:
+            off, known = fig[f"{rx} {v}"], fig[f"{rx} {v} known"]
+            truth = (ms0 - np.square(off["target_rms_ned_m"])) / var0
+            filt = (var0 - np.square(known["target_sigma_ned_m"])) / var0
+            cases.append({"case": f"{rx} {v}: share of the default's target variance", "median_s": float("nan"),
+                          "min_s": float("nan"), "max_s": float("nan"), "truth_share_ned": np.round(truth, 3).tolist(),
+                          "filter_share_ned": np.round(filt, 3).tolist()})
     seconds = time.perf_counter() - t0
     cases.append({"case": "all", "median_s": seconds, "min_s": seconds, "max_s": seconds})
     return write("dev-dgps-target-split", cases, __doc__.split("\n\n")[1].strip())
