@@ -8,9 +8,9 @@ runs as shipped (the Mission's ``spec``, what the filter assumes, is the shipped
 the drop of the mean squared target error shows that source's share of the real error, against
 the same filter covariance. Seeds 1-40 (40 runs a variant; the same draws of every other error
 in each variant, so the variants are paired), ``scenarios/u2_racetrack.toml`` cut at 700 s.
-Variants: ``default``; ``sar-off`` (SAR noise and biases); ``slow-off`` (ionosphere, its
-gradient and the troposphere); ``imu-off`` (IMU biases, scale factors and misalignments; the
-random walks kept); ``code-off`` (rover and station code noise); cpgps ``default`` and
+Variants (a source "off": its sigmas scaled by ``OFF_SCALE``, 0.1): ``default``; ``sar-off`` (SAR
+noise and biases); ``slow-off`` (ionosphere, its gradient and the troposphere); ``imu-off`` (IMU
+biases, scale factors and misalignments; the random walks kept); ``code-off`` (rover and station code noise); cpgps ``default`` and
 ``sar-off`` beside. Each variant is run twice: the filter assuming the shipped models (the truth's
 share of that source is the drop of the mean squared error from ``default``), and, as
 ``<variant> known``, the filter told of it too (its spec from the same truth scenario; the
@@ -36,26 +36,30 @@ SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.tom
 DURATION_S = 700.0
 SEEDS = tuple(range(1, 41))
 VARIANTS = {"dgps": ("default", "sar-off", "slow-off", "imu-off", "code-off"), "cpgps": ("default", "sar-off")}
-TINY = 1e-9  # a sigma that removes an error source (some draws divide by it)
+#: What "off" does to a source's sigmas: scales them by this (a CHOICE: 0.1 leaves 1 % of its
+#: variance; with 1e-9 the filter told of it diverged, its covariance no longer positive definite).
+OFF_SCALE = 0.1
 _SPEC = {}  # receiver -> the shipped scenario's SensorSpec (a worker's cache)
 
 
+def _scaled(obj, names):
+    return dataclasses.replace(obj, **{n: getattr(obj, n) * OFF_SCALE for n in names})
+
+
 def _truth_scenario(sc, variant):
+    """``sc`` with the variant's error source scaled by ``OFF_SCALE``."""
     if variant == "sar-off":
-        er = dataclasses.replace(sc.sar.errors, range_clock_sigma_m=TINY, propagation_speed_sigma=TINY,
-                                 doppler_sigma_mps=TINY, frequency_sigma=TINY, range_noise_sigma_m=TINY,
-                                 range_rate_noise_sigma_mps=TINY)
+        er = _scaled(sc.sar.errors, ("range_clock_sigma_m", "propagation_speed_sigma", "doppler_sigma_mps",
+                                     "frequency_sigma", "range_noise_sigma_m", "range_rate_noise_sigma_mps"))
         return dataclasses.replace(sc, sar=dataclasses.replace(sc.sar, errors=er))
     if variant in ("slow-off", "code-off"):
-        ge = sc.gps.errors
-        ge = (dataclasses.replace(ge, iono_gradient_sigma=TINY, tropo_zenith_sigma_m=TINY, iono_zenith_sigma_m=TINY)
-              if variant == "slow-off" else dataclasses.replace(ge, code_loop_sigma_m=TINY, base_code_sigma_m=TINY))
-        return dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, errors=ge))
+        names = (("iono_gradient_sigma", "tropo_zenith_sigma_m", "iono_zenith_sigma_m") if variant == "slow-off"
+                 else ("code_loop_sigma_m", "base_code_sigma_m"))
+        return dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, errors=_scaled(sc.gps.errors, names)))
     if variant == "imu-off":
-        im = dataclasses.replace(sc.imu, gyro_turn_on_sigma_rps=0.0, gyro_gm_sigma_rps=0.0, gyro_scale_factor_sigma=0.0,
-                                 gyro_misalignment_sigma_rad=0.0, accel_turn_on_sigma_mps2=0.0, accel_gm_sigma_mps2=0.0,
-                                 accel_scale_factor_sigma=0.0, accel_misalignment_sigma_rad=0.0)
-        return dataclasses.replace(sc, imu=im)
+        return dataclasses.replace(sc, imu=_scaled(sc.imu, (
+            "gyro_turn_on_sigma_rps", "gyro_gm_sigma_rps", "gyro_scale_factor_sigma", "gyro_misalignment_sigma_rad",
+            "accel_turn_on_sigma_mps2", "accel_gm_sigma_mps2", "accel_scale_factor_sigma", "accel_misalignment_sigma_rad")))
     return sc
 
 
