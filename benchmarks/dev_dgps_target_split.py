@@ -11,12 +11,16 @@ in each variant, so the variants are paired), ``scenarios/u2_racetrack.toml`` cu
 Variants (a source "off": its sigmas scaled by ``OFF_SCALE``, 0.1): ``default``; ``sar-off`` (SAR
 noise and biases); ``slow-off`` (ionosphere, its gradient and the troposphere); ``imu-off`` (IMU
 biases, scale factors and misalignments; the random walks kept); ``code-off`` (rover and station code noise); cpgps ``default`` and
-``sar-off`` beside. Each variant is run twice: the filter assuming the shipped models (the truth's
-share of that source is the drop of the mean squared error from ``default``), and, as
-``<variant> known``, the filter told of it too (its spec from the same truth scenario; the
-filter's share is the drop of its mean variance). The two shares side by side say which source
-the filter over-counts in the target. With 40 runs each ratio has a sampling sigma of about 0.22
-(chi-square(1)), differences between paired variants less. Outcome in ``docs/sar.md``.
+``sar-off`` beside; ``code-white``: the rover's code noise white at the sigma the filters assume
+for it (``noise.white_equivalent_sigma``, 1.15 m for 1.0 m and 0.5 s at 1 Hz) instead of the
+0.5 s Gauss-Markov loop, so the truth's code noise is exactly the filters' model. Each "off"
+variant is run twice: the filter assuming the shipped models, so the source's share of the real
+target error (through the filter's fixed gains: the shares add) is the drop of the mean squared
+error from ``default`` over the default's mean variance; and, as ``<variant> known``, the filter
+told of it too (its spec from the same truth scenario), whose ratio says whether the filter is
+consistent without that source. (The drop of the filter's variance when told is no share: told,
+the filter weighs everything else anew.) With 40 runs each ratio has a sampling sigma of about
+0.22 (chi-square(1)), differences between paired variants less. Outcome in ``docs/sar.md``.
 
 ``python -m benchmarks.dev_dgps_target_split`` writes ``benchmarks/results/dev-dgps-target-split.json``.
 """
@@ -35,7 +39,8 @@ from benchmarks.harness import write
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
 DURATION_S = 700.0
 SEEDS = tuple(range(1, 41))
-VARIANTS = {"dgps": ("default", "sar-off", "slow-off", "imu-off", "code-off"), "cpgps": ("default", "sar-off")}
+VARIANTS = {"dgps": ("default", "sar-off", "slow-off", "imu-off", "code-off", "code-white"),
+            "cpgps": ("default", "sar-off")}
 #: What "off" does to a source's sigmas: scales them by this (a CHOICE: 0.1 leaves 1 % of its
 #: variance; with 1e-9 the filter told of it diverged, its covariance no longer positive definite).
 OFF_SCALE = 0.1
@@ -56,6 +61,13 @@ def _truth_scenario(sc, variant):
         names = (("iono_gradient_sigma", "tropo_zenith_sigma_m", "iono_zenith_sigma_m") if variant == "slow-off"
                  else ("code_loop_sigma_m", "base_code_sigma_m"))
         return dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, errors=_scaled(sc.gps.errors, names)))
+    if variant == "code-white":
+        from fgsar.models.noise import white_equivalent_sigma
+
+        ge, rate = sc.gps.errors, sc.gps.rate_hz
+        white = white_equivalent_sigma(ge.code_loop_sigma_m, ge.code_loop_tau_s, 1.0 / rate)
+        return dataclasses.replace(sc, gps=dataclasses.replace(sc.gps, errors=dataclasses.replace(
+            ge, code_loop_sigma_m=white, code_loop_tau_s=1e-6)))
     if variant == "imu-off":
         return dataclasses.replace(sc, imu=_scaled(sc.imu, (
             "gyro_turn_on_sigma_rps", "gyro_gm_sigma_rps", "gyro_scale_factor_sigma", "gyro_misalignment_sigma_rad",
@@ -91,7 +103,7 @@ def _one(args):
 
 def run():
     t0 = time.perf_counter()
-    variants = {rx: vs + tuple(f"{v} known" for v in vs if v != "default") for rx, vs in VARIANTS.items()}
+    variants = {rx: vs + tuple(f"{v} known" for v in vs if v.endswith("-off")) for rx, vs in VARIANTS.items()}
     tasks = [(rx, v, s) for rx, vs in variants.items() for v in vs for s in SEEDS]
     with get_context("spawn").Pool(2) as pool:
         res = pool.map(_one, tasks, chunksize=4)
@@ -105,17 +117,14 @@ def run():
                           "target_sq_over_var_ned": np.round(np.mean(te**2, axis=0) / np.mean(var, axis=0), 3).tolist(),
                           "target_rms_ned_m": np.round(np.sqrt(np.mean(te**2, axis=0)), 3).tolist(),
                           "target_sigma_ned_m": np.round(np.sqrt(np.mean(var, axis=0)), 3).tolist()})
-    for rx, vs in VARIANTS.items():  # each source's share of the default's target variance, per axis
+    for rx, vs in VARIANTS.items():  # each source's share of the real target error, per axis
         fig = {c["case"]: c for c in cases}
         base = fig[f"{rx} default"]
         ms0, var0 = np.square(base["target_rms_ned_m"]), np.square(base["target_sigma_ned_m"])
-        for v in vs[1:]:
-            off, known = fig[f"{rx} {v}"], fig[f"{rx} {v} known"]
-            truth = (ms0 - np.square(off["target_rms_ned_m"])) / var0
-            filt = (var0 - np.square(known["target_sigma_ned_m"])) / var0
-            cases.append({"case": f"{rx} {v}: share of the default's target variance", "median_s": float("nan"),
-                          "min_s": float("nan"), "max_s": float("nan"), "truth_share_ned": np.round(truth, 3).tolist(),
-                          "filter_share_ned": np.round(filt, 3).tolist()})
+        for v in [v for v in vs if v.endswith("-off")]:
+            truth = (ms0 - np.square(fig[f"{rx} {v}"]["target_rms_ned_m"])) / var0
+            cases.append({"case": f"{rx} {v}: share of the real target error", "median_s": float("nan"),
+                          "min_s": float("nan"), "max_s": float("nan"), "share_ned": np.round(truth, 3).tolist()})
     seconds = time.perf_counter() - t0
     cases.append({"case": "all", "median_s": seconds, "min_s": seconds, "max_s": seconds})
     return write("dev-dgps-target-split", cases, __doc__.split("\n\n")[1].strip())
