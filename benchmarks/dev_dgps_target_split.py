@@ -23,6 +23,13 @@ the filter weighs everything else anew.) With 40 runs each ratio has a sampling 
 0.22 (chi-square(1)), differences between paired variants less. Outcome in ``docs/sar.md``.
 
 ``python -m benchmarks.dev_dgps_target_split`` writes ``benchmarks/results/dev-dgps-target-split.json``.
+
+Outcome (run of 2026-12-22 on 93de81e, 855 s on 2 cores): the white code noise changes nothing
+(dgps N / E / D 0.816 / 0.914 / 0.877 against the default's 0.814 / 0.916 / 0.878), so the
+filters' white-equivalent code model is not the cause; no source removed from truth and filter
+brings the ratio beyond its sampling (``known``: 0.69-1.01); the default's own ratio on these
+seeds is within about one sampling sigma of 1. The cause of the evaluation seeds' 0.63-0.81 is
+not found here (``docs/sar.md``).
 """
 
 from __future__ import annotations
