@@ -21,6 +21,13 @@ scales 1 / 1.41 / 2: target NEES after set 2 3.35 / 2.98 / 2.82, aircraft positi
   edge and its RMS 3-D target after set 2 grows by no more than 5 %; otherwise 2 stays. Every
   NEES outside its band, at either scale, is reported as a miss.
 
+Outcome (2026-12-22, 192 s on 2 cores; ``tune-paper-cpgps-below-grid.json``): the tuning figures
+repeat the development look's to the last digit; chosen 1 (aircraft 3.637 at the edge 3.651).
+On the evaluation seeds scale 1 against 2: target NEES after set 2 2.86 against 2.53 (the present
+scale below its band, 2.54-3.50: a miss), aircraft position NEES 3.21 against 3.03, RMS 3-D target
+after set 2 10.10 against 10.10 ft (ratio 1.000, 0.968-1.036), after set 1 17.0 against 19.3 ft:
+adopted (``PAPER_WHITE_RANGE_ERROR_SCALE``).
+
 ``python -m benchmarks.tune_paper_cpgps_below_grid`` writes
 ``benchmarks/results/tune-paper-cpgps-below-grid.json``.
 """

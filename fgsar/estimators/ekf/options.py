@@ -110,7 +110,11 @@ class EkfOptions:
 #: 2.12, conservative; RMS 3-D target after set 2 37.4 -> 39.0 ft, paired ratio 1.044, 1.031-1.058),
 #: cpgps 3 -> 2 (target 2.62 -> 2.72, aircraft 3.31 -> 3.41; RMS 10.6 -> 10.1 ft, 0.945,
 #: 0.915-0.973); dgps stays 20 (its target NEES on the fresh seeds 2.60, inside the band).
-PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 200.0, "dgps": 20.0, "cpgps": 2.0}
+#: cpgps 2 -> 1 on 2026-12-22 by the same rule on a grid reaching below 2 (2 was its grid's least,
+#: and on 300 fresh seeds its target NEES was 2.72, 2.48-2.98; ``benchmarks/tune_paper_cpgps_below_grid.py``,
+#: tuning seeds 2000-2059, evaluation seeds 95001-95100): target NEES after set 2 2.53 -> 2.86,
+#: aircraft 3.03 -> 3.21, RMS 3-D target after set 2 10.10 -> 10.10 ft (ratio 1.000, 0.968-1.036).
+PAPER_WHITE_RANGE_ERROR_SCALE = {"sgps": 200.0, "dgps": 20.0, "cpgps": 1.0}
 
 
 def white_bias_options(**overrides) -> EkfOptions:
