@@ -16,6 +16,12 @@ below 3 has a target covariance over-stated beyond sampling on fresh seeds (a mo
 be traced, not retuned on these seeds); a cell whose interval holds 3 is consistent, and the
 evaluation seeds' dgps figures are then read as sampling at their precision.
 
+Outcome (2026-12-22 on 2c040d8, 1,963 s on 2 cores; ``probe-dgps-nees-fresh.json``; band for 300
+runs 2.73-3.28): dgps ekf 2.85 (2.61-3.12), dgps ekf-paper 2.91 (2.65-3.20), cpgps ekf 3.05
+(2.79-3.35): consistent; cpgps ekf-paper 2.72 (2.48-2.98): over-stated beyond sampling, at its
+scale then (2); traced and retuned to 1 by ``tune_paper_cpgps_below_grid`` (``docs/sar.md``), so
+this file's cpgps ekf-paper row is of the filter before that retune.
+
 ``python -m benchmarks.probe_dgps_nees_fresh`` writes ``benchmarks/results/probe-dgps-nees-fresh.json``.
 """
 
