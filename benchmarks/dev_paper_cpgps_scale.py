@@ -18,24 +18,19 @@ holds these scales and fresh evaluation seeds.
 from __future__ import annotations
 
 import time
-from multiprocessing import get_context
 
 from benchmarks.harness import write
-from benchmarks.tune_ekf_target_nees import _block, _sel, _summary
+from benchmarks.tune_ekf_target_nees import _sel, _summary
+from benchmarks.tune_paper_cpgps_below_grid import TUNING_SEEDS, _runs
 
 SCALES = (1.0, 1.41, 2.0)
-TUNING_SEEDS = tuple(range(2000, 2060))
-BLOCK = 5
 
 
 def run():
     from analysis.metrics import nees_band
 
     t0 = time.perf_counter()
-    jobs = [("shipped", "ekf-paper", k) for k in SCALES]
-    tasks = [("cpgps", TUNING_SEEDS[i:i + BLOCK], jobs) for i in range(0, len(TUNING_SEEDS), BLOCK)]
-    with get_context("spawn").Pool(2) as pool:
-        rows = [row for part in pool.map(_block, tasks) for row in part]
+    rows = _runs(TUNING_SEEDS, SCALES)
     band = [round(float(b), 3) for b in nees_band(len(TUNING_SEEDS), 3)]
     cases = [{"case": f"tuning ekf-paper cpgps scale={k:g}", "median_s": float("nan"), "min_s": float("nan"),
               "max_s": float("nan"), "runs": len(TUNING_SEEDS), "nees_band": band,

@@ -58,6 +58,9 @@ SCALE_GRID = {"sgps": (100.0, 141.0, 200.0, 283.0, 400.0), "dgps": (10.0, 14.0, 
               "cpgps": (2.0, 3.0, 5.0)}
 TUNING_SEEDS = tuple(range(2000, 2060))
 EVAL_SEEDS = tuple(range(92001, 92101))
+#: The shipped scales when this protocol ran (2026-12-20), the ones it compares against; read from
+#: ``PAPER_WHITE_RANGE_ERROR_SCALE`` (its outcome since) a rerun would not repeat its comparison.
+PRESENT_SCALE = {"sgps": 100.0, "dgps": 20.0, "cpgps": 3.0}
 RECEIVERS = ("sgps", "dgps", "cpgps")
 BLOCK = 5
 
@@ -77,7 +80,6 @@ def choose(figures, upper):
 
 def run():
     from analysis.metrics import nees_band, paired_rms_ratio
-    from fgsar.estimators.ekf import PAPER_WHITE_RANGE_ERROR_SCALE
 
     t0 = time.perf_counter()
     tune = _runs(TUNING_SEEDS, lambda rx: [("shipped", "ekf-paper", k) for k in SCALE_GRID[rx]])
@@ -90,7 +92,7 @@ def run():
             cases.append({"case": f"tuning ekf-paper {rx} scale={k:g}", "median_s": float("nan"), "min_s": float("nan"),
                           "max_s": float("nan"), "runs": len(TUNING_SEEDS), "upper_edge": round(tune_upper, 3),
                           "figures": f})
-    present = PAPER_WHITE_RANGE_ERROR_SCALE
+    present = PRESENT_SCALE
     ev = _runs(EVAL_SEEDS, lambda rx: [("shipped", "ekf-paper", k) for k in sorted({chosen[rx], present[rx]})])
     band = tuple(float(b) for b in nees_band(len(EVAL_SEEDS), 3))
     adopt, misses = {}, []

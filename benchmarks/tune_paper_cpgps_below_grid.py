@@ -45,6 +45,9 @@ GRID = (1.0, 1.41, 2.0)
 TUNING_SEEDS = tuple(range(2000, 2060))
 EVAL_SEEDS = tuple(range(95001, 95101))
 BLOCK = 5
+#: The shipped cpgps scale when this protocol ran, the one it compares against (the shipped value
+#: is the chosen one since; read from ``PAPER_WHITE_RANGE_ERROR_SCALE`` a rerun would compare 1 with 1).
+PRESENT_SCALE = 2.0
 
 
 def _runs(seeds, scales):
@@ -56,7 +59,6 @@ def _runs(seeds, scales):
 
 def run():
     from analysis.metrics import nees_band, paired_rms_ratio
-    from fgsar.estimators.ekf import PAPER_WHITE_RANGE_ERROR_SCALE
 
     t0 = time.perf_counter()
     nan = float("nan")
@@ -66,7 +68,7 @@ def run():
     chosen = choose(figs, upper)
     cases = [{"case": f"tuning ekf-paper cpgps scale={k:g}", "median_s": nan, "min_s": nan, "max_s": nan,
               "runs": len(TUNING_SEEDS), "upper_edge": round(upper, 3), "figures": f} for k, f in figs.items()]
-    present = PAPER_WHITE_RANGE_ERROR_SCALE["cpgps"]
+    present = PRESENT_SCALE
     scales = sorted({chosen, present})
     ev = _runs(EVAL_SEEDS, scales)
     band = tuple(float(b) for b in nees_band(len(EVAL_SEEDS), 3))
