@@ -32,6 +32,17 @@ Protocol:
   1 mm) and the position sigmas within 1e-5 relative; otherwise it is reverted (and numba with it).
   Reported either way.
 
+Outcome (2026-12-22, 262 s on 2 cores; ``benchmarks/results/probe-compiled-compensation.json``):
+the rule failed and the change was reverted (it is commit 6370f26; numba left the dependencies
+with it). Ratios new over base: iSAM2 online sgps 1.007 (4.50 -> 4.89 s), cpgps 0.960; fixed-lag
+sgps 1.005, cpgps 0.960; batch sgps 0.971, cpgps 1.005. The median epoch fell where the
+compensation is (fixed-lag sgps 2.73 -> 2.49 ms, cpgps 3.70 -> 3.37; iSAM2 cpgps 3.84 -> 3.49),
+but not by enough: ``_compensate`` took 0.44 -> 0.18 ms an interval (the kernel itself 7 us; the
+rest is the per-interval numpy: gravity, geodetic, the noise PSDs), about 0.3 s of a 1,200 s mission, and
+the kernel's load from numba's cache, 0.23-0.38 s in each fresh process (measured), falls in the
+first estimator. The answers agreed to 1.7e-8 m (targets 3.8e-7 m). Compiled per-epoch work pays
+only where most of an epoch's Python goes into it at once, not one function of 0.4 ms.
+
 ``python -m benchmarks.probe_compiled_compensation`` writes
 ``benchmarks/results/probe-compiled-compensation.json``.
 """

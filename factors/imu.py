@@ -37,7 +37,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import gtsam
-import numba
 import numpy as np
 
 
@@ -75,88 +74,6 @@ def earth_frame_increments(dtheta_b, dv_b, dt_s, C_eb, v_e, omega_ie_e):
     dth = np.asarray(dtheta_b, dtype=float) - w_ie_b * dt
     dv = np.asarray(dv_b, dtype=float) - cor_b * dt
     return dth, dv + 0.5 * np.cross(dth, dv)
-
-
-@numba.njit(cache=True)
-def compensate_samples(dtheta_b, dv_b, dt_s, counts, C_eb0, v_e0, gravity_e, omega_ie_e):  # pragma: no cover
-    """Earth-frame increments of consecutive intervals' samples, compensated along each interval's
-    guess (compiled; the coverage tool does not see inside it, its tests do).
-
-    Interval ``i`` holds the next ``counts[i]`` samples and starts at attitude ``C_eb0[i]`` and
-    velocity ``v_e0[i]`` with gravity ``gravity_e[i]`` over it. Along the interval, sample ``s``'s
-    attitude is ``C_eb0 exp([theta_s x])`` with ``theta_s`` the sum of the interval's earlier
-    ``dtheta`` (a rotation vector, Rodrigues' formula), and its velocity ``v_e0 + sum of the earlier
-    C dv + C dv_s / 2 + g tau_s`` (``tau_s`` the sample's mid-time from the interval's start);
-    then :func:`earth_frame_increments` with those. Returns ``(dtheta_e (n, 3), dv_e (n, 3),
-    sums (len(counts), 7))``: the increments and, per interval, the sums of each and of ``dt_s``.
-    """
-    n = dtheta_b.shape[0]
-    dth_e = np.empty((n, 3))
-    dv_c = np.empty((n, 3))
-    sums = np.zeros((counts.size, 7))
-    R = np.empty((3, 3))
-    C = np.empty((3, 3))
-    ox, oy, oz = omega_ie_e[0], omega_ie_e[1], omega_ie_e[2]
-    s = 0
-    for i in range(counts.size):
-        t0, t1, t2 = 0.0, 0.0, 0.0  # theta_s
-        u0, u1, u2 = 0.0, 0.0, 0.0  # sum of the earlier C dv
-        tau0 = 0.0
-        for _ in range(counts[i]):
-            a2 = t0 * t0 + t1 * t1 + t2 * t2
-            if a2 < 1e-16:  # sin(a)/a and (1 - cos(a))/a^2 to the round-off of their series
-                sa, ca = 1.0 - a2 / 6.0, 0.5 - a2 / 24.0
-            else:
-                a = np.sqrt(a2)
-                sa, ca = np.sin(a) / a, (1.0 - np.cos(a)) / a2
-            # exp([theta x]) = I + sa K + ca K^2, K^2 = theta theta^T - a2 I
-            R[0, 0] = 1.0 + ca * (t0 * t0 - a2)
-            R[0, 1] = -sa * t2 + ca * t0 * t1
-            R[0, 2] = sa * t1 + ca * t0 * t2
-            R[1, 0] = sa * t2 + ca * t1 * t0
-            R[1, 1] = 1.0 + ca * (t1 * t1 - a2)
-            R[1, 2] = -sa * t0 + ca * t1 * t2
-            R[2, 0] = -sa * t1 + ca * t2 * t0
-            R[2, 1] = sa * t0 + ca * t2 * t1
-            R[2, 2] = 1.0 + ca * (t2 * t2 - a2)
-            for r in range(3):
-                for c in range(3):
-                    C[r, c] = C_eb0[i, r, 0] * R[0, c] + C_eb0[i, r, 1] * R[1, c] + C_eb0[i, r, 2] * R[2, c]
-            h = dt_s[s]
-            tau = tau0 + 0.5 * h
-            w0, w1, w2 = dv_b[s, 0], dv_b[s, 1], dv_b[s, 2]
-            e0 = C[0, 0] * w0 + C[0, 1] * w1 + C[0, 2] * w2
-            e1 = C[1, 0] * w0 + C[1, 1] * w1 + C[1, 2] * w2
-            e2 = C[2, 0] * w0 + C[2, 1] * w1 + C[2, 2] * w2
-            v0 = v_e0[i, 0] + u0 + 0.5 * e0 + gravity_e[i, 0] * tau
-            v1 = v_e0[i, 1] + u1 + 0.5 * e1 + gravity_e[i, 1] * tau
-            v2 = v_e0[i, 2] + u2 + 0.5 * e2 + gravity_e[i, 2] * tau
-            c0 = 2.0 * (oy * v2 - oz * v1)  # 2 omega x v
-            c1 = 2.0 * (oz * v0 - ox * v2)
-            c2 = 2.0 * (ox * v1 - oy * v0)
-            d0 = dtheta_b[s, 0] - (C[0, 0] * ox + C[1, 0] * oy + C[2, 0] * oz) * h
-            d1 = dtheta_b[s, 1] - (C[0, 1] * ox + C[1, 1] * oy + C[2, 1] * oz) * h
-            d2 = dtheta_b[s, 2] - (C[0, 2] * ox + C[1, 2] * oy + C[2, 2] * oz) * h
-            f0 = w0 - (C[0, 0] * c0 + C[1, 0] * c1 + C[2, 0] * c2) * h
-            f1 = w1 - (C[0, 1] * c0 + C[1, 1] * c1 + C[2, 1] * c2) * h
-            f2 = w2 - (C[0, 2] * c0 + C[1, 2] * c1 + C[2, 2] * c2) * h
-            dth_e[s, 0], dth_e[s, 1], dth_e[s, 2] = d0, d1, d2
-            dv_c[s, 0] = f0 + 0.5 * (d1 * f2 - d2 * f1)
-            dv_c[s, 1] = f1 + 0.5 * (d2 * f0 - d0 * f2)
-            dv_c[s, 2] = f2 + 0.5 * (d0 * f1 - d1 * f0)
-            for j in range(3):
-                sums[i, j] += dth_e[s, j]
-                sums[i, 3 + j] += dv_c[s, j]
-            t0 += dtheta_b[s, 0]
-            t1 += dtheta_b[s, 1]
-            t2 += dtheta_b[s, 2]
-            u0 += e0
-            u1 += e1
-            u2 += e2
-            tau0 += h
-            s += 1
-        sums[i, 6] = tau0
-    return dth_e, dv_c, sums
 
 
 @dataclass

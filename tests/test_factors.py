@@ -287,47 +287,6 @@ def test_preintegrated_imu_factor_zero_at_truth(u2_profile, t0):
     _check_jacobians(f, v, tol=1e-4)
 
 
-def test_compiled_compensation_is_the_numpy_reference():
-    """``imu.compensate_samples`` (compiled, sample by sample) against the same model written with
-    numpy and scipy's rotations (the graph's compensation before 2026-12-22): three intervals of
-    100, 37 and 163 samples of random increments (seed 11, rates up to 0.3 rad/s, so the relative
-    rotations reach 0.5 rad), each at its own guess. Equal to 1e-15 rad and 1e-13 m/s (round-off:
-    the compiled kernel sums sequentially and rotates by Rodrigues' formula), and the per-interval
-    sums are the increments' and the steps'."""
-    from scipy.spatial.transform import Rotation
-
-    rng = np.random.default_rng(11)
-    counts = np.array([100, 37, 163])
-    n = counts.sum()
-    dt = rng.uniform(0.009, 0.011, n)
-    dth = rng.normal(0.0, 0.3, (n, 3)) * dt[:, None]
-    dv = (np.array([0.5, -0.3, -9.8]) + rng.normal(0.0, 2.0, (n, 3))) * dt[:, None]
-    C0 = Rotation.random(3, random_state=3).as_matrix()
-    v0 = rng.normal(0.0, 150.0, (3, 3))
-    g_e = rng.normal(0.0, 1.0, (3, 3)) + np.array([0.0, 0.0, -9.8])
-    got_th, got_dv, sums = imu.compensate_samples(dth, dv, dt, counts, C0, v0, g_e, earth.OMEGA_IE_E)
-    heads = np.cumsum(counts) - counts
-    owner = np.repeat(np.arange(3), counts)
-    first = heads[owner]
-
-    def excl_cumsum(x):  # per-interval cumulative sum before each sample
-        c = np.cumsum(x, axis=0)
-        return c - x - (c - x)[first]
-
-    c_eb = C0[owner] @ Rotation.from_rotvec(excl_cumsum(dth)).as_matrix()
-    tau = excl_cumsum(dt[:, None])[:, 0] + 0.5 * dt
-    dv_e = np.einsum("nij,nj->ni", c_eb, dv)
-    v_e = v0[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
-    want_th, want_dv = imu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
-    np.testing.assert_allclose(got_th, want_th, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(got_dv, want_dv, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(sums[:, :3], np.add.reduceat(want_th, heads), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(sums[:, 3:6], np.add.reduceat(want_dv, heads), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(sums[:, 6], np.add.reduceat(dt, heads), rtol=1e-14)
-    # A kernel that dropped the Coriolis or the Earth-rate term would be far off:
-    assert np.max(np.abs(want_dv - (dv + 0.5 * np.cross(dth, dv)))) > 1e-4
-
-
 @pytest.mark.parametrize("t0", [100.0, 360.0])  # straight and level; inside a 1.5 deg/s turn
 def test_coarse_samples_reproduce_the_preintegrated_increments(u2_profile, t0):
     """Two samples per block of 10 give GTSAM's rotation, velocity and position increments of the

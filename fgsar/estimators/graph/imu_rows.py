@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from factors import imu as fimu
 from factors import keys as K
@@ -98,24 +99,34 @@ class ImuRows:
         """
         ks = np.asarray(ks)
         sidx, counts, dt = self._samples(ks)
+        owner = np.repeat(np.arange(ks.size), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
         imu = self.m.imu
+        dth = imu.dtheta_b_rad[sidx]
+        dv = imu.dv_b_mps[sidx]
+
+        def excl_cumsum(x):  # per-interval cumulative sum before each sample
+            c = np.cumsum(x, axis=0)
+            start = (c - x)[first]
+            return c - x - start
+
+        rel = Rotation.from_rotvec(excl_cumsum(dth)).as_matrix()
+        c_eb = np.asarray(C_prev)[owner] @ rel
         span = self.t[ks] - self.t[ks - 1]
-        C_prev, r_prev, v_prev = (np.ascontiguousarray(x, dtype=float) for x in (C_prev, r_prev, v_prev))
-        g_e = earth.gravity_ecef(r_prev + 0.5 * span[:, None] * v_prev)
-        # The samples along each interval (attitude, velocity, Earth rate, Coriolis, sculling):
-        # compiled, sample by sample (factors.imu.compensate_samples).
-        dth_e, dv_c, sums = fimu.compensate_samples(
-            np.asarray(imu.dtheta_b_rad[sidx], float), np.asarray(imu.dv_b_mps[sidx], float), np.asarray(dt, float),
-            np.asarray(counts, np.int64), C_prev, v_prev, g_e, np.asarray(earth.OMEGA_IE_E, float))
+        g_e = earth.gravity_ecef(np.asarray(r_prev) + 0.5 * span[:, None] * np.asarray(v_prev))
+        # Velocity along the interval from the increments themselves (causal), for the Coriolis term.
+        tau = excl_cumsum(dt[:, None])[:, 0] + 0.5 * dt
+        dv_e = np.einsum("nij,nj->ni", c_eb, dv)
+        v_e = np.asarray(v_prev)[owner] + excl_cumsum(dv_e) + 0.5 * dv_e + g_e[owner] * tau[:, None]
+        dth_e, dv_c = fimu.earth_frame_increments(dth, dv, dt, c_eb, v_e, earth.OMEGA_IE_E)
         # The manoeuvre noise of each interval, from its mean specific force and rate and the
         # local down direction in body axes at its start.
-        span_s = sums[:, 6:7]
-        lla = earth.ecef_to_geodetic(r_prev)
-        down_b = np.einsum("nji,nj->ni", C_prev, earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
-        acc, gyr = maneuver_imu_psd(self.s, sums[:, 3:6] / span_s, sums[:, 0:3] / span_s, down_b,
-                                    self.opt.maneuver_noise_time_s)
-        if ks.size == 1:
-            return [(dth_e, dv_c, dt, g_e[0], acc[0], gyr[0])]
+        heads = np.cumsum(counts) - counts
+        span_s = np.add.reduceat(dt, heads)[:, None]
+        lla = earth.ecef_to_geodetic(np.asarray(r_prev))
+        down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
+        acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
+                                    down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
         return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr))
 
