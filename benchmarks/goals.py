@@ -4,8 +4,9 @@
 them and states, per goal, the figure, the goal and whether it was met; for a goal missed, the
 next lever, as the design notes have measured it (``docs/design-notes.md``). ``where_time_goes``
 profiles one run of each estimator (cProfile, one fresh process) and gives, for its entry
-function, the share of each function it calls, two levels deep: the profile a missed goal is
-explained by, taken in the same benchmark run. cProfile's own cost per Python call inflates the
+function, the share of each function it calls, two levels deep, and the time inside GTSAM's C++
+and other built-ins (``compiled_time``: GTSAM's part is the estimator's floor were its Python
+free): the profile a missed goal is explained by, taken in the same benchmark run. cProfile's own cost per Python call inflates the
 shares of Python-heavy parts (by about a third, measured against the unprofiled total), so the
 shares rank, they do not time.
 """
@@ -143,6 +144,22 @@ def _children(st, key, total, depth, min_share):
     return out
 
 
+def compiled_time(st):
+    """Of a profile (``pstats.Stats``), the time inside built-in (compiled) functions, cProfile's
+    own time of each (fgsar's graph has no Python ``CustomFactor``, so GTSAM never calls back
+    into Python): ``(gtsam_s, other_s)``, GTSAM's C++ and the other built-ins cProfile sees
+    (numpy's ``einsum``, ``array``, ``cumsum``, ...; not its ufuncs, whose time counts as their
+    Python caller's). ``gtsam_s`` is what an estimator would still take were its Python free."""
+    gtsam_s = other_s = 0.0
+    for (file, _line, func), (_cc, _nc, tt, _ct, _callers) in st.stats.items():
+        if file == "~":
+            if "gtsam." in func:
+                gtsam_s += tt
+            else:
+                other_s += tt
+    return gtsam_s, other_s
+
+
 def where_time_goes(receiver="sgps", duration_s=1200.0, seed=6000, min_share=0.03):
     """One profiled run of each of the study's four estimators on one mission (the graph
     benchmark's): the unprofiled and profiled totals and, from each estimator's entry function,
@@ -177,7 +194,9 @@ def where_time_goes(receiver="sgps", duration_s=1200.0, seed=6000, min_share=0.0
                 break
             key = top[0][1]
             path.append(_name(key))
-        out[name] = {"unprofiled_s": round(plain, 3), "profiled_s": round(profiled, 3), "through": " > ".join(path),
+        gtsam_s, other_s = compiled_time(st)
+        out[name] = {"unprofiled_s": round(plain, 3), "profiled_s": round(profiled, 3),
+                     "gtsam_cpp_s": round(gtsam_s, 3), "other_builtin_s": round(other_s, 3), "through": " > ".join(path),
                      "share_of_through": round(st.stats[key][3] / total, 3),
                      "calls": _children(st, key, total, 3, min_share)}
     return out

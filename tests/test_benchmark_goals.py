@@ -5,6 +5,9 @@ shares follow cProfile's per-caller times."""
 import cProfile
 import pstats
 
+import gtsam
+import numpy as np
+
 from benchmarks import goals
 
 
@@ -45,3 +48,23 @@ def test_profile_shares_follow_the_callers_time():
     rows = goals._children(st, key, st.stats[key][3], 2, 0.0)
     leaf = next(r for r in rows if r["function"].endswith(":_leaf") or "_leaf" in r["function"])
     assert 0.5 < leaf["share"] <= 1.0
+
+
+def _gtsam_and_python():
+    for _ in range(3000):
+        gtsam.Rot3.Expmap(np.array([0.1, 0.2, 0.3]))
+    _leaf(100_000)
+
+
+def test_compiled_time_counts_gtsam_calls_and_only_them():
+    """GTSAM's C++ time is the built-ins named ``gtsam.``: 3,000 ``Rot3.Expmap`` calls count, a
+    pure-Python loop does not (a profile without GTSAM calls has none), and the part is never
+    more than the profile's total."""
+    for fn, has_gtsam in ((_gtsam_and_python, True), (_outer, False)):
+        prof = cProfile.Profile()
+        prof.runcall(fn)
+        st = pstats.Stats(prof)
+        total = st.stats[next(k for k in st.stats if k[2] == fn.__name__)][3]
+        gtsam_s, other_s = goals.compiled_time(st)
+        assert (gtsam_s > 0.0) is has_gtsam
+        assert 0.0 <= gtsam_s + other_s <= total
