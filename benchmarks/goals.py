@@ -25,7 +25,9 @@ NEXT_LEVER = {
              "chain). Next: the builder in compiled code (GTSAM's wheel ships no C++ headers, so it "
              "needs GTSAM built from source), or imu_block_samples 10 (batch 0.76 / 0.91 of the "
              "time on sgps / cpgps, probe-coarse-preintegration.json; not the default because it "
-             "slowed iSAM2 by 8-10 %).",
+             "slowed iSAM2 by 8-10 %). The time inside GTSAM's calls is 1.52 s on sgps "
+             "(probe-cpp-floor.json: eliminations 0.50, the 240,000 integrateMeasurement calls "
+             "0.42), so this goal needs fewer GTSAM calls, not only cheaper Python.",
     "memory": "At 3,700 s the process's peak through the batch holds the imports (117 MiB; the "
               "simulation peaks at 250 MiB with them) and the batch's QR Bayes tree (+200 MiB), as "
               "measured by stage in probe-batch-memory.json's notes. Next: the tree, the largest "
@@ -34,12 +36,17 @@ NEXT_LEVER = {
              "refreshes, the collection epochs) and the builder's Python work an epoch. Next: the "
              "builder in compiled code.",
     "fixed-lag": "The same builder as iSAM2, GTSAM's update with its marginalization every 10 s, and "
-                 "reads through calculateEstimate over the window. Next: the builder in compiled "
-                 "code. Marginalizing in 30 s blocks failed its pre-registered rule on cpgps "
-                 "(probe-lag-blocks.json).",
+                 "reads through calculateEstimate over the window. On sgps the smoother's time "
+                 "inside GTSAM alone (3.54 s: update 1.9, marginalCovariance 0.7) is above the "
+                 "batch's whole time (3.25 s; probe-cpp-floor.json), so no Python work meets this "
+                 "goal there; on cpgps at most 0.85 s of room. Marginalizing in 30 s blocks failed "
+                 "its pre-registered rule on cpgps (probe-lag-blocks.json).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
-             "breakdown). Each estimator alone is within 6 s on one core; together they are not. "
-             "Next: the estimators' per-epoch Python work in compiled code.",
+             "breakdown). Each estimator alone is within 6 s on one core; together they are not, "
+             "and cannot be by Python work: the time inside GTSAM's C++ alone is 7.8 s (sgps) and "
+             "9.7 s (cpgps) for the four (probe-cpp-floor.json, 2026-12-22). Next: fewer GTSAM "
+             "operations per run (fewer estimators per run, or the online answers read at fewer "
+             "epochs), or GTSAM's Cholesky, which the stiff inertial chain does not allow.",
 }
 
 

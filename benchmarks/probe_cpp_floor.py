@@ -21,6 +21,30 @@ Python and cProfile's own time of GTSAM's built-in calls is that work
   the fixed-lag smoother's floor against the batch smoother's unprofiled total (the goal "fixed-lag
   <= batch"). Otherwise the goal is open to Python work, by at most the floor's margin.
 
+Outcome (2026-12-22, 315 s on 2 cores; ``benchmarks/results/probe-cpp-floor.json``), medians of 3:
+
+| 1,200 s | EKF | batch | iSAM2 online | fixed-lag | four estimators |
+|---|---|---|---|---|---|
+| sgps, unprofiled (s) | 4.07 | 3.25 | 4.99 | 5.43 | 17.7 |
+| sgps, in GTSAM (s) | 0 | 1.52 | 2.91 | 3.54 | 7.81 |
+| cpgps, unprofiled (s) | 4.49 | 4.93 | 5.74 | 7.15 | 22.3 |
+| cpgps, in GTSAM (s) | 0 | 1.81 | 3.27 | 4.08 | 9.74 |
+
+By the reading fixed before the runs: the four-estimator run's goal (6 s) is out of reach of any
+change to fgsar's Python on both receivers (its GTSAM time alone is 7.8 / 9.7 s), and so is the
+fixed-lag goal on sgps (the fixed-lag smoother's GTSAM time, 3.54 s, is above the batch's whole
+3.25 s); on cpgps it is open by at most 0.85 s (4.08 against 4.93). The EKF is numpy alone (no
+GTSAM; 0.9-1.0 s in the built-ins cProfile sees). Where GTSAM's time goes (the development profile
+of the same missions, sgps): iSAM2 ``update`` 1.6 s, ``marginalFactor`` (the answer's deltas) 0.46,
+``integrateMeasurement`` 0.21, ``marginalCovariance`` 0.20; fixed-lag ``update`` 1.9 s,
+``marginalCovariance`` 0.70, ``calculateEstimatePose3`` 0.33, ``integrateMeasurement`` 0.22; batch
+``eliminateMultifrontal`` 0.50, ``integrateMeasurement`` 0.42 (240,000 calls: the build and the
+rebuild), ``Values.insert`` 0.15. Part of this is pybind11's cost per call (about 1.7 us an
+``integrateMeasurement``), which fewer calls would lower; the updates and marginals are GTSAM's
+own work. The goals need either fewer GTSAM operations per mission (a study that runs fewer
+estimators, or online answers read less often) or a cheaper GTSAM (Cholesky instead of QR, which
+the stiff inertial chain does not allow, ``docs/design-notes.md``).
+
 ``python -m benchmarks.probe_cpp_floor`` writes ``benchmarks/results/probe-cpp-floor.json``.
 """
 
