@@ -46,7 +46,9 @@ NEXT_LEVER = {
              "and cannot be by Python work: the time inside GTSAM's C++ alone is 7.8 s (sgps) and "
              "9.7 s (cpgps) for the four (probe-cpp-floor.json, 2026-12-22). Next: fewer GTSAM "
              "operations per run (fewer estimators per run, or the online answers read at fewer "
-             "epochs), or GTSAM's Cholesky, which the stiff inertial chain does not allow.",
+             "epochs), or GTSAM's Cholesky, which the stiff inertial chain does not allow. What the "
+             "study offers instead: --estimators ekf,batch, 300 runs projected at 14.9 min on 2 "
+             "workers (probe-study-subsets.json; with iSAM2 30.4, with the four 49.8 min).",
 }
 
 

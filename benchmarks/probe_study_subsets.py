@@ -17,6 +17,17 @@ three choices in turn within each. Figures: runs a minute (median over the repet
 300-run study projected from it, in minutes; reading (fixed before the runs): a choice meets the
 15-minute goal when its projection is at or below 15.
 
+Outcome (2026-12-22, 914 s on 2 cores; ``benchmarks/results/probe-study-subsets.json``): the 300-run
+study projected at 14.9 min with ``ekf,batch`` (20.2 runs a minute; the two repetitions 14.0 and
+15.9 min: at the goal, within the machine's noise), 30.4 min with iSAM2 added and 49.8 min with
+the four estimators (6.03 runs a minute, both repetitions alike). By the reading fixed before the
+runs, ``ekf,batch`` meets the 15-minute goal (just) and the others do not. The four-estimator
+figure measured here on 2 workers is well above the 33.6 min that ``study.json`` (2026-12-20)
+projected from its 1-worker blocked rate times a 2-worker efficiency of 1.03 (its two passes 1.17
+and 0.89): here 2 workers gave 6.03 runs a minute against the 4.34 of 1 worker in that run (another day, so
+only roughly comparable): an efficiency nearer 0.7. A rate measured on 2 workers, as here, is the
+one to project from.
+
 ``python -m benchmarks.probe_study_subsets`` writes ``benchmarks/results/probe-study-subsets.json``.
 """
 
