@@ -1,7 +1,8 @@
 """Monte Carlo throughput: the three-receiver study on the local process pool with 1 and 2
 workers, runs per minute and the scaling efficiency, measured in one run (issue 8); and, in each
-repetition, the same four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a
-large study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 1 worker (issue 20). Then issue
+repetition, four-estimator runs computed in EKF blocks (``montecarlo.blocks``: a large
+study's EKFs run ``EKF_BLOCK_RUNS`` missions at once) on 2 workers, the 300-run study's
+projection (issue 20). Then issue
 20's acceptance command itself, ``ACCEPTANCE_REPEAT`` times, with where its time went (each
 run's estimator times and wall time from its run file, and the report re-rendered), and issue
 20's study goals against these figures (``benchmarks.goals``)."""
@@ -22,6 +23,7 @@ SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.tom
 REPEAT = 2  # passes of each pool size and of the blocked runs (a CHOICE: about 13 minutes on 2 cores)
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the issue's 15-minute target
 ACCEPTANCE_REPEAT = 2  # a CHOICE: about 2.5 minutes
+BLOCK_WORKERS = 2  # the blocked runs' pool: the 300-run study's
 #: Issue 20's acceptance command (goal: 18 s on this machine, its report included).
 ACCEPTANCE = ("study", str(SCENARIO), "--runs", "2", "--duration", "1200", "--estimators", ",".join(ESTIMATORS),
               "--workers", "2")
@@ -97,17 +99,20 @@ def run(quick=False):
                 raise RuntimeError(f"study benchmark: {len(failed)} runs failed")
             walls[workers].append(wall)
             rates[workers].append(len(done) / wall * 60.0)
-        # One block of EKF_BLOCK_RUNS runs per receiver, 1 worker, every repetition (a single
-        # pass ran at 0.89 of the run-by-run rate on 2026-12-20 where the paired probe measured
-        # the EKF blocks 0.375 of the time, probe-ekf-blocks.json: one pass is noise).
-        n_seeds = montecarlo.EKF_BLOCK_RUNS
+        # Two blocks of EKF_BLOCK_RUNS runs per receiver on BLOCK_WORKERS workers, every
+        # repetition, as a study of 16 or more runs a receiver computes them (a single pass ran
+        # at 0.89 of the run-by-run rate on 2026-12-20 where the paired probe measured the EKF
+        # blocks 0.375 of the time, probe-ekf-blocks.json: one pass is noise). On 2 workers, not
+        # on 1 times an efficiency: the 1-worker rate times a 2-worker efficiency of 1.03
+        # projected 33.6 min where 2 workers measured 49.8 (probe-study-subsets.json).
+        n_seeds = (1 if quick else 2) * montecarlo.EKF_BLOCK_RUNS
         saved = montecarlo.EKF_BLOCK_FROM_RUNS
-        montecarlo.EKF_BLOCK_FROM_RUNS = n_seeds  # as in a study of 16 or more runs a receiver
+        montecarlo.EKF_BLOCK_FROM_RUNS = montecarlo.EKF_BLOCK_RUNS  # as in a study of 16 or more runs a receiver
         try:
             with tempfile.TemporaryDirectory() as tmp:
                 st = _study(tmp, range(2000 + 10 * rep, 2000 + 10 * rep + n_seeds), duration_s)
                 t0 = time.perf_counter()
-                done, failed = montecarlo.run_study(st, score=run_errors, workers=1)
+                done, failed = montecarlo.run_study(st, score=run_errors, workers=BLOCK_WORKERS)
                 wall = time.perf_counter() - t0
         finally:
             montecarlo.EKF_BLOCK_FROM_RUNS = saved
@@ -126,10 +131,11 @@ def run(quick=False):
     rates_blk = [n / w * 60.0 for n, w in blocked]
     rate_blk = statistics.median(rates_blk)
     results.append({"case": f"{n_blk} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "
-                            f"EKFs in blocks of {n_blk // 3}, 1 worker", "median_s": statistics.median(walls_blk),
+                            f"EKFs in blocks of {montecarlo.EKF_BLOCK_RUNS}, {BLOCK_WORKERS} workers",
+                    "median_s": statistics.median(walls_blk),
                     "min_s": min(walls_blk), "max_s": max(walls_blk), "repeat": len(blocked),
                     "runs_per_minute": rate_blk, "runs_per_minute_each": rates_blk,
-                    "over_run_by_run_1_worker": rate_blk / statistics.median(rates[1])})
+                    "over_run_by_run_2_workers": rate_blk / statistics.median(rates[2])})
     eff = [r2 / r1 / 2.0 for r1, r2 in zip(rates[1], rates[2])]  # paired per repetition
     results.append({"case": "scaling efficiency, 2 workers over 1 (rate ratio / 2)", "median_s": float("nan"),
                     "min_s": float("nan"), "max_s": float("nan"), "efficiency": statistics.median(eff),
@@ -139,11 +145,10 @@ def run(quick=False):
     results.append({"case": f"projected 300-run study ({duration_s:.0f} s missions, 2 workers), minutes",
                     "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
                     "projected_minutes": 300.0 / statistics.median(rates[2])})
-    # The 300-run study computes its EKFs in blocks: the blocked 1-worker rate, times 2 workers at
-    # the measured scaling efficiency.
+    # The 300-run study computes its EKFs in blocks: the blocked rate on 2 workers.
     results.append({"case": f"projected 300-run study with EKF blocks ({duration_s:.0f} s missions, 2 workers), minutes",
                     "median_s": float("nan"), "min_s": float("nan"), "max_s": float("nan"),
-                    "projected_minutes": 300.0 / (rate_blk * 2.0 * statistics.median(eff))})
+                    "projected_minutes": 300.0 / rate_blk})
     if not quick:
         from benchmarks.goals import assess_study
 
