@@ -103,8 +103,9 @@ def run(quick=False):
         # repetition, as a study of 16 or more runs a receiver computes them (a single pass ran
         # at 0.89 of the run-by-run rate on 2026-12-20 where the paired probe measured the EKF
         # blocks 0.375 of the time, probe-ekf-blocks.json: one pass is noise). On 2 workers, not
-        # on 1 times an efficiency: the 1-worker rate times a 2-worker efficiency of 1.03
-        # projected 33.6 min where 2 workers measured 49.8 (probe-study-subsets.json).
+        # on 1 times an efficiency: on 2026-12-20 the 1-worker rate times a 2-worker efficiency of
+        # 1.03 projected 33.6 min; on 2026-12-22 2 workers measured 49.8 (probe-study-subsets.json),
+        # partly a slower machine, partly blocks that gained less on 2 workers (1.21, against 1.39).
         n_seeds = (1 if quick else 2) * montecarlo.EKF_BLOCK_RUNS
         saved = montecarlo.EKF_BLOCK_FROM_RUNS
         montecarlo.EKF_BLOCK_FROM_RUNS = montecarlo.EKF_BLOCK_RUNS  # as in a study of 16 or more runs a receiver

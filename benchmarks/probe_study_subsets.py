@@ -22,11 +22,14 @@ study projected at 14.9 min with ``ekf,batch`` (20.2 runs a minute; the two repe
 15.9 min: at the goal, within the machine's noise), 30.4 min with iSAM2 added and 49.8 min with
 the four estimators (6.03 runs a minute, both repetitions alike). By the reading fixed before the
 runs, ``ekf,batch`` meets the 15-minute goal (just) and the others do not. The four-estimator
-figure measured here on 2 workers is well above the 33.6 min that ``study.json`` (2026-12-20)
-projected from its 1-worker blocked rate times a 2-worker efficiency of 1.03 (its two passes 1.17
-and 0.89): here 2 workers gave 6.03 runs a minute against the 4.34 of 1 worker in that run (another day, so
-only roughly comparable): an efficiency nearer 0.7. A rate measured on 2 workers, as here, is the
-one to project from.
+figure is well above the 33.6 min that ``study.json`` of 2026-12-20 projected from a 1-worker
+blocked rate times a 2-worker efficiency of 1.03. Part of the gap is the machine: ``study.json``
+rerun on 2026-12-22 (the same estimator code, after this probe) measured the 1-worker run-by-run
+rate at 2.58 runs a minute against 3.12 on 2026-12-20 (EKF 4.1 s a run against 2.6), and its
+blocked runs on 2 workers projected 49.0 min; scaled by the machine alone the old projection would
+be 40.6 min. The rest is the method: the blocks gained 1.21 over the run-by-run rate on 2 workers
+that day, against 1.39 on 1 worker on 2026-12-20. ``bench_study`` now projects from the blocked
+rate on 2 workers.
 
 ``python -m benchmarks.probe_study_subsets`` writes ``benchmarks/results/probe-study-subsets.json``.
 """
