@@ -69,11 +69,32 @@ def acceptance_case(reps=ACCEPTANCE_REPEAT):
                     "writing); the command's 6 runs go 3 to each of its 2 workers, then the report"}
 
 
-def _study(out, seeds, duration_s):
+def _study(out, seeds, duration_s, estimators=ESTIMATORS):
     from fgsar.study import montecarlo
 
     return montecarlo.Study(scenario=str(SCENARIO), out_dir=str(out), receivers=montecarlo.RECEIVERS,
-                            estimators=ESTIMATORS, seeds=tuple(seeds), duration_s=duration_s)
+                            estimators=tuple(estimators), seeds=tuple(seeds), duration_s=duration_s)
+
+
+def blocked_study(seeds, duration_s, workers, estimators=ESTIMATORS):
+    """A study of ``seeds`` (per receiver) with its EKFs in blocks of ``EKF_BLOCK_RUNS``, as a study
+    of 16 or more runs a receiver computes them, on ``workers``: ``(runs done, wall time s)``."""
+    from analysis.metrics import run_errors
+    from fgsar.study import montecarlo
+
+    saved = montecarlo.EKF_BLOCK_FROM_RUNS
+    montecarlo.EKF_BLOCK_FROM_RUNS = montecarlo.EKF_BLOCK_RUNS
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            st = _study(tmp, seeds, duration_s, estimators)
+            t0 = time.perf_counter()
+            done, failed = montecarlo.run_study(st, score=run_errors, workers=workers)
+            wall = time.perf_counter() - t0
+    finally:
+        montecarlo.EKF_BLOCK_FROM_RUNS = saved
+    if failed:
+        raise RuntimeError(f"study benchmark: {len(failed)} blocked runs failed")
+    return len(done), wall
 
 
 def run(quick=False):
@@ -107,19 +128,7 @@ def run(quick=False):
         # 1.03 projected 33.6 min; on 2026-12-22 2 workers measured 49.8 (probe-study-subsets.json),
         # partly a slower machine, partly blocks that gained less on 2 workers (1.21, against 1.39).
         n_seeds = (1 if quick else 2) * montecarlo.EKF_BLOCK_RUNS
-        saved = montecarlo.EKF_BLOCK_FROM_RUNS
-        montecarlo.EKF_BLOCK_FROM_RUNS = montecarlo.EKF_BLOCK_RUNS  # as in a study of 16 or more runs a receiver
-        try:
-            with tempfile.TemporaryDirectory() as tmp:
-                st = _study(tmp, range(2000 + 10 * rep, 2000 + 10 * rep + n_seeds), duration_s)
-                t0 = time.perf_counter()
-                done, failed = montecarlo.run_study(st, score=run_errors, workers=BLOCK_WORKERS)
-                wall = time.perf_counter() - t0
-        finally:
-            montecarlo.EKF_BLOCK_FROM_RUNS = saved
-        if failed:
-            raise RuntimeError(f"study benchmark: {len(failed)} blocked runs failed")
-        blocked.append((len(done), wall))
+        blocked.append(blocked_study(range(2000 + 10 * rep, 2000 + 10 * rep + n_seeds), duration_s, BLOCK_WORKERS))
     for workers in (1, 2):
         n_runs = 3 * per_receiver * workers
         results.append({"case": f"{n_runs} runs ({', '.join(ESTIMATORS)}; sgps, dgps, cpgps; {duration_s:.0f} s), "

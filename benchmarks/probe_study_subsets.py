@@ -37,10 +37,9 @@ rate on 2 workers.
 from __future__ import annotations
 
 import statistics
-import tempfile
 import time
 
-from benchmarks.bench_study import SCENARIO
+from benchmarks.bench_study import blocked_study
 from benchmarks.harness import write
 
 REPEAT, SEEDS_PER_RECEIVER, DURATION_S, WORKERS = 2, 8, 1200.0, 2
@@ -49,24 +48,8 @@ GOAL_MINUTES = 15.0
 
 
 def _one(estimators, seed0):
-    from analysis.metrics import run_errors
-    from fgsar.study import montecarlo
-
-    saved = montecarlo.EKF_BLOCK_FROM_RUNS
-    montecarlo.EKF_BLOCK_FROM_RUNS = SEEDS_PER_RECEIVER  # blocks as in a study of 16 or more runs a receiver
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            st = montecarlo.Study(scenario=str(SCENARIO), out_dir=tmp, receivers=montecarlo.RECEIVERS,
-                                  estimators=estimators, seeds=tuple(range(seed0, seed0 + SEEDS_PER_RECEIVER)),
-                                  duration_s=DURATION_S)
-            t0 = time.perf_counter()
-            done, failed = montecarlo.run_study(st, score=run_errors, workers=WORKERS)
-            wall = time.perf_counter() - t0
-    finally:
-        montecarlo.EKF_BLOCK_FROM_RUNS = saved
-    if failed:
-        raise RuntimeError(f"probe_study_subsets: {len(failed)} runs failed")
-    return len(done), wall
+    """One timed study of ``estimators`` (``bench_study.blocked_study``: EKF blocks of 4)."""
+    return blocked_study(range(seed0, seed0 + SEEDS_PER_RECEIVER), DURATION_S, WORKERS, estimators)
 
 
 def run(quick=False):
