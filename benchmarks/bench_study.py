@@ -20,7 +20,7 @@ from pathlib import Path
 from benchmarks.harness import write
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "u2_racetrack.toml"
-REPEAT = 2  # passes of each pool size and of the blocked runs (a CHOICE: about 13 minutes on 2 cores)
+REPEAT = 2  # passes of each pool size and of the blocked runs (a CHOICE: about 18 minutes on 2 cores, 2026-12-22)
 ESTIMATORS = ("ekf", "batch", "isam2", "fixed-lag")  # the four estimators of the issue's 15-minute target
 ACCEPTANCE_REPEAT = 2  # a CHOICE: about 2.5 minutes
 BLOCK_WORKERS = 2  # the blocked runs' pool: the 300-run study's
