@@ -39,9 +39,9 @@ of the same missions, sgps): iSAM2 ``update`` 1.6 s, ``marginalFactor`` (the ans
 ``integrateMeasurement`` 0.21, ``marginalCovariance`` 0.20; fixed-lag ``update`` 1.9 s,
 ``marginalCovariance`` 0.70, ``calculateEstimatePose3`` 0.33, ``integrateMeasurement`` 0.22; batch
 ``eliminateMultifrontal`` 0.50, ``integrateMeasurement`` 0.42 (240,000 calls: the build and the
-rebuild), ``Values.insert`` 0.15. Part of this is pybind11's cost per call (about 1.7 us an
-``integrateMeasurement``), which fewer calls would lower; the updates and marginals are GTSAM's
-own work. The goals need either fewer GTSAM operations per mission (a study that runs fewer
+rebuild), ``Values.insert`` 0.15. The many small calls (``integrateMeasurement`` about 1.7 us each,
+pybind11's conversion of its arguments included, not separated here) would cost less as fewer
+calls; the updates and marginals are GTSAM's own work. The goals need either fewer GTSAM operations per mission (a study that runs fewer
 estimators, or online answers read less often) or a cheaper GTSAM (Cholesky instead of QR, which
 the stiff inertial chain does not allow, ``docs/design-notes.md``).
 
