@@ -42,8 +42,9 @@ NEXT_LEVER = {
                  "goal there; on cpgps at most 0.85 s of room. Marginalizing in 30 s blocks failed "
                  "its pre-registered rule on cpgps (probe-lag-blocks.json).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
-             "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core (2026-12-20 and 22); together they do not fit in 6 s, "
-             "and cannot be by Python work: the time inside GTSAM's C++ alone is 7.8 s (sgps) and "
+             "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
+             "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "
+             "them: the time inside GTSAM's C++ alone is 7.8 s (sgps) and "
              "9.7 s (cpgps) for the four (probe-cpp-floor.json, 2026-12-22). Next: fewer GTSAM "
              "operations per run (fewer estimators per run, or the online answers read at fewer "
              "epochs), or GTSAM's Cholesky, which the stiff inertial chain does not allow. What the "
