@@ -86,8 +86,10 @@ def _block(args):
     return out
 
 
-def _runs(seeds, jobs_of):
-    tasks = [(rx, seeds[i:i + BLOCK], jobs_of(rx)) for rx in RECEIVERS for i in range(0, len(seeds), BLOCK)]
+def _runs(seeds, jobs_of, receivers=RECEIVERS):
+    """``_block`` over ``seeds`` in blocks of ``BLOCK`` per receiver, ``jobs_of(receiver)`` each, on 2
+    spawned workers: the rows of every run."""
+    tasks = [(rx, seeds[i:i + BLOCK], jobs_of(rx)) for rx in receivers for i in range(0, len(seeds), BLOCK)]
     with get_context("spawn").Pool(2) as pool:
         return [row for part in pool.map(_block, tasks) for row in part]
 

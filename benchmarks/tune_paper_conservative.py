@@ -49,10 +49,9 @@ target (4.09).
 from __future__ import annotations
 
 import time
-from multiprocessing import get_context
 
 from benchmarks.harness import write
-from benchmarks.tune_ekf_target_nees import _block, _sel, _summary
+from benchmarks.tune_ekf_target_nees import _runs, _sel, _summary
 
 SCALE_GRID = {"sgps": (100.0, 141.0, 200.0, 283.0, 400.0), "dgps": (10.0, 14.0, 20.0, 28.0, 40.0),
               "cpgps": (2.0, 3.0, 5.0)}
@@ -62,13 +61,6 @@ EVAL_SEEDS = tuple(range(92001, 92101))
 #: ``PAPER_WHITE_RANGE_ERROR_SCALE`` (its outcome since) a rerun would not repeat its comparison.
 PRESENT_SCALE = {"sgps": 100.0, "dgps": 20.0, "cpgps": 3.0}
 RECEIVERS = ("sgps", "dgps", "cpgps")
-BLOCK = 5
-
-
-def _runs(seeds, jobs_of):
-    tasks = [(rx, seeds[i:i + BLOCK], jobs_of(rx)) for rx in RECEIVERS for i in range(0, len(seeds), BLOCK)]
-    with get_context("spawn").Pool(2) as pool:
-        return [row for part in pool.map(_block, tasks) for row in part]
 
 
 def choose(figures, upper):

@@ -35,16 +35,15 @@ adopted (``PAPER_WHITE_RANGE_ERROR_SCALE``).
 from __future__ import annotations
 
 import time
-from multiprocessing import get_context
 
 from benchmarks.harness import write
-from benchmarks.tune_ekf_target_nees import _block, _sel, _summary
+from benchmarks.tune_ekf_target_nees import _runs as runs_of
+from benchmarks.tune_ekf_target_nees import _sel, _summary
 from benchmarks.tune_paper_conservative import choose
 
 GRID = (1.0, 1.41, 2.0)
 TUNING_SEEDS = tuple(range(2000, 2060))
 EVAL_SEEDS = tuple(range(95001, 95101))
-BLOCK = 5
 #: The shipped cpgps scale when this protocol ran, the one it compares against (the shipped value
 #: is the chosen one since; read from ``PAPER_WHITE_RANGE_ERROR_SCALE`` a rerun would compare 1 with 1).
 PRESENT_SCALE = 2.0
@@ -52,9 +51,7 @@ PRESENT_SCALE = 2.0
 
 def _runs(seeds, scales):
     jobs = [("shipped", "ekf-paper", k) for k in scales]
-    tasks = [("cpgps", seeds[i:i + BLOCK], jobs) for i in range(0, len(seeds), BLOCK)]
-    with get_context("spawn").Pool(2) as pool:
-        return [row for part in pool.map(_block, tasks) for row in part]
+    return runs_of(seeds, lambda rx: jobs, receivers=("cpgps",))
 
 
 def run():
