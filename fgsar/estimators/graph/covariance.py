@@ -30,6 +30,7 @@ def marginals(tree, dims, keys):
     300-epoch tree), while this one agrees with iSAM2's ``marginalCovariance`` to 1e-9
     relative (tested). Cost: one triangular inverse and one QR per clique, about 0.1 ms, where
     ``marginalCovariance`` walks each key's path to the root (1.9 ms a key at 1,200 epochs).
+    Only the cliques of ``keys`` and their ancestors are visited.
     """
     with threadpool_limits(1, user_api="blas"):  # small matrices: BLAS threads only contend (measured 2x)
         return _marginals(tree, dims, keys)
@@ -37,13 +38,21 @@ def marginals(tree, dims, keys):
 
 def _marginals(tree, dims, keys):
     want = set(int(k) for k in keys)
-    cliques = {}
-    for key in dims:
+    # The cliques the sweep visits: those holding an asked key and their paths to the root (a
+    # clique's square root needs its parent's alone; the subtrees of the per-epoch scalar
+    # variables, most of the tree, hold none: 1,473 of 8,128 cliques, sgps 1,200 s, measured).
+    cliques, parent = {}, {}
+    for key in want:
         c = tree[key]
         f = c.conditional().firstFrontalKey()
-        if f not in cliques:
+        while f not in cliques:
             cliques[f] = c
-    parent = {f: (None if c.isRoot() else c.parent().conditional().firstFrontalKey()) for f, c in cliques.items()}
+            if c.isRoot():
+                parent[f] = None
+                break
+            c = c.parent()
+            parent[f] = c.conditional().firstFrontalKey()
+            f = parent[f]
     depth = {}
     for f in cliques:
         path = []
