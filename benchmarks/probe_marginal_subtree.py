@@ -26,6 +26,11 @@ Protocol:
   (the same arithmetic on the same cliques: the numbers should be equal); otherwise it is
   reverted. Reported either way.
 
+Outcome (2026-12-22, 306 s on 2 cores; ``benchmarks/results/probe-marginal-subtree.json``): the
+rule was met and the change stays. Batch sgps 3.40 -> 3.01 s (median of the per-repetition
+ratios 0.869), cpgps 4.78 -> 4.31 s (0.901); positions, targets and sigmas equal to the bit
+(differences 0). The sweep itself, timed alone on the sgps mission: 0.51 -> 0.17 s.
+
 ``python -m benchmarks.probe_marginal_subtree`` writes
 ``benchmarks/results/probe-marginal-subtree.json``.
 """
