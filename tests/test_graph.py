@@ -238,6 +238,13 @@ def test_marginal_sweep_equals_isam2_marginals(scenario, receiver):
     isam = gtsam.ISAM2(_isam2_params(graph.GraphOptions()))
     isam.update(mg.graph, mg.initial)
     assert set(ours) == set(keys)
+    # The sweep visits only the asked keys' cliques and their paths to the root: a few keys
+    # get the very numbers the whole set got.
+    few = [K.X(7), K.V(mg.n_epochs - 1), K.T(1)]
+    some = graph.marginals(tree, mg.initial.dims(), few)
+    assert set(some) == set(few)
+    for key in few:
+        np.testing.assert_array_equal(some[key], ours[key])
     for key in keys:
         ref = isam.marginalCovariance(key)
         scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
