@@ -23,6 +23,12 @@ Protocol:
   position and target difference is below 1e-9 m and the position sigmas within 1e-8 relative;
   otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-22, 256 s on 2 cores; ``benchmarks/results/probe-lag-joint-reads.json``): the
+rule failed on sgps and the change was reverted (it is commit efbc952; reverted by d168266). Fixed-lag sgps 5.14 -> 5.22 s (median of the per-repetition ratios 0.986;
+median epoch 2.70 -> 2.70 ms), cpgps 7.02 -> 6.19 s (0.882; median epoch 3.88 -> 3.42 ms, p99
+35.0 -> 31.6 ms); positions and targets equal to the bit, sigmas within 6.4e-11 relative. On the
+sgps mission of seed 6000 the two marginals were cheap already, unlike on the tuning seed's.
+
 ``python -m benchmarks.probe_lag_joint_reads`` writes
 ``benchmarks/results/probe-lag-joint-reads.json``.
 """
