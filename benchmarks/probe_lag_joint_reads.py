@@ -26,8 +26,11 @@ Protocol:
 Outcome (2026-12-22, 256 s on 2 cores; ``benchmarks/results/probe-lag-joint-reads.json``): the
 rule failed on sgps and the change was reverted (it is commit efbc952; reverted by d168266). Fixed-lag sgps 5.14 -> 5.22 s (median of the per-repetition ratios 0.986;
 median epoch 2.70 -> 2.70 ms), cpgps 7.02 -> 6.19 s (0.882; median epoch 3.88 -> 3.42 ms, p99
-35.0 -> 31.6 ms); positions and targets equal to the bit, sigmas within 6.4e-11 relative. On the
-sgps mission of seed 6000 the two marginals were cheap already, unlike on the tuning seed's.
+35.0 -> 31.6 ms); positions and targets equal to the bit, sigmas within 6.4e-11 relative. The
+development measurement that motivated it was biased: it timed the joint marginal after the two
+marginals of the same epoch, which leave work cached in the tree. Timed the other way round
+(joint first; sgps, seed 6000, after the probe), the joint took 0.44 s and the two marginals
+after it 0.39 s: on sgps the joint read saves nothing, as the probe found; on cpgps it did.
 
 ``python -m benchmarks.probe_lag_joint_reads`` writes
 ``benchmarks/results/probe-lag-joint-reads.json``.
