@@ -70,10 +70,10 @@ def earth_frame_increments(dtheta_b, dv_b, dt_s, C_eb, v_e, omega_ie_e):
     dt = np.asarray(dt_s, dtype=float)[:, None]
     c_be = np.swapaxes(np.asarray(C_eb, dtype=float), -1, -2)
     w_ie_b = np.einsum("nij,j->ni", c_be, omega_ie_e)
-    cor_b = np.einsum("nij,nj->ni", c_be, 2.0 * np.cross(omega_ie_e, v_e))
+    cor_b = np.einsum("nij,nj->ni", c_be, 2.0 * _cross(omega_ie_e, v_e))
     dth = np.asarray(dtheta_b, dtype=float) - w_ie_b * dt
     dv = np.asarray(dv_b, dtype=float) - cor_b * dt
-    return dth, dv + 0.5 * np.cross(dth, dv)
+    return dth, dv + 0.5 * _cross(dth, dv)
 
 
 @dataclass
