@@ -92,8 +92,8 @@ class Estimate:
                 # On clean data the GNSS rows sit at 0.77-0.87 (1 Hz) by design: the code-loop
                 # error's white-equivalent sigma (benchmarks/dev_chi2_by_kind.py); the NEES shows
                 # whether the sigmas themselves are pessimistic, this figure cannot.
-                verdict = ("below its band: the innovations are smaller than the noise models say (the GNSS "
-                           "code sigma is white-equivalent by design; docs/design-notes.md)")
+                verdict = ("below its band: the innovations are smaller than the noise models say (on clean "
+                           "data the white-equivalent GNSS code sigma does this by design; docs/design-notes.md)")
             else:
                 verdict = "inside its band: data and noise models agree"
             fig = (f"chi2/dof {self.chi2_per_dof:.3f} over {self.chi2_dof} dof (95 % band {lo:.3f}-{hi:.3f}; "
