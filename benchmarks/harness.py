@@ -14,15 +14,79 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
+def _commit():
+    """The checkout's commit (with ``+dirty`` when the tracked files differ from it), or None."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
+def calibration(repeat=5):
+    """Milliseconds (median of ``repeat``) of three fixed workloads of the kinds the estimators
+    spend their time on, so that figures of different days can be told apart from the machine's
+    own speed (the development VM has run the same code 1.1-3 times slower from one day to the
+    next): ``gtsam_calls_ms``, 20,000 ``integrateMeasurement`` calls from Python (GTSAM through
+    pybind11); ``numpy_small_ms``, 2,000 rounds of 3x3 products, inverses and 100-row einsums
+    (numpy's per-call overhead); ``python_ms``, a pure-Python loop of 300,000 additions."""
+    import numpy as np
+
+    import gtsam
+
+    p = gtsam.PreintegrationParams.MakeSharedU(9.81)
+    acc, gyr = np.array([0.1, 0.2, -9.8]), np.array([1e-3, -2e-3, 3e-3])
+    a, b = np.eye(3) * 2.0 + 0.1, np.ones((100, 3))
+
+    def gtsam_calls():
+        pim = gtsam.PreintegratedImuMeasurements(p)
+        for _ in range(20_000):
+            pim.integrateMeasurement(acc, gyr, 0.01)
+
+    def numpy_small():
+        for _ in range(2_000):
+            np.linalg.inv(a @ a.T)
+            np.einsum("ij,nj->ni", a, b)
+
+    def python_loop():
+        t = 0
+        for i in range(300_000):
+            t += i
+
+    out = {}
+    for name, fn in (("gtsam_calls_ms", gtsam_calls), ("numpy_small_ms", numpy_small), ("python_ms", python_loop)):
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            times.append((time.perf_counter() - t0) * 1e3)
+        out[name] = round(statistics.median(times), 2)
+    return out
+
+
 def machine():
-    """Where the figures came from."""
+    """Where the figures came from: the machine, the versions, the commit and the machine's speed
+    on :func:`calibration`'s workloads at the time."""
+    from importlib.metadata import PackageNotFoundError, version
+
     import numpy
     import scipy
 
     try:
         import gtsam
 
-        gtsam_version = getattr(gtsam, "__version__", "unknown")
+        gtsam_version = getattr(gtsam, "__version__", None)
+        if gtsam_version is None:
+            try:
+                gtsam_version = version("gtsam")
+            except PackageNotFoundError:
+                gtsam_version = "unknown"
     except ImportError:  # pragma: no cover
         gtsam_version = None
     import fgsar
@@ -45,6 +109,8 @@ def machine():
         "scipy": scipy.__version__,
         "gtsam": gtsam_version,
         "fgsar": fgsar.__version__,
+        "commit": _commit(),
+        "calibration": calibration(),
     }
 
 

@@ -68,3 +68,19 @@ def test_compiled_time_counts_gtsam_calls_and_only_them():
         gtsam_s, other_s = goals.compiled_time(st)
         assert (gtsam_s > 0.0) is has_gtsam
         assert 0.0 <= gtsam_s + other_s <= total
+
+
+def test_machine_block_names_the_commit_and_the_machine_speed():
+    """Every benchmark file's machine block carries the checkout's commit and the machine's speed
+    on three fixed workloads (positive milliseconds), so figures of different days can be told
+    apart from the VM's own speed."""
+    import re
+
+    from benchmarks.harness import calibration, machine
+
+    cal = calibration(repeat=1)
+    assert set(cal) == {"gtsam_calls_ms", "numpy_small_ms", "python_ms"}
+    assert all(v > 0 for v in cal.values())
+    m = machine()
+    assert m["commit"] is None or re.fullmatch(r"[0-9a-f]{7,}(\+dirty)?", m["commit"])
+    assert set(m["calibration"]) == set(cal)
