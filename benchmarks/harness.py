@@ -37,9 +37,8 @@ def calibration(repeat=5):
     next): ``gtsam_calls_ms``, 20,000 ``integrateMeasurement`` calls from Python (GTSAM through
     pybind11); ``numpy_small_ms``, 2,000 rounds of 3x3 products, inverses and 100-row einsums
     (numpy's per-call overhead); ``python_ms``, a pure-Python loop of 300,000 additions."""
-    import numpy as np
-
     import gtsam
+    import numpy as np
 
     p = gtsam.PreintegrationParams.MakeSharedU(9.81)
     acc, gyr = np.array([0.1, 0.2, -9.8]), np.array([1e-3, -2e-3, 3e-3])
@@ -60,15 +59,8 @@ def calibration(repeat=5):
         for i in range(300_000):
             t += i
 
-    out = {}
-    for name, fn in (("gtsam_calls_ms", gtsam_calls), ("numpy_small_ms", numpy_small), ("python_ms", python_loop)):
-        times = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            fn()
-            times.append((time.perf_counter() - t0) * 1e3)
-        out[name] = round(statistics.median(times), 2)
-    return out
+    return {name: round(measure(fn, repeat, memory=False)[0]["median_s"] * 1e3, 2)
+            for name, fn in (("gtsam_calls_ms", gtsam_calls), ("numpy_small_ms", numpy_small), ("python_ms", python_loop))}
 
 
 def machine():
@@ -79,16 +71,9 @@ def machine():
     import numpy
     import scipy
 
-    try:
-        import gtsam
-
-        gtsam_version = getattr(gtsam, "__version__", None)
-        if gtsam_version is None:
-            try:
-                gtsam_version = version("gtsam")
-            except PackageNotFoundError:
-                gtsam_version = "unknown"
-    except ImportError:  # pragma: no cover
+    try:  # the wheel's module has no __version__; its package metadata has
+        gtsam_version = version("gtsam")
+    except PackageNotFoundError:  # pragma: no cover
         gtsam_version = None
     import fgsar
 
