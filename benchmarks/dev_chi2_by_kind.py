@@ -13,7 +13,8 @@ with the same zero-frequency variance (``noise.white_equivalent_sigma``: at 1 Hz
 exp(-2), the variance times (1 + rho) / (1 - rho) = 1.31; at 2 Hz, rho = exp(-1), times 2.16),
 a CHOICE that keeps the averaged position honest and makes each code innovation's variance
 larger than the sample's: where the code noise dominates an innovation, its chi2 is near the
-inverse of that factor (0.76 at 1 Hz, 0.46 at 2 Hz).
+inverse of that factor (0.76 at 1 Hz, 0.46 at 2 Hz). The cases named ``ekf-paper`` and
+``ekf-white-bias`` split those filters' innovations the same way (the others are the default EKF's).
 
 ``python -m benchmarks.dev_chi2_by_kind`` writes ``benchmarks/results/dev-chi2-by-kind.json``.
 """
@@ -30,7 +31,7 @@ SEEDS = (1000, 1001, 1002)
 DURATION_S = 1200.0
 
 
-def _by_kind(scen, receiver, seeds):
+def _by_kind(scen, receiver, seeds, estimator="ekf"):
     from fgsar.estimators import estimate
     from fgsar.estimators.ekf import filter as ekf_filter
     from fgsar.simulation.simulate import simulate
@@ -60,7 +61,7 @@ def _by_kind(scen, receiver, seeds):
         for seed in seeds:
             rec.clear()
             m, _, _ = simulate(scen, receiver, seed)
-            (e,) = estimate(m, "ekf")
+            (e,) = estimate(m, estimator)
             for kind, w in rec + [("all", e.innovations_standardized)]:
                 v = np.asarray(w)[np.isfinite(w)]
                 a = tot.setdefault(kind, [0.0, 0])
@@ -82,6 +83,13 @@ def run():
     scen2 = dataclasses.replace(scen, gps=dataclasses.replace(scen.gps, rate_hz=2.0))
     cases.append({"case": f"sgps, 2 Hz, seeds {SEEDS[0]}-{SEEDS[-1]}", "median_s": float("nan"),
                   "min_s": float("nan"), "max_s": float("nan"), "by_update": _by_kind(scen2, "sgps", SEEDS)})
+    # The filters with white stand-ins for states they leave out (added 2026-12-22, evening):
+    # ekf-paper (the range errors as white noise, scaled by PAPER_WHITE_RANGE_ERROR_SCALE; its
+    # biases and SAR biases lumped) and ekf-white-bias (the IMU biases as white noise).
+    for est in ("ekf-paper", "ekf-white-bias"):
+        for rx in ("sgps", "dgps", "cpgps"):
+            cases.append({"case": f"{est}, {rx}, 1 Hz, seeds {SEEDS[0]}-{SEEDS[-1]}", "median_s": float("nan"),
+                          "min_s": float("nan"), "max_s": float("nan"), "by_update": _by_kind(scen, rx, SEEDS, est)})
     return write("dev-chi2-by-kind", cases, __doc__.split("``python -m")[0].strip())
 
 

@@ -17,6 +17,17 @@ import numpy as np
 from fgsar.data.mission import _load, _save
 
 
+# Why a chi2/dof below its band on clean data, by estimator (``benchmarks/dev_chi2_by_kind.py``,
+# tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf, ekf-white-bias and the graph;
+# 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose range errors have no states and
+# enter as white noise inflated until its NEES is in band, PAPER_WHITE_RANGE_ERROR_SCALE).
+_BELOW_BAND_CAUSE = {
+    "": "on clean data the white-equivalent GNSS code sigma does this by design",
+    "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for, inflated so that its NEES "
+                  "stays in band, does this by design, and the white-equivalent code sigma"),
+}
+
+
 @dataclass
 class Estimate:
     """Estimator output.
@@ -91,9 +102,10 @@ class Estimate:
             elif self.chi2_per_dof < lo:
                 # On clean data the GNSS rows sit at 0.77-0.87 (1 Hz) by design: the code-loop
                 # error's white-equivalent sigma (benchmarks/dev_chi2_by_kind.py); the NEES shows
-                # whether the sigmas themselves are pessimistic, this figure cannot.
-                verdict = ("below its band: the innovations are smaller than the noise models say (on clean "
-                           "data the white-equivalent GNSS code sigma does this by design; docs/design-notes.md)")
+                # whether the sigmas themselves are pessimistic, this figure cannot. The paper's
+                # filter's GNSS rows sit at 0.01-0.3: its white stand-in for the range errors.
+                cause = _BELOW_BAND_CAUSE.get(getattr(self, "estimator", ""), _BELOW_BAND_CAUSE[""])
+                verdict = f"below its band: the innovations are smaller than the noise models say ({cause}; docs/design-notes.md)"
             else:
                 verdict = "inside its band: data and noise models agree"
             fig = (f"chi2/dof {self.chi2_per_dof:.3f} over {self.chi2_dof} dof (95 % band {lo:.3f}-{hi:.3f}; "
