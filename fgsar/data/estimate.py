@@ -16,7 +16,6 @@ import numpy as np
 
 from fgsar.data.mission import _load, _save
 
-
 # Why a chi2/dof below its band on clean data, by estimator (``benchmarks/dev_chi2_by_kind.py``,
 # tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf, ekf-white-bias and the graph;
 # 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose range errors have no states and
