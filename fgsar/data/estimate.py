@@ -18,12 +18,14 @@ from fgsar.data.mission import _load, _save
 
 # Why a chi2/dof below its band on clean data, by estimator (``benchmarks/dev_chi2_by_kind.py``,
 # tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf, ekf-white-bias and the graph;
-# 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose range errors have no states and
-# enter as white noise inflated until its NEES is in band, PAPER_WHITE_RANGE_ERROR_SCALE).
+# 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose correlated range errors have no
+# states and enter each row as white noise of their whole variance times
+# PAPER_WHITE_RANGE_ERROR_SCALE (200 / 20 / 1, tuned so that its NEES is in band), while an
+# innovation holds only what the filter has not yet absorbed of them).
 _BELOW_BAND_CAUSE = {
     "": "on clean data the white-equivalent GNSS code sigma does this by design",
-    "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for, inflated so that its NEES "
-                  "stays in band, does this by design, and the white-equivalent code sigma"),
+    "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for, their whole variance "
+                  "or more in every row, does this by design, and the white-equivalent code sigma"),
 }
 
 
