@@ -160,6 +160,8 @@ def _cmd_simulate(args) -> int:
     _check_paths({"scenario": args.scenario}, {"--out": args.out, "--truth": args.truth})
 
     scen = load_scenario(args.scenario)
+    if args.duration is not None:  # cut as a study cuts its runs: the same seed gives a study run's Mission
+        scen = scen.cut(args.duration, "simulate", args.scenario)
     t0 = time.perf_counter()
     mission, truth, report = simulate(scen, args.receiver, args.seed, all_in_view=args.all_in_view)
     elapsed = time.perf_counter() - t0
@@ -437,6 +439,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="MISSION.h5", help="Mission file to write")
     p.add_argument("--truth", metavar="TRUTH.h5", help="also write the Truth file (for analysis only)")
     p.add_argument("--all-in-view", action="store_true", help="track every satellite above the mask")
+    p.add_argument("--duration", type=_positive_float, metavar="S",
+                   help="mission length, cut in a straight segment (default: the whole scenario; a study's runs "
+                        "are cut at the end of the analysed window or at its --duration)")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("estimate", help="run an estimator on a Mission file")

@@ -105,6 +105,25 @@ def test_simulate_command_is_reproducible(tmp_path, capsys):
     assert "--receiver" in capsys.readouterr().err
 
 
+def test_simulate_duration_gives_a_study_runs_mission(tmp_path, capsys):
+    """``simulate --duration`` cuts the scenario as a study cuts its runs: the same seed gives the
+    very Mission a study run of that length estimates; a cut beyond the end or inside a turn is one
+    line naming the command and the file, status 2, no file."""
+    from fgsar.study.montecarlo import _simulate
+
+    scen = str(SCENARIOS / "u2_racetrack.toml")
+    out = tmp_path / "m.h5"
+    assert main(["simulate", scen, "--receiver", "sgps", "--seed", "9", "--duration", "300", "--out", str(out)]) == 0
+    assert "301 GNSS epochs" in capsys.readouterr().out
+    _equal(read_mission(out), _simulate(scen, "sgps", 9, 300.0)[2])
+    for duration, message in (("99999", "beyond the scenario's"), ("1100", "segment; cut in a straight one")):
+        bad = tmp_path / f"bad-{duration}.h5"
+        assert main(["simulate", scen, "--receiver", "sgps", "--seed", "9", "--duration", duration, "--out", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert f"simulate: --duration {duration} s" in err and message in err and "u2_racetrack.toml" in err, err
+        assert len(err.strip().splitlines()) == 1 and not bad.exists()
+
+
 def test_optional_spec_attribute_defaults_and_required_ones_are_named(mission_file):
     """A Mission file from before the code-noise correlation time reads as white code noise;
     a missing required attribute is still an error naming it."""

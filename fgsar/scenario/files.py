@@ -233,6 +233,17 @@ class Scenario:
             analysis_window_s=window,
         )
 
+    def cut(self, duration_s: float, who: str, where) -> Scenario:
+        """:meth:`truncated` for a command's ``--duration``: an :class:`FgsarError` naming the
+        command ``who`` and the scenario file ``where`` when the cut is beyond the scenario's end
+        or inside a turn."""
+        if not duration_s <= self.duration_s + 1e-9:
+            raise FgsarError(f"{who}: --duration {duration_s:g} s is beyond the scenario's {self.duration_s:g} s ({where})")
+        try:
+            return self.truncated(float(duration_s))
+        except ValueError as exc:
+            raise FgsarError(f"{who}: --duration {duration_s:g} s: {exc} ({where})") from None
+
 
 def read_toml(path) -> tuple[dict, str]:
     """Parse a TOML file; a missing or malformed file is an :class:`FgsarError`."""

@@ -107,13 +107,7 @@ class Study:
 
         scen = load_scenario(self.scenario)
         if self.duration_s is not None:
-            if not self.duration_s <= scen.duration_s + 1e-9:
-                raise FgsarError(f"study: --duration {self.duration_s:g} s is beyond the scenario's "
-                                 f"{scen.duration_s:g} s ({self.scenario})")
-            try:
-                scen.truncated(float(self.duration_s))
-            except ValueError as exc:
-                raise FgsarError(f"study: --duration {self.duration_s:g} s: {exc} ({self.scenario})") from None
+            scen.cut(float(self.duration_s), "study", self.scenario)
 
 
 def run_path(out_dir, receiver, seed) -> Path:
