@@ -19,6 +19,12 @@ ROUGH_BELOW_RUNS = 20
 BASES = {"ekf": "the full-order EKF (with IMU-bias states)",
          "ekf-white-bias": "the EKF with the IMU biases as white noise",
          "ekf-paper": "the paper's reduced-order EKF"}
+#: Our reduced-order filter's aircraft RMS over the paper's by more than this and the verdict says
+#: that part of the graph's aircraft gain against it is a filter weaker than the paper's (a CHOICE:
+#: 25 %, above what a few runs' sampling spread and two truth models' differences account for;
+#: ``benchmarks/results/targeting-graph.json`` of 2026-12-22, 100 runs a receiver of 700 s: sgps
+#: 25.5 against the paper's 17.6 ft, dgps 4.85 against 5.01, cpgps 7.71 against 3.26).
+WEAKER_THAN_PAPER_RATIO = 1.25
 #: The key of a summary row under which its paired comparison with each EKF is stored.
 PAIRED_KEYS = {"ekf": "paired", "ekf-white-bias": "paired_white_bias", "ekf-paper": "paired_paper"}
 
@@ -92,4 +98,16 @@ def verdict(rows):
                  for rc, v in ours.items() if rc in PAPER_TARGET_IMPROVEMENT_PCT]
         sentences.append("The paper's EKF improved the target from the first to the second SAR set by "
                          + ", ".join(pairs) + " (ours, the same reduced-order filter, in brackets).")
+    # How good a baseline our reduced-order filter is, on the paper's own aircraft figure: the
+    # graph's aircraft ratio against it is only as telling as the filter is close to the paper's.
+    base = {x["receiver"]: x["rms_position_ft_against"] for x in records
+            if x["against"] == "ekf-paper" and x["receiver"] in PAPER_AIRCRAFT}
+    if base:
+        said = ", ".join(f"{rc} {v:.1f} ft ({PAPER_AIRCRAFT[rc][1]:.1f})" for rc, v in base.items())
+        weak = [rc for rc, v in base.items() if v > WEAKER_THAN_PAPER_RATIO * PAPER_AIRCRAFT[rc][1]]
+        text = f"Our reduced-order filter's aircraft RMS position over the window: {said} (the paper's in brackets)"
+        if weak:
+            text += (f"; where ours is well above the paper's ({', '.join(weak)}), part of the graph's aircraft gain "
+                     "against it is a filter weaker than the paper's, not the graph")
+        sentences.append(text + ".")
     return records, sentences
