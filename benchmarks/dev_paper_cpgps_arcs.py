@@ -14,6 +14,15 @@ error at the changes: seeds 1-20 (not the evaluation seeds 90001-90100, not the 
 shipped; RMS 3-D position error (ft) over 10-330 s (one set of arcs) and 360-700 s (after the
 changes), ensemble over the runs.
 
+Outcome (2026-12-22, 153 s on 2 cores; changes at epochs 2, 332 and 351 on every seed): the
+changes are not the cause. ``ekf-paper`` 7.72 ft over 10-330 s and 7.33 ft over 360-700 s; the
+full-order EKF 3.17 and 1.94 ft. The paper's filter's error is as large before any change as after,
+so it is set from the first epoch: with carrier rows only, its position is held by the ambiguities'
+starts (one epoch of code each, 1.04 m single-difference sigma) through the double-difference
+geometry, where the full EKF has the double-difference code of every epoch. How the paper's filter
+got 3.26 ft with the same structure (initial ambiguity variance 13 ft^2, 1.1 m) is not found here:
+its geometry, its truth's error sizes and how its ambiguities were started are not given.
+
 ``python -m benchmarks.dev_paper_cpgps_arcs`` writes ``benchmarks/results/dev-paper-cpgps-arcs.json``.
 """
 
