@@ -24,8 +24,8 @@ from fgsar.data.mission import _load, _save
 # innovation holds only what the filter has not yet absorbed of them).
 _BELOW_BAND_CAUSE = {
     "": "on clean data the white-equivalent GNSS code sigma does this by design",
-    "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for, their whole variance "
-                  "or more in every row, does this by design, and the white-equivalent code sigma"),
+    "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for (their whole variance "
+                  "or more in every row) does this by design"),
 }
 
 
