@@ -27,7 +27,7 @@ from analysis.paper_tables import (  # noqa: E402
     aircraft_table,
     targeting_table,
 )
-from analysis.verdict import PAIRED_KEYS, verdict  # noqa: E402
+from analysis.verdict import PAIRED_KEYS, is_paper_mission, verdict  # noqa: E402
 from fgsar.data.io import atomic_path, parallel_outputs  # noqa: E402
 from fgsar.study.montecarlo import as_current_format, load_study  # noqa: E402
 from fgsar.units import FT_M  # noqa: E402
@@ -561,7 +561,7 @@ def _write_report(out_dir, workers=None):
                 w = csv.writer(fh)
                 w.writerow(header)
                 w.writerows(body)
-    records, sentences = verdict(rows)
+    records, sentences = verdict(rows, paper_mission=is_paper_mission(meta.get("scenario")))
     with atomic_path(out / "verdict.json") as tmp:
         Path(tmp).write_text(json.dumps({"sentences": sentences, "rows": records}, indent=1, default=_jsonable))
     about = [(key, str(manifest[key])) for key in ("scenario", "receivers", "estimators", "seeds", "executor",

@@ -25,6 +25,15 @@ BASES = {"ekf": "the full-order EKF (with IMU-bias states)",
 #: ``benchmarks/results/targeting-graph.json`` of 2026-12-22, 100 runs a receiver of 700 s: sgps
 #: 25.5 against the paper's 17.6 ft, dgps 4.85 against 5.01, cpgps 7.71 against 3.26).
 WEAKER_THAN_PAPER_RATIO = 1.25
+#: The scenarios that fly the paper's mission (the U-2 racetrack and its variants), by name: only
+#: on them are our filter's aircraft figures set beside the paper's (a CHOICE: the paper's figures
+#: are for its racetrack; a fighter's errors against them would say nothing).
+PAPER_MISSION_PREFIX = "u2_racetrack"
+
+
+def is_paper_mission(scenario_name) -> bool:
+    """Whether a scenario of this name flies the paper's mission (:data:`PAPER_MISSION_PREFIX`)."""
+    return str(scenario_name or "").startswith(PAPER_MISSION_PREFIX)
 #: The key of a summary row under which its paired comparison with each EKF is stored.
 PAIRED_KEYS = {"ekf": "paired", "ekf-white-bias": "paired_white_bias", "ekf-paper": "paired_paper"}
 
@@ -42,11 +51,13 @@ def _word(x):
     return "tie"
 
 
-def verdict(rows):
+def verdict(rows, paper_mission=False):
     """The answer first: each graph estimator against each EKF on the same runs, as RMS ratios
     with paired 95 % intervals (aircraft 3-D position over the window, 3-D target after each
     SAR set), a word for each (better: the interval below 1; worse: above; tie: holds 1), and
-    the paper's figures beside ours. Returns ``(records, sentences)``; a record is a dict."""
+    the paper's figures beside ours; on the paper's mission (``paper_mission``), our reduced-order
+    filter's aircraft error beside the paper's filter's. Returns ``(records, sentences)``; a record
+    is a dict."""
     records = []
     for receiver, ests in rows.items():
         for name, r in ests.items():
@@ -102,7 +113,7 @@ def verdict(rows):
     # graph's aircraft ratio against it is only as telling as the filter is close to the paper's.
     base = {x["receiver"]: x["rms_position_ft_against"] for x in records
             if x["against"] == "ekf-paper" and x["receiver"] in PAPER_AIRCRAFT}
-    if base:
+    if base and paper_mission:
         said = ", ".join(f"{rc} {v:.1f} ft ({PAPER_AIRCRAFT[rc][1]:.1f})" for rc, v in base.items())
         weak = [rc for rc, v in base.items() if v > WEAKER_THAN_PAPER_RATIO * PAPER_AIRCRAFT[rc][1]]
         text = f"Our reduced-order filter's aircraft RMS position over the window: {said} (the paper's in brackets)"

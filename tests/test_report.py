@@ -105,19 +105,24 @@ def test_the_verdict_says_how_far_the_reduced_order_baseline_is_from_the_papers(
     """The verdict sets our reduced-order filter's aircraft RMS beside the paper's, and says that
     part of the graph's aircraft gain against it is the baseline's where ours is well above the
     paper's (more than WEAKER_THAN_PAPER_RATIO), and only there."""
-    from analysis.verdict import WEAKER_THAN_PAPER_RATIO, verdict
+    from analysis.verdict import WEAKER_THAN_PAPER_RATIO, is_paper_mission, verdict
 
     def rows(paper_filter_ft):
         return {rc: {"batch": {"rms_position_ft": 2.0, "paired_paper": {"runs": 50, "position": (0.5, 0.4, 0.6)}},
                      "ekf-paper": {"rms_position_ft": v, "improvement_pct": 30.0}}
                 for rc, v in paper_filter_ft.items()}
 
-    ok = verdict(rows({"dgps": 5.2, "cpgps": 3.3}))[1]
+    ok = verdict(rows({"dgps": 5.2, "cpgps": 3.3}), paper_mission=True)[1]
     line = next(t for t in ok if t.startswith("Our reduced-order filter's aircraft"))
     assert "dgps 5.2 ft (5.0)" in line and "cpgps 3.3 ft (3.3)" in line and "weaker" not in line
     cut = WEAKER_THAN_PAPER_RATIO * 3.26
-    weak = next(t for t in verdict(rows({"dgps": 5.2, "cpgps": cut + 0.1}))[1] if t.startswith("Our reduced"))
+    weak = next(t for t in verdict(rows({"dgps": 5.2, "cpgps": cut + 0.1}), paper_mission=True)[1]
+                if t.startswith("Our reduced"))
     assert "weaker than the paper's" in weak and "(cpgps)" in weak
+    # Another mission (a fighter): the paper's racetrack figures are not set beside it.
+    assert not any(t.startswith("Our reduced") for t in verdict(rows({"cpgps": 9.0}))[1])
+    assert is_paper_mission("u2_racetrack") and is_paper_mission("u2_racetrack_rtk")
+    assert not is_paper_mission("fighter_targeting") and not is_paper_mission(None)
 
 
 def test_paired_rms_ratio_sees_a_small_gain_that_the_shared_noise_hides():

@@ -17,7 +17,8 @@ import numpy as np
 from fgsar.data.mission import _load, _save
 
 # Why a chi2/dof below its band on clean data, by estimator (``benchmarks/dev_chi2_by_kind.py``,
-# tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf, ekf-white-bias and the graph;
+# tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf and ekf-white-bias, whose figure the graph's
+# agrees with on the same data;
 # 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose correlated range errors have no
 # states and enter each row as white noise of their whole variance times
 # PAPER_WHITE_RANGE_ERROR_SCALE (200 / 20 / 1, tuned so that its NEES is in band), while an
