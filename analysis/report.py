@@ -202,20 +202,21 @@ def _state_table(rows):
                                                                "graph dimension"], body)
 
 
-def _tables(rows):
-    """(title, header, body rows) of each table."""
+def _tables(rows, paper_mission=True):
+    """(title, header, body rows) of each table; the paper's rows only on the paper's mission
+    (``analysis.verdict.is_paper_mission``)."""
     air = []
     tgt = []
     cons = []
     for receiver, ests in rows.items():
-        p = PAPER_AIRCRAFT.get(receiver)
+        p = PAPER_AIRCRAFT.get(receiver) if paper_mission else None
         if p:
             air.append([receiver, "paper (EKF, 1999)", "", _f(p[0]), _f(p[1]), _f(p[2]), _f(p[3], "{:.2e}")])
         for name, r in ests.items():
             label = f"{name} ({r['fixed_pct']:.0f} % of epochs fixed)" if "fixed_pct" in r else name
             air.append([receiver, label, str(r["runs"]), _f(r["position_ft"]), _f(r["rms_position_ft"]),
                         _f(r["velocity_fps"]), _f(r["attitude_rad"], "{:.2e}")])
-        pct = PAPER_TARGET_IMPROVEMENT_PCT.get(receiver)
+        pct = PAPER_TARGET_IMPROVEMENT_PCT.get(receiver) if paper_mission else None
         if pct is not None:
             ini = PAPER_CPGPS_TARGET_FT["initial"] if receiver == "cpgps" else None
             fin = PAPER_CPGPS_TARGET_FT["final"] if receiver == "cpgps" else None
@@ -235,7 +236,7 @@ def _tables(rows):
                          f"{lo:.2f} – {hi:.2f}", _f(r["compute_time_s"], "{:.1f}"), _f(r["epoch_ms_median"], "{:.1f}"),
                          _f(r["epoch_ms_p99"], "{:.1f}"), str(r["state_count"])])
     return [
-        _verdict_table(verdict(rows)[0]),
+        _verdict_table(verdict(rows, paper_mission)[0]),
         _state_table(rows),
         ("Aircraft errors over the analysed window (time average of the ensemble RMS, as the paper)",
          ["receiver", "estimator", "runs", "position lat/lon/alt (ft)", "RMS position (ft)", "velocity N/E/D (ft/s)",
@@ -541,7 +542,8 @@ def write_report(out_dir, workers=None):
 def _write_report(out_dir, workers=None):
     out = Path(out_dir)
     rows, meta, runs, failures = summarize(out)
-    tables = _tables(rows)
+    paper_mission = is_paper_mission(meta.get("scenario"))
+    tables = _tables(rows, paper_mission)
     manifest = {}
     if (out / "study.json").exists():
         manifest = as_current_format(json.loads((out / "study.json").read_text()))
@@ -561,7 +563,7 @@ def _write_report(out_dir, workers=None):
                 w = csv.writer(fh)
                 w.writerow(header)
                 w.writerows(body)
-    records, sentences = verdict(rows, paper_mission=is_paper_mission(meta.get("scenario")))
+    records, sentences = verdict(rows, paper_mission)
     with atomic_path(out / "verdict.json") as tmp:
         Path(tmp).write_text(json.dumps({"sentences": sentences, "rows": records}, indent=1, default=_jsonable))
     about = [(key, str(manifest[key])) for key in ("scenario", "receivers", "estimators", "seeds", "executor",
@@ -578,7 +580,8 @@ def _write_report(out_dir, workers=None):
     if manifest.get("scenario") and not any(p.name == "ground_track.png" for _, p in figs):
         about.append(("ground track", f"not drawn: the scenario file {manifest['scenario']} could not be read"))
     page = render("report.html.j2", title=f"fgsar: factor graph vs EKF, {meta['scenario']}", sentences=sentences,
-                  tables=tables, figures=[(title, f"figures/{path.name}") for title, path in figs], about=about)
+                  tables=tables, figures=[(title, f"figures/{path.name}") for title, path in figs], about=about,
+                  paper_mission=paper_mission)
     path = out / "report.html"
     with atomic_path(path) as tmp:
         Path(tmp).write_text(page)

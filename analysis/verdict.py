@@ -55,9 +55,10 @@ def verdict(rows, paper_mission=False):
     """The answer first: each graph estimator against each EKF on the same runs, as RMS ratios
     with paired 95 % intervals (aircraft 3-D position over the window, 3-D target after each
     SAR set), a word for each (better: the interval below 1; worse: above; tie: holds 1), and
-    the paper's figures beside ours; on the paper's mission (``paper_mission``), our reduced-order
-    filter's aircraft error beside the paper's filter's. Returns ``(records, sentences)``; a record
-    is a dict."""
+    on the paper's mission (``paper_mission``: :func:`is_paper_mission`) the paper's figures beside
+    ours and our reduced-order filter's aircraft error beside the paper's filter's (on another
+    mission the paper's racetrack figures compare with nothing, and are left out). Returns
+    ``(records, sentences)``; a record is a dict."""
     records = []
     for receiver, ests in rows.items():
         for name, r in ests.items():
@@ -66,7 +67,7 @@ def verdict(rows, paper_mission=False):
                     continue
                 p = r[key]
                 final = p.get("target_set2", p.get("target_set1"))
-                paper = PAPER_AIRCRAFT.get(receiver)
+                paper = PAPER_AIRCRAFT.get(receiver) if paper_mission else None
                 records.append({
                     "receiver": receiver, "estimator": name, "against": base, "runs": int(p["runs"]),
                     "aircraft": p.get("position"), "aircraft_verdict": _word(p.get("position")),
@@ -77,7 +78,7 @@ def verdict(rows, paper_mission=False):
                     "paper_rms_position_ft": paper[1] if paper else None,
                     "improvement_pct_against": (float(ests[base]["improvement_pct"])
                                                 if "improvement_pct" in ests[base] else None),
-                    "paper_improvement_pct": PAPER_TARGET_IMPROVEMENT_PCT.get(receiver),
+                    "paper_improvement_pct": PAPER_TARGET_IMPROVEMENT_PCT.get(receiver) if paper_mission else None,
                 })
     sentences = []
     for base, words in BASES.items():
@@ -104,7 +105,7 @@ def verdict(rows, paper_mission=False):
                          f"understates its own spread); a study of {ROUGH_BELOW_RUNS} or more runs "
                          "(fgsar study --runs 50) gives a verdict to rely on.")
     ours = {x["receiver"]: x["improvement_pct_against"] for x in records if x["against"] == "ekf-paper"}
-    if ours:
+    if ours and paper_mission:
         pairs = [f"{rc} {PAPER_TARGET_IMPROVEMENT_PCT[rc]:.0f} % ({'—' if v is None else f'{v:.0f} %'})"
                  for rc, v in ours.items() if rc in PAPER_TARGET_IMPROVEMENT_PCT]
         sentences.append("The paper's EKF improved the target from the first to the second SAR set by "

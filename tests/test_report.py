@@ -125,6 +125,23 @@ def test_the_verdict_says_how_far_the_reduced_order_baseline_is_from_the_papers(
     assert not is_paper_mission("fighter_targeting") and not is_paper_mission(None)
 
 
+def test_the_papers_figures_appear_on_the_papers_mission_only(study):
+    """On the paper's racetrack the tables and the verdict carry the paper's figures; on another
+    mission (a fighter, a user's own) they would compare with nothing and are left out."""
+    from analysis.report import _tables, summarize
+    from analysis.verdict import verdict
+
+    html = (study / "report.html").read_text()  # the fixture flies the paper's racetrack
+    assert "AFIT/GE/ENG/99M-32" in html and "left out of this study" not in html
+    rows = summarize(study)[0]
+    for paper_mission in (True, False):
+        labels = [row[1] for _title, _header, body in _tables(rows, paper_mission) for row in body if len(row) > 1]
+        assert ("paper (EKF, 1999)" in labels) == paper_mission
+        records, sentences = verdict(rows, paper_mission)
+        assert all((x["paper_rms_position_ft"] is not None) == paper_mission for x in records)
+        assert any(t.startswith("The paper's EKF improved") for t in sentences) == paper_mission
+
+
 def test_paired_rms_ratio_sees_a_small_gain_that_the_shared_noise_hides():
     """Seed 11, 200 runs: errors share a large common part (as the SAR noise is shared by two
     estimators of one target) and differ by a small one. B = c + 1.0 x, A = c + 0.5 x with
