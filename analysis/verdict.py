@@ -21,7 +21,8 @@ BASES = {"ekf": "the full-order EKF (with IMU-bias states)",
          "ekf-paper": "the paper's reduced-order EKF"}
 #: Our reduced-order filter's aircraft RMS over the paper's by more than this and the verdict says
 #: that part of the graph's aircraft gain against it is a filter weaker than the paper's (a CHOICE:
-#: 25 %, above what a few runs' sampling spread and two truth models' differences account for;
+#: 25 %, above what the sampling spread of ROUGH_BELOW_RUNS or more runs and two truth models'
+#: differences account for; with fewer runs the verdict gives the figures and no judgement;
 #: ``benchmarks/results/targeting-graph.json`` of 2026-12-22, 100 runs a receiver of 700 s: sgps
 #: 25.5 against the paper's 17.6 ft, dgps 4.85 against 5.01, cpgps 7.71 against 3.26).
 WEAKER_THAN_PAPER_RATIO = 1.25
@@ -117,8 +118,11 @@ def verdict(rows, paper_mission=False):
     if base and paper_mission:
         said = ", ".join(f"{rc} {v:.1f} ft ({PAPER_AIRCRAFT[rc][1]:.1f})" for rc, v in base.items())
         weak = [rc for rc, v in base.items() if v > WEAKER_THAN_PAPER_RATIO * PAPER_AIRCRAFT[rc][1]]
+        runs = min(x["runs"] for x in records if x["against"] == "ekf-paper")
         text = f"Our reduced-order filter's aircraft RMS position over the window: {said} (the paper's in brackets)"
-        if weak:
+        if runs < ROUGH_BELOW_RUNS:  # a few runs' RMS of slowly varying errors is too rough to judge it by
+            text += f"; {runs} run{'' if runs == 1 else 's'} are too few to judge the baseline by"
+        elif weak:
             text += (f"; where ours is well above the paper's ({', '.join(weak)}), part of the graph's aircraft gain "
                      "against it is a filter weaker than the paper's, not the graph")
         sentences.append(text + ".")

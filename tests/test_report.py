@@ -119,6 +119,11 @@ def test_the_verdict_says_how_far_the_reduced_order_baseline_is_from_the_papers(
     weak = next(t for t in verdict(rows({"dgps": 5.2, "cpgps": cut + 0.1}), paper_mission=True)[1]
                 if t.startswith("Our reduced"))
     assert "weaker than the paper's" in weak and "(cpgps)" in weak
+    # Too few runs: the figures, no judgement.
+    few = rows({"cpgps": cut + 0.1})
+    few["cpgps"]["batch"]["paired_paper"]["runs"] = 3
+    line = next(t for t in verdict(few, paper_mission=True)[1] if t.startswith("Our reduced"))
+    assert "too few to judge" in line and "weaker" not in line
     # Another mission (a fighter): the paper's racetrack figures are not set beside it.
     assert not any(t.startswith("Our reduced") for t in verdict(rows({"cpgps": 9.0}))[1])
     assert is_paper_mission("u2_racetrack") and is_paper_mission("u2_racetrack_rtk")
