@@ -14,6 +14,15 @@ no atmosphere states and no code rows; if ``slow-off`` brings it near the paper'
 excess is our truth's atmosphere (sizes the paper does not give, ``parameters.md``) meeting a
 filter that cannot estimate it.
 
+Outcome (2026-12-22, 299 s on 2 cores): aircraft RMS 3-D, ``ekf-paper`` / ``ekf`` (ft), and the
+source's share of the default's mean squared error: default 7.51 / 2.60; ``code-off`` 4.72 / 2.53
+(shares 0.61 / 0.06); ``slow-off`` 6.32 / 1.24 (0.29 / 0.77); ``imu-off`` 7.41 / 2.61 (0.03 / 0.00).
+So the paper's filter's excess is mostly the code noise of its ambiguities' starts (one epoch of
+code each: with carrier rows only nothing averages it later), then the atmosphere it has no states
+for; the full EKF's error is the atmosphere's. The paper's 3.26 ft with an initial ambiguity
+variance of 13 ft^2 (1.1 m, near our 1.04 m) is still not explained: its geometry, code noise and
+how its ambiguities were started are not given.
+
 ``python -m benchmarks.dev_paper_cpgps_split`` writes ``benchmarks/results/dev-paper-cpgps-split.json``.
 """
 
