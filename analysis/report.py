@@ -202,7 +202,7 @@ def _state_table(rows):
                                                                "graph dimension"], body)
 
 
-def _tables(rows, paper_mission=True):
+def _tables(rows, paper_mission):
     """(title, header, body rows) of each table; the paper's rows only on the paper's mission
     (``analysis.verdict.is_paper_mission``)."""
     air = []

@@ -30,13 +30,13 @@ WEAKER_THAN_PAPER_RATIO = 1.25
 #: on them are our filter's aircraft figures set beside the paper's (a CHOICE: the paper's figures
 #: are for its racetrack; a fighter's errors against them would say nothing).
 PAPER_MISSION_PREFIX = "u2_racetrack"
+#: The key of a summary row under which its paired comparison with each EKF is stored.
+PAIRED_KEYS = {"ekf": "paired", "ekf-white-bias": "paired_white_bias", "ekf-paper": "paired_paper"}
 
 
 def is_paper_mission(scenario_name) -> bool:
     """Whether a scenario of this name flies the paper's mission (:data:`PAPER_MISSION_PREFIX`)."""
     return str(scenario_name or "").startswith(PAPER_MISSION_PREFIX)
-#: The key of a summary row under which its paired comparison with each EKF is stored.
-PAIRED_KEYS = {"ekf": "paired", "ekf-white-bias": "paired_white_bias", "ekf-paper": "paired_paper"}
 
 
 def _word(x):
@@ -52,7 +52,7 @@ def _word(x):
     return "tie"
 
 
-def verdict(rows, paper_mission=False):
+def verdict(rows, paper_mission):
     """The answer first: each graph estimator against each EKF on the same runs, as RMS ratios
     with paired 95 % intervals (aircraft 3-D position over the window, 3-D target after each
     SAR set), a word for each (better: the interval below 1; worse: above; tie: holds 1), and

@@ -162,7 +162,7 @@ def figures(out_dir, seeds):
                 if key in r:
                     case[f"over_{base}"] = {k: _f(v) if isinstance(v, tuple) else v for k, v in r[key].items()}
             cases.append(case)
-    records, sentences = verdict(rows)
+    records, sentences = verdict(rows, True)  # the protocol's scenario is the paper's racetrack
     cases.append({"case": "verdict", "median_s": 0.0, "min_s": 0.0, "max_s": 0.0, "seeds": [seeds[0], seeds[-1]],
                   "runs_per_receiver": len(seeds), "sentences": sentences,
                   "records": json.loads(json.dumps(records, default=lambda o: _f(o) if isinstance(o, tuple) else float(o)))})

@@ -125,7 +125,7 @@ def test_the_verdict_says_how_far_the_reduced_order_baseline_is_from_the_papers(
     line = next(t for t in verdict(few, paper_mission=True)[1] if t.startswith("Our reduced"))
     assert "too few to judge" in line and "weaker" not in line
     # Another mission (a fighter): the paper's racetrack figures are not set beside it.
-    assert not any(t.startswith("Our reduced") for t in verdict(rows({"cpgps": 9.0}))[1])
+    assert not any(t.startswith("Our reduced") for t in verdict(rows({"cpgps": 9.0}), False)[1])
     assert is_paper_mission("u2_racetrack") and is_paper_mission("u2_racetrack_rtk")
     assert not is_paper_mission("fighter_targeting") and not is_paper_mission(None)
 
