@@ -77,17 +77,19 @@ def _one(receiver, out_path):
 
 
 def decide(name, doc, limits, base_commit, sigma_rel_limit=1e-3, quick=False, receivers=RECEIVERS,
-           position_limit_m=1e-3):
+           position_limit_m=1e-3, seed=SEED):
     """The graph estimators' A/B (``_one`` on ``base_commit`` and this tree, alternated, on each of
     ``receivers``): a case per receiver and estimator with its ratio against ``limits[name]``,
     the answers' largest differences against ``position_limit_m`` (position, target) and
     ``sigma_rel_limit`` (position sigmas), the online estimators' median and p99 epoch; the
-    decision (every limit held) and the results file ``name``."""
+    decision (every limit held) and the results file ``name``. A limit may be one ratio or a
+    ratio per receiver (``{receiver: ratio}``); ``seed`` the missions' (default ``SEED``)."""
     t0 = time.perf_counter()
     cases, keep = [], True
-    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": SEED}, receivers, 1 if quick else REPEAT, base_commit)
+    runs = alternated(_one, {"DURATION_S": DURATION_S, "SEED": seed}, receivers, 1 if quick else REPEAT, base_commit)
     for rx, res in runs.items():
         for est, limit in limits.items():
+            limit = limit[rx] if isinstance(limit, dict) else limit
             case = timed_case(rx, est, res, limit)
             diff = case["max_difference"]
             if (case["ratio_new_over_base"] >= limit or diff["position_max_m"] >= position_limit_m
