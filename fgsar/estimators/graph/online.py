@@ -123,12 +123,18 @@ class _Tracker:
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
-        cov = solver.marginalCovariance(K.X(k))
+        if self.fixed_lag:  # one joint marginal of the two: where the separators hold tracked arcs'
+            # ambiguities (cpgps) each marginal walks them again (probe_lag_joint_reads: fixed-lag
+            # cpgps 0.88, sgps 0.99 of the time; sigmas equal to 6e-11 relative); iSAM2's cost the same
+            jm = solver.getISAM2().jointMarginalCovariance([K.X(k), K.V(k)])
+            cov, cov_v = jm.at(K.X(k), K.X(k)), jm.at(K.V(k), K.V(k))
+        else:
+            cov, cov_v = solver.marginalCovariance(K.X(k)), solver.marginalCovariance(K.V(k))
         self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
         out = {
             "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
             "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,
-            "velocity_cov_n_m2ps2": c_en.T @ solver.marginalCovariance(K.V(k)) @ c_en,
+            "velocity_cov_n_m2ps2": c_en.T @ cov_v @ c_en,
         }
         # The target moves with every epoch's data (through its correlation with the aircraft
         # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
