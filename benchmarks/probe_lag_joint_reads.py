@@ -31,6 +31,7 @@ development measurement that motivated it was biased: it timed the joint margina
 marginals of the same epoch, which leave work cached in the tree. Timed the other way round
 (joint first; sgps, seed 6000, after the probe), the joint took 0.44 s and the two marginals
 after it 0.39 s: on sgps the joint read saves nothing, as the probe found; on cpgps it did.
+Followed up by ``probe_lag_joint_reads_cpgps`` (its own protocol, fresh seed 6200): kept there.
 
 ``python -m benchmarks.probe_lag_joint_reads`` writes
 ``benchmarks/results/probe-lag-joint-reads.json``.

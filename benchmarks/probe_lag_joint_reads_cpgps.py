@@ -25,6 +25,15 @@ Protocol:
   is below 1e-9 m and the position sigmas within 1e-8 relative; otherwise it is reverted.
   Reported either way.
 
+Outcome (2026-12-22, 285 s on 2 cores; ``benchmarks/results/probe-lag-joint-reads-cpgps.json``): the
+rule held and the change stays. Fixed-lag sgps 5.62 -> 5.04 s (median of the per-repetition
+ratios 0.898; the three 0.891 / 0.898 / 0.944; median epoch 2.91 -> 2.64 ms), cpgps 6.89 -> 6.93 s
+by medians but 0.944 by the rule's per-repetition ratio (the three 0.944 / 1.005 / 0.816, one base
+repetition slow at 9.06 s; median epoch 3.75 -> 3.82 ms): a pass at the rule's edge, on a noisy
+machine. Positions and targets equal to the bit, sigmas within 5.6e-11 relative. With seed 6000's
+0.986 / 0.882 the joint read is no slower on either receiver and a few per cent faster; the gain
+is small (about 0.3-0.8 s of a 1,200 s run's 5-7 s).
+
 ``python -m benchmarks.probe_lag_joint_reads_cpgps`` writes
 ``benchmarks/results/probe-lag-joint-reads-cpgps.json``.
 """
