@@ -485,9 +485,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimators", type=lambda t: _names(t, ESTIMATORS, "estimator"), default=("ekf", "batch", "isam2"),
                    help=f"comma-separated from {','.join(ESTIMATORS)} (default ekf,batch,isam2; batch-fixed: cpgps only; "
                         "isam2-smoothed: iSAM2's final solution, the batch smoother's to 1 cm). The online "
-                        "estimators cost the most: a 1,200 s run took EKF 2.6-4.5 s, batch 2.8-3.8, isam2 "
-                        "5.0-6.0, fixed-lag 5.8-6.8 on the development machine (a run a core); with ekf,batch a "
-                        "300-run study took about 15 minutes on 2 cores, with all four 45-52 "
+                        "estimators cost the most: a 1,200 s run took EKF 2.6-4.8 s, batch 2.8-3.8, isam2 "
+                        "5.0-6.2, fixed-lag 5.8-7.2 on the development machine (a run a core); with ekf,batch a "
+                        "300-run study took about 15 minutes on 2 cores, with all four 45-53 "
                         "(benchmarks/results/probe-study-subsets.json, study.json)")
     p.add_argument("--runs", type=_count, default=10, help="runs per receiver (default 10)")
     p.add_argument("--seed0", type=_seed, default=1, help="first seed (runs use seed0, seed0+1, ...)")
