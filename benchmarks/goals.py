@@ -43,8 +43,11 @@ NEXT_LEVER = {
                  "batch's whole time (3.25 s; probe-cpp-floor.json), so no Python work meets this "
                  "goal there; on cpgps at most 0.85 s of room. Marginalizing in 30 s blocks failed "
                  "its pre-registered rule on cpgps (probe-lag-blocks.json); the pose and velocity "
-                 "covariances from one joint marginal failed its rule on sgps (0.986; cpgps 0.882; "
-                 "probe-lag-joint-reads.json).",
+                 "covariances from one joint marginal (failed its first rule on sgps, 0.986 / 0.882, "
+                 "probe-lag-joint-reads.json) are in since its confirmation on a fresh seed "
+                 "(probe-lag-joint-reads-cpgps.json: 0.898 / 0.944): a few per cent, not the goal. "
+                 "The block marginalization itself (GTSAM re-orders the whole window) is 63 % of the "
+                 "update time and cannot be steered from the smoother's Python API (design notes).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
              "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
              "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "

@@ -129,7 +129,6 @@ def test_compare_refuses_bad_input_with_one_line(files, tmp_path, capsys):
     assert not (tmp_path / "c").exists()
 
 
-
 def test_consistency_line_reads_its_figure_against_the_band():
     """The truth-free line: above, inside and below the 95 % band of chi2/dof (10,000 dof: band
     0.972-1.028), each with its own reading; below names the code sigma's white equivalent, the
@@ -139,7 +138,8 @@ def test_consistency_line_reads_its_figure_against_the_band():
     from fgsar.data.estimate import Estimate
 
     def line(chi2):
-        return Estimate.consistency_line(SimpleNamespace(chi2_dof=10_000, chi2_per_dof=chi2, rejected_measurements=2))
+        return Estimate.consistency_line(SimpleNamespace(chi2_dof=10_000, chi2_per_dof=chi2, rejected_measurements=2,
+                                                        estimator="ekf"))
 
     assert "ABOVE its band" in line(1.1) and "do not trust the sigmas" in line(1.1)
     assert "inside its band" in line(1.0)
@@ -150,4 +150,4 @@ def test_consistency_line_reads_its_figure_against_the_band():
     assert "stand-in for the range errors" in paper and "stand-in" not in line(0.8)
     assert "0.972-1.028" in line(1.0) and line(1.0).endswith("2 measurements rejected as gross errors")
     assert Estimate.consistency_line(SimpleNamespace(chi2_dof=0, chi2_per_dof=float("nan"),
-                                                     rejected_measurements=0)).startswith("no consistency figure")
+                                                     rejected_measurements=0, estimator="ekf")).startswith("no consistency figure")

@@ -17,12 +17,11 @@ import numpy as np
 from fgsar.data.mission import _load, _save
 
 # Why a chi2/dof below its band on clean data, by estimator (``benchmarks/dev_chi2_by_kind.py``,
-# tuning seeds 1000-1002, 1,200 s: GNSS rows 0.77-0.87 for ekf and ekf-white-bias, whose figure the graph's
-# agrees with on the same data;
-# 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for ekf-paper, whose correlated range errors have no
-# states and enter each row as white noise of their whole variance times
-# PAPER_WHITE_RANGE_ERROR_SCALE (200 / 20 / 1, tuned so that its NEES is in band), while an
-# innovation holds only what the filter has not yet absorbed of them).
+# tuning seeds 1000-1002, 1,200 s): GNSS rows 0.77-0.87 for ekf and ekf-white-bias (the graph's
+# figure agrees with the EKF's on the same data); 0.012 / 0.31 / 0.014 (sgps / dgps / cpgps) for
+# ekf-paper, whose correlated range errors have no states and enter each row as white noise of
+# their whole variance times PAPER_WHITE_RANGE_ERROR_SCALE (200 / 20 / 1, tuned so that its NEES
+# is in band), while an innovation holds only what the filter has not yet absorbed of them.
 _BELOW_BAND_CAUSE = {
     "": "on clean data the white-equivalent GNSS code sigma does this by design",
     "ekf-paper": ("on clean data its white stand-in for the range errors it has no states for (their whole variance "
@@ -106,7 +105,7 @@ class Estimate:
                 # error's white-equivalent sigma (benchmarks/dev_chi2_by_kind.py); the NEES shows
                 # whether the sigmas themselves are pessimistic, this figure cannot. The paper's
                 # filter's GNSS rows sit at 0.01-0.3: its white stand-in for the range errors.
-                cause = _BELOW_BAND_CAUSE.get(getattr(self, "estimator", ""), _BELOW_BAND_CAUSE[""])
+                cause = _BELOW_BAND_CAUSE.get(self.estimator, _BELOW_BAND_CAUSE[""])
                 verdict = f"below its band: the innovations are smaller than the noise models say ({cause}; docs/design-notes.md)"
             else:
                 verdict = "inside its band: data and noise models agree"

@@ -124,8 +124,9 @@ class _Tracker:
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
         if self.fixed_lag:  # one joint marginal of the two: where the separators hold tracked arcs'
-            # ambiguities (cpgps) each marginal walks them again (probe_lag_joint_reads: fixed-lag
-            # cpgps 0.88, sgps 0.99 of the time; sigmas equal to 6e-11 relative); iSAM2's cost the same
+            # ambiguities (cpgps) each marginal walks them again (probe_lag_joint_reads_cpgps, fresh
+            # seed: fixed-lag sgps 0.90, cpgps 0.94 of the time; seed 6000: 0.99 / 0.88; sigmas equal
+            # to 6e-11 relative); in iSAM2's tree the two cost the same
             jm = solver.getISAM2().jointMarginalCovariance([K.X(k), K.V(k)])
             cov, cov_v = jm.at(K.X(k), K.X(k)), jm.at(K.V(k), K.V(k))
         else:
