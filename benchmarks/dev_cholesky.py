@@ -22,8 +22,21 @@ EKF's trajectory: the batch's first Gauss-Newton step) and on a two-variable cha
   in one process: times and the largest difference of the step (poses' positions, targets);
 - ``isam2``: iSAM2 (online, ``smoothed=False``) with ``setFactorization("CHOLESKY")`` on sgps.
 
-Outcome (2026-12-24, 2 cores; ``benchmarks/results/dev-cholesky.json``): see the design notes'
-entry of this day, which quotes the figures.
+Outcome (2026-12-24, 2 cores, f40d9b0; ``benchmarks/results/dev-cholesky.json``): the units are not
+the cause. GTSAM 4.3.0 refuses a frontal block whose information, equilibrated, has a condition
+number above about 6.7e7 (1 / sqrt(eps)): the two-variable chain eliminates at a link of 1 mm
+(condition 4e6) and is refused at 0.1 mm (4e8), by the multifrontal Cholesky; the sequential one
+(one variable a frontal block) takes every link down to 1 um. On the batch's graph the multifrontal
+Cholesky stops at the root clique (sgps: 123 frontal dimensions, equilibrated condition 2.0e11,
+named variable r22467; cpgps: 157, 5.3e9, x610), and with the clock, clock drift and baro error in
+metres it stops at the same variable with the same condition (the diagonal of its square root
+then spans 0.32 to 5.2e7 instead of 0.32 to 3.4e9): the stiff inertial chain's conditioning, which
+no change of units moves. The sequential Cholesky eliminates sgps in 0.126 s against 0.284 s for the
+multifrontal QR (medians of 3), the step 4.1e-5 m off QR's (its largest move 4.8 m); on cpgps it is
+refused too (at an ambiguity span variable, arc 5's sixth, where the 0.2 um ties between an arc's
+span variables sit; likely a pivot lost to rounding, not separated further), and it gives a Bayes net, not the tree the covariance sweep reads. iSAM2 set to
+Cholesky is refused at its second pose (x1). So Cholesky could replace at most the first of the
+sgps / dgps batch's two QR eliminations, about 0.16 s of a 3 s run: not pursued.
 
 ``python -m benchmarks.dev_cholesky`` writes ``benchmarks/results/dev-cholesky.json``.
 """

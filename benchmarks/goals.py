@@ -21,8 +21,12 @@ import time
 NEXT_LEVER = {
     "batch": "The per-epoch Python work of building the graph (IMU compensation and preintegration "
              "from Python, pseudorange rows) and the QR eliminations. Two eliminations remain "
-             "(the small-step test). Cholesky reports an indeterminate system (the stiff inertial "
-             "chain). Next: the builder in compiled code (GTSAM's wheel ships no C++ headers, so it "
+             "(the small-step test). Cholesky is refused whatever the units: GTSAM refuses a "
+             "frontal block of equilibrated condition above about 6.7e7, and the stiff inertial "
+             "chain's root clique has 2e11 (sgps; dev-cholesky.json: with the clock in metres "
+             "the same); the sequential Cholesky passes sgps (0.13 s against 0.28 s an "
+             "elimination) but not cpgps, and gives no tree for the covariances: at most 0.16 s "
+             "of the run. Next: the builder in compiled code (GTSAM's wheel ships no C++ headers, so it "
              "needs GTSAM built from source). imu_block_samples 10 for the batch alone: 0.88 of "
              "the time on sgps (a development run, 2026-12-22; 0.76 on 2026-12-17 before the "
              "sample path got faster), answers moved by 6.5 mm (targets 2.4 cm): not adopted. "
@@ -54,7 +58,8 @@ NEXT_LEVER = {
              "them: the time inside GTSAM's C++ alone is 7.8 s (sgps) and "
              "9.7 s (cpgps) for the four (probe-cpp-floor.json, 2026-12-22). Next: fewer GTSAM "
              "operations per run (fewer estimators per run, or the online answers read at fewer "
-             "epochs), or GTSAM's Cholesky, which the stiff inertial chain does not allow. What the "
+             "epochs); GTSAM's Cholesky is refused on the stiff inertial chain whatever the units "
+             "(dev-cholesky.json). What the "
              "study offers instead: --estimators ekf,batch, 300 runs projected at 14.9 min on 2 "
              "workers (probe-study-subsets.json; with iSAM2 30.4, with the four 49.8 min).",
 }

@@ -39,7 +39,9 @@ smoother's Gauss-Newton, iSAM2 set to QR, the sweep of :func:`marginals`): the
 inertial chain is so stiff (relative positions known to 1e-5 m over a second, absolute ones to
 metres) that the Cholesky factorization of the information matrix, which
 ``gtsam.Marginals`` uses, reports an indeterminate system on missions of a few
-hundred seconds (measured).
+hundred seconds (measured): GTSAM refuses a frontal block whose equilibrated
+condition number is above about 6.7e7, whatever the variables' units, and the
+root clique's is 2e11 at 1,200 s (``benchmarks/dev_cholesky.py``).
 
 The models are the EKF's (``fgsar.models.measurements``, tested against the
 factors), including its cpgps atmosphere (per-channel single-difference
