@@ -20,6 +20,8 @@ EKF's trajectory: the batch's first Gauss-Newton step) and on a two-variable cha
 - ``sequential``: GTSAM's sequential Cholesky and QR (one variable a step, so each frontal block
   is one variable's) against the multifrontal QR the batch uses, REPEAT alternated repetitions
   in one process: times and the largest difference of the step (poses' positions, targets);
+- ``time_major_ordering`` (added after the first run, the same day): the multifrontal QR and
+  Cholesky with the variables ordered by time instead of COLAMD, against COLAMD's QR step;
 - ``isam2``: iSAM2 (online, ``smoothed=False``) with ``setFactorization("CHOLESKY")`` on sgps.
 
 Outcome (2026-12-24, 2 cores, f40d9b0; ``benchmarks/results/dev-cholesky.json``): the units are not
@@ -135,6 +137,38 @@ def _steps_differ(a, b, n_epochs, target_ids):
     return pos, tgt
 
 
+def _time_major(gfg, colamd):
+    """An elimination ordering by time: each variable after the last epoch its factors reach."""
+    import gtsam
+
+    keys = [colamd.at(i) for i in range(colamd.size())]
+
+    def native(k):
+        s = gtsam.Symbol(k)
+        c, i = chr(s.chr()), s.index()
+        if c in "xvcdhzw":
+            return i
+        if c in "rimg":  # per (epoch, channel): epoch * 64 + channel (factors.keys)
+            return i // 64
+        return None
+
+    nat = {k: native(k) for k in keys}
+    when = {}
+    for i in range(gfg.size()):
+        f = gfg.at(i)
+        if f is None:
+            continue
+        ks = list(f.keys())
+        epochs = [nat[k] for k in ks if nat.get(k) is not None]
+        t = max(epochs) if epochs else 0
+        for k in ks:
+            when[k] = max(when.get(k, -1), t)
+    order = gtsam.Ordering()
+    for k in sorted(keys, key=lambda k: (when.get(k, 0), nat[k] is None, nat[k] or 0, k)):
+        order.push_back(k)
+    return order
+
+
 def graph_case(receiver):
     import gtsam
 
@@ -194,6 +228,25 @@ def graph_case(receiver):
             times[name].append(time.perf_counter() - t0)
             pos, tgt = _steps_differ(base, d, mg.n_epochs, m.targets.target_id)
             diffs[name] = {"result": "ok", "step_position_diff_m": pos, "step_target_diff_m": tgt}
+    # A time-major ordering (each variable eliminated after the last epoch of its factors; the
+    # variables of no epoch, such as targets and ambiguities, after that epoch's own): every
+    # frontal block then holds one epoch or so, not the root's run of poses.
+    tm = _time_major(gfg, ordering)
+    tm_row = {"cliques": None}
+    for name, fn in (("multifrontal_qr", gtsam.EliminateQR), ("multifrontal_cholesky", None)):
+        t0 = time.perf_counter()
+        try:
+            t = gfg.eliminateMultifrontal(tm, fn) if fn else gfg.eliminateMultifrontal(tm)
+        except RuntimeError as err:
+            tm_row[name] = {"result": "indeterminate", "variable_named": _named(err)}
+            continue
+        el = time.perf_counter() - t0
+        d = t.optimize()
+        pos, tgt = _steps_differ(base, d, mg.n_epochs, m.targets.target_id)
+        tm_row["cliques"] = int(t.size())
+        tm_row[name] = {"result": "ok", "time_s": el, "step_position_diff_m": pos, "step_target_diff_m": tgt}
+    tm_row["colamd_cliques"] = int(tree.size())
+    case["time_major_ordering"] = tm_row
     biggest = max(float(np.abs(base.at(K.X(k))[3:]).max()) for k in range(mg.n_epochs))
     case["step_largest_position_m"] = biggest
     case["elimination_times_s"] = {k: {"median": float(np.median([x for x in v if x is not None]))
