@@ -24,7 +24,8 @@ EKF's trajectory: the batch's first Gauss-Newton step) and on a two-variable cha
   Cholesky with the variables ordered by time instead of COLAMD, against COLAMD's QR step;
 - ``isam2``: iSAM2 (online, ``smoothed=False``) with ``setFactorization("CHOLESKY")`` on sgps.
 
-Outcome (2026-12-24, 2 cores, f40d9b0; ``benchmarks/results/dev-cholesky.json``): the units are not
+Outcome (2026-12-24, 2 cores; first run f40d9b0, rerun with the time-major case 1465955, the same
+figures to the digit where both measured them; ``benchmarks/results/dev-cholesky.json``): the units are not
 the cause. GTSAM 4.3.0 refuses a frontal block whose information, equilibrated, has a condition
 number above about 6.7e7 (1 / sqrt(eps)): the two-variable chain eliminates at a link of 1 mm
 (condition 4e6) and is refused at 0.1 mm (4e8), by the multifrontal Cholesky; the sequential one
@@ -37,8 +38,13 @@ no change of units moves. The sequential Cholesky eliminates sgps in 0.126 s aga
 multifrontal QR (medians of 3), the step 4.1e-5 m off QR's (its largest move 4.8 m); on cpgps it is
 refused too (at an ambiguity span variable, arc 5's sixth, where the 0.2 um ties between an arc's
 span variables sit; likely a pivot lost to rounding, not separated further), and it gives a Bayes net, not the tree the covariance sweep reads. iSAM2 set to
-Cholesky is refused at its second pose (x1). So Cholesky could replace at most the first of the
-sgps / dgps batch's two QR eliminations, about 0.16 s of a 3 s run: not pursued.
+Cholesky is refused at its second pose (x1). With the variables ordered by time, the multifrontal
+Cholesky passes sgps (0.124 s against COLAMD's QR 0.306 s and the time-major QR 0.227 s on the rerun;
+the step 3.4e-5 m off) and is refused on cpgps (at w1199, the root, where the arcs' ambiguities
+gather); a time-major tree also puts every epoch on the root's path (9,619 cliques, all visited by
+the covariance sweep where COLAMD's needs 1,473), which a development run measured at 0.35 s
+against 0.065 s for a sparse set of keys. So Cholesky could replace at most the first of the sgps /
+dgps batch's two QR eliminations, about 0.16 s of a 3 s run: not pursued.
 
 ``python -m benchmarks.dev_cholesky`` writes ``benchmarks/results/dev-cholesky.json``.
 """
