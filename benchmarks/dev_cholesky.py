@@ -24,8 +24,8 @@ EKF's trajectory: the batch's first Gauss-Newton step) and on a two-variable cha
   Cholesky with the variables ordered by time instead of COLAMD, against COLAMD's QR step;
 - ``isam2``: iSAM2 (online, ``smoothed=False``) with ``setFactorization("CHOLESKY")`` on sgps.
 
-Outcome (2026-12-24, 2 cores; first run f40d9b0, rerun with the time-major case 1465955, the same
-figures to the digit where both measured them; ``benchmarks/results/dev-cholesky.json``): the units are not
+Outcome (2026-12-24, 2 cores; first run f40d9b0, rerun with the time-major case 1465955: every
+figure but the times equal to the digit, the times of the rerun 8-10 % longer; the JSON is the rerun's; ``benchmarks/results/dev-cholesky.json``): the units are not
 the cause. GTSAM 4.3.0 refuses a frontal block whose information, equilibrated, has a condition
 number above about 6.7e7 (1 / sqrt(eps)): the two-variable chain eliminates at a link of 1 mm
 (condition 4e6) and is refused at 0.1 mm (4e8), by the multifrontal Cholesky; the sequential one
