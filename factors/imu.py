@@ -39,8 +39,6 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from fgsar.models.attitude import cross as _cross  # numpy.cross costs 30 us on a few vectors
-
 
 def plain_params(gravity_e, gyro_arw_rad_per_rts, accel_vrw_mps_per_rts, integration_sigma_m=1e-6,
                  gyro_extra_psd=None, accel_extra_psd=None):
@@ -228,6 +226,13 @@ def coarse_samples(dtheta_b, dv_b, dt_s, counts, block):
     zero = np.zeros((raw.T.size, 3))
     acc, gyro, out_dt, _ = block_samples(raw, slice(None), zero, zero)
     return acc, gyro, out_dt, np.add.reduceat(np.where(raw.two, 2, 1), raw.first)
+
+
+def _cross(a, b):
+    """Cross product on the last axis (``numpy.cross`` costs 30 us on a few vectors)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _so3_exp(w):
