@@ -52,9 +52,8 @@ class GraphOptions:
     #: marginalized ones first), so marginalizing every epoch re-eliminates the whole window every
     #: epoch; a block costs that once per block. A CHOICE of 10 s, measured on the U-2 sgps
     #: mission of 600 s, seed 1: total 40.3 s -> 8.6 s, median epoch 67 -> 9 ms, positions
-    #: within 5e-9 m of the every-epoch window's (marginalization keeps the information); 30 s
-    #: under test (``benchmarks/probe_lag_blocks_fresh.py``).
-    lag_marginalize_every_s: float = 30.0
+    #: within 5e-9 m of the every-epoch window's (marginalization keeps the information).
+    lag_marginalize_every_s: float = 10.0
     #: iSAM2 relinearization thresholds on the tangent-space delta, by variable type (a CHOICE,
     #: measured on the U-2 mission: the models are nonlinear in attitude, almost linear in
     #: position and velocity (pseudorange curvature 1/(2 x 20,000 km), the IMU factor through
