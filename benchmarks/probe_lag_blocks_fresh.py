@@ -22,7 +22,16 @@ pseudorange receivers and to cost nothing on cpgps.
   judged (a longer window makes the marginalizing update longer: 25 -> 31 ms on sgps in
   ``probe_lag_blocks``). Reported either way.
 
-Outcome: (filled in after the run).
+Outcome (2026-12-24, 427 s on 2 cores; ``benchmarks/results/probe-lag-blocks-fresh.json``): the rule
+failed on dgps and 10 s stays the default (the change, 1d2c7cf, reverted in 17d52de). Fixed-lag
+ratios (median of the per-repetition ratios): sgps 0.921 (6.10 -> 5.30 s; repetitions base 5.70 /
+6.65 / 6.10 s, new 5.30 / 6.13 / 4.81 s), dgps 1.052 (6.20 -> 6.22 s; base 5.51 / 6.20 / 6.37, new
+6.22 / 6.52 / 5.77), cpgps 0.836 (6.53 -> 5.83 s; one base repetition slow at 7.91 s). Median epoch
+sgps 3.30 -> 2.97 ms, dgps 3.19 -> 3.45, cpgps 3.58 -> 3.50; p99 sgps 27 -> 33, dgps 28 -> 35,
+cpgps 30 -> 29 ms. The answers within 3.9e-7 m, the sigmas within 2.4e-10 relative. The
+repetitions spread by 10-20 % on this machine, as much as the effect looked for: the two probes
+together put 30 s blocks at 0.85-0.92 of the time on sgps, 0.84-0.96 on cpgps and 1.05 on dgps,
+a few per cent to a sixth where it helps, and not shown to help everywhere.
 
 ``python -m benchmarks.probe_lag_blocks_fresh`` writes ``benchmarks/results/probe-lag-blocks-fresh.json``.
 """
