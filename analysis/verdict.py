@@ -118,10 +118,16 @@ def verdict(rows, paper_mission):
     if base and paper_mission:
         said = ", ".join(f"{rc} {v:.1f} ft ({PAPER_AIRCRAFT[rc][1]:.1f})" for rc, v in base.items())
         weak = [rc for rc, v in base.items() if v > WEAKER_THAN_PAPER_RATIO * PAPER_AIRCRAFT[rc][1]]
-        runs = min(x["runs"] for x in records if x["against"] == "ekf-paper")
+        # The runs the filter's own figure is over (all of its runs, not a pairing's: the demo pairs
+        # iSAM2 with it on one run of three); rows without the count: its widest pairing's.
+        def own_runs(rc):
+            paired = [x["runs"] for x in records if x["receiver"] == rc and x["against"] == "ekf-paper"]
+            return int(rows[rc]["ekf-paper"].get("runs", max(paired)))
+
+        runs = min(own_runs(rc) for rc in base)
         text = f"Our reduced-order filter's aircraft RMS position over the window: {said} (the paper's in brackets)"
         if runs < ROUGH_BELOW_RUNS:  # a few runs' RMS of slowly varying errors is too rough to judge it by
-            text += f"; {runs} run{'' if runs == 1 else 's'} are too few to judge the baseline by"
+            text += f"; {runs} run{' is' if runs == 1 else 's are'} too few to judge the baseline by"
         elif weak:
             text += (f"; where ours is well above the paper's ({', '.join(weak)}), part of the graph's aircraft gain "
                      "against it is a filter weaker than the paper's, not the graph")

@@ -123,7 +123,18 @@ def test_the_verdict_says_how_far_the_reduced_order_baseline_is_from_the_papers(
     few = rows({"cpgps": cut + 0.1})
     few["cpgps"]["batch"]["paired_paper"]["runs"] = 3
     line = next(t for t in verdict(few, paper_mission=True)[1] if t.startswith("Our reduced"))
-    assert "too few to judge" in line and "weaker" not in line
+    assert "3 runs are too few to judge" in line and "weaker" not in line
+    # The filter's own figure is over its own runs, not over a pairing's (the demo pairs iSAM2 with
+    # it on one run): judged on its 50 runs although one pairing has a single run; and one run of
+    # its own is said in the singular.
+    own = rows({"cpgps": cut + 0.1})
+    own["cpgps"]["ekf-paper"]["runs"] = 50
+    own["cpgps"]["isam2"] = {"rms_position_ft": 2.0, "paired_paper": {"runs": 1, "position": (np.nan,) * 3}}
+    line = next(t for t in verdict(own, paper_mission=True)[1] if t.startswith("Our reduced"))
+    assert "weaker than the paper's" in line and "too few" not in line
+    own["cpgps"]["ekf-paper"]["runs"] = 1
+    line = next(t for t in verdict(own, paper_mission=True)[1] if t.startswith("Our reduced"))
+    assert "; 1 run is too few to judge the baseline by" in line
     # Another mission (a fighter): the paper's racetrack figures are not set beside it.
     assert not any(t.startswith("Our reduced") for t in verdict(rows({"cpgps": 9.0}), False)[1])
     assert is_paper_mission("u2_racetrack") and is_paper_mission("u2_racetrack_rtk")
