@@ -62,10 +62,10 @@ SECONDS_VARIABLES = "cdh"  # the graph's variables held in seconds (clock, clock
 
 
 def _named(err):
-    for line in str(err).splitlines():
-        if "Symbol:" in line:
-            return line.split("Symbol:")[1].strip(" ).")
-    return str(err).splitlines()[0][:120] if str(err) else "?"
+    """The variable GTSAM names, else the error's first line."""
+    from fgsar.estimators.graph.solve import symbol_named
+
+    return symbol_named(err) or (str(err).splitlines()[0][:120] if str(err) else "?")
 
 
 def _equilibrated_condition(R):
@@ -147,6 +147,8 @@ def _time_major(gfg, colamd):
     """An elimination ordering by time: each variable after the last epoch its factors reach."""
     import gtsam
 
+    from factors import keys as K
+
     keys = [colamd.at(i) for i in range(colamd.size())]
 
     def native(k):
@@ -154,8 +156,8 @@ def _time_major(gfg, colamd):
         c, i = chr(s.chr()), s.index()
         if c in "xvcdhzw":
             return i
-        if c in "rimg":  # per (epoch, channel): epoch * 64 + channel (factors.keys)
-            return i // 64
+        if c in "rimg":  # per (epoch, channel): epoch * stride + channel
+            return i // K._CHANNEL_STRIDE
         return None
 
     nat = {k: native(k) for k in keys}

@@ -30,13 +30,18 @@ def check_determined(mission: Mission):
             )
 
 
-def _unconstrained_message(err):
-    """Translate GTSAM's indeterminate-system error into one naming the variable."""
-    text = str(err)
+def symbol_named(err):
+    """The variable GTSAM's indeterminate-system error names (``"x12"``), or ``""``."""
     name = ""
-    for line in text.splitlines():
+    for line in str(err).splitlines():
         if "Symbol:" in line:
             name = line.split("Symbol:")[1].strip(" ).")
+    return name
+
+
+def _unconstrained_message(err):
+    """Translate GTSAM's indeterminate-system error into one naming the variable."""
+    name = symbol_named(err)
     hints = {
         "t": "a target needs a SAR look (or a tighter prior) to be estimated",
         "n": "an ambiguity needs its satellite's double differences on at least one epoch",
