@@ -76,8 +76,10 @@ def test_content_errors_name_the_record(simulated):
         validate_mission(bad)
     t = m.baro.time_s.copy()
     t[10] = t[9]
-    with pytest.raises(FgsarError, match="/baro/time_s: times must increase strictly; record 10"):
+    with pytest.raises(FgsarError, match="/baro/time_s: times must increase strictly; record 10") as err:
         validate_mission(dataclasses.replace(m, baro=dataclasses.replace(m.baro, time_s=t)))
+    # the times as a user writes them, not numpy's repr (np.float64(9.0))
+    assert f"record 10 ({float(t[10])!r} s) follows {float(t[9])!r} s" in str(err.value)
     tid = m.sar.target_id.copy()
     tid[1] = 9
     sar = dataclasses.replace(m.sar, target_id=tid, collection_id=None)
@@ -89,8 +91,14 @@ def test_content_errors_name_the_record(simulated):
         validate_mission(dataclasses.replace(m, gnss=dataclasses.replace(m.gnss, sv_id=ids)))
     t = m.imu.time_s.copy()
     t[500:] += 0.5
-    with pytest.raises(FgsarError, match="/imu/time_s: gap"):
+    with pytest.raises(FgsarError, match="/imu/time_s: gap") as err:
         validate_mission(dataclasses.replace(m, imu=dataclasses.replace(m.imu, time_s=t)))
+    assert "np." not in str(err.value)
+    t = m.baro.time_s.copy()
+    t[-1] = m.imu.time_s[-1] + 5.0
+    with pytest.raises(FgsarError, match="/baro/time_s: record") as err:
+        validate_mission(dataclasses.replace(m, baro=dataclasses.replace(m.baro, time_s=t)))
+    assert "np." not in str(err.value) and f"at {float(t[-1])!r} s is outside the IMU span" in str(err.value)
 
 
 def test_simulate_command_is_reproducible(tmp_path, capsys):
