@@ -19,6 +19,9 @@ REPO = Path(__file__).resolve().parents[1]
 CASES = ("clean", "pseudorange +1e6 m", "satellite position sign-flipped", "10 epochs of one channel +1e4 m",
          "baro +5,000 m")
 EPOCH = 300  # the corrupt record's epoch
+#: One SAR sample of a collection corrupt (added 2026-12-24: the graph estimators had no SAR screen,
+#: and one such sample in 1,202 moved the batch's target by 35 / 106 m with a 3.4 m sigma).
+SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
 
 
 def corrupt(mission, kind, k=EPOCH):
@@ -33,6 +36,14 @@ def corrupt(mission, kind, k=EPOCH):
         g.rover.pseudorange_m[k : k + 10, j] += 1e4
     elif kind == "baro +5,000 m":
         m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
+    elif kind in SAR_CASES:  # the first SAR sample at or after epoch k's time (its collection's first if none)
+        i = min(int(np.searchsorted(m.sar.time_s, g.time_s[k])), m.sar.time_s.size - 1)
+        if kind == "SAR range +1 km":
+            m.sar.range_m[i] += 1000.0
+        else:
+            m.sar.range_rate_mps[i] += 50.0
+    else:
+        raise ValueError(f"unknown case {kind!r}")
     return m
 
 
@@ -47,7 +58,7 @@ def main(argv):
     names = argv[2].split(",") if len(argv) > 2 else ["ekf", "batch", "isam2"]
     scen = load_scenario(REPO / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     clean, truth, _ = simulate(scen, receiver, seed)
-    for kind in CASES:
+    for kind in CASES + SAR_CASES:
         m = clean if kind == "clean" else corrupt(clean, kind)
         e = ekf.run(m)
         row = [kind]

@@ -185,6 +185,52 @@ def test_the_ekf_and_the_smoother_report_the_same_chi_square(gross_runs):
     assert clean["isam2"].chi2_dof == b.chi2_dof
 
 
+def _sar_gross_scenario():
+    """The SAR screen tests' mission: the U-2's first 200 s with one collection on leg 1, 110-170 s
+    at 10 Hz (abeam of the target at about 150 s; a CHOICE for the suite's time: the default
+    scenario's first collection starts at 375 s)."""
+    scen = load_scenario(U2)
+    look = dataclasses.replace(scen.sar.looks[0], time_s=110.0, count=601, interval_s=0.1)
+    return dataclasses.replace(scen, sar=dataclasses.replace(scen.sar, looks=(look,))).truncated(200.0)
+
+
+def _target_error_m(est, truth):
+    return float(np.linalg.norm(run_errors(est, truth).target_n_m[-1]))
+
+
+def test_one_gross_sar_sample_is_screened_by_every_estimator():
+    """dgps, seed 43, the mission of ``_sar_gross_scenario`` (601 SAR samples): one sample with its
+    range +1 km, or its range rate +50 m/s. With default options every estimator rejects it and its
+    final target error stays within 1.2x of the clean run's plus 0.3 m (the one sample's own
+    information; the clean run rejects nothing). The sample matters: the graph without the screen
+    (the paper's Gaussian model) fits it with chi2/dof above 100 (clean 0.89) and a target farther
+    off than the screened batch's (measured: 4.95 and 11.2 m against 4.69 m on this straight-leg
+    collection; on a 700 s default mission before the screen, the default batch's target was 35 m
+    and 106 m off, against 2.6 m clean)."""
+    from benchmarks.probe_gross_errors import SAR_CASES, corrupt
+
+    mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
+    assert mission.sar.time_s.size == 601
+
+    def run(m):
+        e = ekf.run(m)
+        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m)[0], "fixed-lag": graph.fixed_lag(m)}
+
+    clean = run(mission)
+    for name, est in clean.items():
+        assert est.rejected_measurements == 0, name
+    for kind in SAR_CASES:
+        dirty_mission = corrupt(mission, kind, 140)  # the sample at 140 s
+        dirty = run(dirty_mission)
+        for name, est in dirty.items():
+            assert est.rejected_measurements == 1, (name, kind, est.rejected_measurements)
+            limit = 1.2 * _target_error_m(clean[name], truth) + 0.3
+            assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
+        gaussian = graph.batch(dirty_mission, GAUSSIAN_GRAPH, init=dirty["ekf"])
+        assert gaussian.rejected_measurements == 0 and gaussian.chi2_per_dof > 100.0, (kind, gaussian.chi2_per_dof)
+        assert _target_error_m(gaussian, truth) > _target_error_m(dirty["batch"], truth), kind
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one

@@ -99,7 +99,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
         self._sar_seen = mission.sar.time_s.size
         #: Measurements the gross-error screen left out (``GraphOptions.gate_sigma``):
-        #: (epoch, "baro" or "gnss", sample or channel index).
+        #: (epoch, "baro", "gnss" or "sar", sample or channel index).
         self.rejected = []
         # IMU noise.
         self.gyro_rw_psd, self.acc_rw_psd = bias_instability_psd(s)

@@ -9,10 +9,9 @@ from scipy.spatial.transform import Rotation
 from factors import keys as K
 from factors import linear, sar
 from fgsar.estimators.graph.nav import Nav
-from fgsar.models import earth
+from fgsar.models import earth, noise
 from fgsar.models.attitude import skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate
-from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
 
 class SarRows:
@@ -30,7 +29,7 @@ class SarRows:
         for c in np.unique(self.sar_coll[js]):
             c = int(c)
             if c not in self.sar_started:
-                sig = np.sqrt(sar_bias_prior_var(self.s, 0.0, 0.0, True))
+                sig = np.sqrt(noise.sar_bias_prior_var(self.s, 0.0, 0.0, True))
                 new.insert(K.S(c), np.zeros(sig.size))
                 self.values.insert(K.S(c), np.zeros(sig.size))
                 graph.add(linear.prior(K.S(c), np.zeros(sig.size), sig, self.values))
@@ -44,10 +43,35 @@ class SarRows:
             if t_lin is None:
                 t_lin = self.values.atPoint3(K.T(tid))
             self.sar_lin_targets[tid] = np.asarray(t_lin, dtype=float)
-            f = self.sar_factor(k, int(c), sel, nav_prev, np.asarray(t_lin), self.values.atVector(K.S(int(c))))
+            b_lin = self.values.atVector(K.S(int(c)))
+            terms, residual, sigmas, at = self.sar_rows(k, int(c), sel, nav_prev, np.asarray(t_lin), b_lin)
+            keep = self._sar_screen(k, sel, residual, sigmas)
+            if not keep.all():  # the block's rows again without the gross samples
+                sel = sel[keep]
+                if not sel.size:
+                    continue
+                terms, residual, sigmas, at = self.sar_rows(k, int(c), sel, nav_prev, np.asarray(t_lin), b_lin)
+            f = sar.collection_factor(terms, residual, sigmas, at)
             self.sar_local.append(graph.size())
             self.sar_blocks.append((k, int(c), sel))
             graph.add(f)
+
+    def _sar_screen(self, k, js, residual, sigmas):
+        """The gross-error screen of one collection's samples at epoch k (``GraphOptions.gate_sigma``;
+        None: off), as the code screen's (``noise.gross_channels``): the range and the range-rate
+        residuals at the linearization point, each less its median over the block (what a target,
+        bias or aircraft error puts in them changes by well under a sigma over the block's second:
+        a 30 m target offset moves the range by 0.15 m and the range rate by 1e-3 m/s a second at
+        the U-2's 40 km), beyond ``gate_sigma`` measurement sigmas; a sample with either beyond is
+        left out (both rows) and counted in ``rejected``. Fewer than three samples: no test.
+        Returns the (len(js),) bool of the samples kept."""
+        if self.opt.gate_sigma is None:
+            return np.ones(len(js), bool)
+        d, sig = np.reshape(residual, (-1, 2)), np.reshape(sigmas, (-1, 2))
+        bad = (noise.gross_channels(d[:, 0], sig[:, 0], self.opt.gate_sigma)
+               | noise.gross_channels(d[:, 1], sig[:, 1], self.opt.gate_sigma))
+        self.rejected.extend((k, "sar", int(j)) for j in np.asarray(js)[bad])
+        return ~bad
 
     def sar_factor(self, k, c, js, nav_prev: Nav, t_lin, b_lin):
         """The linear factor of SAR samples ``js`` (one collection, all in (t_(k-1), t_k]) at
@@ -85,7 +109,7 @@ class SarRows:
         A_vel[:, 1] = g_rr[:, None] * (np.einsum("ni,nij->nj", d_ra, dr_vel) + np.einsum("ni,nij->nj", u, dv_vel))
         A_tgt = np.stack([-g_r[:, None] * u, -g_rr[:, None] * d_ra], 1)
         z = np.stack([m.sar.range_m[js], m.sar.range_rate_mps[js]], -1)
-        sig = np.broadcast_to(sar_sigmas(s), (n, 2))
+        sig = np.broadcast_to(noise.sar_sigmas(s), (n, 2))
         at = gtsam.Values()
         at.insert(K.X(kk), gtsam.Pose3(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e))
         at.insert(K.V(kk), np.asarray(nav_prev.v_e, dtype=float))
