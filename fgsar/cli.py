@@ -47,15 +47,40 @@ def _same_file(a, b):
     return a.resolve() == b.resolve()
 
 
-def _check_paths(inputs, outputs):
+#: The data files an output may not overwrite unless it writes the same kind: a recorded Mission (or
+#: a Truth) named by mistake as another command's output would be lost.
+_KEPT_KINDS = ("mission", "truth")
+
+
+def _fgsar_kind(path):
+    """The ``fgsar_format`` of an existing fgsar HDF5 file, or None (no such file, not HDF5, not fgsar's)."""
+    if not path.is_file():
+        return None
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as h5:
+            kind = h5.attrs.get("fgsar_format")
+    except OSError:
+        return None
+    return kind if isinstance(kind, str) else None
+
+
+def _check_paths(inputs, outputs, kinds=None):
     """Refuse, before any work, an output that would destroy an input or another output, or
     that cannot be written: ``inputs`` and ``outputs`` map an option name to a path (None: not
-    given). One line naming the option; nothing is written."""
+    given); ``kinds`` maps an output's option to the kind of file it writes ("mission", "truth",
+    "estimate", ...): an existing Mission or Truth file is overwritten only by its own kind. One
+    line naming the option; nothing is written."""
     given = [(k, v) for k, v in outputs.items() if v]
     for i, (name, path) in enumerate(given):
         out = Path(path)
         if out.is_dir():
             raise FgsarError(f"{name} {path}: is a directory; expected a file name")
+        found = _fgsar_kind(out)
+        if found in _KEPT_KINDS and found != (kinds or {}).get(name):
+            raise FgsarError(f"{name} {path}: is an existing {found.capitalize()} file; writing it would destroy it "
+                             "(choose another name, or remove it first)")
         for in_name, in_path in inputs.items():
             if in_path and _same_file(out, in_path):
                 raise FgsarError(f"{name} {path}: is the input {in_name}; writing it would destroy the input")
@@ -89,7 +114,7 @@ def _positive_float(text):
 def _cmd_profile(args) -> int:
     from fgsar.scenario import load_scenario
 
-    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--plot": args.plot})
+    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--plot": args.plot}, {"--out": "csv", "--plot": "png"})
     scen = load_scenario(args.scenario)
     profile = scen.profile()
     n = int(np.floor(profile.duration_s * args.rate + 1e-9))
@@ -157,7 +182,8 @@ def _cmd_simulate(args) -> int:
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
-    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--truth": args.truth})
+    _check_paths({"scenario": args.scenario}, {"--out": args.out, "--truth": args.truth},
+                 {"--out": "mission", "--truth": "truth"})
 
     scen = load_scenario(args.scenario)
     if args.duration is not None:  # cut as a study cuts its runs: the same seed gives a study run's Mission
@@ -202,7 +228,8 @@ def _cmd_estimate(args) -> int:
     from fgsar.data.mission import read_mission
     from fgsar.estimators import ekf, estimate
 
-    _check_paths({"mission": args.mission}, {"--out": args.out, "--smoothed-out": args.smoothed_out})
+    _check_paths({"mission": args.mission}, {"--out": args.out, "--smoothed-out": args.smoothed_out},
+                 {"--out": "estimate", "--smoothed-out": "estimate"})
     mission = read_mission(args.mission)
     if args.no_robust and (args.gate_sigma is not None or args.huber is not None):
         raise FgsarError("--no-robust turns the gate and the Huber noise off; give it without --gate-sigma or --huber")

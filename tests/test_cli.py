@@ -182,3 +182,40 @@ def test_estimate_uses_the_estimators_default_options_and_its_flags_change_them(
         assert code == 0, err
         want = graph.isam2(mission, options)[0]
         np.testing.assert_allclose(read_estimate(out).position_e_m, want.position_e_m, rtol=0, atol=1e-9)
+
+
+def test_an_output_does_not_overwrite_a_mission_or_truth_file_of_another_kind(tmp_path, capsys):
+    """A recorded Mission (or a Truth) named by mistake as another command's output is refused with
+    one line and left byte-for-byte as it was; a Mission is still overwritten by a new simulated
+    Mission (its own kind)."""
+    import h5py
+
+    scen = _short_scenario(tmp_path)
+    kept = {}
+    for kind in ("mission", "truth"):
+        path = tmp_path / f"recorded-{kind}.h5"
+        with h5py.File(path, "w") as h5:
+            h5.attrs["fgsar_format"] = kind
+        kept[kind] = path
+    before = {p: p.read_bytes() for p in kept.values()}
+    other = tmp_path / "other.h5"
+    other.write_bytes(b"not read: the paths are checked before any input is")
+    for argv, option, kind in (
+        (["estimate", str(other), "--out", str(kept["mission"])], "--out", "Mission"),
+        (["estimate", str(other), "--estimator", "isam2", "--out", str(tmp_path / "e.h5"),
+          "--smoothed-out", str(kept["truth"])], "--smoothed-out", "Truth"),
+        (["simulate", str(scen), "--receiver", "sgps", "--seed", "1", "--out", str(kept["truth"])], "--out", "Truth"),
+        (["simulate", str(scen), "--receiver", "sgps", "--seed", "1", "--out", str(tmp_path / "x.h5"),
+          "--truth", str(kept["mission"])], "--truth", "Mission"),
+        (["profile", str(scen), "--out", str(kept["mission"])], "--out", "Mission"),
+    ):
+        code, _, err = _run(argv, capsys)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1, err
+        assert lines[0].startswith(f"fgsar: error: {option} ") and f"is an existing {kind} file" in lines[0], err
+    assert {p: p.read_bytes() for p in kept.values()} == before
+    assert not (tmp_path / "e.h5").exists() and not (tmp_path / "x.h5").exists()
+    code, _, err = _run(["simulate", str(scen), "--receiver", "sgps", "--seed", "1", "--duration", "20",
+                         "--out", str(kept["mission"])], capsys)
+    assert code == 0, err
+    assert kept["mission"].read_bytes() != before[kept["mission"]]
