@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 
 from fgsar.data.io import atomic_path
-from fgsar.errors import FgsarError
+from fgsar.errors import FgsarError, shown
 
 FORMAT_VERSION = 1
 RECEIVERS = ("sgps", "dgps", "cpgps")
@@ -326,7 +326,7 @@ def _read(group, cls, path, prefix=""):
                 else:
                     value = float(raw)
             except (TypeError, ValueError):
-                raise FgsarError(f"{path}: attribute {name} must be {tp.__name__}, found {_shown(raw)}") from None
+                raise FgsarError(f"{path}: attribute {name} must be {tp.__name__}, found {shown(raw)}") from None
             kwargs[f.name] = value
     return cls(**kwargs)
 
@@ -349,11 +349,11 @@ def _load(path, kind, cls):
     with h5:
         found = h5.attrs.get("fgsar_format")
         if np.ndim(found) != 0 or found != kind:
-            raise FgsarError(f"{path}: attribute /fgsar_format is {_shown(found)}, expected {kind!r}")
+            raise FgsarError(f"{path}: attribute /fgsar_format is {shown(found)}, expected {kind!r}")
         version = h5.attrs.get("format_version")
         if np.ndim(version) != 0 or version != FORMAT_VERSION:
             raise FgsarError(
-                f"{path}: attribute /format_version is {_shown(version)}; this fgsar reads version {FORMAT_VERSION}"
+                f"{path}: attribute /format_version is {shown(version)}; this fgsar reads version {FORMAT_VERSION}"
             )
         try:
             return _read(h5, cls, path)
@@ -385,12 +385,6 @@ def read_truth(path) -> Truth:
 
 
 # ------------------------------------------------------------------ validation
-def _shown(x):
-    """A value as a user reads it in an error: numpy scalars as plain numbers or strings (numpy 2's
-    repr says ``np.float64(9.99)``)."""
-    return repr(x.item() if isinstance(x, np.generic) else x)
-
-
 def _check(cond, where, dataset, what):
     if not cond:
         raise FgsarError(f"{where}: {dataset}: {what}")
@@ -409,8 +403,8 @@ def _times(where, name, t):
     if d.size and not np.all(d > 0):
         k = int(np.argmax(~(d > 0)))
         raise FgsarError(
-            f"{where}: {name}: times must increase strictly; record {k + 1} ({_shown(t[k + 1])} s) "
-            f"follows {_shown(t[k])} s"
+            f"{where}: {name}: times must increase strictly; record {k + 1} ({shown(t[k + 1])} s) "
+            f"follows {shown(t[k])} s"
         )
 
 
@@ -451,7 +445,7 @@ def _within(where, name, values, lo, hi, what, mask=None):
 
 def validate_mission(m: Mission, where: str = "mission"):
     """Check a Mission's contents; raise FgsarError naming the dataset and record."""
-    _check(m.receiver in RECEIVERS, where, "/receiver", f"expected one of {', '.join(RECEIVERS)}, found {_shown(m.receiver)}")
+    _check(m.receiver in RECEIVERS, where, "/receiver", f"expected one of {', '.join(RECEIVERS)}, found {shown(m.receiver)}")
     imu = m.imu
     _times(where, "/imu/time_s", imu.time_s)
     n = imu.time_s.size - 1
@@ -465,7 +459,7 @@ def validate_mission(m: Mission, where: str = "mission"):
     if np.any(gap):
         k = int(np.argmax(gap))
         raise FgsarError(
-            f"{where}: /imu/time_s: gap of {dt[k]:.4g} s after record {k} ({_shown(imu.time_s[k])} s); "
+            f"{where}: /imu/time_s: gap of {dt[k]:.4g} s after record {k} ({shown(imu.time_s[k])} s); "
             f"expected a uniform {np.median(dt):.4g} s"
         )
     t0, t1 = imu.time_s[0], imu.time_s[-1]
@@ -487,7 +481,7 @@ def validate_mission(m: Mission, where: str = "mission"):
         outside = (times < t0 - 1e-9) | (times > t1 + 1e-9)
         if np.any(outside):
             j = int(np.argmax(outside))
-            raise FgsarError(f"{where}: {name}: record {j} at {_shown(times[j])} s is outside the IMU span {_shown(t0)}-{_shown(t1)} s")
+            raise FgsarError(f"{where}: {name}: record {j} at {shown(times[j])} s is outside the IMU span {shown(t0)}-{shown(t1)} s")
     _check(g.sv_id.ndim == 2 and g.sv_id.shape[0] == ne, where, "/gnss/sv_id", f"expected shape ({ne}, channels), found {g.sv_id.shape}")
     _check(g.sv_id.dtype.kind in "iu", where, "/gnss/sv_id", f"expected integers, found {g.sv_id.dtype}")
     nch = g.sv_id.shape[1]
