@@ -77,13 +77,13 @@ def _check_paths(inputs, outputs, kinds=None):
         out = Path(path)
         if out.is_dir():
             raise FgsarError(f"{name} {path}: is a directory; expected a file name")
+        for in_name, in_path in inputs.items():
+            if in_path and _same_file(out, in_path):
+                raise FgsarError(f"{name} {path}: is the input {in_name}; writing it would destroy the input")
         found = _fgsar_kind(out)
         if found in _KEPT_KINDS and found != (kinds or {}).get(name):
             raise FgsarError(f"{name} {path}: is an existing {found.capitalize()} file; writing it would destroy it "
                              "(choose another name, or remove it first)")
-        for in_name, in_path in inputs.items():
-            if in_path and _same_file(out, in_path):
-                raise FgsarError(f"{name} {path}: is the input {in_name}; writing it would destroy the input")
         for other, other_path in given[:i]:
             if _same_file(out, other_path):
                 raise FgsarError(f"{name} {path}: is also {other}; give each output its own file")
