@@ -133,3 +133,19 @@ def verdict(rows, paper_mission):
                      "against it is a filter weaker than the paper's, not the graph")
         sentences.append(text + ".")
     return records, sentences
+
+
+def nees_outside_sentence(rows):
+    """How many of the target NEES figures lie outside their 95 % bands, and how often a consistent
+    system would put at least one outside: each figure alone is outside 5 % of the time, so of n
+    independent ones at least one is 1 - 0.95^n of the time (the figures of one receiver share its
+    runs, so they are not independent; the number is a guide, not a test)."""
+    cells = [(r["target_nees"], r["nees_band"]) for ests in rows.values() for r in ests.values()
+             if np.isfinite(r.get("target_nees", np.nan))]
+    if not cells:
+        return ""
+    out = sum(not lo <= v <= hi for v, (lo, hi) in cells)
+    return (f"{out} of the {len(cells)} target NEES figures {'lies' if out == 1 else 'lie'} outside their band; "
+            "for a consistent system "
+            f"each is outside 5 % of the time, and at least one of {len(cells)} independent figures "
+            f"{100 * (1 - 0.95 ** len(cells)):.0f} % of the time")

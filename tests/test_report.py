@@ -282,3 +282,20 @@ def test_figures_drawn_in_parallel_are_the_ones_drawn_one_by_one(tmp_path, capfd
     for (_, a), (_, b) in zip(serial, parallel):
         assert a.parent == one and b.parent == two and a.read_bytes() == b.read_bytes()
     assert sorted(p.name for p in two.iterdir()) == sorted(p.name for _, p in serial)
+
+
+def test_the_consistency_table_says_how_many_target_nees_figures_miss_their_band():
+    """The caption counts the target NEES figures outside their bands and gives the chance that a
+    consistent system puts at least one of that many outside (1 - 0.95^n): 12 figures, 46 %."""
+    from analysis.verdict import nees_outside_sentence
+
+    band = nees_band(100, 3)
+    rows = {rx: {name: {"target_nees": 3.0, "nees_band": band} for name in ("ekf", "ekf-paper", "batch", "isam2")}
+            for rx in ("sgps", "dgps", "cpgps")}
+    rows["dgps"]["ekf-paper"]["target_nees"] = band[0] - 0.05
+    rows["sgps"]["batch"]["target_nees"] = float("nan")  # no figure: not counted
+    assert nees_outside_sentence(rows).startswith("1 of the 11 target NEES figures lies outside their band")
+    assert "at least one of 11 independent figures 43 % of the time" in nees_outside_sentence(rows)
+    rows["sgps"]["batch"]["target_nees"] = band[1] + 0.01
+    assert nees_outside_sentence(rows).startswith("2 of the 12 target NEES figures lie outside") and "46 % of the time" in nees_outside_sentence(rows)
+    assert nees_outside_sentence({}) == ""
