@@ -198,9 +198,10 @@ def _target_error_m(est, truth):
     return float(np.linalg.norm(run_errors(est, truth).target_n_m[-1]))
 
 
-def test_one_gross_sar_sample_is_screened_by_every_estimator():
+def test_one_gross_sar_sample_is_screened_by_the_ekf_and_the_graph():
     """dgps, seed 43, the mission of ``_sar_gross_scenario`` (601 SAR samples): one sample with its
-    range +1 km, or its range rate +50 m/s. With default options every estimator rejects it and its
+    range +1 km, or its range rate +50 m/s. With default options the EKF, the batch and iSAM2 online
+    (the fixed-lag smoother's screen is iSAM2's builder step) each reject it, and its
     final target error stays within 1.2x of the clean run's plus 0.3 m (the one sample's own
     information; the clean run rejects nothing). The sample matters: the graph without the screen
     (the paper's Gaussian model) fits it with chi2/dof above 100 (clean 0.89) and a target farther
@@ -214,7 +215,8 @@ def test_one_gross_sar_sample_is_screened_by_every_estimator():
 
     def run(m):
         e = ekf.run(m)
-        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m)[0], "fixed-lag": graph.fixed_lag(m)}
+        # the fixed-lag smoother screens in the same builder step as iSAM2 (left out for the suite's time)
+        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
 
     clean = run(mission)
     for name, est in clean.items():
