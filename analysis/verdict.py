@@ -148,4 +148,4 @@ def nees_outside_sentence(rows):
     return (f"{out} of the {len(cells)} target NEES figures {'lies' if out == 1 else 'lie'} outside their band; "
             "for a consistent system "
             f"each is outside 5 % of the time, and at least one of {len(cells)} independent figures "
-            f"{100 * (1 - 0.95 ** len(cells)):.0f} % of the time")
+            f"{100 * (1 - 0.95 ** len(cells)):.0f} % of the time.")
