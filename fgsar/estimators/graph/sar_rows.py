@@ -46,11 +46,11 @@ class SarRows:
             b_lin = self.values.atVector(K.S(int(c)))
             terms, residual, sigmas, at = self.sar_rows(k, int(c), sel, nav_prev, np.asarray(t_lin), b_lin)
             keep = self._sar_screen(k, sel, residual, sigmas)
-            if not keep.all():  # the block's rows again without the gross samples
-                sel = sel[keep]
+            if not keep.all():  # the block's rows without the gross samples' (two rows a sample)
+                sel, rows = sel[keep], np.repeat(keep, 2)
                 if not sel.size:
                     continue
-                terms, residual, sigmas, at = self.sar_rows(k, int(c), sel, nav_prev, np.asarray(t_lin), b_lin)
+                terms, residual, sigmas = [(key, a[rows]) for key, a in terms], residual[rows], sigmas[rows]
             f = sar.collection_factor(terms, residual, sigmas, at)
             self.sar_local.append(graph.size())
             self.sar_blocks.append((k, int(c), sel))
