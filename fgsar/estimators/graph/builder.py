@@ -215,7 +215,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.values.insert(values)
 
     # -------------------------------------------------------------- epoch 0
-    def first(self, nav0: Nav, pred_sigma_m: float | None = None):
+    def first(self, nav0: Nav, pred_sigma_m: float | None = None, prev_sigmas: tuple | None = None):
+        """Epoch 0's variables and factors; ``pred_sigma_m`` and ``prev_sigmas`` as :meth:`step`'s
+        (None: the alignment's)."""
         if self._next != 0:
             raise RuntimeError("first() must be called once, before step()")
         s, m = self.s, self.m
@@ -269,20 +271,23 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                 graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
         if pred_sigma_m is None:  # the alignment's position uncertainty
             pred_sigma_m = float(np.linalg.norm(m.alignment.position_sigma_m))
+        if prev_sigmas is None:
+            prev_sigmas = (pred_sigma_m, float(np.linalg.norm(m.alignment.velocity_sigma_mps)))
         self.dd_local = -1
         extra = self._measurements(0, nav0, graph, None, pred_sigma_m)
         if extra.size():
             vals.insert(extra)
         self.sar_local = []
-        self._sar(0, nav0, graph, vals)
+        self._sar(0, nav0, graph, vals, None, prev_sigmas)
         self._next = 1
         return graph, vals
 
     def step(self, k, nav_prev: Nav, nav_k: Nav | None = None, bias: gtsam.imuBias.ConstantBias | None = None,
-             targets: dict | None = None, pred_sigma_m: float | None = None):
+             targets: dict | None = None, pred_sigma_m: float | None = None, prev_sigmas: tuple | None = None):
         """Epoch k's variables and factors. ``pred_sigma_m``: the 3-D position sigma (m) of the
         guess ``nav_k`` (or of the prediction from ``nav_prev``), for the gross-error screen
-        (None: no screen this epoch)."""
+        (None: no screen this epoch); ``prev_sigmas``: the 3-D position (m) and velocity (m/s)
+        sigmas of ``nav_prev``, for the SAR screen's test against the prediction (None: not made)."""
         if k != self._next:
             raise RuntimeError(f"step({k}) out of order: expected epoch {self._next}")
         s = self.s
@@ -335,7 +340,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         if new_vals.size():
             vals.insert(new_vals)
         self.sar_local = []
-        self._sar(k, nav_prev, graph, vals, targets)
+        self._sar(k, nav_prev, graph, vals, targets, prev_sigmas)
         self._next = k + 1
         return graph, vals, nav_k
 
@@ -370,13 +375,16 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return extra
 
     # ----------------------------------------------------------- whole graph
-    def build_all(self, guesses, sigmas=None):
+    def build_all(self, guesses, sigmas=None, velocity_sigmas=None):
         """Every epoch's factors in one graph, with ``guesses(k) -> Nav`` at each keyframe and
         ``sigmas(k)``, the guess's 3-D position sigma (m) for the gross-error screen (None: the
-        screen at epoch 0 only, with the alignment's sigma)."""
+        screen at epoch 0 only, with the alignment's sigma), and ``velocity_sigmas(k)``, its 3-D
+        velocity sigma (m/s), for the SAR screen's test against the prediction (None: not made)."""
         navs = [guesses(k) for k in range(self.n)]
         sig = (lambda k: None) if sigmas is None else sigmas
-        graph, _ = self.first(navs[0], sig(0))
+        prev = (lambda k: None) if sigmas is None or velocity_sigmas is None else (
+            lambda k: (sig(k), velocity_sigmas(k)))
+        graph, _ = self.first(navs[0], sig(0), prev(0))
         self.sar_index = list(self.sar_local)
         self.dd_index = {0: self.dd_local} if self.dd_local >= 0 else {}
         nav_prev = navs[0]
@@ -384,7 +392,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         for k in range(1, self.n):
             nav_k = navs[k]
             self.prepare_block(navs.__getitem__, k)
-            g_k, _, _ = self.step(k, nav_prev, nav_k, pred_sigma_m=sig(k))
+            g_k, _, _ = self.step(k, nav_prev, nav_k, pred_sigma_m=sig(k), prev_sigmas=prev(k - 1))
             self.imu_index[k] = graph.size() + self.imu_local
             self.sar_index += [graph.size() + i for i in self.sar_local]
             if self.dd_local >= 0:
@@ -428,5 +436,6 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
     b = GraphBuilder(mission, options, tinit, complete=True)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
-                        lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))))
+                        lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))),
+                        lambda k: float(np.sqrt(np.trace(init.velocity_cov_n_m2ps2[k]))))
     return MissionGraph(graph, b.values, b.n, b)

@@ -61,6 +61,7 @@ class _Tracker:
         self.sar_index = {}  # block number (builder.sar_blocks) -> factor index in the solver
         self.last_target = None
         self.pred_sigma_m = None  # the last epoch's 3-D position sigma (m): the next prediction's, for the screen
+        self.prev_sigmas = None  # and its 3-D position (m) and velocity (m/s) sigmas, for the SAR screen
         self.fixer = None
         if options.fix_ambiguities and builder.rx.carrier and not fixed_lag:
             self.fixer = AmbiguityFixer(options)
@@ -78,7 +79,7 @@ class _Tracker:
             targets = None
             if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
                 targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
-            graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m)
+            graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m, self.prev_sigmas)
         try:
             if self.fixed_lag:
                 # Variables that live on (target, SAR biases, the bias segment, the
@@ -132,6 +133,7 @@ class _Tracker:
         else:
             cov, cov_v = solver.marginalCovariance(K.X(k)), solver.marginalCovariance(K.V(k))
         self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
+        self.prev_sigmas = (self.pred_sigma_m, float(np.sqrt(np.trace(cov_v))))
         out = {
             "time_s": float(b.t[k]), "position_e_m": nav.r_e, "velocity_e_mps": nav.v_e, "C_eb": nav.C_eb,
             "attitude_cov_n_rad2": c_nb @ cov[:3, :3] @ c_nb.T, "position_cov_n_m2": c_nb @ cov[3:, 3:] @ c_nb.T,

@@ -17,10 +17,12 @@ from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate
 class SarRows:
     """The builder's SAR part (a mixin of :class:`GraphBuilder`)."""
 
-    def _sar(self, k, nav_prev, graph, vals, targets=None):
+    def _sar(self, k, nav_prev, graph, vals, targets=None, prev_sigmas=None):
         """The SAR factors of the samples assigned to epoch k (one per collection present),
         linearized at ``nav_prev`` (keyframe k-1; k = 0: keyframe 0), the targets' values (or
-        ``targets``: id -> ECEF guess) and the collections' bias values."""
+        ``targets``: id -> ECEF guess) and the collections' bias values. ``prev_sigmas``: the 3-D
+        position (m) and velocity (m/s) sigmas of ``nav_prev``, for the screen (None: its
+        absolute test off)."""
         js = self.sar_at.get(k)
         if not js:
             return
@@ -45,7 +47,7 @@ class SarRows:
             self.sar_lin_targets[tid] = np.asarray(t_lin, dtype=float)
             b_lin = self.values.atVector(K.S(int(c)))
             terms, residual, sigmas, at = self.sar_rows(k, int(c), sel, nav_prev, np.asarray(t_lin), b_lin)
-            keep = self._sar_screen(k, sel, residual, sigmas)
+            keep = self._sar_screen(k, sel, residual, sigmas, terms, prev_sigmas)
             if not keep.all():  # the block's rows without the gross samples' (two rows a sample)
                 sel, rows = sel[keep], np.repeat(keep, 2)
                 if not sel.size:
@@ -56,22 +58,49 @@ class SarRows:
             self.sar_blocks.append((k, int(c), sel))
             graph.add(f)
 
-    def _sar_screen(self, k, js, residual, sigmas):
+    def _sar_screen(self, k, js, residual, sigmas, terms=None, prev_sigmas=None):
         """The gross-error screen of one collection's samples at epoch k (``GraphOptions.gate_sigma``;
-        None: off), as the code screen's (``noise.gross_channels``): the range and the range-rate
-        residuals at the linearization point, each less its median over the block (what a target,
-        bias or aircraft error puts in them changes by well under a sigma over the block's second:
-        a 30 m target offset moves the range by 0.15 m and the range rate by 1e-3 m/s a second at
-        the U-2's 40 km), beyond ``gate_sigma`` measurement sigmas; a sample with either beyond is
-        left out (both rows) and counted in ``rejected``. Fewer than three samples: no test.
-        Returns the (len(js),) bool of the samples kept."""
+        None: off); a sample failing either test in either row is left out (both rows) and
+        counted in ``rejected``. Returns the (len(js),) bool of the samples kept.
+
+        1. Against the block (three samples or more), as the code screen (``noise.gross_channels``):
+           the range and the range-rate residuals at the linearization point, each less its
+           median over the block (what a target, bias or aircraft error puts in them changes by
+           well under a sigma over the block's second: a 30 m target offset moves the range by
+           0.15 m and the range rate by 1e-3 m/s a second at the U-2's 40 km), beyond
+           ``gate_sigma`` measurement sigmas.
+        2. Against the prediction (with ``prev_sigmas``; any block size, so also the blocks of one
+           or two samples of a collection at 2 Hz or below): a residual beyond ``gate_sigma``
+           times a bound on its predicted sigma. The bound: the row's gains on the aircraft
+           position, velocity and target times their 3-D sigmas (``prev_sigmas``; the target's
+           prior, which its estimate only tightens), added as if fully correlated (so it holds
+           whatever their correlation, Cauchy-Schwarz), with the bias priors' and the noise's
+           variances added to it. The attitude's part (through the 2 m lever arm and the
+           integrated specific force over the block's second, millimetres) is left out.
+        """
         if self.opt.gate_sigma is None:
             return np.ones(len(js), bool)
+        g = self.opt.gate_sigma
         d, sig = np.reshape(residual, (-1, 2)), np.reshape(sigmas, (-1, 2))
-        bad = (noise.gross_channels(d[:, 0], sig[:, 0], self.opt.gate_sigma)
-               | noise.gross_channels(d[:, 1], sig[:, 1], self.opt.gate_sigma))
+        bad = noise.gross_channels(d[:, 0], sig[:, 0], g) | noise.gross_channels(d[:, 1], sig[:, 1], g)
+        if prev_sigmas is not None and all(np.isfinite(prev_sigmas)):
+            bad |= np.any(np.abs(d) > g * self._sar_predicted_sigma(js, terms, prev_sigmas), axis=1)
         self.rejected.extend((k, "sar", int(j)) for j in np.asarray(js)[bad])
         return ~bad
+
+    def _sar_predicted_sigma(self, js, terms, prev_sigmas):
+        """The bound on the predicted sigma of each row of :meth:`sar_rows` (``_sar_screen``, 2),
+        (len(js), 2): range (m), range rate (m/s)."""
+        (_, A_pose), (_, A_vel), (_, A_tgt), (_, A_b) = terms
+        tid = int(self.m.sar.target_id[js[0]])
+        j = int(np.flatnonzero(self.m.targets.target_id == tid)[0])
+        sig_t = float(np.sqrt(np.trace(self.m.targets.covariance_e_m2[j])))
+        sig_r, sig_v = (float(x) for x in prev_sigmas)
+        pred = (np.linalg.norm(A_pose[:, 3:], axis=1) * sig_r + np.linalg.norm(A_vel, axis=1) * sig_v
+                + np.linalg.norm(A_tgt, axis=1) * sig_t)
+        bias_sig = np.sqrt(noise.sar_bias_prior_var(self.s, 0.0, 0.0, True))  # (4,), the variables' units
+        meas = np.reshape(np.broadcast_to(noise.sar_sigmas(self.s), (len(js), 2)), -1)
+        return np.sqrt(pred**2 + np.sum((A_b * bias_sig) ** 2, axis=1) + meas**2).reshape(-1, 2)
 
     def sar_factor(self, k, c, js, nav_prev: Nav, t_lin, b_lin):
         """The linear factor of SAR samples ``js`` (one collection, all in (t_(k-1), t_k]) at
