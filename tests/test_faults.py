@@ -233,6 +233,32 @@ def test_one_gross_sar_sample_is_screened_by_the_ekf_and_the_graph():
         assert _target_error_m(gaussian, truth) > _target_error_m(dirty["batch"], truth), kind
 
 
+def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_prediction():
+    """dgps, seed 43, the mission of ``_sar_gross_scenario`` thinned to 2 Hz (121 samples: blocks of
+    two between keyframes, too few for the block test's median): one sample with its range +1 km, or
+    its range rate +50 m/s. The test against the prediction (``SarRows._sar_predicted_sigma``) makes
+    the batch and iSAM2 online reject it, as the EKF's gate does, and the final target error stays
+    within 1.2x of the clean run's plus 0.3 m; the clean run rejects nothing. Without that test the
+    graph took such a sample (sgps, 600 s, 2 Hz: iSAM2's aircraft 3,081 m RMS, benchmarks.probe_gross_errors)."""
+    from benchmarks.probe_gross_errors import SAR_CASES, corrupt
+
+    mission, truth, _ = simulate(_sar_gross_scenario().sar_thinned(5), "dgps", 43)
+    assert mission.sar.time_s.size == 121
+
+    def run(m):
+        e = ekf.run(m)
+        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+
+    clean = run(mission)
+    for name, est in clean.items():
+        assert est.rejected_measurements == 0, name
+    for kind in SAR_CASES:
+        for name, est in run(corrupt(mission, kind, 140)).items():
+            assert est.rejected_measurements == 1, (name, kind, est.rejected_measurements)
+            limit = 1.2 * _target_error_m(clean[name], truth) + 0.3
+            assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one
