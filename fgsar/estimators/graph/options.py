@@ -145,9 +145,10 @@ class GraphOptions:
     #: sigmas of measurement, range error and prediction (``fgsar.models.noise.gross_channels``),
     #: or a baro sample likewise against the predicted height, or a SAR sample whose range or range
     #: rate residual, less its collection block's median, exceeds this many measurement sigmas
-    #: (``SarRows._sar_screen``; blocks of three samples or more: below, not screened), is left out
-    #: and counted in the Estimate's ``rejected_measurements``. The prediction's sigma: the initial estimate's
-    #: position sigma (batch) or the previous epoch's (online). A CHOICE: 5 sigmas, the EKF's gate.
+    #: (blocks of three samples or more), or exceeds this many times a bound on its predicted sigma
+    #: (any block; ``SarRows._sar_screen``), is left out and counted in the Estimate's
+    #: ``rejected_measurements``. The prediction's sigmas: the initial estimate's position (and, for
+    #: SAR, velocity) sigmas (batch) or the previous epoch's (online). A CHOICE: 5 sigmas, the EKF's gate.
     gate_sigma: float | None = 5.0
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
