@@ -74,6 +74,9 @@ def test_content_errors_name_the_record(simulated):
     bad.imu.dv_b_mps[123, 1] = np.nan
     with pytest.raises(FgsarError, match=r"/imu/dv_b_mps: non-finite value at record \(123, 1\)"):
         validate_mission(bad)
+    bad.imu.dv_b_mps[123, 1] = 50.0  # 5,000 m/s^2 over its 10 ms; one record of the (n,) norms: not "(123,)"
+    with pytest.raises(FgsarError, match=r"/imu/dv_b_mps: specific force \(m/s\^2\) [0-9.]+ at record 123 is outside"):
+        validate_mission(bad)
     t = m.baro.time_s.copy()
     t[10] = t[9]
     with pytest.raises(FgsarError, match="/baro/time_s: times must increase strictly; record 10") as err:

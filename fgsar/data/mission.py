@@ -439,8 +439,8 @@ def _within(where, name, values, lo, hi, what, mask=None):
     if mask is not None:
         bad &= mask
     if np.any(bad):
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise FgsarError(f"{where}: {name}: {what} {v[idx]:.6g} at record {idx} is outside {lo:g} to {hi:g}")
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])  # shown "record 7" or "record (7, 2)"
+        raise FgsarError(f"{where}: {name}: {what} {v[idx]:.6g} at record {idx if len(idx) > 1 else idx[0]} is outside {lo:g} to {hi:g}")
 
 
 def validate_mission(m: Mission, where: str = "mission"):
