@@ -1,0 +1,100 @@
+"""The screens' minority rule on clean missions: how often it fires (a development check, 2026-12-24).
+
+One IMU increment +5 m/s (500 m/s^2 over its 10 ms, under the Mission check's 1,000 m/s^2) in the
+default U-2 mission (sgps, seed 5, 700 s, at 400 s) made the EKF's gate exclude the pseudoranges
+that would have corrected the pulled prediction, epoch after epoch: 474 m RMS aircraft error with
+2,442 rows rejected (a cascade), and the batch smoother, started from it, 194 m. The EKF's GNSS
+updates now exclude at most a minority of their rows; when a majority fails, the run keeps every
+row and the predicted covariance of position, velocity, attitude and clock is scaled until the
+update's NIS is its mean (``Updates._inflated``); the graph's code screen likewise rejects only a
+minority (``noise.minority``). On clean data neither should happen: a majority of an epoch's
+channels 5 sigmas off a consistent prediction is far rarer than one in a million.
+
+Committed before its run. Missions: the default U-2 scenario (1,200 s) and the fighter (600 s),
+seeds 7301-7303 (fresh), every receiver; the EKF (its updates counted) and the batch's build
+(the graph's code screen). Figures: GNSS updates, updates the minority rule fired in (EKF), epochs
+the graph's screen would have rejected a majority in, rows rejected. Reading, fixed before the
+runs: the rule is fit for the default if it fires in at most one GNSS update in 10,000 of each
+scenario's clean missions. ``python -m benchmarks.dev_fault_cascade`` writes
+``benchmarks/results/dev-fault-cascade.json``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+REPO = Path(__file__).resolve().parents[1]
+SEEDS = (7301, 7302, 7303)
+CASES = (("u2_racetrack.toml", 1200.0), ("fighter_targeting.toml", None))
+RECEIVERS = ("sgps", "dgps", "cpgps")
+LIMIT = 1e-4
+
+
+def _counters():
+    """Count the EKF's GNSS updates and the runs its minority rule fires in, and the graph screen's
+    epochs with a majority failing (wrapping the two; the estimators are not changed)."""
+    from fgsar.estimators.ekf import updates
+    from fgsar.models import noise
+
+    c = {"ekf_gnss_updates": 0, "ekf_minority_fired": 0, "graph_screened_epochs": 0, "graph_majority_failed": 0}
+    cls = next(v for v in vars(updates).values() if isinstance(v, type) and hasattr(v, "_inflated"))
+    update, inflated, minority = cls._update, cls._inflated, noise.minority
+
+    def _update(self, x, P, y, H, Rm, minority=False):
+        c["ekf_gnss_updates"] += int(minority) * x.shape[0]
+        return update(self, x, P, y, H, Rm, minority)
+
+    def _inflated(self, P, y, H, Rm, runs):
+        c["ekf_minority_fired"] += int(np.count_nonzero(runs))
+        return inflated(self, P, y, H, Rm, runs)
+
+    def _minority(bad):
+        bad = np.asarray(bad, bool)
+        c["graph_screened_epochs"] += 1
+        c["graph_majority_failed"] += int(2 * np.count_nonzero(bad) >= bad.size and bad.any())
+        return minority(bad)
+
+    cls._update, cls._inflated, noise.minority = _update, _inflated, _minority
+    return c
+
+
+def main():
+    from fgsar.estimators import ekf, graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    c = _counters()
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        before = dict(c)
+        for rx in RECEIVERS:
+            for seed in SEEDS:
+                c0 = dict(c)
+                m, _, _ = simulate(scen, rx, seed)
+                e = ekf.run(m)
+                b = graph.build(m, e).builder
+                row = {"case": f"{name} {rx} seed {seed}", **{key: c[key] - c0[key] for key in c},
+                       "ekf_rejected": int(e.rejected_measurements), "graph_rejected": len(b.rejected)}
+                cases.append(row)
+                print(row, flush=True)
+        d = {key: c[key] - before[key] for key in c}
+        fired = d["ekf_minority_fired"] + d["graph_majority_failed"]
+        updates = d["ekf_gnss_updates"] + d["graph_screened_epochs"]
+        summary.append({"case": f"{name}: the minority rule on clean missions (EKF and the batch's screen)", **d,
+                        "rate": fired / max(updates, 1), "limit": LIMIT, "fit_for_default": bool(fired / max(updates, 1) <= LIMIT)})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-fault-cascade", summary + cases, __doc__))
+
+
+if __name__ == "__main__":
+    main()
