@@ -212,6 +212,14 @@ def gross_channels(residual_m, sigma_m, gate_sigma):
     return np.abs(d - np.median(d)) > gate_sigma * np.asarray(sigma_m, float)
 
 
+def minority(bad):
+    """A screen's verdict ``bad`` (c,) bool, kept only while it leaves out fewer than half of the
+    c measurements (a screen tests measurements against each other or against a prediction, so
+    a majority failing says the reference is wrong, not the measurements); else none (c,) False."""
+    bad = np.asarray(bad, bool)
+    return bad if 2 * np.count_nonzero(bad) < bad.size else np.zeros(bad.shape, bool)
+
+
 def sar_bias_prior_var(spec, rho_m, rhod_mps, full=True):
     """Prior variances of a collection's SAR bias variables (see :func:`sar_bias_rows`), (..., nb).
 

@@ -46,7 +46,7 @@ class Updates:
             x, P = self._update(x, P, (z - h)[:, None], H, var[:, None, None])
         return x, P
 
-    def _update(self, x, P, y, H, Rm):
+    def _update(self, x, P, y, H, Rm, minority=False):
         """Joseph-form update of all runs. y (R, k), H (R, k, n), Rm (R, k, k).
 
         With ``gate_sigma`` (the default), rows are screened first: while a run's normalized
@@ -54,6 +54,10 @@ class Updates:
         the largest w-test statistic ``|(S^-1 y)_i| / sqrt((S^-1)_ii)`` (the most likely single
         outlier, Baarda's test) is excluded (its row of ``H`` and ``y`` zeroed, its noise row
         decoupled), so one bad pseudorange costs its own row, not the epoch's update.
+        ``minority`` (the GNSS updates): at most a minority of the rows is excluded; a run whose
+        update still fails the gate then keeps all its rows, as the graph's screen
+        (``noise.minority``): the prediction is what is off, and excluding the rows that would
+        correct it makes every following epoch worse (a cascade).
         """
         keep = None
         S = H @ P @ np.swapaxes(H, -1, -2) + Rm
@@ -63,7 +67,9 @@ class Updates:
             keep = np.ones(y.shape, bool)
             # The NIS is |w|^2; only an update that fails the gate is screened (and solved again).
             if np.any(np.sum(w**2, axis=1) > gate_thresholds(self.opt.gate_sigma, y.shape[1])[y.shape[1]]):
-                y, H, Rm, keep = self._screen(P, y, H, Rm)
+                y, H, Rm, keep, whole = self._screen(P, y, H, Rm, minority)
+                if whole.any():
+                    P = self._inflated(P, y, H, Rm, whole)
                 S = H @ P @ np.swapaxes(H, -1, -2) + Rm
                 Lc = np.linalg.cholesky(S)
                 w = np.linalg.solve(Lc, y[..., None])[..., 0]
@@ -80,19 +86,31 @@ class Updates:
         self.innov.append(w)
         return x, P
 
-    def _screen(self, P, y, H, Rm):
+    def _screen(self, P, y, H, Rm, minority=False):
         """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``
         and the kept rows ``(R, k)``."""
         R, k = y.shape
+        y0, H0, Rm0 = y, H, Rm
         keep = np.ones((R, k), bool)
         thr = gate_thresholds(self.opt.gate_sigma, k)
-        HPHt = H @ P @ np.swapaxes(H, -1, -2)
+        HPHt0 = HPHt = H @ P @ np.swapaxes(H, -1, -2)
+        cap = (k - 1) // 2 if minority else k  # rows a run may lose
+        whole = np.zeros(R, bool)  # runs given back every row
         for _ in range(k):
             S = HPHt + Rm
             Sinv = np.linalg.inv(S)
             a = np.einsum("rij,rj->ri", Sinv, y)
             nis = np.einsum("ri,ri->r", y, a)
-            bad = nis > thr[np.count_nonzero(keep, axis=1)]
+            bad = (nis > thr[np.count_nonzero(keep, axis=1)]) & ~whole
+            back = bad & (np.count_nonzero(~keep, axis=1) >= cap)
+            if back.any():  # a majority failing (``minority``): those runs keep every row
+                whole |= back
+                bad &= ~back
+                keep[back] = True
+                y = np.where(back[:, None], y0, y)
+                H = np.where(back[:, None, None], H0, H)
+                Rm = np.where(back[:, None, None], Rm0, Rm)
+                HPHt = np.where(back[:, None, None], HPHt0, HPHt)
             if not bad.any():
                 break
             wtest = np.where(keep, np.abs(a) / np.sqrt(np.diagonal(Sinv, axis1=1, axis2=2)), -1.0)
@@ -103,7 +121,42 @@ class Updates:
             pair = keep[:, :, None] & keep[:, None, :]
             Rm = np.where(pair, Rm, 0.0) + np.eye(k) * (~keep)[:, :, None]
             HPHt = np.where(pair, HPHt, 0.0)
-        return y, H, Rm, keep
+        return y, H, Rm, keep, whole
+
+    def _inflated(self, P, y, H, Rm, runs):
+        """``P`` with the predicted covariance of the strapdown's position, velocity and attitude
+        errors and of the receiver clock (the states a fault in the prediction lives in: an IMU
+        fault, a clock jump) scaled by the factor that brings the update's normalized innovation
+        squared down to its mean (the row count), in ``runs`` (R,) bool: the runs whose update a
+        majority of rows failed (:meth:`_screen`, ``minority``). The scaling is ``D P D`` with
+        ``D`` the square root of the factor on those states and 1 elsewhere, so ``P`` stays
+        positive definite and their correlations with the rest keep their coefficients. The
+        factor is found by bisection on its logarithm, between 1 and 1e6 (a CHOICE: sigmas at
+        most 1,000 times the prediction's)."""
+        L, k = self.L, y.shape[1]
+        states = np.zeros(L.n, bool)
+        for sl in (L.p, L.v, L.psi, L.clock):
+            if sl is not None:
+                states[sl] = True
+        r = np.flatnonzero(runs)
+        Pr, Hr, Rr, yr = P[r], H[r], Rm[r], y[r]
+
+        def scaled(log_f):
+            d = np.where(states, np.exp(0.5 * log_f)[:, None], 1.0)  # (len(r), n)
+            return Pr * d[:, :, None] * d[:, None, :]
+
+        def nis(log_f):
+            S = Hr @ scaled(log_f) @ np.swapaxes(Hr, -1, -2) + Rr
+            return np.einsum("ri,ri->r", yr, np.linalg.solve(S, yr[..., None])[..., 0])
+
+        lo, hi = np.zeros(r.size), np.full(r.size, np.log(1e6))
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            high = nis(mid) > k
+            lo, hi = np.where(high, mid, lo), np.where(high, hi, mid)
+        P = P.copy()
+        P[r] = scaled(hi)
+        return P
 
     def _feedback(self, nav, x):
         """Correct the strapdown with the estimated navigation errors and reset them."""

@@ -64,11 +64,14 @@ class GnssRows:
     def _screen(self, k, used, resid_m, sigma_m, pred_sigma_m):
         """The channels of ``used`` that pass the gross-error screen (``noise.gross_channels``
         with the prediction's sigma counted twice: a residual less the median holds the
-        position error's projection on two lines of sight); the others are recorded."""
+        position error's projection on two lines of sight); the others are recorded. A screen
+        that would leave out half the channels or more rejects none: the prediction is what is
+        off (an IMU fault, a pulled trajectory), and leaving out the channels that would correct
+        it makes every following epoch worse (a cascade; ``noise.minority``)."""
         if pred_sigma_m is None or used.size < 3:
             return used
         sig = np.sqrt(np.asarray(sigma_m) ** 2 + (2.0 * pred_sigma_m) ** 2)
-        bad = noise.gross_channels(resid_m, sig, self.opt.gate_sigma)
+        bad = noise.minority(noise.gross_channels(resid_m, sig, self.opt.gate_sigma))
         self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
         return used[~bad]
 
