@@ -17,10 +17,20 @@ the graph's screen would have rejected a majority in, rows rejected. Reading, fi
 runs: the rule is fit for the default if it fires in at most one GNSS update in 10,000 of each
 scenario's clean missions. ``python -m benchmarks.dev_fault_cascade`` writes
 ``benchmarks/results/dev-fault-cascade.json``.
+
+Second part, the batch's IMU-interval screen (``batch._imu_fault``; added later on 2026-12-24,
+committed before its run): after the solve, the IMU factor with the largest chi-square beyond the
+EKF's 9-row gate (46.1 at 5 sigma) is left out and the graph built and solved again. Missions: as
+above with seeds 7311-7313 (fresh), every receiver, the batch. Figures: the largest IMU-factor
+chi-square at the solution per mission (the margin under the gate), intervals left out. Reading,
+fixed before the runs: fit for the default if no interval is left out on any clean mission (one
+would cost a second solve and an interval's information). ``python -m benchmarks.dev_fault_cascade
+imu`` writes ``benchmarks/results/dev-imu-screen.json``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -96,5 +106,52 @@ def main():
     print(write("dev-fault-cascade", summary + cases, __doc__))
 
 
+IMU_SEEDS = (7311, 7312, 7313)
+
+
+def main_imu():
+    import importlib
+
+    from fgsar.estimators import ekf, graph
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    batch_mod = importlib.import_module("fgsar.estimators.graph.batch")
+    largest = []
+    screen = batch_mod._imu_fault
+
+    def _imu_fault(mg, values, options):  # record the largest chi-square the screen sees
+        b = mg.builder
+        largest.append(max(2.0 * mg.graph.at(int(b.imu_index[k])).error(values) for k in range(1, mg.n_epochs)))
+        return screen(mg, values, options)
+
+    batch_mod._imu_fault = _imu_fault
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        rows = []
+        for rx in RECEIVERS:
+            for seed in IMU_SEEDS:
+                m, _, _ = simulate(scen, rx, seed)
+                n0 = len(largest)
+                est = graph.batch(m, init=ekf.run(m))
+                row = {"case": f"{name} {rx} seed {seed}", "largest_imu_chi2": round(float(largest[n0]), 4),
+                       "solves": len(largest) - n0, "rejected": int(est.rejected_measurements)}
+                rows.append(row)
+                print(row, flush=True)
+        cases += rows
+        left_out = sum(r["solves"] - 1 for r in rows)
+        summary.append({"case": f"{name}: IMU intervals left out by the batch's screen on clean missions",
+                        "missions": len(rows), "intervals_left_out": left_out,
+                        "largest_imu_chi2": max(r["largest_imu_chi2"] for r in rows), "gate": 46.1,
+                        "fit_for_default": left_out == 0})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-imu-screen", summary + cases, __doc__))
+
+
 if __name__ == "__main__":
-    main()
+    main_imu() if sys.argv[1:] == ["imu"] else main()
