@@ -11,6 +11,7 @@ from fgsar.data.estimate import Estimate
 from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators import ekf
+from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
@@ -26,11 +27,19 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
-    mg = build(mission, init, options)
+    faults, iterations = {}, 0
+    while True:
+        mg = build(mission, init, options, faults)
+        ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
+        values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
+        iterations += its
+        fault = _imu_fault(mg, values, options) if len(faults) < MAX_IMU_FAULTS else None
+        if fault is None:
+            break
+        faults[fault[0]] = fault[1]
+        tree = None
     b = mg.builder
     solve = lambda values, ordering=None: _solve_whole(mg.graph, values, options, ordering)  # noqa: E731
-    ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
-    values, tree, iterations = _relinearizing_gauss_newton(mg, options, ordering)
     flags = None
     if options.fix_ambiguities and b.rx.carrier:
         fixes, flags, _ = resolve_ambiguities(mg.graph, values, b, options)
@@ -45,6 +54,56 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
+
+
+#: An IMU interval the screen leaves out keeps its factor with the faulty sensor's noise scaled by
+#: this (a CHOICE: sigmas 1e5 times the model's; the U-2's 1 s interval's velocity sigma, 3e-3 m/s,
+#: becomes 300 m/s, so a 5 m/s fault weighs as 0.02 sigma; at 1e6, 3 m/s, it still pulled).
+IMU_FAULT_SCALE = 1e10
+#: At most this many intervals are left out, one a solve (a CHOICE: a mission with more faulty
+#: intervals than this needs its IMU record looked at, not screened).
+MAX_IMU_FAULTS = 5
+
+
+def _imu_fault(mg, values, options):
+    """The IMU intervals' gross-error screen (``gate_sigma``; None: off), after the solve: the IMU
+    factor with the largest chi-square (twice its error at the solution, 9 rows), when beyond the
+    EKF's gate for 9 rows (``ekf.updates.gate_thresholds``), is the interval :func:`batch` leaves
+    out, building and solving the graph again with it (``build``'s ``imu_faults``: the faulty
+    sensor's noise in its factor scaled by ``IMU_FAULT_SCALE``, :func:`_faulty_sensors`, its SAR
+    samples left out, whose antenna is predicted through its increments); at most
+    ``MAX_IMU_FAULTS``. Built again, not solved on from the solution: from there, with its SAR
+    factors linearized at a target the fault had pulled 800 m, the relinearizations ran out and
+    the target stopped 19 m off, against 4.2 m built again. One IMU increment +5 m/s (sgps,
+    700 s) gave its interval's factor a chi-square of 1,950 at the solution and the next largest
+    150 (the fault spread along the trajectory), against at most 0.1 on the clean mission (the
+    factors' noise, with bias instability and the manoeuvre terms as white noise, is
+    conservative). Returns ``(k, (gyro scale, accelerometer scale))`` or None."""
+    if options.gate_sigma is None:
+        return None
+    b, graph = mg.builder, mg.graph
+    chi2 = np.array([2.0 * graph.at(int(b.imu_index[k])).error(values) for k in range(1, mg.n_epochs)])
+    if not chi2.size or chi2.max() <= gate_thresholds(options.gate_sigma, 9)[9]:
+        return None
+    k = int(np.argmax(chi2)) + 1
+    return k, _faulty_sensors(graph.at(int(b.imu_index[k])), values, options.gate_sigma)
+
+
+def _faulty_sensors(factor, values, gate_sigma):
+    """(gyro, accelerometer) noise scale for an IMU factor the screen leaves out. The rotation
+    rows and the position-velocity rows, each against its own covariance block and its gate (3
+    and 6 rows): the rotation failing by more, relative to its gate, puts the fault in the gyros
+    (their noise scaled, and the accelerometers', whose increments they turn); else it is in the
+    accelerometers alone, and the interval's rotation stays linked (left unlinked, the heading of
+    the rest of the mission is free to drift, and SAR's range rates feel it). The two differ by
+    orders: one accelerometer increment +5 m/s (sgps, 700 s): rotation 34, position-velocity
+    2,200; a gyro fault's rotation residual is whitened by the gyro noise over one interval
+    (about 4e-7 rad for this IMU)."""
+    e = np.asarray(factor.unwhitenedError(values), float)  # rows: rotation, position, velocity
+    cov = np.asarray(factor.preintegratedMeasurements().preintMeasCov(), float)
+    rot = float(e[:3] @ np.linalg.solve(cov[:3, :3], e[:3])) / gate_thresholds(gate_sigma, 3)[3]
+    pv = float(e[3:] @ np.linalg.solve(cov[3:, 3:], e[3:])) / gate_thresholds(gate_sigma, 6)[6]
+    return (IMU_FAULT_SCALE, IMU_FAULT_SCALE) if rot > pv else (1.0, IMU_FAULT_SCALE)
 
 
 def _relinearizing_gauss_newton(mg, options, ordering):

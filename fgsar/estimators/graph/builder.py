@@ -55,7 +55,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
     """
 
     def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None,
-                 link_horizon_s: float = np.inf, complete: bool = False):
+                 link_horizon_s: float = np.inf, complete: bool = False, imu_faults: dict | None = None):
         self.m = mission
         self.rx = noise.receiver(mission.receiver)
         self.opt = options
@@ -99,8 +99,12 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._baro_seen = mission.baro.time_s.size  # samples already assigned (streaming, extend())
         self._sar_seen = mission.sar.time_s.size
         #: Measurements the gross-error screen left out (``GraphOptions.gate_sigma``):
-        #: (epoch, "baro", "gnss" or "sar", sample or channel index).
+        #: (epoch, "baro", "gnss", "sar" or "imu", sample, channel or interval index).
         self.rejected = []
+        #: IMU intervals the batch's screen left out (``batch._imu_fault``): interval k (keyframe
+        #: k-1 to k) -> (gyro, accelerometer) noise scale of its factor; its SAR samples left out.
+        self.imu_fault_scale = dict(imu_faults or {})
+        self.rejected.extend((k, "imu", k) for k in sorted(self.imu_fault_scale))
         # IMU noise.
         self.gyro_rw_psd, self.acc_rw_psd = bias_instability_psd(s)
         # GNSS bookkeeping (channel arcs), advanced by the steps in order.
@@ -427,14 +431,16 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return dp, dv
 
 
-def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions()) -> MissionGraph:
-    """Build the whole-mission graph with initial values from ``init`` (an Estimate at the epochs)."""
+def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions(),
+          imu_faults: dict | None = None) -> MissionGraph:
+    """Build the whole-mission graph with initial values from ``init`` (an Estimate at the epochs);
+    ``imu_faults``: the IMU intervals to leave out (``GraphBuilder.imu_fault_scale``)."""
     validate_mission(mission)
     if init.time_s.shape != mission.gnss.time_s.shape or np.any(np.abs(init.time_s - mission.gnss.time_s) > 1e-9):
         raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
     # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
-    b = GraphBuilder(mission, options, tinit, complete=True)
+    b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
                         lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))),
                         lambda k: float(np.sqrt(np.trace(init.velocity_cov_n_m2ps2[k]))))

@@ -163,8 +163,15 @@ class ImuRows:
                                                                  nav_prev.v_e[None])[0]
         if increments is not None and k in self.sar_at:
             self._sar_compensation[k] = (nav_prev, increments)
-        p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
-                              accel_extra_psd=acc)
+        scale = self.imu_fault_scale.get(k)
+        if scale is None:
+            p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts, s.accel_vrw_mps_per_rts, gyro_extra_psd=gyr,
+                                  accel_extra_psd=acc)
+        else:  # an interval the screen left out: the faulty sensor's noise (gyro, accelerometer) scaled
+            lg, la = scale
+            p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts * np.sqrt(lg), s.accel_vrw_mps_per_rts * np.sqrt(la),
+                                  1e-6 * np.sqrt(la), None if gyr is None else gyr * lg,
+                                  None if acc is None else acc * la)
         return fimu.preintegrate_samples(p, *samples)
 
     def compensation(self, k, nav_prev: Nav):

@@ -26,6 +26,9 @@ class SarRows:
         js = self.sar_at.get(k)
         if not js:
             return
+        if k in self.imu_fault_scale:  # an interval left out: its samples' antenna is predicted through it
+            self.rejected.extend((k, "sar", int(j)) for j in js)
+            return
         js = np.asarray(js)
         new = gtsam.Values()
         for c in np.unique(self.sar_coll[js]):
