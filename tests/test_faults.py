@@ -259,6 +259,37 @@ def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_predi
             assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
 
 
+def test_one_faulty_imu_increment_does_not_cascade():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one accelerometer increment +5 m/s
+    (500 m/s^2 over its 10 ms, under the Mission check's 1,000 m/s^2) at 140 s, in the collection.
+    Before (43e47cc) the EKF's gate excluded the pseudoranges that would have corrected the pulled
+    prediction, epoch after epoch (aircraft 88.6 m RMS, 489 rows rejected), and the batch, started
+    from it and taking the increment, was 44.6 m RMS with its target 27.6 m off (clean 2.5 m and
+    5.2 m). Now the EKF's GNSS updates exclude only a minority of rows and otherwise scale the
+    prediction's covariance (aircraft within 1.5x of clean: measured 3.82 against 3.03 m), and the
+    batch leaves the interval out (its factor and its SAR samples) and solves again: aircraft and
+    target within 1.2x of clean plus 0.3 / 0.5 m (measured 2.43 / 5.03 m against 2.47 / 5.20 m)."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dv_b_mps=mission.imu.dv_b_mps.copy()))
+    faulty.imu.dv_b_mps[int(np.searchsorted(mission.imu.time_s, 140.0)), 0] += 5.0
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    out = {}
+    for name, m in (("clean", mission), ("faulty", faulty)):
+        e = ekf.run(m)
+        out[name] = (e, graph.batch(m, init=e))
+    for est in out["clean"]:
+        assert est.rejected_measurements == 0
+    (e0, b0), (e1, b1) = out["clean"], out["faulty"]
+    assert rms(e1) <= 1.5 * rms(e0), (rms(e1), rms(e0))
+    assert b1.rejected_measurements >= 1
+    assert rms(b1) <= 1.2 * rms(b0) + 0.3, (rms(b1), rms(b0))
+    assert _target_error_m(b1, truth) <= 1.2 * _target_error_m(b0, truth) + 0.5, (
+        _target_error_m(b1, truth), _target_error_m(b0, truth))
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one
