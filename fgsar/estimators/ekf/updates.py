@@ -87,8 +87,8 @@ class Updates:
         return x, P
 
     def _screen(self, P, y, H, Rm, minority=False):
-        """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``
-        and the kept rows ``(R, k)``."""
+        """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``,
+        the kept rows ``(R, k)`` and the runs given back every row ``(R,)`` (``minority``)."""
         R, k = y.shape
         y0, H0, Rm0 = y, H, Rm
         keep = np.ones((R, k), bool)
