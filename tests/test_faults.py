@@ -198,36 +198,44 @@ def _target_error_m(est, truth):
     return float(np.linalg.norm(run_errors(est, truth).target_n_m[-1]))
 
 
-def test_one_gross_sar_sample_is_screened_by_the_ekf_and_the_graph():
-    """dgps, seed 43, the mission of ``_sar_gross_scenario`` (601 SAR samples): one sample with its
-    range +1 km, or its range rate +50 m/s. With default options the EKF, the batch and iSAM2 online
-    (the fixed-lag smoother's screen is iSAM2's builder step) each reject it, and its
-    final target error stays within 1.2x of the clean run's plus 0.3 m (the one sample's own
-    information; the clean run rejects nothing). The sample matters: the graph without the screen
-    (the paper's Gaussian model) fits it with chi2/dof above 100 (clean 0.89) and a target farther
-    off than the screened batch's (measured: 4.95 and 11.2 m against 4.69 m on this straight-leg
-    collection; on a 700 s default mission before the screen, the default batch's target was 35 m
-    and 106 m off, against 2.6 m clean)."""
+def _screened_estimates(m):
+    """The EKF, the batch and iSAM2 online of ``m`` (the fixed-lag smoother screens in the same
+    builder step as iSAM2; left out for the suite's time)."""
+    e = ekf.run(m)
+    return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+
+
+def _check_one_gross_sar_sample_rejected(mission, truth):
+    """Clean: nothing rejected; each SAR case of ``probe_gross_errors`` on the sample at 140 s:
+    every estimator rejects exactly it, and its final target error stays within 1.2x of the clean
+    run's plus 0.3 m (the one sample's own information). Returns the dirty missions' estimates."""
     from benchmarks.probe_gross_errors import SAR_CASES, corrupt
 
-    mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
-    assert mission.sar.time_s.size == 601
-
-    def run(m):
-        e = ekf.run(m)
-        # the fixed-lag smoother screens in the same builder step as iSAM2 (left out for the suite's time)
-        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
-
-    clean = run(mission)
+    clean = _screened_estimates(mission)
     for name, est in clean.items():
         assert est.rejected_measurements == 0, name
+    out = {}
     for kind in SAR_CASES:
-        dirty_mission = corrupt(mission, kind, 140)  # the sample at 140 s
-        dirty = run(dirty_mission)
-        for name, est in dirty.items():
+        dirty_mission = corrupt(mission, kind, 140)
+        out[kind] = dirty_mission, _screened_estimates(dirty_mission)
+        for name, est in out[kind][1].items():
             assert est.rejected_measurements == 1, (name, kind, est.rejected_measurements)
             limit = 1.2 * _target_error_m(clean[name], truth) + 0.3
             assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
+    return out
+
+
+def test_one_gross_sar_sample_is_screened_by_the_ekf_and_the_graph():
+    """dgps, seed 43, the mission of ``_sar_gross_scenario`` (601 SAR samples): one sample with its
+    range +1 km, or its range rate +50 m/s. With default options the EKF, the batch and iSAM2 online
+    each reject it (``_check_one_gross_sar_sample_rejected``). The sample matters: the graph without
+    the screen (the paper's Gaussian model) fits it with chi2/dof above 100 (clean 0.89) and a target
+    farther off than the screened batch's (measured: 4.95 and 11.2 m against 4.69 m on this
+    straight-leg collection; on a 700 s default mission before the screen, the default batch's
+    target was 35 m and 106 m off, against 2.6 m clean)."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
+    assert mission.sar.time_s.size == 601
+    for kind, (dirty_mission, dirty) in _check_one_gross_sar_sample_rejected(mission, truth).items():
         gaussian = graph.batch(dirty_mission, GAUSSIAN_GRAPH, init=dirty["ekf"])
         assert gaussian.rejected_measurements == 0 and gaussian.chi2_per_dof > 100.0, (kind, gaussian.chi2_per_dof)
         assert _target_error_m(gaussian, truth) > _target_error_m(dirty["batch"], truth), kind
@@ -237,26 +245,12 @@ def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_predi
     """dgps, seed 43, the mission of ``_sar_gross_scenario`` thinned to 2 Hz (121 samples: blocks of
     two between keyframes, too few for the block test's median): one sample with its range +1 km, or
     its range rate +50 m/s. The test against the prediction (``SarRows._sar_predicted_sigma``) makes
-    the batch and iSAM2 online reject it, as the EKF's gate does, and the final target error stays
-    within 1.2x of the clean run's plus 0.3 m; the clean run rejects nothing. Without that test the
-    graph took such a sample (sgps, 600 s, 2 Hz: iSAM2's aircraft 3,081 m RMS, benchmarks.probe_gross_errors)."""
-    from benchmarks.probe_gross_errors import SAR_CASES, corrupt
-
+    the batch and iSAM2 online reject it, as the EKF's gate does
+    (``_check_one_gross_sar_sample_rejected``). Without that test the graph took such a sample
+    (sgps, 600 s, 2 Hz: iSAM2's aircraft 3,081 m RMS, benchmarks.probe_gross_errors)."""
     mission, truth, _ = simulate(_sar_gross_scenario().sar_thinned(5), "dgps", 43)
     assert mission.sar.time_s.size == 121
-
-    def run(m):
-        e = ekf.run(m)
-        return {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
-
-    clean = run(mission)
-    for name, est in clean.items():
-        assert est.rejected_measurements == 0, name
-    for kind in SAR_CASES:
-        for name, est in run(corrupt(mission, kind, 140)).items():
-            assert est.rejected_measurements == 1, (name, kind, est.rejected_measurements)
-            limit = 1.2 * _target_error_m(clean[name], truth) + 0.3
-            assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
+    _check_one_gross_sar_sample_rejected(mission, truth)
 
 
 def test_one_faulty_imu_increment_does_not_cascade():
