@@ -168,6 +168,7 @@ def _row(name, est, truth):
         "chi2": "-" if est.chi2_dof <= 0 else f"{est.chi2_per_dof:.3f}",
         "band": "-" if est.chi2_dof <= 0 else f"{band[0]:.3f}-{band[1]:.3f} ({est.chi2_dof} dof)",
         "rejected": est.rejected_measurements,
+        "rejected_kinds": est.rejected_by_kind,
     }
     if est.target_id.size:
         lla = earth.ecef_to_geodetic(est.target_position_e_m[-1, 0])

@@ -139,15 +139,18 @@ def test_consistency_line_reads_its_figure_against_the_band():
 
     def line(chi2):
         return Estimate.consistency_line(SimpleNamespace(chi2_dof=10_000, chi2_per_dof=chi2, rejected_measurements=2,
-                                                        estimator="ekf"))
+                                                        rejected_by_kind="", estimator="ekf"))
 
     assert "ABOVE its band" in line(1.1) and "do not trust the sigmas" in line(1.1)
     assert "inside its band" in line(1.0)
     assert "below its band" in line(0.8) and "white-equivalent" in line(0.8)
     # The paper's filter names its own cause (its white stand-in for the range errors), the others do not.
     paper = Estimate.consistency_line(SimpleNamespace(chi2_dof=10_000, chi2_per_dof=0.5, rejected_measurements=0,
-                                                      estimator="ekf-paper"))
+                                                      rejected_by_kind="", estimator="ekf-paper"))
     assert "stand-in for the range errors" in paper and "stand-in" not in line(0.8)
     assert "0.972-1.028" in line(1.0) and line(1.0).endswith("2 measurements rejected as gross errors")
-    assert Estimate.consistency_line(SimpleNamespace(chi2_dof=0, chi2_per_dof=float("nan"),
-                                                     rejected_measurements=0, estimator="ekf")).startswith("no consistency figure")
+    assert Estimate.consistency_line(SimpleNamespace(chi2_dof=0, chi2_per_dof=float("nan"), rejected_measurements=0,
+                                                     rejected_by_kind="", estimator="ekf")).startswith("no consistency figure")
+    kinds = Estimate.consistency_line(SimpleNamespace(chi2_dof=10_000, chi2_per_dof=1.0, rejected_measurements=11,
+                                                      rejected_by_kind="imu 1, sar 10", estimator="batch"))
+    assert kinds.endswith("11 measurements rejected as gross errors (imu 1, sar 10)"), kinds

@@ -219,7 +219,7 @@ def _check_one_gross_sar_sample_rejected(mission, truth):
         dirty_mission = corrupt(mission, kind, 140)
         out[kind] = dirty_mission, _screened_estimates(dirty_mission)
         for name, est in out[kind][1].items():
-            assert est.rejected_measurements == 1, (name, kind, est.rejected_measurements)
+            assert est.rejected_measurements == 1 and est.rejected_by_kind == "sar 1", (name, kind, est.rejected_by_kind)
             limit = 1.2 * _target_error_m(clean[name], truth) + 0.3
             assert _target_error_m(est, truth) <= limit, (name, kind, _target_error_m(est, truth), limit)
     return out
@@ -278,7 +278,7 @@ def test_one_faulty_imu_increment_does_not_cascade():
         assert est.rejected_measurements == 0
     (e0, b0), (e1, b1) = out["clean"], out["faulty"]
     assert rms(e1) <= 1.5 * rms(e0), (rms(e1), rms(e0))
-    assert b1.rejected_measurements >= 1
+    assert b1.rejected_measurements >= 1 and b1.rejected_by_kind.startswith("imu 1"), b1.rejected_by_kind
     assert rms(b1) <= 1.2 * rms(b0) + 0.3, (rms(b1), rms(b0))
     assert _target_error_m(b1, truth) <= 1.2 * _target_error_m(b0, truth) + 0.5, (
         _target_error_m(b1, truth), _target_error_m(b0, truth))

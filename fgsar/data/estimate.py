@@ -59,7 +59,10 @@ class Estimate:
         iterations, all relinearization rounds) that made a smoothed graph solution; 0 for the EKF
         and the online answers
     rejected_measurements : int  measurements the robust screening left out (the EKF's innovation
-        gate: rows; the graph's gross-error screen: pseudoranges or code channels and baro samples)
+        gate: rows; the graph's gross-error screen: pseudoranges or code channels, baro and SAR
+        samples, and the batch's IMU intervals)
+    rejected_by_kind : str  the same by kind, for users: ``"gnss 3, sar 10, imu 1"`` ("" for none,
+        and in files written before it)
     chi2_per_dof, chi2_dof : float, int  the consistency figure that needs no truth: the EKF's
         mean squared standardized innovation over its ``chi2_dof`` accepted innovations; a graph
         solution's reduced chi-square, twice the graph error at the solution over its degrees of
@@ -89,6 +92,7 @@ class Estimate:
     ambiguity_dd_cycles: np.ndarray | None = None
     solver_iterations: int = 0
     rejected_measurements: int = 0
+    rejected_by_kind: str = ""
     chi2_per_dof: float = float("nan")
     chi2_dof: int = 0
 
@@ -111,7 +115,13 @@ class Estimate:
                 verdict = "inside its band: data and noise models agree"
             fig = (f"chi2/dof {self.chi2_per_dof:.3f} over {self.chi2_dof} dof (95 % band {lo:.3f}-{hi:.3f}; "
                    f"{verdict})")
-        return f"{fig}; {self.rejected_measurements} measurements rejected as gross errors"
+        kinds = f" ({self.rejected_by_kind})" if self.rejected_by_kind else ""
+        return f"{fig}; {self.rejected_measurements} measurements rejected as gross errors{kinds}"
+
+
+def kinds_line(counts) -> str:
+    """``{kind: count}`` as ``"gnss 3, sar 10"`` (the kinds with a count, in their first order)."""
+    return ", ".join(f"{k} {int(n)}" for k, n in counts.items() if n)
 
 
 def chi2_band(dof, p=0.95):

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from fgsar.data.estimate import Estimate
+from fgsar.data.estimate import Estimate, kinds_line
 from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.ekf.dynamics import Dynamics
@@ -149,6 +149,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         m0 = self.missions[0]
         self.innov = []
         self.rejected = np.zeros(R, dtype=np.int64)  # measurement rows excluded by the gate, per run
+        self.rejected_kind = {}  # the same by kind of update ("gnss", "baro", "sar", "height"), (R,) each
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -231,7 +232,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 H = np.zeros((R, 1, L.n))
                 H[:, 0, L.p.start + 2] = 1.0  # h_true = h_ins + dp_D
                 H[:, 0, L.baro.start] = 1.0
-                x, P = self._update(x, P, y, H, np.full((R, 1, 1), s.baro_noise_sigma_m**2))
+                x, P = self._update(x, P, y, H, np.full((R, 1, 1), s.baro_noise_sigma_m**2), kind="baro")
                 # Feed back after every update, so the next one is linearized at the
                 # corrected solution with zero navigation error states.
                 nav, x = self._feedback(nav, x)
@@ -273,6 +274,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 epoch_compute_time_s=epoch_time / R,
                 state_count=L.n,
                 rejected_measurements=int(self.rejected[r]),
+                rejected_by_kind=kinds_line({k: v[r] for k, v in self.rejected_kind.items()}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),
             )

@@ -73,7 +73,7 @@ class GnssUpdates:
             y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
-            return self._update(x, P, y, H, Rm, minority=True)
+            return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
         pr_b = self.obs["base", "pseudorange_m"][:, k]
@@ -87,7 +87,7 @@ class GnssUpdates:
                 H[:, :, L.trop.start] = mt[:, used]
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
-            return self._update(x, P, y, H, Rm, minority=True)
+            return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
@@ -147,7 +147,7 @@ class GnssUpdates:
             y = np.concatenate([y_phase, y_code], axis=1)
         else:
             y = y_phase
-        x, P = self._update(x, P, y, H, Rm, minority=True)
+        x, P = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         # The corrected antenna position (the error state's position part is fed back next).
         self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
         return x, P

@@ -43,10 +43,10 @@ class Updates:
             h, up = target_height(x[:, sl])
             H = np.zeros((self.R, 1, L.n))
             H[:, 0, sl] = up
-            x, P = self._update(x, P, (z - h)[:, None], H, var[:, None, None])
+            x, P = self._update(x, P, (z - h)[:, None], H, var[:, None, None], kind="height")
         return x, P
 
-    def _update(self, x, P, y, H, Rm, minority=False):
+    def _update(self, x, P, y, H, Rm, minority=False, kind="other"):
         """Joseph-form update of all runs. y (R, k), H (R, k, n), Rm (R, k, k).
 
         With ``gate_sigma`` (the default), rows are screened first: while a run's normalized
@@ -57,7 +57,8 @@ class Updates:
         ``minority`` (the GNSS updates): at most a minority of the rows is excluded; a run whose
         update still fails the gate then keeps all its rows, as the graph's screen
         (``noise.minority``): the prediction is what is off, and excluding the rows that would
-        correct it makes every following epoch worse (a cascade).
+        correct it makes every following epoch worse (a cascade). ``kind``: the update's kind,
+        for the rejections' count by kind.
         """
         keep = None
         S = H @ P @ np.swapaxes(H, -1, -2) + Rm
@@ -82,7 +83,9 @@ class Updates:
         P = 0.5 * (P + np.swapaxes(P, -1, -2))
         if keep is not None:
             w = np.where(keep, w, np.nan)  # excluded rows: whitened to exactly 0, not innovations
-            self.rejected += np.count_nonzero(~keep, axis=1)
+            n_out = np.count_nonzero(~keep, axis=1)
+            self.rejected += n_out
+            self.rejected_kind[kind] = self.rejected_kind.get(kind, 0) + n_out
         self.innov.append(w)
         return x, P
 
@@ -222,7 +225,7 @@ class Updates:
             Rm = np.zeros((R, 2, 2))
             Rm[:, 0, 0] = sig_r**2
             Rm[:, 1, 1] = sig_rr**2
-            x, P = self._update(x, P, y, H, Rm)
+            x, P = self._update(x, P, y, H, Rm, kind="sar")
             nav, x = self._feedback(nav, x)
         return nav, x, P
 

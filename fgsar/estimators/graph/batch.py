@@ -51,6 +51,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
                              np.zeros(mg.n_epochs), tree)
     est.solver_iterations = iterations
     est.rejected_measurements = len(b.rejected)
+    est.rejected_by_kind = b.rejected_by_kind()
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est

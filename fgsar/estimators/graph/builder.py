@@ -11,7 +11,7 @@ from factors import baro as fbaro
 from factors import keys as K
 from factors import linear, sar
 from fgsar.constants import C_MPS
-from fgsar.data.estimate import Estimate
+from fgsar.data.estimate import Estimate, kinds_line
 from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.gnss_rows import GnssRows
@@ -347,6 +347,13 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._sar(k, nav_prev, graph, vals, targets, prev_sigmas)
         self._next = k + 1
         return graph, vals, nav_k
+
+    def rejected_by_kind(self) -> str:
+        """``rejected`` counted by kind, for the Estimate (``"gnss 3, sar 10, imu 1"``)."""
+        counts = {}
+        for r in self.rejected:
+            counts[r[1]] = counts.get(r[1], 0) + 1
+        return kinds_line(counts)
 
     # --------------------------------------------------------- measurements
     def _measurements(self, k, nav_k: Nav, graph, slip_geometry, pred_sigma_m=None):

@@ -265,6 +265,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
         online.ambiguity_fixed = np.array([sn["ambiguity_fixed"] for sn in snaps], dtype=bool)
         online.ambiguity_dd_cycles = stack("ambiguity_dd_cycles")
     online.rejected_measurements = len(b.rejected)
+    online.rejected_by_kind = b.rejected_by_kind()
     if fixed_lag or not smoothed:
         return online, None
     # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
@@ -306,6 +307,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
                                   times, tree)
     smoothed.solver_iterations = iterations
     smoothed.rejected_measurements = len(b.rejected)
+    smoothed.rejected_by_kind = b.rejected_by_kind()
     online.chi2_per_dof, online.chi2_dof = smoothed.chi2_per_dof, smoothed.chi2_dof  # the same data, at the end
     if flags is not None:
         smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
