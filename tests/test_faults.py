@@ -284,6 +284,42 @@ def test_one_faulty_imu_increment_does_not_cascade():
         _target_error_m(b1, truth), _target_error_m(b0, truth))
 
 
+def test_the_imu_screen_ends_when_its_verdict_repeats(monkeypatch):
+    """The batch solves at most ``MAX_IMU_FAULTS + 1`` times whatever the screen says: a screen that
+    names the same interval every time (it once did, on a mission with a 1 ms receiver clock jump:
+    an interval left out for its accelerometers still failed in its rotation rows, and the batch
+    solved on for ever) stops there. And the screen does not name an interval already left out:
+    with a gate every interval fails, it names the worst clean interval, and with that one marked
+    left out, another (sgps, seed 43, 60 s)."""
+    import importlib
+
+    import gtsam
+
+    batch_mod = importlib.import_module("fgsar.estimators.graph.batch")
+    mission, _, _ = simulate(load_scenario(U2).truncated(60.0), "sgps", 43)
+    mg = graph.build(mission, ekf.run(mission))
+    opt = graph.GraphOptions()
+    values, _, _ = batch_mod._relinearizing_gauss_newton(mg, opt, gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph))
+    assert batch_mod._imu_fault(mg, values, opt) is None  # the clean mission at the default gate
+    with monkeypatch.context() as mp:  # a gate every interval fails: the screen names the worst
+        mp.setattr(batch_mod, "gate_thresholds", lambda gate_sigma, rows: np.full(rows + 1, 1e-300))
+        worst = batch_mod._imu_fault(mg, values, opt)[0]
+        mg.builder.imu_fault_scale[worst] = (1.0, batch_mod.IMU_FAULT_SCALE)
+        assert batch_mod._imu_fault(mg, values, opt)[0] != worst
+
+    calls = []
+
+    def same_interval(mg, values, options):
+        calls.append(1)
+        if len(calls) > 2 * batch_mod.MAX_IMU_FAULTS:
+            raise AssertionError("the batch did not stop")
+        return 10, (1.0, batch_mod.IMU_FAULT_SCALE)
+
+    monkeypatch.setattr(batch_mod, "_imu_fault", same_interval)
+    est = graph.batch(mission)
+    assert len(calls) <= batch_mod.MAX_IMU_FAULTS + 1 and est.rejected_by_kind.startswith("imu 1"), (len(calls), est.rejected_by_kind)
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one

@@ -28,7 +28,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         init = ekf.run(mission)
     t0 = time.perf_counter()
     faults, iterations = {}, 0
-    while True:
+    for _ in range(MAX_IMU_FAULTS + 1):  # one solve, and one more for each interval left out
         mg = build(mission, init, options, faults)
         ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
         values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
@@ -83,7 +83,8 @@ def _imu_fault(mg, values, options):
     if options.gate_sigma is None:
         return None
     b, graph = mg.builder, mg.graph
-    chi2 = np.array([2.0 * graph.at(int(b.imu_index[k])).error(values) for k in range(1, mg.n_epochs)])
+    chi2 = np.array([0.0 if k in b.imu_fault_scale else 2.0 * graph.at(int(b.imu_index[k])).error(values)
+                     for k in range(1, mg.n_epochs)])  # an interval already left out is not tested again
     if not chi2.size or chi2.max() <= gate_thresholds(options.gate_sigma, 9)[9]:
         return None
     k = int(np.argmax(chi2)) + 1
