@@ -26,6 +26,16 @@ chi-square at the solution per mission (the margin under the gate), intervals le
 fixed before the runs: fit for the default if no interval is left out on any clean mission (one
 would cost a second solve and an interval's information). ``python -m benchmarks.dev_fault_cascade
 imu`` writes ``benchmarks/results/dev-imu-screen.json``.
+
+Third part, receiver clock jumps (``GnssUpdates._clock_jump`` and ``GnssRows._clock_jump_m``; added
+later on 2026-12-24, committed before its run): a 1 ms jump of the rover clock (every pseudorange
++299,792.458 m from 300 s on; sgps, seed 5, 700 s) gave EKF 213 m RMS, batch 775 m, iSAM2 659 m;
+both now detect a jump (the EKF: the innovations' median beyond 5 innovation sigmas; the graph:
+the second difference of the code residuals' median beyond 5 of its sigmas) and let the clock
+take it. Missions: the U-2 (1,200 s) and the fighter, seeds 7321-7323 (fresh), sgps and dgps (the
+receivers with a clock); the EKF, the batch's build and iSAM2 online. Figures: jumps found on
+clean missions. Reading, fixed before the runs: fit for the default if none is found.
+``python -m benchmarks.dev_fault_cascade clock`` writes ``benchmarks/results/dev-clock-jumps.json``.
 """
 
 from __future__ import annotations
@@ -153,5 +163,42 @@ def main_imu():
     print(write("dev-imu-screen", summary + cases, __doc__))
 
 
+CLOCK_SEEDS = (7321, 7322, 7323)
+
+
+def main_clock():
+    from benchmarks.dev_sar_screen import _isam2_builder
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        rows = []
+        for rx in ("sgps", "dgps"):
+            for seed in CLOCK_SEEDS:
+                m, _, _ = simulate(scen, rx, seed)
+                e = ekf.run(m)
+                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
+                       "ekf_jumps": int("clock jumps repaired" in e.rejected_by_kind),
+                       "batch_jumps": len(graph.build(m, e).builder.clock_jumps),
+                       "isam2_jumps": len(_isam2_builder(m, GraphOptions()).clock_jumps)}
+                rows.append(row)
+                print(row, flush=True)
+        cases += rows
+        found = sum(r["ekf_jumps"] + r["batch_jumps"] + r["isam2_jumps"] for r in rows)
+        summary.append({"case": f"{name}: receiver clock jumps found on clean missions (EKF, batch, iSAM2)",
+                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "jumps_found": found,
+                        "fit_for_default": found == 0})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-clock-jumps", summary + cases, __doc__))
+
+
 if __name__ == "__main__":
-    main_imu() if sys.argv[1:] == ["imu"] else main()
+    {"imu": main_imu, "clock": main_clock}.get(sys.argv[1] if sys.argv[1:] else "", main)()
