@@ -228,7 +228,7 @@ def block_factor(terms, b, at):
     return gtsam.LinearContainerFactor(jf, at)
 
 
-def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None):
+def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None, bias_step_var=0.0):
     """Exact two-state clock step ``[b, d]_j = F [b, d]_i + w``, ``w ~ N(0, Q)``.
 
     ``Q = [[S_b dt + S_d dt^3/3, S_d dt^2/2], [S_d dt^2/2, S_d dt]]`` (bias and
@@ -237,8 +237,10 @@ def clock(bias_i, drift_i, bias_j, drift_j, dt_s, bias_psd, drift_psd, at=None):
     + S_d dt^3 / 12)`` (the conditional mean uses ``Q12 / Q22 = dt / 2``). The
     second row has four variables (:func:`four_key_factor`). Returns the two
     factors; together they are the exact Gaussian transition (tested against ``Q``).
+    ``bias_step_var``: a variance added to the bias row (a step of the bias over the interval,
+    such as a receiver's clock jump).
     """
-    var_b = bias_psd * dt_s + drift_psd * dt_s**3 / 12.0
+    var_b = bias_psd * dt_s + drift_psd * dt_s**3 / 12.0 + bias_step_var
     if at is None:
         at = _zero_values([(k, 1) for k in (bias_i, drift_i, bias_j, drift_j)])
     f_bias = four_key_factor([(bias_j, 1.0), (bias_i, -1.0), (drift_i, -0.5 * dt_s), (drift_j, -0.5 * dt_s)], 0.0,

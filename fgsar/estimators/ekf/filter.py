@@ -150,6 +150,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.innov = []
         self.rejected = np.zeros(R, dtype=np.int64)  # measurement rows excluded by the gate, per run
         self.rejected_kind = {}  # the same by kind of update ("gnss", "baro", "sar", "height"), (R,) each
+        self.clock_jumps = np.zeros(R, dtype=np.int64)  # receiver clock jumps repaired, per run
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -274,7 +275,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 epoch_compute_time_s=epoch_time / R,
                 state_count=L.n,
                 rejected_measurements=int(self.rejected[r]),
-                rejected_by_kind=kinds_line({k: v[r] for k, v in self.rejected_kind.items()}),
+                rejected_by_kind=kinds_line({**{k: v[r] for k, v in self.rejected_kind.items()},
+                                             "clock jumps repaired": self.clock_jumps[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),
             )

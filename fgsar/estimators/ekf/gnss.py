@@ -59,6 +59,29 @@ class GnssUpdates:
             H[:, np.arange(used.size), self._rb(ids)[used]] = 1.0
         return y, H
 
+    def _clock_jump(self, x, P, y, H, Rm):
+        """A receiver clock jump (receivers step their clock by whole milliseconds, 300 km): when
+        the median of an epoch's pseudorange innovations (three channels or more) exceeds
+        ``gate_sigma`` times the largest innovation sigma, the common part is the clock's, not
+        the channels': the clock bias state takes the median and its variance that sigma squared
+        (a CHOICE: the repair known to one innovation's sigma), and the innovations lose it;
+        counted per run (``clock_jumps``). Without it the gate excluded every row of the epoch
+        and the next ones (a 1 ms jump, sgps, 700 s: 213 m RMS, 1,538 rows rejected)."""
+        if self.opt.gate_sigma is None or y.shape[1] < 3:
+            return x, P, y
+        S = H @ P @ np.swapaxes(H, -1, -2) + Rm
+        sig = np.sqrt(np.max(np.diagonal(S, axis1=1, axis2=2), axis=1))  # (R,)
+        med = np.median(y, axis=1)
+        jump = np.abs(med) > self.opt.gate_sigma * sig
+        if not jump.any():
+            return x, P, y
+        c = self.L.clock.start
+        x, P = x.copy(), P.copy()
+        x[jump, c] += med[jump]
+        P[jump, c, c] += sig[jump] ** 2
+        self.clock_jumps += jump
+        return x, P, np.where(jump[:, None], y - med[:, None], y)
+
     def _gnss_update(self, k, nav, x, P):
         L, s, R = self.L, self.spec, self.R
         g0 = self.missions[0].gnss
@@ -73,6 +96,7 @@ class GnssUpdates:
             y, H = self._pseudorange_rows(x, pr_r, r_ant, sv_r, l_n, c_ne, ids, used)
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
+            x, P, y = self._clock_jump(x, P, y, H, Rm)
             return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
@@ -87,6 +111,7 @@ class GnssUpdates:
                 H[:, :, L.trop.start] = mt[:, used]
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
+            x, P, y = self._clock_jump(x, P, y, H, Rm)
             return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]

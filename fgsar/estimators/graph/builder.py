@@ -23,6 +23,11 @@ from fgsar.models import earth, noise
 from fgsar.models.measurements import target_height, terrain_height
 from fgsar.models.noise import bias_instability_psd, level_flight_accel_bias_sigma_mps2
 
+#: A receiver clock jump found at an epoch (``_clock_jump_m``) is let through the clock factor of
+#: its interval with this many times its size as the bias step's sigma (a CHOICE: the step then
+#: weighs as a tenth of a sigma).
+CLOCK_JUMP_SIGMAS = 10.0
+
 
 @dataclass
 class MissionGraph:
@@ -110,6 +115,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         # GNSS bookkeeping (channel arcs), advanced by the steps in order.
         m = g.sv_id.shape[1]
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
+        self.clock_meds = []  # (epoch, median code residual less the clock jumps found, m): ``_clock_jump_m``
+        self.clock_jumps = []  # (epoch, jump m) of the receiver clock jumps found
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
@@ -275,6 +282,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                 graph.add(linear.prior(K.W(0), [0.0], [self.trop_sigma_m], at))
         if pred_sigma_m is None:  # the alignment's position uncertainty
             pred_sigma_m = float(np.linalg.norm(m.alignment.position_sigma_m))
+        if rx.has_clock:
+            self._clock_jump_m(0, nav0, pred_sigma_m)  # the first median of the jump test's history
         if prev_sigmas is None:
             prev_sigmas = (pred_sigma_m, float(np.linalg.norm(m.alignment.velocity_sigma_mps)))
         self.dd_local = -1
@@ -334,8 +343,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         graph.add(self._imu(k, pim))
         graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at))
         if rx.has_clock:
+            jump_m = self._clock_jump_m(k, nav_k, pred_sigma_m)  # a step the clock factor lets through
             for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dtk, self.k_clk * s.clock_bias_psd_m2ps / C_MPS**2,
-                                  self.k_clk * s.clock_drift_psd_m2ps3 / C_MPS**2, at):
+                                  self.k_clk * s.clock_drift_psd_m2ps3 / C_MPS**2, at,
+                                  bias_step_var=self.k_clk * (CLOCK_JUMP_SIGMAS * jump_m / C_MPS) ** 2):
                 graph.add(f)
             if rx.station_corrected:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
@@ -349,10 +360,12 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         return graph, vals, nav_k
 
     def rejected_by_kind(self) -> str:
-        """``rejected`` counted by kind, for the Estimate (``"gnss 3, sar 10, imu 1"``)."""
+        """``rejected`` counted by kind, for the Estimate (``"gnss 3, sar 10, imu 1"``), and the
+        clock jumps let through."""
         counts = {}
         for r in self.rejected:
             counts[r[1]] = counts.get(r[1], 0) + 1
+        counts["clock jumps repaired"] = len(self.clock_jumps)
         return kinds_line(counts)
 
     # --------------------------------------------------------- measurements

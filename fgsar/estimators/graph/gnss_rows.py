@@ -75,6 +75,38 @@ class GnssRows:
         self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
         return used[~bad]
 
+    def _clock_jump_m(self, k, nav_k, pred_sigma_m):
+        """A receiver clock jump at epoch k (m; 0.0 for none; receivers step their clock by whole
+        milliseconds, 300 km): the median over the channels (three or more) of the code residuals
+        against the guess ``nav_k`` without the clock follows the clock; its second difference
+        over epochs k-2, k-1, k (a clock's drift changes by millimetres a second) beyond
+        ``gate_sigma`` times sqrt(6) times a median's sigma (the code noise, the station's too
+        for dgps, and the guess's ``pred_sigma_m`` twice, as ``_screen``) is a jump of that size, which the history then
+        carries removed (so k+1 does not see it again). Without it the clock factor held the
+        clock and the least squares moved the trajectory instead (a 1 ms jump, sgps, 700 s: batch
+        775 m RMS, iSAM2 659 m)."""
+        g = self.m.gnss
+        used = np.flatnonzero(g.sv_id[k] > 0)
+        if used.size < 3 or self.opt.gate_sigma is None:
+            return 0.0
+        r_ant = nav_k.r_e + nav_k.C_eb @ self.s.gps_lever_arm_b_m
+        pr = g.rover.pseudorange_m[k, used]
+        if self.rx.station_corrected:
+            pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
+                                      g.base_position_e_m)
+        med = float(np.median(pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)))
+        hist, jump = self.clock_meds, 0.0
+        if len(hist) >= 2 and hist[-1][0] == k - 1 and hist[-2][0] == k - 2 and pred_sigma_m is not None:
+            second = med - 2.0 * hist[-1][1] + hist[-2][1]
+            code = self.s.pseudorange_sigma_m * (np.sqrt(2.0) if self.rx.station_corrected else 1.0)
+            sig = np.sqrt(6.0) * np.sqrt(code**2 + (2.0 * pred_sigma_m) ** 2)
+            if abs(second) > self.opt.gate_sigma * sig:
+                jump = second
+                self.clock_jumps.append((k, jump))
+        hist.append((k, med - jump))
+        del hist[:-2]
+        return jump
+
     def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None):
         s, g, opt = self.s, self.m.gnss, self.opt
         rx = self.rx
