@@ -6,6 +6,7 @@ Each fault is a scenario option of the simulator; the estimators know nothing of
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -318,6 +319,33 @@ def test_the_imu_screen_ends_when_its_verdict_repeats(monkeypatch):
     monkeypatch.setattr(batch_mod, "_imu_fault", same_interval)
     est = graph.batch(mission)
     assert len(calls) <= batch_mod.MAX_IMU_FAULTS + 1 and est.rejected_by_kind.startswith("imu 1"), (len(calls), est.rejected_by_kind)
+
+
+def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: the receiver clock jumps by 1 ms
+    (every pseudorange +299,792.458 m from 100 s on; receivers step their clocks by whole
+    milliseconds). The EKF, the batch and iSAM2 online each find the one jump and let the clock
+    take it: aircraft within 1.1x of the clean run's RMS plus 0.2 m. Before, the EKF's gate
+    excluded the epochs' rows and the graph's clock factor held the clock (sgps, 700 s: EKF 213 m
+    RMS, batch 775 m, iSAM2 659 m; benchmarks/dev_fault_cascade.py)."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    jumped = copy.deepcopy(mission)
+    g = jumped.gnss
+    later = (g.time_s >= 100.0)[:, None] & (g.sv_id > 0)
+    g.rover.pseudorange_m[later] += 299_792.458
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    for m in (mission, jumped):
+        e = ekf.run(m)
+        ests = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+        if m is mission:
+            clean = {name: rms(est) for name, est in ests.items()}
+            assert all(est.rejected_by_kind == "" for est in ests.values())
+    for name, est in ests.items():
+        assert est.rejected_by_kind == "clock jumps repaired 1", (name, est.rejected_by_kind)
+        assert rms(est) <= 1.1 * clean[name] + 0.2, (name, rms(est), clean[name])
 
 
 # ------------------------------------------------------------------ cycle slips

@@ -95,6 +95,7 @@ class GnssRows:
             pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
                                       g.base_position_e_m)
         med = float(np.median(pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)))
+        med -= sum(j for _, j in self.clock_jumps)  # the jumps found before, removed
         hist, jump = self.clock_meds, 0.0
         if len(hist) >= 2 and hist[-1][0] == k - 1 and hist[-2][0] == k - 2 and pred_sigma_m is not None:
             second = med - 2.0 * hist[-1][1] + hist[-2][1]
