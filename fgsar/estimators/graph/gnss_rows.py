@@ -81,8 +81,8 @@ class GnssRows:
         against the guess ``nav_k`` without the clock follows the clock; its second difference
         over epochs k-2, k-1, k (a clock's drift changes by millimetres a second) beyond
         ``gate_sigma`` times sqrt(6) times a median's sigma (the code noise, the station's too
-        for dgps, and the guess's ``pred_sigma_m`` twice, as ``_screen``) is a jump of that size, which the history then
-        carries removed (so k+1 does not see it again). Without it the clock factor held the
+        for dgps, and the guess's ``pred_sigma_m`` twice, as ``_screen``) is a jump of that size,
+        removed from this and every later median (so k+1 does not see it again). Without it the clock factor held the
         clock and the least squares moved the trajectory instead (a 1 ms jump, sgps, 700 s: batch
         775 m RMS, iSAM2 659 m)."""
         g = self.m.gnss
