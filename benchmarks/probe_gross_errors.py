@@ -22,6 +22,10 @@ EPOCH = 300  # the corrupt record's epoch
 #: One SAR sample of a collection corrupt (added 2026-12-24: the graph estimators had no SAR screen,
 #: and one such sample in 1,202 moved the batch's target by 35 / 106 m with a 3.4 m sigma).
 SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
+#: Added later on 2026-12-24: one IMU accelerometer increment +5 m/s (500 m/s^2 over its 10 ms) at
+#: the epoch, and a receiver clock jump of 1 ms (every pseudorange, and carrier phase, +299,792.458 m
+#: from the epoch on): each made the estimators cascade before that day's changes (docs/design-notes.md).
+PREDICTION_CASES = ("IMU increment +5 m/s", "receiver clock +1 ms")
 
 
 def corrupt(mission, kind, k=EPOCH):
@@ -36,6 +40,13 @@ def corrupt(mission, kind, k=EPOCH):
         g.rover.pseudorange_m[k : k + 10, j] += 1e4
     elif kind == "baro +5,000 m":
         m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
+    elif kind == "IMU increment +5 m/s":
+        m.imu.dv_b_mps[int(np.searchsorted(m.imu.time_s, g.time_s[k])), 0] += 5.0
+    elif kind == "receiver clock +1 ms":
+        later = (np.arange(g.time_s.size) >= k)[:, None] & (g.sv_id > 0)
+        g.rover.pseudorange_m[later] += 299_792.458
+        if g.rover.carrier_phase_m is not None:
+            g.rover.carrier_phase_m[later] += 299_792.458
     elif kind in SAR_CASES:  # the first SAR sample at or after epoch k's time (its collection's first if none)
         i = min(int(np.searchsorted(m.sar.time_s, g.time_s[k])), m.sar.time_s.size - 1)
         if kind == "SAR range +1 km":
@@ -58,7 +69,7 @@ def main(argv):
     names = argv[2].split(",") if len(argv) > 2 else ["ekf", "batch", "isam2"]
     scen = load_scenario(REPO / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     clean, truth, _ = simulate(scen, receiver, seed)
-    for kind in CASES + SAR_CASES:
+    for kind in CASES + SAR_CASES + PREDICTION_CASES:
         m = clean if kind == "clean" else corrupt(clean, kind)
         e = ekf.run(m)
         row = [kind]
