@@ -75,6 +75,16 @@ class GnssRows:
         self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
         return used[~bad]
 
+    def _code_residuals(self, k, used, r_ant):
+        """Epoch k's pseudoranges of channels ``used`` (station-corrected for dgps) less their
+        geometric ranges from the antenna at ``r_ant``: the clock and the errors (m, (u,))."""
+        g = self.m.gnss
+        pr = g.rover.pseudorange_m[k, used]
+        if self.rx.station_corrected:
+            pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
+                                      g.base_position_e_m)
+        return pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)
+
     def _clock_jump_m(self, k, nav_k, pred_sigma_m):
         """A receiver clock jump at epoch k (m; 0.0 for none; receivers step their clock by whole
         milliseconds, 300 km): the median over the channels (three or more) of the code residuals
@@ -90,11 +100,7 @@ class GnssRows:
         if used.size < 3 or self.opt.gate_sigma is None:
             return 0.0
         r_ant = nav_k.r_e + nav_k.C_eb @ self.s.gps_lever_arm_b_m
-        pr = g.rover.pseudorange_m[k, used]
-        if self.rx.station_corrected:
-            pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
-                                      g.base_position_e_m)
-        med = float(np.median(pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)))
+        med = float(np.median(self._code_residuals(k, used, r_ant)))
         med -= sum(j for _, j in self.clock_jumps)  # the jumps found before, removed
         hist, jump = self.clock_meds, 0.0
         if len(hist) >= 2 and hist[-1][0] == k - 1 and hist[-2][0] == k - 2 and pred_sigma_m is not None:
@@ -117,11 +123,7 @@ class GnssRows:
         used = np.flatnonzero(ids > 0)
         sig2 = nz.range_error_var_m2[0]
         if pred_sigma_m is not None and used.size >= 3:
-            pr = g.rover.pseudorange_m[k, used]
-            if rx.station_corrected:
-                pr = noise.dgps_corrected(pr, g.base.pseudorange_m[k, used], g.base.sv_position_e_m[k, used],
-                                          g.base_position_e_m)
-            resid = pr - np.linalg.norm(g.rover.sv_position_e_m[k, used] - r_ant, axis=-1)
+            resid = self._code_residuals(k, used, r_ant)
             used = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
