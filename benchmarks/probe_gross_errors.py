@@ -25,7 +25,10 @@ SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
 #: Added later on 2026-12-24: one IMU accelerometer increment +5 m/s (500 m/s^2 over its 10 ms) at
 #: the epoch, and a receiver clock jump of 1 ms (every pseudorange, and carrier phase, +299,792.458 m
 #: from the epoch on): each made the estimators cascade before that day's changes (docs/design-notes.md).
-PREDICTION_CASES = ("IMU increment +5 m/s", "receiver clock +1 ms")
+#: Later still: the IMU spike repair (``imu_spikes``) takes the +5 m/s increment out before any
+#: estimator sees it; ten increments +0.5 m/s each (a burst, 100 ms: the median moves with it, no
+#: spike) still reach the screens behind it.
+PREDICTION_CASES = ("IMU increment +5 m/s", "IMU burst +0.5 m/s x10", "receiver clock +1 ms")
 
 
 def corrupt(mission, kind, k=EPOCH):
@@ -42,6 +45,9 @@ def corrupt(mission, kind, k=EPOCH):
         m.baro.altitude_m[int(np.searchsorted(m.baro.time_s, g.time_s[k]))] += 5000.0
     elif kind == "IMU increment +5 m/s":
         m.imu.dv_b_mps[int(np.searchsorted(m.imu.time_s, g.time_s[k])), 0] += 5.0
+    elif kind == "IMU burst +0.5 m/s x10":
+        i = int(np.searchsorted(m.imu.time_s, g.time_s[k]))
+        m.imu.dv_b_mps[i : i + 10, 0] += 0.5
     elif kind == "receiver clock +1 ms":
         later = (np.arange(g.time_s.size) >= k)[:, None] & (g.sv_id > 0)
         g.rover.pseudorange_m[later] += 299_792.458
@@ -78,6 +84,7 @@ def main(argv):
             est = e if name == "ekf" else graph.batch(m, init=e) if name == "batch" else graph.isam2(m)[0]
             d = np.linalg.norm(run_errors(est, truth).position_n_m, axis=1)
             row.append(f"{name} rms {np.sqrt(np.mean(d**2)):.2f} max {d.max():.1f} rejected {est.rejected_measurements} "
+                       f"({est.rejected_by_kind}) "
                        f"chi2/dof {est.chi2_per_dof:.2f} ({time.perf_counter() - t0:.0f} s)")
         print(" | ".join(row), flush=True)
 

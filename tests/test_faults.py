@@ -255,8 +255,12 @@ def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_predi
 
 
 def test_one_faulty_imu_increment_does_not_cascade():
-    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one accelerometer increment +5 m/s
-    (500 m/s^2 over its 10 ms, under the Mission check's 1,000 m/s^2) at 140 s, in the collection.
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: ten accelerometer increments +0.5 m/s
+    each (50 m/s^2 over 100 ms from 140 s, in the collection; +5 m/s in all). Until 2026-12-24 the
+    fault was one increment +5 m/s, which the spike repair (``imu_spikes``, the next test) now takes
+    out before any estimator sees it; a burst of ten moves the 9-sample median with it and is not a
+    spike, so the screens below are its only defence (same figures as the single increment gave,
+    measured: EKF 3.81 m RMS, batch 2.43 / 5.03 m; the EKF without the minority rule 89.6 m).
     Before (43e47cc) the EKF's gate excluded the pseudoranges that would have corrected the pulled
     prediction, epoch after epoch (aircraft 88.6 m RMS, 489 rows rejected), and the batch, started
     from it and taking the increment, was 44.6 m RMS with its target 27.6 m off (clean 2.5 m and
@@ -266,7 +270,8 @@ def test_one_faulty_imu_increment_does_not_cascade():
     target within 1.2x of clean plus 0.3 / 0.5 m (measured 2.43 / 5.03 m against 2.47 / 5.20 m)."""
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dv_b_mps=mission.imu.dv_b_mps.copy()))
-    faulty.imu.dv_b_mps[int(np.searchsorted(mission.imu.time_s, 140.0)), 0] += 5.0
+    i = int(np.searchsorted(mission.imu.time_s, 140.0))
+    faulty.imu.dv_b_mps[i : i + 10, 0] += 0.5
 
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
@@ -283,6 +288,75 @@ def test_one_faulty_imu_increment_does_not_cascade():
     assert rms(b1) <= 1.2 * rms(b0) + 0.3, (rms(b1), rms(b0))
     assert _target_error_m(b1, truth) <= 1.2 * _target_error_m(b0, truth) + 0.5, (
         _target_error_m(b1, truth), _target_error_m(b0, truth))
+
+
+def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
+    """``imu_spikes.repaired`` on a 100 Hz stream with LN-93-class noise (seed 5): a 9 g step
+    (a manoeuvre's onset, 0 to 9 g in one sample), a 50 g/s ramp and the noise are left as they
+    are; single spikes (at the first and last samples too, where the window is truncated), two
+    adjacent ones and a gyro spike are repaired to within 10 noise sigmas; a burst of 5 equal
+    samples moves the median and is not (the documented limit); ``start`` tests only from there."""
+    from fgsar.models import imu_spikes
+
+    mission, _, _ = simulate(load_scenario(U2).truncated(10.0), "sgps", 5)
+    spec = mission.spec
+    rng = np.random.default_rng(5)
+    n, dt = 2000, 0.01
+    t = np.arange(n + 1) * dt
+    f = np.zeros((n, 3))
+    f[:, 2] = -9.80665
+    f[500:, 0] = 9.0 * 9.80665  # the step
+    f[1000:1200, 1] = np.minimum(np.arange(200), 20) * 50.0 * 9.80665 * dt  # 50 g/s for 0.2 s, then held
+    sigma_f = spec.accel_vrw_mps_per_rts / np.sqrt(dt)
+    dv = (f + sigma_f * rng.standard_normal((n, 3))) * dt
+    dth = (0.05 + spec.gyro_arw_rad_per_rts / np.sqrt(dt) * rng.standard_normal((n, 3))) * dt
+    a, b, mask = imu_spikes.repaired(t, dth, dv, spec)
+    assert not mask.any() and a is dth and b is dv
+    bad_dv, bad_dth = dv.copy(), dth.copy()
+    for i in (0, 300, 301, 700, n - 1):
+        bad_dv[i, 0] += 1.0  # +100 m/s^2 for 10 ms
+    bad_dv[1500:1505, 2] += 1.0  # a burst of five
+    bad_dth[800, 1] += 0.02  # +2 rad/s for 10 ms
+    a, b, mask = imu_spikes.repaired(t, bad_dth, bad_dv, spec)
+    assert np.flatnonzero(mask).tolist() == [0, 300, 301, 700, 800, n - 1]
+    ok = np.ones(n, bool)
+    ok[1500:1505] = False
+    np.testing.assert_allclose(b[ok], dv[ok], rtol=0, atol=10 * sigma_f * dt)
+    np.testing.assert_allclose(a, dth, rtol=0, atol=1e-5)
+    assert np.all(b[1500:1505, 2] == bad_dv[1500:1505, 2])
+    assert bad_dv[0, 0] != dv[0, 0] and a is not bad_dth
+    _, _, mask = imu_spikes.repaired(t, bad_dth, bad_dv, spec, start=701)
+    assert np.flatnonzero(mask).tolist() == [800, n - 1]
+
+
+def test_one_imu_spike_is_repaired_by_every_estimator():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one accelerometer increment +1 m/s
+    (100 m/s^2 over its 10 ms) at 140 s, in the collection, and one gyro increment +0.02 rad
+    (2 rad/s) at 160 s. Before the spike repair (b0498f0) no estimator's screen saw the +1 m/s
+    (U-2, 700 s: targets 118-159 m off). Now the EKF, the batch, iSAM2 online and the fixed-lag
+    smoother each repair both and stay at their clean answers: aircraft RMS and target within
+    1 cm of clean (measured: identical to the mm)."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    imu = mission.imu
+    spiked = dataclasses.replace(mission, imu=dataclasses.replace(imu, dv_b_mps=imu.dv_b_mps.copy(),
+                                                                  dtheta_b_rad=imu.dtheta_b_rad.copy()))
+    spiked.imu.dv_b_mps[int(np.searchsorted(imu.time_s, 140.0)) + 37, 0] += 1.0
+    spiked.imu.dtheta_b_rad[int(np.searchsorted(imu.time_s, 160.0)) + 61, 2] += 0.02
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    out = {}
+    for m in (mission, spiked):
+        e = ekf.run(m)
+        out[m is spiked] = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0],
+                            "fixed-lag": graph.fixed_lag(m)}
+    for name, est in out[True].items():
+        clean = out[False][name]
+        assert clean.rejected_by_kind == "" and est.rejected_by_kind == "imu samples repaired 2", (
+            name, clean.rejected_by_kind, est.rejected_by_kind)
+        assert abs(rms(est) - rms(clean)) <= 0.01, (name, rms(est), rms(clean))
+        assert abs(_target_error_m(est, truth) - _target_error_m(clean, truth)) <= 0.01, name
 
 
 def test_the_imu_screen_ends_when_its_verdict_repeats(monkeypatch):

@@ -14,7 +14,7 @@ from fgsar.estimators.ekf.gnss import GnssUpdates
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
 from fgsar.estimators.ekf.options import EkfOptions
 from fgsar.estimators.ekf.updates import Updates
-from fgsar.models import earth, noise, strapdown
+from fgsar.models import earth, imu_spikes, noise, strapdown
 from fgsar.models.noise import level_flight_accel_bias_sigma_mps2
 
 
@@ -97,6 +97,11 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         # Stacked data (runs first).
         self.dtheta = np.stack([m.imu.dtheta_b_rad for m in missions])
         self.dv = np.stack([m.imu.dv_b_mps for m in missions])
+        # Spikes in the increments repaired before they are integrated (``imu_spikes``; with the gate).
+        self.imu_repaired = np.zeros(len(missions), dtype=np.int64)
+        if options.gate_sigma is not None:
+            self.dtheta, self.dv, mask = imu_spikes.repaired(m0.imu.time_s, self.dtheta, self.dv, m0.spec)
+            self.imu_repaired = mask.sum(axis=1)
         # Measurements stacked over runs once, not at every epoch.
         self.baro_z = np.stack([m.baro.altitude_m for m in missions])
         self.sar_z = np.stack([np.stack([m.sar.range_m, m.sar.range_rate_mps], -1) for m in missions])
@@ -276,7 +281,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 state_count=L.n,
                 rejected_measurements=int(self.rejected[r]),
                 rejected_by_kind=kinds_line({**{k: v[r] for k, v in self.rejected_kind.items()},
-                                             "clock jumps repaired": self.clock_jumps[r]}),
+                                             "clock jumps repaired": self.clock_jumps[r],
+                                             "imu samples repaired": self.imu_repaired[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),
             )

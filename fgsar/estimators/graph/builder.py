@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -12,14 +12,14 @@ from factors import keys as K
 from factors import linear, sar
 from fgsar.constants import C_MPS
 from fgsar.data.estimate import Estimate, kinds_line
-from fgsar.data.mission import Mission, validate_mission
+from fgsar.data.mission import ImuData, Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.gnss_rows import GnssRows
 from fgsar.estimators.graph.imu_rows import ImuRows
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.sar_rows import SarRows
-from fgsar.models import earth, noise
+from fgsar.models import earth, imu_spikes, noise
 from fgsar.models.measurements import target_height, terrain_height
 from fgsar.models.noise import bias_instability_psd, level_flight_accel_bias_sigma_mps2
 
@@ -64,6 +64,15 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.m = mission
         self.rx = noise.receiver(mission.receiver)
         self.opt = options
+        #: IMU samples whose spikes were repaired before integration (``imu_spikes``; with the gate).
+        #: The live estimator screens the samples it is fed and adds its count here.
+        self.imu_repaired = 0
+        if options.gate_sigma is not None:
+            imu = mission.imu
+            dth, dv, mask = imu_spikes.repaired(imu.time_s, imu.dtheta_b_rad, imu.dv_b_mps, mission.spec)
+            if mask.any():
+                self.m = replace(mission, imu=ImuData(imu.time_s, dth, dv))
+            self.imu_repaired = int(mask.sum())
         self.s = s = mission.spec
         g = mission.gnss
         self.t = g.time_s
@@ -366,6 +375,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         for r in self.rejected:
             counts[r[1]] = counts.get(r[1], 0) + 1
         counts["clock jumps repaired"] = len(self.clock_jumps)
+        counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)
 
     # --------------------------------------------------------- measurements

@@ -9,6 +9,7 @@ from fgsar.errors import FgsarError
 from fgsar.estimators.graph.builder import GraphBuilder
 from fgsar.estimators.graph.online import _Tracker, link_horizon_s
 from fgsar.estimators.graph.options import GraphOptions
+from fgsar.models import imu_spikes
 from fgsar.models.noise import RECEIVERS
 
 
@@ -55,6 +56,7 @@ class OnlineEstimator:
         self.imu_t = _Grow(())
         self.imu_t.extend([alignment.time_s])
         self.dth, self.dv = _Grow((3,)), _Grow((3,))
+        self._imu_screened = 0  # IMU samples screened for spikes (``_screen_imu``)
         self.baro_t, self.baro_h = _Grow(()), _Grow(())
         self.sar_t, self.sar_id, self.sar_r, self.sar_rr = _Grow(()), _Grow((), np.int64), _Grow(()), _Grow(())
         self.sar_c = _Grow((), np.int64)
@@ -103,6 +105,7 @@ class OnlineEstimator:
             for key, v in zip(("pseudorange_m", "carrier_phase_m", "sv_position_e_m"), vals):
                 shape = self.obs[side][key].a.shape[1:]
                 self.obs[side][key].extend(np.full(shape, np.nan) if v is None else v)
+        repaired = self._screen_imu()
         mission = self._mission()
         if self.builder is None:  # the samples are checked as they arrive (a Mission's checks need a whole file)
             self.builder = GraphBuilder(mission, self.options,
@@ -110,8 +113,23 @@ class OnlineEstimator:
             self.tracker = _Tracker(self.builder, self.options, self.fixed_lag)
         else:
             self.builder.extend(mission)
+        self.builder.imu_repaired += repaired
         self.last = self.tracker.process(self.builder.n - 1)
         return self.last
+
+    def _screen_imu(self):
+        """Repair spikes in the IMU samples fed since the last epoch (``imu_spikes``, with the
+        gate), in this estimator's own buffers; the last samples' windows end at the newest sample.
+        Returns the count repaired."""
+        n, done = self.dth.n, self._imu_screened
+        self._imu_screened = n
+        if self.options.gate_sigma is None or n == done:
+            return 0
+        lo = max(done - imu_spikes.HALF_WINDOW_SAMPLES, 0)
+        dth, dv, mask = imu_spikes.repaired(self.imu_t.view()[lo:], self.dth.view()[lo:], self.dv.view()[lo:],
+                                            self.spec, start=done - lo)
+        self.dth.a[lo:n], self.dv.a[lo:n] = dth, dv
+        return int(mask.sum())
 
     def current(self):
         """The latest estimate (None before the first GNSS epoch)."""
