@@ -91,10 +91,13 @@ def repaired(time_s, dtheta_b_rad, dv_b_mps, spec, start=0):
     out = []
     for inc, limit in ((dtheta_b_rad, w_limit), (dv_b_mps, f_limit)):
         inc = np.asarray(inc, float)
-        idx, med = _repair(inc / dt[:, None], limit, start)
-        if med is not None and med.size:
-            inc = inc.copy()
-            inc[idx] = med * dt[idx[-2]]
-            mask[idx[:-1]] = True
+        copied = False
+        for lead in np.ndindex(inc.shape[:-2]):  # one run at a time: the rates' memory stays one run's
+            idx, med = _repair(inc[lead] / dt[:, None], limit, start)
+            if med is not None and med.size:
+                if not copied:
+                    inc, copied = inc.copy(), True
+                inc[lead][idx] = med * dt[idx[0]]
+                mask[lead][idx[0]] = True
         out.append(inc)
     return out[0], out[1], mask
