@@ -36,6 +36,18 @@ take it. Missions: the U-2 (1,200 s) and the fighter, seeds 7321-7323 (fresh), s
 receivers with a clock); the EKF, the batch's build and iSAM2 online. Figures: jumps found on
 clean missions. Reading, fixed before the runs: fit for the default if none is found.
 ``python -m benchmarks.dev_fault_cascade clock`` writes ``benchmarks/results/dev-clock-jumps.json``.
+
+Fourth part, range-error jumps (``GnssRows._range_jumps``; added in the next session, 2026-12-24,
+committed before its run): one satellite's pseudoranges +30 m from 300 s on (sgps, tuning seed
+1001, 600 s) gave the batch 17.0 m RMS and iSAM2 19.3 m (clean 2.9), nothing rejected (the step is
+under the code screen's reach); the graph now tests each satellite's residual change between
+consecutive epochs (less the median change) against 5 x sqrt(2) white code sigmas and lets a jump
+through that channel's range-error step. On tuning seeds 1001-1003 (U-2 1,200 s and the fighter,
+sgps and dgps, batch and iSAM2) no jump was found and the statistic's largest value was 3.64 (the
+threshold 5). Missions: the U-2 (1,200 s) and the fighter, seeds 7391-7395 (fresh), sgps and dgps;
+the batch's build and iSAM2 online. Figures: jumps found, the largest statistic. Reading, fixed
+before the runs: fit for the default if no jump is found on any clean mission.
+``python -m benchmarks.dev_fault_cascade range`` writes ``benchmarks/results/dev-range-jumps.json``.
 """
 
 from __future__ import annotations
@@ -200,5 +212,45 @@ def main_clock():
     print(write("dev-clock-jumps", summary + cases, __doc__))
 
 
+RANGE_SEEDS = range(7391, 7396)
+
+
+def main_range():
+    from benchmarks.dev_sar_screen import _isam2_builder
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        rows = []
+        for rx in ("sgps", "dgps"):
+            for seed in RANGE_SEEDS:
+                m, _, _ = simulate(scen, rx, seed)
+                bb = graph.build(m, ekf.run(m)).builder
+                ib = _isam2_builder(m, GraphOptions())
+                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
+                       "batch_jumps": len(bb.range_jumps), "isam2_jumps": len(ib.range_jumps),
+                       "batch_largest_statistic": round(bb.range_jump_stat, 3),
+                       "isam2_largest_statistic": round(ib.range_jump_stat, 3)}
+                rows.append(row)
+                print(row, flush=True)
+        cases += rows
+        found = sum(r["batch_jumps"] + r["isam2_jumps"] for r in rows)
+        summary.append({"case": f"{name}: range-error jumps found on clean missions (batch, iSAM2)",
+                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "jumps_found": found,
+                        "largest_statistic": max(max(r["batch_largest_statistic"], r["isam2_largest_statistic"])
+                                                 for r in rows),
+                        "threshold": 5.0, "fit_for_default": found == 0})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-range-jumps", summary + cases, __doc__))
+
+
 if __name__ == "__main__":
-    {"imu": main_imu, "clock": main_clock}.get(sys.argv[1] if sys.argv[1:] else "", main)()
+    {"imu": main_imu, "clock": main_clock, "range": main_range}.get(sys.argv[1] if sys.argv[1:] else "", main)()

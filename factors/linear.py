@@ -112,15 +112,18 @@ def prior(key, mean, sigmas, at=None):
     return linear_factor([(key, np.eye(mean.size), mean.size)], mean, sigmas, at)
 
 
-def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1, at=None, scale=1.0):
+def gauss_markov(key_i, key_j, dt_s, tau_s, sigma, dim=1, at=None, scale=1.0, step_var=0.0):
     """First-order Gauss-Markov step ``x_j - scale phi x_i ~ N(0, sigma^2 (1 - phi^2))``, ``phi = exp(-dt/tau)``.
 
     ``scale`` (default 1) is the ratio ``sigma_j / sigma_i`` of a modulated process ``x = s(t) u``
     (``u`` a unit Gauss-Markov process, ``s`` a known, slowly changing sigma such as an
     atmospheric residual that grows with the baseline); ``sigma`` is then ``sigma_j``.
+    ``step_var``: a variance added to the step (a jump of the process over the interval).
     """
     phi = np.exp(-dt_s / tau_s) * scale
     q = sigma * np.sqrt(1.0 - np.exp(-2.0 * dt_s / tau_s))
+    if step_var:
+        q = np.sqrt(q**2 + step_var)
     if dim == 1 and at is not None:
         return scalar_factor([(key_j, 1.0), (key_i, -float(phi))], 0.0, float(q), at)
     eye = np.eye(dim)

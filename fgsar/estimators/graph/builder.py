@@ -126,6 +126,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.prev_ids = np.zeros(m, dtype=g.sv_id.dtype)
         self.clock_meds = []  # (epoch, median code residual less the clock jumps found, m): ``_clock_jump_m``
         self.clock_jumps = []  # (epoch, jump m) of the receiver clock jumps found
+        self.range_jumps = []  # (epoch, channel, jump m) of the range-error jumps found (``_range_jumps``)
+        self.gnss_out = {}  # {epoch: channels the code screen left out} of the last screened epoch
+        self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
@@ -360,7 +363,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             if rx.station_corrected:
                 graph.add(linear.gauss_markov(K.W(k - 1), K.W(k), dtk, s.tropo_tau_s, self.trop_sigma_m, at=at))
         self.dd_local = -1
-        new_vals = self._measurements(k, nav_k, graph, slip_geometry, pred_sigma_m)
+        new_vals = self._measurements(k, nav_k, graph, slip_geometry, pred_sigma_m, nav_prev)
         if new_vals.size():
             vals.insert(new_vals)
         self.sar_local = []
@@ -375,11 +378,12 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         for r in self.rejected:
             counts[r[1]] = counts.get(r[1], 0) + 1
         counts["clock jumps repaired"] = len(self.clock_jumps)
+        counts["range-error jumps"] = len(self.range_jumps)
         counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)
 
     # --------------------------------------------------------- measurements
-    def _measurements(self, k, nav_k: Nav, graph, slip_geometry, pred_sigma_m=None):
+    def _measurements(self, k, nav_k: Nav, graph, slip_geometry, pred_sigma_m=None, nav_prev: Nav | None = None):
         """Baro and GNSS factors of epoch k; returns the values of variables they add.
 
         ``pred_sigma_m`` (m, 3-D) is the guess's uncertainty for the gross-error screen (None,
@@ -405,7 +409,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         if self.rx.carrier:
             self._double_differences(k, r_ant, graph, extra, slip_geometry, pred_sigma_m if screen else None)
         else:
-            self._pseudoranges(k, r_ant, graph, extra, pred_sigma_m if screen else None)
+            r_prev = None if nav_prev is None else nav_prev.r_e + nav_prev.C_eb @ s.gps_lever_arm_b_m
+            self._pseudoranges(k, r_ant, graph, extra, pred_sigma_m if screen else None, r_prev)
         return extra
 
     # ----------------------------------------------------------- whole graph

@@ -16,6 +16,13 @@ from fgsar.models.attitude import skew
 from fgsar.models.measurements import elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
+#: A range-error jump found at an epoch (``GnssRows._range_jumps``) is let through its channel's
+#: Gauss-Markov step with this many times its size as the step's sigma (a CHOICE, as the clock's).
+RANGE_JUMP_SIGMAS = 10.0
+#: The jump test's threshold over ``gate_sigma`` white code sigmas (sqrt(2) for the difference):
+#: a CHOICE, 1.0 until the clean check says otherwise.
+RANGE_JUMP_MARGIN = 1.0
+
 
 class GnssRows:
     """The builder's GNSS part (a mixin of :class:`GraphBuilder`)."""
@@ -41,9 +48,10 @@ class GnssRows:
             return 0
         return int(np.floor((self.t[k] - self.t[0]) / span_s + 1e-9))
 
-    def _range_error_link(self, k, j, key, sig2, graph, at):
+    def _range_error_link(self, k, j, key, sig2, graph, at, step_var=0.0):
         """The factor of channel j's range-error variable at epoch k: a prior at the satellite's
-        budget when it is new, else the scaled Gauss-Markov step from its last variable."""
+        budget when it is new, else the scaled Gauss-Markov step from its last variable, with
+        ``step_var`` added (a range-error jump found at k, ``_range_jumps``)."""
         sat = int(self.m.gnss.sv_id[k, j])
         last = self.sat_last.get(sat)
         sigma = float(np.sqrt(sig2))
@@ -53,7 +61,7 @@ class GnssRows:
             kl, _jl, sig2_last, key_last = last
             graph.add(linear.gauss_markov(key_last, key(k, j), self.t[k] - self.t[kl],
                                           self.s.pseudorange_correlation_time_s, sigma, at=at,
-                                          scale=float(np.sqrt(sig2 / sig2_last))))
+                                          scale=float(np.sqrt(sig2 / sig2_last)), step_var=step_var))
         self.sat_last[sat] = (k, j, float(sig2), key(k, j))
 
     def held_range_errors(self, k):
@@ -73,6 +81,7 @@ class GnssRows:
         sig = np.sqrt(np.asarray(sigma_m) ** 2 + (2.0 * pred_sigma_m) ** 2)
         bad = noise.minority(noise.gross_channels(resid_m, sig, self.opt.gate_sigma))
         self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
+        self.gnss_out = {k: {int(j) for j in used[bad]}}  # this epoch's, for the next's ``_range_jumps``
         return used[~bad]
 
     def _code_residuals(self, k, used, r_ant):
@@ -114,7 +123,37 @@ class GnssRows:
         del hist[:-2]
         return jump
 
-    def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None):
+    def _range_jumps(self, k, used, resid, r_ant_prev, sig_pr):
+        """Channels of ``used`` whose range error stepped at epoch k: {channel: jump m}.
+
+        A satellite's code residual less the epoch's median changes from one epoch to the next by
+        the code noise and the guess's error change over the interval (both small: a range error
+        drifts over minutes); a step (a satellite clock jump, a multipath or tracking fault) under
+        the gross-error screen's reach stays in every later epoch and, held by the range error's
+        Gauss-Markov chain (a 0.1 m step sigma a second), pulls the trajectory (+30 m on one
+        satellite, sgps, 600 s: batch 17 m RMS, iSAM2 19 m, neither rejecting anything). Test: the
+        change of each satellite's residual between epochs k-1 (its measurement against the guess
+        ``r_ant_prev`` of k-1) and k, less the median change over the satellites in both (three or
+        more; the clock's change), beyond ``gate_sigma`` times sqrt(2) times the white code sigma
+        (``RANGE_JUMP_MARGIN`` more, a CHOICE from clean data), for a minority of them; a
+        satellite rejected at k-1 is not tested (its reference is the outlier)."""
+        g = self.m.gnss
+        if r_ant_prev is None or self.opt.gate_sigma is None or k == 0:
+            return {}
+        prev_used = np.flatnonzero(g.sv_id[k - 1] > 0)
+        out_prev = self.gnss_out.get(k - 1, ())
+        slot = {int(g.sv_id[k - 1, jp]): i for i, jp in enumerate(prev_used) if int(jp) not in out_prev}
+        pairs = [(i, slot[int(g.sv_id[k, j])]) for i, j in enumerate(used) if int(g.sv_id[k, j]) in slot]
+        if len(pairs) < 3:
+            return {}
+        res_prev = self._code_residuals(k - 1, prev_used, r_ant_prev)
+        d = np.array([resid[i] - res_prev[ip] for i, ip in pairs])
+        d -= np.median(d)
+        bad = noise.minority(np.abs(d) > self.opt.gate_sigma * RANGE_JUMP_MARGIN * np.sqrt(2.0) * sig_pr)
+        self.range_jump_stat = max(self.range_jump_stat, float(np.max(np.abs(d)) / (np.sqrt(2.0) * sig_pr)))
+        return {int(used[pairs[n][0]]): float(d[n]) for n in np.flatnonzero(bad)}
+
+    def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None, r_ant_prev=None):
         s, g, opt = self.s, self.m.gnss, self.opt
         rx = self.rx
         nz = self.gnss_noise(k, r_ant)
@@ -122,9 +161,13 @@ class GnssRows:
         ids = g.sv_id[k]
         used = np.flatnonzero(ids > 0)
         sig2 = nz.range_error_var_m2[0]
+        jumps = {}
         if pred_sigma_m is not None and used.size >= 3:
             resid = self._code_residuals(k, used, r_ant)
+            jumps = self._range_jumps(k, used, resid, r_ant_prev, sig_pr)
             used = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
+            jumps = {j: v for j, v in jumps.items() if j in set(used.tolist())}
+            self.range_jumps.extend((k, j, v) for j, v in jumps.items())
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).
@@ -149,7 +192,8 @@ class GnssRows:
             rb_key = K.Z(k)
             if opt.range_bias_states:
                 rb_key = K.R(k, j)
-                self._range_error_link(k, j, K.R, sig2[j], graph, at)
+                self._range_error_link(k, j, K.R, sig2[j], graph, at,
+                                       step_var=(RANGE_JUMP_SIGMAS * jumps[j]) ** 2 if j in jumps else 0.0)
             trop_key = K.W(k) if rx.station_corrected else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
                                         opt.huber_k))
