@@ -422,6 +422,33 @@ def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
         assert rms(est) <= 1.1 * clean[name] + 0.2, (name, rms(est), clean[name])
 
 
+def test_a_range_error_step_on_one_satellite_is_let_through_by_the_graph():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +30 m
+    from 100 s on (a satellite clock jump, a tracking fault), under the code screen's reach. The
+    batch and iSAM2 online each find the one jump and let that channel's range error take it:
+    aircraft within 1.2x of the clean RMS plus 0.3 m (measured 2.05 / 2.84 m against 2.47 / 3.04 m).
+    Without the jump test (``RANGE_JUMP_MARGIN`` 1e9) nothing is rejected and the range-error chain
+    holds the step: batch 16.9 m RMS, iSAM2 20.7 m."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    stepped = copy.deepcopy(mission)
+    g = stepped.gnss
+    sel = (g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)
+    g.rover.pseudorange_m[sel] += 30.0
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    for m in (mission, stepped):
+        e = ekf.run(m)
+        ests = {"batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+        if m is mission:
+            clean = {name: rms(est) for name, est in ests.items()}
+            assert all(est.rejected_by_kind == "" for est in ests.values())
+    for name, est in ests.items():
+        assert est.rejected_by_kind == "range-error jumps 1", (name, est.rejected_by_kind)
+        assert rms(est) <= 1.2 * clean[name] + 0.3, (name, rms(est), clean[name])
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one
