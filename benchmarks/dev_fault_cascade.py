@@ -48,6 +48,15 @@ threshold 5). Missions: the U-2 (1,200 s) and the fighter, seeds 7391-7395 (fres
 the batch's build and iSAM2 online. Figures: jumps found, the largest statistic. Reading, fixed
 before the runs: fit for the default if no jump is found on any clean mission.
 ``python -m benchmarks.dev_fault_cascade range`` writes ``benchmarks/results/dev-range-jumps.json``.
+
+Fifth part, the EKF's range-error jumps (``GnssUpdates._range_jump``, the graph's test on the
+innovation less the previous post-fit residual; added after the fourth part's run, committed
+before its own): the +10 m step on one satellite (sgps, tuning seed 1001, 600 s) gave the EKF 5.89 m
+RMS (8 rows rejected), now 2.75 m (clean 2.90). Missions: as the fourth part's with seeds
+7396-7400 (fresh), sgps and dgps, the EKF (full order; the paper's filter and the white-bias one
+have no range-error states and no test). Figures: jumps found, the largest statistic (threshold 5).
+Reading, fixed before the runs: fit for the default if no jump is found on any clean mission.
+``python -m benchmarks.dev_fault_cascade rangeekf`` writes ``benchmarks/results/dev-range-jumps-ekf.json``.
 """
 
 from __future__ import annotations
@@ -252,5 +261,47 @@ def main_range():
     print(write("dev-range-jumps", summary + cases, __doc__))
 
 
+def main_range_ekf():
+    from fgsar.estimators import ekf
+    from fgsar.estimators.ekf.filter import _Filter as Filter
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    stats = []
+    run0 = Filter.run
+
+    def run(self):  # record the filter's largest statistic (one run per call here)
+        out = run0(self)
+        stats.append(float(self.range_jump_stat.max()))
+        return out
+
+    Filter.run = run
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        rows = []
+        for rx in ("sgps", "dgps"):
+            for seed in range(7396, 7401):
+                m, _, _ = simulate(scen, rx, seed)
+                e = ekf.run(m)
+                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
+                       "ekf_jumps": int("range-error jumps" in e.rejected_by_kind), "ekf_rejected_by_kind": e.rejected_by_kind,
+                       "ekf_largest_statistic": round(stats[-1], 3)}
+                rows.append(row)
+                print(row, flush=True)
+        cases += rows
+        found = sum(r["ekf_jumps"] for r in rows)
+        summary.append({"case": f"{name}: range-error jumps found on clean missions (EKF)", "missions": len(rows),
+                        "epochs": sum(r["epochs"] for r in rows), "missions_with_jumps": found,
+                        "largest_statistic": max(r["ekf_largest_statistic"] for r in rows), "threshold": 5.0,
+                        "fit_for_default": found == 0})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-range-jumps-ekf", summary + cases, __doc__))
+
+
 if __name__ == "__main__":
-    {"imu": main_imu, "clock": main_clock, "range": main_range}.get(sys.argv[1] if sys.argv[1:] else "", main)()
+    {"imu": main_imu, "clock": main_clock, "range": main_range, "rangeekf": main_range_ekf}.get(sys.argv[1] if sys.argv[1:] else "", main)()

@@ -156,6 +156,9 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.rejected = np.zeros(R, dtype=np.int64)  # measurement rows excluded by the gate, per run
         self.rejected_kind = {}  # the same by kind of update ("gnss", "baro", "sar", "height"), (R,) each
         self.clock_jumps = np.zeros(R, dtype=np.int64)  # receiver clock jumps repaired, per run
+        self.range_jumps = np.zeros(R, dtype=np.int64)  # range-error jumps let through, per run
+        self._post_prev = None  # (epoch, satellites, post-fit residuals (R, u)) of the last code update
+        self.range_jump_stat = np.zeros(R)  # the jump test's largest statistic, per run (clean-data checks)
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -282,6 +285,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 rejected_measurements=int(self.rejected[r]),
                 rejected_by_kind=kinds_line({**{k: v[r] for k, v in self.rejected_kind.items()},
                                              "clock jumps repaired": self.clock_jumps[r],
+                                             "range-error jumps": self.range_jumps[r],
                                              "imu samples repaired": self.imu_repaired[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),

@@ -82,6 +82,54 @@ class GnssUpdates:
         self.clock_jumps += jump
         return x, P, np.where(jump[:, None], y - med[:, None], y)
 
+    def _range_jump(self, k, ids, used, x, P, y, code_sigma_m):
+        """Range-error jumps, as the graph's (``GnssRows._range_jumps``): a satellite's innovation
+        less its post-fit residual of epoch k-1, less the median of that over the satellites in
+        both epochs (three or more; the clock's change), beyond ``gate_sigma`` times sqrt(2)
+        times the white code sigma, for a minority of them, is a step of its range error: the
+        satellite's range-error state takes it and its variance that sigma squared (as
+        ``_clock_jump``), and the innovation loses it; counted per run (``range_jumps``).
+        Without it a +10 m step on one satellite (sgps, 600 s) gave 5.9 m RMS against 2.9 m clean."""
+        prev = self._post_prev
+        if self.opt.gate_sigma is None or self.L.rbias is None or prev is None or prev[0] != k - 1:
+            return x, P, y
+        col = {int(sat): i for i, sat in enumerate(prev[1])}
+        pairs = [(i, col[int(ids[j])]) for i, j in enumerate(used) if int(ids[j]) in col]
+        if len(pairs) < 3:
+            return x, P, y
+        ii, ip = np.array(pairs).T
+        d = y[:, ii] - prev[2][:, ip]  # (R, c); NaN where the row was excluded at k-1
+        ok = np.isfinite(d)
+        if not ok.all(axis=1).any():
+            return x, P, y
+        d = d - np.nanmedian(np.where(ok, d, np.nan), axis=1, keepdims=True)
+        sig = np.sqrt(2.0) * code_sigma_m
+        stat = np.abs(np.where(ok, d, 0.0)) / sig
+        self.range_jump_stat = np.maximum(self.range_jump_stat, stat.max(axis=1))
+        bad = ok & (stat > self.opt.gate_sigma)
+        bad &= (np.count_nonzero(bad, axis=1) <= (np.count_nonzero(ok, axis=1) - 1) // 2)[:, None]
+        if not bad.any():
+            return x, P, y
+        x, P, y = x.copy(), P.copy(), y.copy()
+        for r, c in zip(*np.nonzero(bad)):
+            i = int(self._rb(ids)[used[ii[c]]])
+            x[r, i] += d[r, c]
+            P[r, i, i] += sig**2
+            y[r, ii[c]] -= d[r, c]
+        self.range_jumps += np.count_nonzero(bad, axis=1)
+        return x, P, y
+
+    def _remember_post_fit(self, k, ids, used, x_before, x, y, H):
+        """Epoch k's post-fit residuals ``y - H dx`` (R, u) by satellite, NaN for the rows the
+        gate excluded, for the next epoch's ``_range_jump``."""
+        if self.L.rbias is None:
+            return
+        post = y - np.einsum("run,rn->ru", H, x - x_before)
+        w = self.innov[-1] if self.opt.gate_sigma is not None else None
+        if w is not None and w.shape == post.shape:
+            post = np.where(np.isfinite(w), post, np.nan)
+        self._post_prev = (k, ids[used].copy(), post)
+
     def _gnss_update(self, k, nav, x, P):
         L, s, R = self.L, self.spec, self.R
         g0 = self.missions[0].gnss
@@ -97,7 +145,10 @@ class GnssUpdates:
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             x, P, y = self._clock_jump(x, P, y, H, Rm)
-            return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
+            x, P, y = self._range_jump(k, ids, used, x, P, y, nz.code_sigma_m)
+            x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
+            self._remember_post_fit(k, ids, used, x, x1, y, H)
+            return x1, P1
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
         pr_b = self.obs["base", "pseudorange_m"][:, k]
@@ -112,7 +163,10 @@ class GnssUpdates:
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             x, P, y = self._clock_jump(x, P, y, H, Rm)
-            return self._update(x, P, y, H, Rm, minority=True, kind="gnss")
+            x, P, y = self._range_jump(k, ids, used, x, P, y, nz.code_sigma_m)
+            x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
+            self._remember_post_fit(k, ids, used, x, x1, y, H)
+            return x1, P1
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
