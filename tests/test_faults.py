@@ -422,13 +422,15 @@ def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
         assert rms(est) <= 1.1 * clean[name] + 0.2, (name, rms(est), clean[name])
 
 
-def test_a_range_error_step_on_one_satellite_is_let_through_by_the_graph():
+def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator():
     """sgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +30 m
-    from 100 s on (a satellite clock jump, a tracking fault), under the code screen's reach. The
-    batch and iSAM2 online each find the one jump and let that channel's range error take it:
-    aircraft within 1.2x of the clean RMS plus 0.3 m (measured 2.05 / 2.84 m against 2.47 / 3.04 m).
-    Without the jump test (``RANGE_JUMP_MARGIN`` 1e9) nothing is rejected and the range-error chain
-    holds the step: batch 16.9 m RMS, iSAM2 20.7 m."""
+    from 100 s on (a satellite clock jump, a tracking fault), under the graph's code screen's
+    reach. The EKF, the batch and iSAM2 online each find the one jump and let that satellite's
+    range error take it: aircraft within 1.2x of the clean RMS plus 0.3 m (measured 3.02 / 2.05 /
+    2.84 m against 3.03 / 2.47 / 3.04 m). Without the graph's test (``RANGE_JUMP_MARGIN`` 1e9)
+    nothing is rejected and the range-error chain holds the step: batch 16.9 m RMS, iSAM2 20.7 m;
+    the EKF without its test rejected the satellite's rows for 51 epochs (3.31 m here; +10 m on a
+    600 s mission: 5.9 m against 2.9 m clean)."""
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     stepped = copy.deepcopy(mission)
     g = stepped.gnss
@@ -440,7 +442,7 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_the_graph():
 
     for m in (mission, stepped):
         e = ekf.run(m)
-        ests = {"batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+        ests = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
         if m is mission:
             clean = {name: rms(est) for name, est in ests.items()}
             assert all(est.rejected_by_kind == "" for est in ests.values())
