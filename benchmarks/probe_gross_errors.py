@@ -28,7 +28,10 @@ SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
 #: Later still: the IMU spike repair (``imu_spikes``) takes the +5 m/s increment out before any
 #: estimator sees it; ten increments +0.5 m/s each (a burst, 100 ms: the median moves with it, no
 #: spike) still reach the screens behind it.
-PREDICTION_CASES = ("IMU increment +5 m/s", "IMU burst +0.5 m/s x10", "receiver clock +1 ms")
+#: And a step of one satellite's pseudoranges, +30 m from the epoch on (under the graph's code
+#: screen; a satellite clock jump or a tracking fault): the range-error jump tests.
+PREDICTION_CASES = ("IMU increment +5 m/s", "IMU burst +0.5 m/s x10", "receiver clock +1 ms",
+                    "one satellite +30 m from the epoch on")
 
 
 def corrupt(mission, kind, k=EPOCH):
@@ -48,6 +51,8 @@ def corrupt(mission, kind, k=EPOCH):
     elif kind == "IMU burst +0.5 m/s x10":
         i = int(np.searchsorted(m.imu.time_s, g.time_s[k]))
         m.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    elif kind == "one satellite +30 m from the epoch on":
+        g.rover.pseudorange_m[(g.sv_id == g.sv_id[k, j]) & (np.arange(g.time_s.size) >= k)[:, None]] += 30.0
     elif kind == "receiver clock +1 ms":
         later = (np.arange(g.time_s.size) >= k)[:, None] & (g.sv_id > 0)
         g.rover.pseudorange_m[later] += 299_792.458
