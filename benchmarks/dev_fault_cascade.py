@@ -57,6 +57,17 @@ RMS (8 rows rejected), now 2.75 m (clean 2.90). Missions: as the fourth part's w
 have no range-error states and no test). Figures: jumps found, the largest statistic (threshold 5).
 Reading, fixed before the runs: fit for the default if no jump is found on any clean mission.
 ``python -m benchmarks.dev_fault_cascade rangeekf`` writes ``benchmarks/results/dev-range-jumps-ekf.json``.
+
+Sixth part, both again after a change (the same session, committed before its runs): a jump let
+through at once cut the range-error chain on every moderate outlier (dgps, 5 % N(0, 30 m)
+outliers: batch 2.6 m RMS against 0.9 m; the suite's outlier test failed), so a first failure now
+holds the measurement out and only a second failure at the next epoch confirms a step (the
+fourth and fifth parts' runs were of the one-epoch version; same statistic). Missions: as there,
+seeds 7401-7405 (graph: batch and iSAM2) and 7406-7410 (EKF), fresh. Figures: jumps confirmed,
+pseudoranges rejected (held out by the test or by the screens; on clean data none should be), the
+largest statistic. Reading, fixed before the runs: fit for the default if no jump is confirmed and
+no pseudorange rejected on any clean mission. ``python -m benchmarks.dev_fault_cascade range2``
+and ``rangeekf2`` write ``benchmarks/results/dev-range-jumps-2.json`` and ``dev-range-jumps-ekf-2.json``.
 """
 
 from __future__ import annotations
@@ -224,7 +235,15 @@ def main_clock():
 RANGE_SEEDS = range(7391, 7396)
 
 
-def main_range():
+def _gnss_rejected(kinds):
+    """The "gnss N" count of a ``rejected_by_kind`` line."""
+    for part in kinds.split(", "):
+        if part.startswith("gnss "):
+            return int(part.split()[1])
+    return 0
+
+
+def main_range(seeds=RANGE_SEEDS, out="dev-range-jumps"):
     from benchmarks.dev_sar_screen import _isam2_builder
     from fgsar.estimators import ekf, graph
     from fgsar.estimators.graph import GraphOptions
@@ -239,29 +258,33 @@ def main_range():
             scen = scen.truncated(duration)
         rows = []
         for rx in ("sgps", "dgps"):
-            for seed in RANGE_SEEDS:
+            for seed in seeds:
                 m, _, _ = simulate(scen, rx, seed)
                 bb = graph.build(m, ekf.run(m)).builder
                 ib = _isam2_builder(m, GraphOptions())
                 row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
                        "batch_jumps": len(bb.range_jumps), "isam2_jumps": len(ib.range_jumps),
+                       "batch_gnss_rejected": sum(r[1] == "gnss" for r in bb.rejected),
+                       "isam2_gnss_rejected": sum(r[1] == "gnss" for r in ib.rejected),
                        "batch_largest_statistic": round(bb.range_jump_stat, 3),
                        "isam2_largest_statistic": round(ib.range_jump_stat, 3)}
                 rows.append(row)
                 print(row, flush=True)
         cases += rows
         found = sum(r["batch_jumps"] + r["isam2_jumps"] for r in rows)
+        rejected = sum(r["batch_gnss_rejected"] + r["isam2_gnss_rejected"] for r in rows)
         summary.append({"case": f"{name}: range-error jumps found on clean missions (batch, iSAM2)",
                         "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "jumps_found": found,
+                        "gnss_rejected": rejected,
                         "largest_statistic": max(max(r["batch_largest_statistic"], r["isam2_largest_statistic"])
                                                  for r in rows),
-                        "threshold": 5.0, "fit_for_default": found == 0})
+                        "threshold": 5.0, "fit_for_default": found == 0 and rejected == 0})
         print(summary[-1], flush=True)
     summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write("dev-range-jumps", summary + cases, __doc__))
+    print(write(out, summary + cases, __doc__))
 
 
-def main_range_ekf():
+def main_range_ekf(seeds=range(7396, 7401), out="dev-range-jumps-ekf"):
     from fgsar.estimators import ekf
     from fgsar.estimators.ekf.filter import _Filter as Filter
     from fgsar.scenario import load_scenario
@@ -284,24 +307,28 @@ def main_range_ekf():
             scen = scen.truncated(duration)
         rows = []
         for rx in ("sgps", "dgps"):
-            for seed in range(7396, 7401):
+            for seed in seeds:
                 m, _, _ = simulate(scen, rx, seed)
                 e = ekf.run(m)
                 row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
                        "ekf_jumps": int("range-error jumps" in e.rejected_by_kind), "ekf_rejected_by_kind": e.rejected_by_kind,
+                       "ekf_gnss_rejected": _gnss_rejected(e.rejected_by_kind),
                        "ekf_largest_statistic": round(stats[-1], 3)}
                 rows.append(row)
                 print(row, flush=True)
         cases += rows
         found = sum(r["ekf_jumps"] for r in rows)
+        rejected = sum(r["ekf_gnss_rejected"] for r in rows)
         summary.append({"case": f"{name}: range-error jumps found on clean missions (EKF)", "missions": len(rows),
-                        "epochs": sum(r["epochs"] for r in rows), "missions_with_jumps": found,
+                        "epochs": sum(r["epochs"] for r in rows), "missions_with_jumps": found, "gnss_rejected": rejected,
                         "largest_statistic": max(r["ekf_largest_statistic"] for r in rows), "threshold": 5.0,
-                        "fit_for_default": found == 0})
+                        "fit_for_default": found == 0 and rejected == 0})
         print(summary[-1], flush=True)
     summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write("dev-range-jumps-ekf", summary + cases, __doc__))
+    print(write(out, summary + cases, __doc__))
 
 
 if __name__ == "__main__":
-    {"imu": main_imu, "clock": main_clock, "range": main_range, "rangeekf": main_range_ekf}.get(sys.argv[1] if sys.argv[1:] else "", main)()
+    {"imu": main_imu, "clock": main_clock, "range": main_range, "rangeekf": main_range_ekf,
+     "range2": lambda: main_range(range(7401, 7406), "dev-range-jumps-2"),
+     "rangeekf2": lambda: main_range_ekf(range(7406, 7411), "dev-range-jumps-ekf-2")}.get(sys.argv[1] if sys.argv[1:] else "", main)()

@@ -423,19 +423,21 @@ def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
 
 
 def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator():
-    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +30 m
-    from 100 s on (a satellite clock jump, a tracking fault), under the graph's code screen's
-    reach. The EKF, the batch and iSAM2 online each find the one jump and let that satellite's
-    range error take it: aircraft within 1.2x of the clean RMS plus 0.3 m (measured 3.02 / 2.05 /
-    2.84 m against 3.03 / 2.47 / 3.04 m). Without the graph's test (``RANGE_JUMP_MARGIN`` 1e9)
-    nothing is rejected and the range-error chain holds the step: batch 16.9 m RMS, iSAM2 20.7 m;
-    the EKF without its test rejected the satellite's rows for 51 epochs (3.31 m here; +10 m on a
-    600 s mission: 5.9 m against 2.9 m clean)."""
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +10 m
+    from 100 s on (a satellite clock jump, a tracking fault), under the code screen's and the
+    EKF gate's reach. The EKF, the batch and iSAM2 online each hold the first stepped measurement
+    out and, the step confirmed at the next epoch, let that satellite's range error take it
+    ("gnss 1, range-error jumps 1"): aircraft within 1.2x of the clean RMS plus 0.3 m (measured
+    2.84 / 2.17 / 2.85 m against 3.03 / 2.47 / 3.04 m). Without the graph's test
+    (``RANGE_JUMP_MARGIN`` 1e9) nothing is rejected and the range-error chain holds the step:
+    batch 4.45 m RMS, iSAM2 6.24 m (+30 m on a 600 s mission: 17 / 19 m). A one-epoch outlier is
+    not a step: ``test_robust_noise_and_gating_hold_the_outlier_free_error`` (a jump let through
+    at once cut the range-error chain on every outlier there: batch 2.6 m against 0.9 m)."""
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     stepped = copy.deepcopy(mission)
     g = stepped.gnss
     sel = (g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)
-    g.rover.pseudorange_m[sel] += 30.0
+    g.rover.pseudorange_m[sel] += 10.0
 
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
@@ -447,7 +449,7 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
             clean = {name: rms(est) for name, est in ests.items()}
             assert all(est.rejected_by_kind == "" for est in ests.values())
     for name, est in ests.items():
-        assert est.rejected_by_kind == "range-error jumps 1", (name, est.rejected_by_kind)
+        assert est.rejected_by_kind == "gnss 1, range-error jumps 1", (name, est.rejected_by_kind)
         assert rms(est) <= 1.2 * clean[name] + 0.3, (name, rms(est), clean[name])
 
 

@@ -157,7 +157,9 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.rejected_kind = {}  # the same by kind of update ("gnss", "baro", "sar", "height"), (R,) each
         self.clock_jumps = np.zeros(R, dtype=np.int64)  # receiver clock jumps repaired, per run
         self.range_jumps = np.zeros(R, dtype=np.int64)  # range-error jumps let through, per run
-        self._post_prev = None  # (epoch, satellites, post-fit residuals (R, u)) of the last code update
+        self._code_ref = {}  # satellite -> (epoch (R,), post-fit residual (R,)) of its last row taken
+        self._range_pending = {}  # satellite -> (R,) bool: a first jump failure, held out (``_range_jump``)
+        self._pend_epoch = {}  # satellite -> (R,) epoch of its last test
         self.range_jump_stat = np.zeros(R)  # the jump test's largest statistic, per run (clean-data checks)
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)

@@ -82,53 +82,89 @@ class GnssUpdates:
         self.clock_jumps += jump
         return x, P, np.where(jump[:, None], y - med[:, None], y)
 
-    def _range_jump(self, k, ids, used, x, P, y, code_sigma_m):
+    def _range_jump(self, k, ids, used, P, y, H, Rm, code_sigma_m, range_error_var):
         """Range-error jumps, as the graph's (``GnssRows._range_jumps``): a satellite's innovation
-        less its post-fit residual of epoch k-1, less the median of that over the satellites in
-        both epochs (three or more; the clock's change), beyond ``gate_sigma`` times sqrt(2)
-        times the white code sigma, for a minority of them, is a step of its range error: the
-        satellite's range-error state takes it and its variance that sigma squared (as
-        ``_clock_jump``), and the innovation loses it; counted per run (``range_jumps``).
-        Without it a +10 m step on one satellite (sgps, 600 s) gave 5.9 m RMS against 2.9 m clean."""
-        prev = self._post_prev
-        if self.opt.gate_sigma is None or self.L.rbias is None or prev is None or prev[0] != k - 1:
-            return x, P, y
-        col = {int(sat): i for i, sat in enumerate(prev[1])}
-        pairs = [(i, col[int(ids[j])]) for i, j in enumerate(used) if int(ids[j]) in col]
-        if len(pairs) < 3:
-            return x, P, y
-        ii, ip = np.array(pairs).T
-        d = y[:, ii] - prev[2][:, ip]  # (R, c); NaN where the row was excluded at k-1
+        less its reference (its post-fit residual at its last epoch taken, at most two back), less
+        the median of that over the satellites (three or more; the clock's change), beyond
+        ``gate_sigma`` times sqrt(2) times the white code sigma, for a minority of them, and with
+        the innovation within the gate with the satellite's whole range-error budget
+        ``range_error_var`` (R, m) added to its variance (as the graph's screen; a larger one is
+        the gate's). A first failure holds the row out (zeroed, counted as rejected); a second at
+        the next epoch confirms a step: the satellite's range-error variance grows by
+        (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared, as the graph's link, and the row is
+        taken; counted per run (``range_jumps``). Without it a +10 m step on one satellite (sgps,
+        600 s) gave 5.9 m RMS against 2.9 m clean. Returns ``P, y, H, held (R, u)``."""
+        R = y.shape[0]
+        held = np.zeros(y.shape, bool)
+        if self.opt.gate_sigma is None or self.L.rbias is None:
+            return P, y, H, held
+        ref, pend = self._code_ref, self._range_pending
+        cols, refs = [], []
+        for c, j in enumerate(used):
+            e = ref.get(int(ids[j]))
+            if e is not None:
+                ok = e[0] >= k - 2
+                if ok.any():
+                    cols.append(c)
+                    refs.append(np.where(ok, e[1], np.nan))
+        for sat in list(pend):
+            pend[sat] &= self._pend_epoch[sat] >= k - 1
+        if len(cols) < 3:
+            return P, y, H, held
+        cols = np.array(cols)
+        d = y[:, cols] - np.stack(refs, axis=1)  # (R, c); NaN where a run has no reference
         ok = np.isfinite(d)
-        if not ok.all(axis=1).any():
-            return x, P, y
+        if np.count_nonzero(ok, axis=1).max() < 3:
+            return P, y, H, held
         d = d - np.nanmedian(np.where(ok, d, np.nan), axis=1, keepdims=True)
         sig = np.sqrt(2.0) * code_sigma_m
         stat = np.abs(np.where(ok, d, 0.0)) / sig
         self.range_jump_stat = np.maximum(self.range_jump_stat, stat.max(axis=1))
-        bad = ok & (stat > self.opt.gate_sigma)
+        bad = ok & (stat > self.opt.gate_sigma) & (np.count_nonzero(ok, axis=1) >= 3)[:, None]
         bad &= (np.count_nonzero(bad, axis=1) <= (np.count_nonzero(ok, axis=1) - 1) // 2)[:, None]
-        if not bad.any():
-            return x, P, y
-        x, P, y = x.copy(), P.copy(), y.copy()
-        for r, c in zip(*np.nonzero(bad)):
-            i = int(self._rb(ids)[used[ii[c]]])
-            x[r, i] += d[r, c]
-            P[r, i, i] += sig**2
-            y[r, ii[c]] -= d[r, c]
-        self.range_jumps += np.count_nonzero(bad, axis=1)
-        return x, P, y
+        if bad.any():
+            s_diag = np.einsum("rin,rnm,rim->ri", H, P, H) + np.diagonal(Rm, axis1=1, axis2=2) + range_error_var[:, used]
+            bad &= np.abs(y[:, cols]) <= self.opt.gate_sigma * np.sqrt(s_diag[:, cols])
+        for n, c in enumerate(cols):
+            sat = int(ids[used[c]])
+            was = pend.get(sat, np.zeros(R, bool))
+            confirm = bad[:, n] & was
+            first = bad[:, n] & ~was
+            pend[sat] = first
+            self._pend_epoch[sat] = np.full(R, k)
+            if confirm.any():
+                i = int(self._rb(ids)[used[c]])
+                P = P.copy() if P is not None else P
+                P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm, n]) ** 2
+                self.range_jumps += confirm
+            if first.any():
+                held[first, c] = True
+        if held.any():
+            y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)
+            n_out = np.count_nonzero(held, axis=1)
+            self.rejected += n_out
+            self.rejected_kind["gnss"] = self.rejected_kind.get("gnss", 0) + n_out
+        return P, y, H, held
 
-    def _remember_post_fit(self, k, ids, used, x_before, x, y, H):
-        """Epoch k's post-fit residuals ``y - H dx`` (R, u) by satellite, NaN for the rows the
-        gate excluded, for the next epoch's ``_range_jump``."""
-        if self.L.rbias is None:
+    def _remember_post_fit(self, ids, used, k, x_before, x, y, H, held):
+        """The post-fit residuals ``y - H dx`` of epoch k's rows taken (not excluded by the gate,
+        not held out by ``_range_jump``), by satellite: the references of the next epochs'
+        ``_range_jump``."""
+        if self.L.rbias is None or self.opt.gate_sigma is None:
             return
         post = y - np.einsum("run,rn->ru", H, x - x_before)
-        w = self.innov[-1] if self.opt.gate_sigma is not None else None
-        if w is not None and w.shape == post.shape:
-            post = np.where(np.isfinite(w), post, np.nan)
-        self._post_prev = (k, ids[used].copy(), post)
+        w = self.innov[-1]
+        taken = ~held & (np.isfinite(w) if w.shape == post.shape else True)
+        if held.any() and w.shape == post.shape:
+            w[held] = np.nan  # held rows: no innovation, as the gate's exclusions
+        for c, j in enumerate(used):
+            sat = int(ids[j])
+            e = self._code_ref.get(sat)
+            ep = np.full(post.shape[0], -10**9) if e is None else e[0].copy()
+            val = np.zeros(post.shape[0]) if e is None else e[1].copy()
+            ep[taken[:, c]] = k
+            val[taken[:, c]] = post[taken[:, c], c]
+            self._code_ref[sat] = (ep, val)
 
     def _gnss_update(self, k, nav, x, P):
         L, s, R = self.L, self.spec, self.R
@@ -145,9 +181,9 @@ class GnssUpdates:
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             x, P, y = self._clock_jump(x, P, y, H, Rm)
-            x, P, y = self._range_jump(k, ids, used, x, P, y, nz.code_sigma_m)
+            P, y, H, held = self._range_jump(k, ids, used, P, y, H, Rm, nz.code_sigma_m, nz.range_error_var_m2)
             x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
-            self._remember_post_fit(k, ids, used, x, x1, y, H)
+            self._remember_post_fit(ids, used, k, x, x1, y, H, held)
             return x1, P1
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
@@ -163,9 +199,9 @@ class GnssUpdates:
             Rm = np.broadcast_to(np.eye(used.size) * nz.code_sigma_m**2, (R, used.size, used.size)).copy()
             Rm = Rm + self._white_range_error(nz.range_error_var_m2, used)
             x, P, y = self._clock_jump(x, P, y, H, Rm)
-            x, P, y = self._range_jump(k, ids, used, x, P, y, nz.code_sigma_m)
+            P, y, H, held = self._range_jump(k, ids, used, P, y, H, Rm, nz.code_sigma_m, nz.range_error_var_m2)
             x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
-            self._remember_post_fit(k, ids, used, x, x1, y, H)
+            self._remember_post_fit(ids, used, k, x, x1, y, H, held)
             return x1, P1
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]

@@ -127,7 +127,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.clock_meds = []  # (epoch, median code residual less the clock jumps found, m): ``_clock_jump_m``
         self.clock_jumps = []  # (epoch, jump m) of the receiver clock jumps found
         self.range_jumps = []  # (epoch, channel, jump m) of the range-error jumps found (``_range_jumps``)
-        self.gnss_out = {}  # {epoch: channels the code screen left out} of the last screened epoch
+        self.code_ref = {}  # satellite -> (epoch, code residual) of its last measurement taken (``_range_jumps``)
+        self.range_pending = {}  # satellite -> (epoch, jump m) of a first failure, held out
+        self.code_taken = None  # (epoch, channels) of the last epoch's pseudoranges taken
         self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its

@@ -16,9 +16,6 @@ from fgsar.models.attitude import skew
 from fgsar.models.measurements import elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
-#: A range-error jump found at an epoch (``GnssRows._range_jumps``) is let through its channel's
-#: Gauss-Markov step with this many times its size as the step's sigma (a CHOICE, as the clock's).
-RANGE_JUMP_SIGMAS = 10.0
 #: The jump test's threshold over ``gate_sigma`` white code sigmas (sqrt(2) for the difference):
 #: a CHOICE, 1.0 until the clean check says otherwise.
 RANGE_JUMP_MARGIN = 1.0
@@ -81,7 +78,6 @@ class GnssRows:
         sig = np.sqrt(np.asarray(sigma_m) ** 2 + (2.0 * pred_sigma_m) ** 2)
         bad = noise.minority(noise.gross_channels(resid_m, sig, self.opt.gate_sigma))
         self.rejected.extend((k, "gnss", int(j)) for j in used[bad])
-        self.gnss_out = {k: {int(j) for j in used[bad]}}  # this epoch's, for the next's ``_range_jumps``
         return used[~bad]
 
     def _code_residuals(self, k, used, r_ant):
@@ -124,34 +120,60 @@ class GnssRows:
         return jump
 
     def _range_jumps(self, k, used, resid, r_ant_prev, sig_pr):
-        """Channels of ``used`` whose range error stepped at epoch k: {channel: jump m}.
+        """Range-error jumps at epoch k among the channels ``used`` (those the code screen passed,
+        ``resid`` their code residuals): returns ({channel: jump m} confirmed at k, channels held
+        out at k).
 
         A satellite's code residual less the epoch's median changes from one epoch to the next by
         the code noise and the guess's error change over the interval (both small: a range error
         drifts over minutes); a step (a satellite clock jump, a multipath or tracking fault) under
         the gross-error screen's reach stays in every later epoch and, held by the range error's
         Gauss-Markov chain (a 0.1 m step sigma a second), pulls the trajectory (+30 m on one
-        satellite, sgps, 600 s: batch 17 m RMS, iSAM2 19 m, neither rejecting anything). Test: the
-        change of each satellite's residual between epochs k-1 (its measurement against the guess
-        ``r_ant_prev`` of k-1) and k, less the median change over the satellites in both (three or
-        more; the clock's change), beyond ``gate_sigma`` times sqrt(2) times the white code sigma
-        (``RANGE_JUMP_MARGIN`` more, a CHOICE from clean data), for a minority of them; a
-        satellite rejected at k-1 is not tested (its reference is the outlier)."""
+        satellite, sgps, 600 s: batch 17 m RMS, iSAM2 19 m, neither rejecting anything). Test: each
+        satellite's residual at k less its reference (its last measurement taken, at most two epochs
+        back, against the best estimate of that epoch: ``r_ant_prev`` for k-1), less the median of
+        that over the satellites (three or more; the clock's change), beyond ``gate_sigma`` times
+        sqrt(2) times the white code sigma (``RANGE_JUMP_MARGIN`` more, a CHOICE), for a minority of
+        them. A first failure holds the measurement out (an outlier or a step's first epoch:
+        rejected); a second failure at the next epoch, against the same reference, confirms a step:
+        ``_pseudoranges`` lets it through that channel's Gauss-Markov step (from the variable before
+        the held-out epoch) with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. An outlier
+        that does not persist costs its own measurement, not the chain (a jump let through at once
+        cut the chain on every outlier: dgps with 5 % N(0, 30 m) outliers, batch 2.6 m RMS against
+        0.9 m)."""
         g = self.m.gnss
-        if r_ant_prev is None or self.opt.gate_sigma is None or k == 0:
-            return {}
-        prev_used = np.flatnonzero(g.sv_id[k - 1] > 0)
-        out_prev = self.gnss_out.get(k - 1, ())
-        slot = {int(g.sv_id[k - 1, jp]): i for i, jp in enumerate(prev_used) if int(jp) not in out_prev}
-        pairs = [(i, slot[int(g.sv_id[k, j])]) for i, j in enumerate(used) if int(g.sv_id[k, j]) in slot]
-        if len(pairs) < 3:
-            return {}
-        res_prev = self._code_residuals(k - 1, prev_used, r_ant_prev)
-        d = np.array([resid[i] - res_prev[ip] for i, ip in pairs])
+        if self.opt.gate_sigma is None:
+            return {}, []
+        ref, pend = self.code_ref, self.range_pending
+        last = self.code_taken
+        if r_ant_prev is not None and last is not None and last[0] == k - 1 and last[1].size:
+            res_prev = self._code_residuals(k - 1, last[1], r_ant_prev)
+            for j, rr in zip(last[1], res_prev):
+                ref[int(g.sv_id[k - 1, j])] = (k - 1, float(rr))
+        sats = [int(g.sv_id[k, j]) for j in used]
+        cand = [n for n, sat in enumerate(sats) if sat in ref and ref[sat][0] >= k - 2]
+        for sat in [sat for sat, (kp, _) in pend.items() if kp < k - 1]:
+            del pend[sat]
+        if len(cand) < 3:
+            return {}, []
+        d = np.array([resid[n] - ref[sats[n]][1] for n in cand])
         d -= np.median(d)
-        bad = noise.minority(np.abs(d) > self.opt.gate_sigma * RANGE_JUMP_MARGIN * np.sqrt(2.0) * sig_pr)
-        self.range_jump_stat = max(self.range_jump_stat, float(np.max(np.abs(d)) / (np.sqrt(2.0) * sig_pr)))
-        return {int(used[pairs[n][0]]): float(d[n]) for n in np.flatnonzero(bad)}
+        stat = np.abs(d) / (np.sqrt(2.0) * sig_pr)
+        self.range_jump_stat = max(self.range_jump_stat, float(stat.max()))
+        bad = noise.minority(stat > self.opt.gate_sigma * RANGE_JUMP_MARGIN)
+        jumps, held = {}, []
+        for n, b in zip(cand, bad):
+            sat, j = sats[n], int(used[n])
+            if b and sat in pend:
+                jumps[j] = float(d[cand.index(n)])
+                del pend[sat]
+            elif b:
+                pend[sat] = (k, float(d[cand.index(n)]))
+                held.append(j)
+            else:
+                pend.pop(sat, None)
+        self.rejected.extend((k, "gnss", j) for j in held)
+        return jumps, held
 
     def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None, r_ant_prev=None):
         s, g, opt = self.s, self.m.gnss, self.opt
@@ -164,10 +186,12 @@ class GnssRows:
         jumps = {}
         if pred_sigma_m is not None and used.size >= 3:
             resid = self._code_residuals(k, used, r_ant)
-            jumps = self._range_jumps(k, used, resid, r_ant_prev, sig_pr)
-            used = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
-            jumps = {j: v for j, v in jumps.items() if j in set(used.tolist())}
+            kept = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
+            resid = resid[np.isin(used, kept)]
+            jumps, held = self._range_jumps(k, kept, resid, r_ant_prev, sig_pr)
+            used = kept[~np.isin(kept, held)]
             self.range_jumps.extend((k, j, v) for j, v in jumps.items())
+        self.code_taken = (k, used)  # the measurements taken: the next epoch's jump references
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).
@@ -193,7 +217,7 @@ class GnssRows:
             if opt.range_bias_states:
                 rb_key = K.R(k, j)
                 self._range_error_link(k, j, K.R, sig2[j], graph, at,
-                                       step_var=(RANGE_JUMP_SIGMAS * jumps[j]) ** 2 if j in jumps else 0.0)
+                                       step_var=(noise.RANGE_JUMP_SIGMAS * jumps[j]) ** 2 if j in jumps else 0.0)
             trop_key = K.W(k) if rx.station_corrected else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
                                         opt.huber_k))
