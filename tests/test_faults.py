@@ -395,6 +395,30 @@ def test_the_imu_screen_ends_when_its_verdict_repeats(monkeypatch):
     assert len(calls) <= batch_mod.MAX_IMU_FAULTS + 1 and est.rejected_by_kind.startswith("imu 1"), (len(calls), est.rejected_by_kind)
 
 
+def _against_clean(fault):
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``, clean and with ``fault(mission)``
+    applied (in place, to a copy): the EKF, the batch and iSAM2 online on both; returns {name:
+    (faulty RMS, clean RMS, the faulty run's ``rejected_by_kind``)} (m, 3-D position). The clean
+    runs must reject nothing."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    faulty = copy.deepcopy(mission)
+    fault(faulty)
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    out = {}
+    for m in (mission, faulty):
+        e = ekf.run(m)
+        ests = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
+        if m is mission:
+            assert all(est.rejected_by_kind == "" for est in ests.values())
+            clean = {name: rms(est) for name, est in ests.items()}
+    for name, est in ests.items():
+        out[name] = (rms(est), clean[name], est.rejected_by_kind)
+    return out
+
+
 def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
     """sgps, seed 43, the mission of ``_sar_gross_scenario``: the receiver clock jumps by 1 ms
     (every pseudorange +299,792.458 m from 100 s on; receivers step their clocks by whole
@@ -402,24 +426,14 @@ def test_a_receiver_clock_jump_is_repaired_by_every_estimator():
     take it: aircraft within 1.1x of the clean run's RMS plus 0.2 m. Before, the EKF's gate
     excluded the epochs' rows and the graph's clock factor held the clock (sgps, 700 s: EKF 213 m
     RMS, batch 775 m, iSAM2 659 m; benchmarks/dev_fault_cascade.py)."""
-    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
-    jumped = copy.deepcopy(mission)
-    g = jumped.gnss
-    later = (g.time_s >= 100.0)[:, None] & (g.sv_id > 0)
-    g.rover.pseudorange_m[later] += 299_792.458
 
-    def rms(est):
-        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+    def jump(m):
+        g = m.gnss
+        g.rover.pseudorange_m[(g.time_s >= 100.0)[:, None] & (g.sv_id > 0)] += 299_792.458
 
-    for m in (mission, jumped):
-        e = ekf.run(m)
-        ests = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
-        if m is mission:
-            clean = {name: rms(est) for name, est in ests.items()}
-            assert all(est.rejected_by_kind == "" for est in ests.values())
-    for name, est in ests.items():
-        assert est.rejected_by_kind == "clock jumps repaired 1", (name, est.rejected_by_kind)
-        assert rms(est) <= 1.1 * clean[name] + 0.2, (name, rms(est), clean[name])
+    for name, (faulty, clean, kinds) in _against_clean(jump).items():
+        assert kinds == "clock jumps repaired 1", (name, kinds)
+        assert faulty <= 1.1 * clean + 0.2, (name, faulty, clean)
 
 
 def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator():
@@ -433,24 +447,14 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
     batch 4.45 m RMS, iSAM2 6.24 m (+30 m on a 600 s mission: 17 / 19 m). A one-epoch outlier is
     not a step: ``test_robust_noise_and_gating_hold_the_outlier_free_error`` (a jump let through
     at once cut the range-error chain on every outlier there: batch 2.6 m against 0.9 m)."""
-    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
-    stepped = copy.deepcopy(mission)
-    g = stepped.gnss
-    sel = (g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)
-    g.rover.pseudorange_m[sel] += 10.0
 
-    def rms(est):
-        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+    def step(m):
+        g = m.gnss
+        g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 10.0
 
-    for m in (mission, stepped):
-        e = ekf.run(m)
-        ests = {"ekf": e, "batch": graph.batch(m, init=e), "isam2": graph.isam2(m, smoothed=False)[0]}
-        if m is mission:
-            clean = {name: rms(est) for name, est in ests.items()}
-            assert all(est.rejected_by_kind == "" for est in ests.values())
-    for name, est in ests.items():
-        assert est.rejected_by_kind == "gnss 1, range-error jumps 1", (name, est.rejected_by_kind)
-        assert rms(est) <= 1.2 * clean[name] + 0.3, (name, rms(est), clean[name])
+    for name, (faulty, clean, kinds) in _against_clean(step).items():
+        assert kinds == "gnss 1, range-error jumps 1", (name, kinds)
+        assert faulty <= 1.2 * clean + 0.3, (name, faulty, clean)
 
 
 # ------------------------------------------------------------------ cycle slips
