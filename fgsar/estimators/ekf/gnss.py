@@ -134,7 +134,7 @@ class GnssUpdates:
             self._pend_epoch[sat] = np.full(R, k)
             if confirm.any():
                 i = int(self._rb(ids)[used[c]])
-                P = P.copy() if P is not None else P
+                P = P.copy()
                 P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm, n]) ** 2
                 self.range_jumps += confirm
             if first.any():

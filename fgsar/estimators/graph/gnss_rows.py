@@ -17,7 +17,8 @@ from fgsar.models.measurements import elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
 
 #: The jump test's threshold over ``gate_sigma`` white code sigmas (sqrt(2) for the difference):
-#: a CHOICE, 1.0 until the clean check says otherwise.
+#: a CHOICE, 1.0 (the statistic's largest clean value: 3.64 on tuning seeds, 4.22 on the
+#: pre-registered check, ``benchmarks/results/dev-range-jumps-2.json``, against 5).
 RANGE_JUMP_MARGIN = 1.0
 
 
@@ -162,13 +163,13 @@ class GnssRows:
         self.range_jump_stat = max(self.range_jump_stat, float(stat.max()))
         bad = noise.minority(stat > self.opt.gate_sigma * RANGE_JUMP_MARGIN)
         jumps, held = {}, []
-        for n, b in zip(cand, bad):
+        for n, b, dn in zip(cand, bad, d):
             sat, j = sats[n], int(used[n])
             if b and sat in pend:
-                jumps[j] = float(d[cand.index(n)])
+                jumps[j] = float(dn)
                 del pend[sat]
             elif b:
-                pend[sat] = (k, float(d[cand.index(n)]))
+                pend[sat] = (k, float(dn))
                 held.append(j)
             else:
                 pend.pop(sat, None)
