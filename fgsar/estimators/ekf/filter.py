@@ -157,9 +157,12 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.rejected_kind = {}  # the same by kind of update ("gnss", "baro", "sar", "height"), (R,) each
         self.clock_jumps = np.zeros(R, dtype=np.int64)  # receiver clock jumps repaired, per run
         self.range_jumps = np.zeros(R, dtype=np.int64)  # range-error jumps let through, per run
-        self._code_ref = {}  # satellite -> (epoch (R,), post-fit residual (R,)) of its last row taken
-        self._range_pending = {}  # satellite -> (R,) bool: a first jump failure, held out (``_range_jump``)
-        self._pend_epoch = {}  # satellite -> (R,) epoch of its last test
+        # ``_range_jump``'s bookkeeping, per run and satellite slot: the epoch and post-fit residual
+        # of the satellite's last row taken, a first failure held out, and the epoch of its last test.
+        self._ref_epoch = np.full((R, self.n_sats), -(10**9))
+        self._ref_val = np.zeros((R, self.n_sats))
+        self._pend = np.zeros((R, self.n_sats), bool)
+        self._pend_epoch = np.full((R, self.n_sats), -(10**9))
         self.range_jump_stat = np.zeros(R)  # the jump test's largest statistic, per run (clean-data checks)
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)

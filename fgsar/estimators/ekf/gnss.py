@@ -94,51 +94,41 @@ class GnssUpdates:
         (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared, as the graph's link, and the row is
         taken; counted per run (``range_jumps``). Without it a +10 m step on one satellite (sgps,
         600 s) gave 5.9 m RMS against 2.9 m clean. Returns ``P, y, H, held (R, u)``."""
-        R = y.shape[0]
         held = np.zeros(y.shape, bool)
-        if self.opt.gate_sigma is None or self.L.rbias is None:
+        if self.opt.gate_sigma is None or self.L.rbias is None or used.size < 3:
             return P, y, H, held
-        ref, pend = self._code_ref, self._range_pending
-        cols, refs = [], []
-        for c, j in enumerate(used):
-            e = ref.get(int(ids[j]))
-            if e is not None:
-                ok = e[0] >= k - 2
-                if ok.any():
-                    cols.append(c)
-                    refs.append(np.where(ok, e[1], np.nan))
-        for sat in list(pend):
-            pend[sat] &= self._pend_epoch[sat] >= k - 1
-        if len(cols) < 3:
+        slots = self.sat_slot[ids[used]]
+        # a failure two or more epochs old is forgotten (the satellite was not tested since)
+        self._pend &= self._pend_epoch >= k - 1
+        ok = self._ref_epoch[:, slots] >= k - 2  # (R, u): a reference at most two epochs back
+        n_ok = np.count_nonzero(ok, axis=1)
+        if n_ok.max() < 3:
             return P, y, H, held
-        cols = np.array(cols)
-        d = y[:, cols] - np.stack(refs, axis=1)  # (R, c); NaN where a run has no reference
-        ok = np.isfinite(d)
-        if np.count_nonzero(ok, axis=1).max() < 3:
-            return P, y, H, held
-        d = d - np.nanmedian(np.where(ok, d, np.nan), axis=1, keepdims=True)
+        d = np.where(ok, y - self._ref_val[:, slots], np.nan)
+        srt = np.sort(d, axis=1)  # NaN last: the median of each run's finite entries
+        rows = np.arange(d.shape[0])
+        lo, hi = np.maximum(n_ok - 1, 0) // 2, np.maximum(n_ok, 1) // 2
+        d = d - 0.5 * (srt[rows, lo] + srt[rows, hi])[:, None]
         sig = np.sqrt(2.0) * code_sigma_m
-        stat = np.abs(np.where(ok, d, 0.0)) / sig
+        stat = np.where(ok, np.abs(d), 0.0) / sig
         self.range_jump_stat = np.maximum(self.range_jump_stat, stat.max(axis=1))
-        bad = ok & (stat > self.opt.gate_sigma) & (np.count_nonzero(ok, axis=1) >= 3)[:, None]
-        bad &= (np.count_nonzero(bad, axis=1) <= (np.count_nonzero(ok, axis=1) - 1) // 2)[:, None]
-        if bad.any():
-            s_diag = np.einsum("rin,rnm,rim->ri", H, P, H) + np.diagonal(Rm, axis1=1, axis2=2) + range_error_var[:, used]
-            bad &= np.abs(y[:, cols]) <= self.opt.gate_sigma * np.sqrt(s_diag[:, cols])
-        for n, c in enumerate(cols):
-            sat = int(ids[used[c]])
-            was = pend.get(sat, np.zeros(R, bool))
-            confirm = bad[:, n] & was
-            first = bad[:, n] & ~was
-            pend[sat] = first
-            self._pend_epoch[sat] = np.full(R, k)
-            if confirm.any():
-                i = int(self._rb(ids)[used[c]])
-                P = P.copy()
-                P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm, n]) ** 2
-                self.range_jumps += confirm
-            if first.any():
-                held[first, c] = True
+        bad = (stat > self.opt.gate_sigma) & (n_ok >= 3)[:, None]
+        bad &= (np.count_nonzero(bad, axis=1) <= (n_ok - 1) // 2)[:, None]
+        self._pend_epoch[:, slots] = np.where(ok, k, self._pend_epoch[:, slots])
+        if not bad.any():
+            self._pend[:, slots] &= ~ok
+            return P, y, H, held
+        s_diag = np.einsum("rin,rnm,rim->ri", H, P, H) + np.diagonal(Rm, axis1=1, axis2=2) + range_error_var[:, used]
+        bad &= np.abs(y) <= self.opt.gate_sigma * np.sqrt(s_diag)
+        was = self._pend[:, slots]
+        confirm, held = bad & was, bad & ~was
+        self._pend[:, slots] = np.where(ok, held, was)
+        if confirm.any():
+            P = P.copy()
+            r, c = np.nonzero(confirm)
+            i = self.L.rbias.start + slots[c]
+            P[r, i, i] += (noise.RANGE_JUMP_SIGMAS * d[r, c]) ** 2
+            self.range_jumps += np.count_nonzero(confirm, axis=1)
         if held.any():
             y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)
             n_out = np.count_nonzero(held, axis=1)
@@ -154,17 +144,13 @@ class GnssUpdates:
             return
         post = y - np.einsum("run,rn->ru", H, x - x_before)
         w = self.innov[-1]
-        taken = ~held & (np.isfinite(w) if w.shape == post.shape else True)
-        if held.any() and w.shape == post.shape:
+        if held.any():
             w[held] = np.nan  # held rows: no innovation, as the gate's exclusions
-        for c, j in enumerate(used):
-            sat = int(ids[j])
-            e = self._code_ref.get(sat)
-            ep = np.full(post.shape[0], -10**9) if e is None else e[0].copy()
-            val = np.zeros(post.shape[0]) if e is None else e[1].copy()
-            ep[taken[:, c]] = k
-            val[taken[:, c]] = post[taken[:, c], c]
-            self._code_ref[sat] = (ep, val)
+        taken = np.isfinite(w)
+        slots = self.sat_slot[ids[used]]
+        r, c = np.nonzero(taken)
+        self._ref_epoch[r, slots[c]] = k
+        self._ref_val[r, slots[c]] = post[r, c]
 
     def _gnss_update(self, k, nav, x, P):
         L, s, R = self.L, self.spec, self.R

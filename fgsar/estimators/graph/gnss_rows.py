@@ -158,7 +158,8 @@ class GnssRows:
         if len(cand) < 3:
             return {}, []
         d = np.array([resid[n] - ref[sats[n]][1] for n in cand])
-        d -= np.median(d)
+        srt = np.sort(d)  # its median (np.median costs ten times more on a few values)
+        d -= 0.5 * (srt[(d.size - 1) // 2] + srt[d.size // 2])
         stat = np.abs(d) / (np.sqrt(2.0) * sig_pr)
         self.range_jump_stat = max(self.range_jump_stat, float(stat.max()))
         bad = noise.minority(stat > self.opt.gate_sigma * RANGE_JUMP_MARGIN)
