@@ -129,7 +129,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.range_jumps = []  # (epoch, channel, jump m) of the range-error jumps found (``_range_jumps``)
         self.code_ref = {}  # satellite -> (epoch, code residual) of its last measurement taken (``_range_jumps``)
         self.range_pending = {}  # satellite -> (epoch, jump m) of a first failure, held out
-        self.code_taken = None  # (epoch, channels) of the last epoch's pseudoranges taken
+        self.code_taken = None  # (epoch, channels, antenna, residuals) of the last epoch's pseudoranges taken
         self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its

@@ -148,7 +148,10 @@ class GnssRows:
         ref, pend = self.code_ref, self.range_pending
         last = self.code_taken
         if r_ant_prev is not None and last is not None and last[0] == k - 1 and last[1].size:
-            res_prev = self._code_residuals(k - 1, last[1], r_ant_prev)
+            if last[3] is not None and np.array_equal(r_ant_prev, last[2]):  # the batch: k-1's own guess
+                res_prev = last[3]
+            else:
+                res_prev = self._code_residuals(k - 1, last[1], r_ant_prev)
             for j, rr in zip(last[1], res_prev):
                 ref[int(g.sv_id[k - 1, j])] = (k - 1, float(rr))
         sats = [int(g.sv_id[k, j]) for j in used]
@@ -189,11 +192,18 @@ class GnssRows:
         if pred_sigma_m is not None and used.size >= 3:
             resid = self._code_residuals(k, used, r_ant)
             kept = self._screen(k, used, resid, np.sqrt(sig_pr**2 + sig2[used]), pred_sigma_m)
-            resid = resid[np.isin(used, kept)]
+            if kept.size < used.size:  # (np.isin costs ten times more on a few channels)
+                ks = set(kept.tolist())
+                resid = resid[[j in ks for j in used.tolist()]]
             jumps, held = self._range_jumps(k, kept, resid, r_ant_prev, sig_pr)
-            used = kept[~np.isin(kept, held)]
+            taken = [n for n, j in enumerate(kept.tolist()) if j not in held]
+            used, resid = (kept, resid) if not held else (kept[taken], resid[taken])
             self.range_jumps.extend((k, j, v) for j, v in jumps.items())
-        self.code_taken = (k, used)  # the measurements taken: the next epoch's jump references
+            # the measurements taken, with the antenna and residuals they were tested at: the next
+            # epoch's jump references
+            self.code_taken = (k, used, r_ant, resid)
+        else:
+            self.code_taken = (k, used, r_ant, None) if used.size else None
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).
