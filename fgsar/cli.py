@@ -488,7 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--huber", type=_positive_float, metavar="K",
                    help="graph estimators: Huber noise on code and baro beyond K sigmas (default 3)")
     p.add_argument("--no-robust", action="store_true",
-                   help="the Gaussian estimators of the paper: no gate, no Huber noise (not recommended on recorded data)")
+                   help="the Gaussian estimators of the paper: no gate, no Huber noise, no IMU-spike, clock-jump or "
+                        "range-jump repair (not recommended on recorded data)")
     p.add_argument("--fix-ambiguities", action="store_true",
                    help="cpgps, batch or isam2: fix the integer ambiguities (LAMBDA, ratio test) and feed them back")
     p.add_argument("--out", required=True, metavar="ESTIMATE.h5", help="Estimate file to write")
