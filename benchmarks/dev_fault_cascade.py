@@ -68,6 +68,20 @@ pseudoranges rejected (held out by the test or by the screens; on clean data non
 largest statistic. Reading, fixed before the runs: fit for the default if no jump is confirmed and
 no pseudorange rejected on any clean mission. ``python -m benchmarks.dev_fault_cascade range2``
 and ``rangeekf2`` write ``benchmarks/results/dev-range-jumps-2.json`` and ``dev-range-jumps-ekf-2.json``.
+
+Seventh part, baro jumps (``GraphBuilder._baro_jump``, ``Updates._baro_jump``; the same session,
+committed before its run): a +20 m step of the baro from 300 s (sgps, tuning seed 1001, 600 s) gave
+EKF 6.4, batch 6.7, iSAM2 8.3 m RMS (clean 2.9); the baro residual's change against its last sample
+taken (the graph against the IMU's prediction from the previous estimate, the EKF against its
+post-fit residual), beyond 5 sigmas of that change (white noise twice, the Gauss-Markov change),
+held out at a first failure and let into the baro error at a second. On tuning seeds 1001-1002
+(U-2 1,200 s and the fighter, every receiver, batch and iSAM2) the statistic's largest value was
+3.90, the EKF's 3.87 (a first version against the batch's EKF guess reached 9.0: the EKF's height steps at its
+updates). Missions: the U-2 (1,200 s) and the fighter, seeds 7411-7415 (fresh), every receiver;
+the EKF, the batch's build and iSAM2 online. Figures: baro samples held out, jumps confirmed, the
+largest statistic. Reading, fixed before the runs: fit for the default if no sample is held out
+and no jump confirmed on any clean mission. ``python -m benchmarks.dev_fault_cascade baro`` writes
+``benchmarks/results/dev-baro-jumps.json``.
 """
 
 from __future__ import annotations
@@ -328,7 +342,58 @@ def main_range_ekf(seeds=range(7396, 7401), out="dev-range-jumps-ekf"):
     print(write(out, summary + cases, __doc__))
 
 
+def main_baro():
+    from benchmarks.dev_sar_screen import _isam2_builder
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.ekf.filter import _Filter as Filter
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    stats = []
+    run0 = Filter.run
+
+    def run(self):  # record the EKF's largest statistic (one run per call here)
+        out = run0(self)
+        stats.append(float(self.baro_jump_stat.max()))
+        return out
+
+    Filter.run = run
+    t_start = time.perf_counter()
+    cases, summary = [], []
+    for name, duration in CASES:
+        scen = load_scenario(REPO / "scenarios" / name)
+        if duration is not None:
+            scen = scen.truncated(duration)
+        rows = []
+        for rx in ("sgps", "dgps", "cpgps"):
+            for seed in range(7411, 7416):
+                m, _, _ = simulate(scen, rx, seed)
+                e = ekf.run(m)
+                bb = graph.build(m, e).builder
+                ib = _isam2_builder(m, GraphOptions())
+                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
+                       "ekf_rejected_by_kind": e.rejected_by_kind, "ekf_largest_statistic": round(stats[-1], 3),
+                       "batch_held": len(bb.baro_held), "batch_jumps": len(bb.baro_jumps),
+                       "batch_largest_statistic": round(bb.baro_jump_stat, 3),
+                       "isam2_held": len(ib.baro_held), "isam2_jumps": len(ib.baro_jumps),
+                       "isam2_largest_statistic": round(ib.baro_jump_stat, 3)}
+                rows.append(row)
+                print(row, flush=True)
+        cases += rows
+        found = sum(r["batch_held"] + r["batch_jumps"] + r["isam2_held"] + r["isam2_jumps"]
+                    + ("baro" in r["ekf_rejected_by_kind"]) for r in rows)
+        summary.append({"case": f"{name}: baro samples held out or jumps confirmed on clean missions (EKF, batch, iSAM2)",
+                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "found": found,
+                        "largest_statistic": max(max(r["ekf_largest_statistic"], r["batch_largest_statistic"],
+                                                     r["isam2_largest_statistic"]) for r in rows),
+                        "threshold": 5.0, "fit_for_default": found == 0})
+        print(summary[-1], flush=True)
+    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
+    print(write("dev-baro-jumps", summary + cases, __doc__))
+
+
 if __name__ == "__main__":
     {"imu": main_imu, "clock": main_clock, "range": main_range, "rangeekf": main_range_ekf,
      "range2": lambda: main_range(range(7401, 7406), "dev-range-jumps-2"),
-     "rangeekf2": lambda: main_range_ekf(range(7406, 7411), "dev-range-jumps-ekf-2")}.get(sys.argv[1] if sys.argv[1:] else "", main)()
+     "rangeekf2": lambda: main_range_ekf(range(7406, 7411), "dev-range-jumps-ekf-2"), "baro": main_baro}.get(sys.argv[1] if sys.argv[1:] else "", main)()

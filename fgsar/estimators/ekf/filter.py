@@ -164,6 +164,11 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self._pend = np.zeros((R, self.n_sats), bool)
         self._pend_epoch = np.full((R, self.n_sats), -(10**9))
         self.range_jump_stat = np.zeros(R)  # the jump test's largest statistic, per run (clean-data checks)
+        # ``_baro_jump``'s: the last baro sample taken and its post-fit residual, a first failure's sample.
+        self._baro_ref_k, self._baro_ref = np.full(R, -(10**9)), np.zeros(R)
+        self._baro_pend_k = np.full(R, -(10**9))
+        self.baro_jumps = np.zeros(R, dtype=np.int64)
+        self.baro_jump_stat = np.zeros(R)
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -246,7 +251,11 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 H = np.zeros((R, 1, L.n))
                 H[:, 0, L.p.start + 2] = 1.0  # h_true = h_ins + dp_D
                 H[:, 0, L.baro.start] = 1.0
-                x, P = self._update(x, P, y, H, np.full((R, 1, 1), s.baro_noise_sigma_m**2), kind="baro")
+                Rb = np.full((R, 1, 1), s.baro_noise_sigma_m**2)
+                P, y, H, held = self._baro_jump(kb, P, y, H, Rb)
+                x1, P = self._update(x, P, y, H, Rb, kind="baro")
+                self._remember_baro(kb, x, x1, y, H, held)
+                x = x1
                 # Feed back after every update, so the next one is linearized at the
                 # corrected solution with zero navigation error states.
                 nav, x = self._feedback(nav, x)
@@ -291,6 +300,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 rejected_by_kind=kinds_line({**{k: v[r] for k, v in self.rejected_kind.items()},
                                              "clock jumps repaired": self.clock_jumps[r],
                                              "range-error jumps": self.range_jumps[r],
+                                             "baro jumps": self.baro_jumps[r],
                                              "imu samples repaired": self.imu_repaired[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),

@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from fgsar.models import earth, strapdown
+from fgsar.models import earth, noise, strapdown
 from fgsar.models.attitude import cross, skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
@@ -88,6 +88,61 @@ class Updates:
             self.rejected_kind[kind] = self.rejected_kind.get(kind, 0) + n_out
         self.innov.append(w)
         return x, P
+
+    def _baro_jump(self, kb, P, y, H, Rm):
+        """A step of the baro error at baro sample ``kb``, as the graph's (``GraphBuilder._baro_jump``):
+        the innovation less the post-fit residual of the last sample taken (at most two back),
+        beyond ``gate_sigma`` times the sigma of that difference (white noise twice, the baro error's
+        Gauss-Markov change over the interval), with the innovation within the gate with the baro
+        error's whole sigma added (a larger one is the gate's). A first failure holds the sample out
+        (zeroed, counted as a baro rejection); a second at the next sample confirms a step: the baro
+        error's variance grows by (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared; counted per
+        run (``baro_jumps``). Without it a +20 m baro step (sgps, 600 s) gave the EKF 6.4 m RMS
+        against 2.9 m clean. Returns ``P, y, H, held (R, 1)``."""
+        s = self.spec
+        held = np.zeros(y.shape, bool)
+        if self.opt.gate_sigma is None:
+            return P, y, H, held
+        ok = self._baro_ref_k >= kb - 2
+        if not ok.any():
+            return P, y, H, held
+        t = self.missions[0].baro.time_s
+        dt = t[kb] - t[np.clip(self._baro_ref_k, 0, kb)]
+        sig = np.sqrt(2.0 * s.baro_noise_sigma_m**2 + 2.0 * s.baro_gm_sigma_m**2 * (1.0 - np.exp(-dt / s.baro_gm_tau_s)))
+        d = y[:, 0] - self._baro_ref
+        stat = np.where(ok, np.abs(d) / sig, 0.0)
+        self.baro_jump_stat = np.maximum(self.baro_jump_stat, stat)
+        bad = stat > self.opt.gate_sigma
+        if bad.any():
+            S = np.einsum("rin,rnm,rim->ri", H, P, H)[:, 0] + Rm[:, 0, 0] + s.baro_gm_sigma_m**2
+            bad &= np.abs(y[:, 0]) <= self.opt.gate_sigma * np.sqrt(S)
+        was = self._baro_pend_k >= kb - 1
+        confirm, first = bad & was, bad & ~was
+        self._baro_pend_k = np.where(first, kb, np.where(ok & ~bad, -(10**9), self._baro_pend_k))
+        if confirm.any():
+            P = P.copy()
+            i = self.L.baro.start
+            P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm]) ** 2
+            self.baro_jumps += confirm
+            self._baro_pend_k[confirm] = -(10**9)
+        if first.any():
+            held[:, 0] = first
+            y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)
+            self.rejected += first
+            self.rejected_kind["baro"] = self.rejected_kind.get("baro", 0) + first.astype(np.int64)
+        return P, y, H, held
+
+    def _remember_baro(self, kb, x_before, x, y, H, held):
+        """Baro sample ``kb``'s post-fit residual, where it was taken: ``_baro_jump``'s reference."""
+        if self.opt.gate_sigma is None:
+            return
+        w = self.innov[-1]
+        if held.any():
+            w[held] = np.nan
+        taken = np.isfinite(w[:, 0])
+        post = (y - np.einsum("run,rn->ru", H, x - x_before))[:, 0]
+        self._baro_ref_k = np.where(taken, kb, self._baro_ref_k)
+        self._baro_ref = np.where(taken, post, self._baro_ref)
 
     def _screen(self, P, y, H, Rm, minority=False):
         """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``,

@@ -23,6 +23,8 @@ from fgsar.models import earth, imu_spikes, noise
 from fgsar.models.measurements import target_height, terrain_height
 from fgsar.models.noise import bias_instability_psd, level_flight_accel_bias_sigma_mps2
 
+#: The baro jump test's threshold over ``gate_sigma`` sigmas of the residual's change (a CHOICE).
+BARO_JUMP_MARGIN = 1.0
 #: A receiver clock jump found at an epoch (``_clock_jump_m``) is let through the clock factor of
 #: its interval with this many times its size as the bias step's sigma (a CHOICE: the step then
 #: weighs as a tenth of a sigma).
@@ -130,6 +132,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.code_ref = {}  # satellite -> (epoch, code residual) of its last measurement taken (``_range_jumps``)
         self.range_pending = {}  # satellite -> (epoch, jump m) of a first failure, held out
         self.code_taken = None  # (epoch, channels, antenna, residuals) of the last epoch's pseudoranges taken
+        # The baro jump test (``_baro_jump``): the last sample taken (epoch, sample), its reference
+        # residual (epoch, m), a first failure's epoch, the samples held out, the jumps confirmed.
+        self.baro_taken, self.baro_ref, self.baro_pending, self.baro_held, self.baro_jumps = None, None, None, set(), []
+        self.baro_jump_stat = 0.0
         self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
@@ -355,7 +361,15 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
                                                       gtsam.imuBias.ConstantBias(), linear.diagonal(rw)))
         self.imu_local = graph.size()
         graph.add(self._imu(k, pim))
-        graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at))
+        baro_jump_m = 0.0
+        if self.baro_at.get(k) and pred_sigma_m is not None and self.opt.gate_sigma is not None:
+            if pred is None:  # the batch: the IMU's prediction from k-1, not the guess (an EKF's steps at its updates)
+                pred = pim.predict(gtsam.NavState(gtsam.Rot3(nav_prev.C_eb), nav_prev.r_e, nav_prev.v_e),
+                                   gtsam.imuBias.ConstantBias() if bias is None else bias)
+            nav_pred = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
+            baro_jump_m = self._baro_jump(k, nav_k, nav_pred, nav_prev, pred_sigma_m)
+        graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at,
+                                      step_var=(noise.RANGE_JUMP_SIGMAS * baro_jump_m / C_MPS) ** 2))
         if rx.has_clock:
             jump_m = self._clock_jump_m(k, nav_k, pred_sigma_m)  # a step the clock factor lets through
             for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dtk, self.k_clk * s.clock_bias_psd_m2ps / C_MPS**2,
@@ -373,6 +387,65 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._next = k + 1
         return graph, vals, nav_k
 
+    def _baro_alt(self, j, k, nav_k: Nav, lla):
+        """Baro sample j moved to keyframe k with the guessed vertical speed."""
+        alt = self.m.baro.altitude_m[j]
+        dt = self.m.baro.time_s[j] - self.t[k]
+        if dt != 0.0:
+            up = np.array([np.cos(lla[0]) * np.cos(lla[1]), np.cos(lla[0]) * np.sin(lla[1]), np.sin(lla[0])])
+            alt = alt - float(up @ nav_k.v_e) * dt
+        return alt
+
+    def _baro_screened_out(self, k, alt, lla, pred_sigma_m):
+        """The baro screen: against the guessed height and baro error (the error's own sigma: its budget)."""
+        s = self.s
+        resid = alt - lla[2] - C_MPS * self.values.atDouble(K.H(k))
+        sig = np.sqrt(s.baro_noise_sigma_m**2 + s.baro_gm_sigma_m**2 + pred_sigma_m**2)
+        return abs(resid) > self.opt.gate_sigma * sig
+
+    def _baro_jump(self, k, nav_k: Nav, nav_pred: Nav, nav_prev: Nav, pred_sigma_m):
+        """A step of the baro error at epoch k (m; 0.0 for none), as the range-error jumps
+        (``GnssRows._range_jumps``): the baro residual against the IMU's prediction ``nav_pred``
+        from ``nav_prev`` (its first sample at k that the screen, against the guess ``nav_k``,
+        passes) less the last sample taken (at most two epochs back) against the best estimate of
+        its epoch (not the batch's EKF guess at k: its steps at the updates, up to 2 m in height,
+        failed the test on clean data), beyond ``gate_sigma`` times the sigma of that difference
+        (white noise twice, the Gauss-Markov change over the interval; ``BARO_JUMP_MARGIN`` more,
+        a CHOICE from clean data). A first failure holds the sample out (``baro_held``), a second at
+        the next epoch confirms a step, let through the baro error's Gauss-Markov step from k-1
+        with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. Without it a +20 m step of the
+        baro (sgps, 600 s) gave batch 6.7 m RMS, iSAM2 8.3 m (clean 2.9)."""
+        s, opt = self.s, self.opt
+        samples = self.baro_at.get(k, ())
+        if opt.gate_sigma is None or pred_sigma_m is None or not np.isfinite(pred_sigma_m) or not samples:
+            return 0.0
+        lla = earth.ecef_to_geodetic(nav_k.r_e)
+        j = next((j for j in samples if not self._baro_screened_out(k, self._baro_alt(j, k, nav_k, lla), lla,
+                                                                   pred_sigma_m)), None)
+        last = self.baro_taken
+        if j is None or last is None or last[0] < k - 2:
+            return 0.0
+        if last[0] == k - 1:  # the reference: the last sample taken, against the best estimate of its epoch
+            lla_p = earth.ecef_to_geodetic(nav_prev.r_e)
+            self.baro_ref = (k - 1, self._baro_alt(last[1], k - 1, nav_prev, lla_p) - lla_p[2])
+        if self.baro_ref is None or self.baro_ref[0] != last[0]:
+            return 0.0
+        lla_k = earth.ecef_to_geodetic(nav_pred.r_e)
+        d = self._baro_alt(j, k, nav_pred, lla_k) - lla_k[2] - self.baro_ref[1]
+        dt = float(self.t[k] - self.t[self.baro_ref[0]])
+        sig = np.sqrt(2.0 * s.baro_noise_sigma_m**2 + 2.0 * s.baro_gm_sigma_m**2 * (1.0 - np.exp(-dt / s.baro_gm_tau_s)))
+        self.baro_jump_stat = max(self.baro_jump_stat, abs(d) / sig)
+        if abs(d) <= opt.gate_sigma * BARO_JUMP_MARGIN * sig:
+            self.baro_pending = None
+            return 0.0
+        if self.baro_pending is not None and self.baro_pending >= k - 1:
+            self.baro_pending = None
+            self.baro_jumps.append((k, d))
+            return d
+        self.baro_pending = k
+        self.baro_held.add((k, j))
+        return 0.0
+
     def rejected_by_kind(self) -> str:
         """``rejected`` counted by kind, for the Estimate (``"gnss 3, sar 10, imu 1"``), and the
         clock jumps let through."""
@@ -381,6 +454,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             counts[r[1]] = counts.get(r[1], 0) + 1
         counts["clock jumps repaired"] = len(self.clock_jumps)
         counts["range-error jumps"] = len(self.range_jumps)
+        counts["baro jumps"] = len(self.baro_jumps)
         counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)
 
@@ -390,22 +464,19 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
 
         ``pred_sigma_m`` (m, 3-D) is the guess's uncertainty for the gross-error screen (None,
         or ``gate_sigma`` None: no screen)."""
-        m, s, opt = self.m, self.s, self.opt
+        s, opt = self.s, self.opt
         extra = gtsam.Values()
         lla = earth.ecef_to_geodetic(nav_k.r_e)
         screen = opt.gate_sigma is not None and pred_sigma_m is not None and np.isfinite(pred_sigma_m)
         for j in self.baro_at.get(k, ()):
-            alt = m.baro.altitude_m[j]
-            dt = m.baro.time_s[j] - self.t[k]
-            if dt != 0.0:  # move the sample to the keyframe with the guessed vertical speed
-                up = np.array([np.cos(lla[0]) * np.cos(lla[1]), np.cos(lla[0]) * np.sin(lla[1]), np.sin(lla[0])])
-                alt = alt - float(up @ nav_k.v_e) * dt
-            if screen:  # against the guessed height and baro error (the error's own sigma: its budget)
-                resid = alt - lla[2] - C_MPS * self.values.atDouble(K.H(k))
-                sig = np.sqrt(s.baro_noise_sigma_m**2 + s.baro_gm_sigma_m**2 + pred_sigma_m**2)
-                if abs(resid) > opt.gate_sigma * sig:
-                    self.rejected.append((k, "baro", int(j)))
-                    continue
+            alt = self._baro_alt(j, k, nav_k, lla)
+            if screen and self._baro_screened_out(k, alt, lla, pred_sigma_m):
+                self.rejected.append((k, "baro", int(j)))
+                continue
+            if (k, j) in self.baro_held:  # a first jump failure (``_baro_jump``)
+                self.rejected.append((k, "baro", int(j)))
+                continue
+            self.baro_taken = (k, j)
             graph.add(fbaro.baro_factor(K.X(k), K.H(k), alt, lla[0], s.baro_noise_sigma_m, opt.huber_k))
         r_ant = nav_k.r_e + nav_k.C_eb @ s.gps_lever_arm_b_m
         if self.rx.carrier:
