@@ -30,8 +30,9 @@ SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
 #: spike) still reach the screens behind it.
 #: And a step of one satellite's pseudoranges, +30 m from the epoch on (under the graph's code
 #: screen; a satellite clock jump or a tracking fault): the range-error jump tests.
+#: And the baro +20 m from the epoch on (under the baro screen): the baro jump tests.
 PREDICTION_CASES = ("IMU increment +5 m/s", "IMU burst +0.5 m/s x10", "receiver clock +1 ms",
-                    "one satellite +30 m from the epoch on")
+                    "one satellite +30 m from the epoch on", "baro +20 m from the epoch on")
 
 
 def corrupt(mission, kind, k=EPOCH):
@@ -53,6 +54,8 @@ def corrupt(mission, kind, k=EPOCH):
         m.imu.dv_b_mps[i : i + 10, 0] += 0.5
     elif kind == "one satellite +30 m from the epoch on":
         g.rover.pseudorange_m[(g.sv_id == g.sv_id[k, j]) & (np.arange(g.time_s.size) >= k)[:, None]] += 30.0
+    elif kind == "baro +20 m from the epoch on":
+        m.baro.altitude_m[m.baro.time_s >= g.time_s[k]] += 20.0
     elif kind == "receiver clock +1 ms":
         later = (np.arange(g.time_s.size) >= k)[:, None] & (g.sv_id > 0)
         g.rover.pseudorange_m[later] += 299_792.458

@@ -457,6 +457,23 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
         assert faulty <= 1.2 * clean + 0.3, (name, faulty, clean)
 
 
+def test_a_baro_step_is_let_into_the_baro_error_by_every_estimator():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: the baro +5 m from 100 s on (a
+    data-bus or setting error), under the baro screen's reach (5 x its 10 m budget). The EKF, the
+    batch and iSAM2 online each hold the first stepped sample out and, the step confirmed at the
+    next epoch, let the baro error take it ("baro 1, baro jumps 1"): aircraft within 1.1x of the
+    clean RMS plus 0.1 m (measured 3.07 / 2.51 / 3.08 m against 3.03 / 2.47 / 3.04 m). Without
+    the graph's test (``BARO_JUMP_MARGIN`` 1e9) the baro's Gauss-Markov chain holds the step:
+    batch 3.17 m RMS, iSAM2 4.04 m (+20 m, sgps, 600 s: EKF 6.4, batch 6.7, iSAM2 8.3 m)."""
+
+    def step(m):
+        m.baro.altitude_m[m.baro.time_s >= 100.0] += 5.0
+
+    for name, (faulty, clean, kinds) in _against_clean(step).items():
+        assert kinds == "baro 1, baro jumps 1", (name, kinds)
+        assert faulty <= 1.1 * clean + 0.1, (name, faulty, clean)
+
+
 # ------------------------------------------------------------------ cycle slips
 def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer():
     """u2_racetrack_rtk, seed 32, 300 s, rover slips at 0.003 per second per satellite (one

@@ -64,7 +64,8 @@ class Estimate:
     rejected_by_kind : str  the same by kind, for users: ``"gnss 3, sar 10, imu 1"`` ("" for none,
         and in files written before it), and the repairs that reject nothing: "clock jumps
         repaired N", "range-error jumps N" (a satellite's step let into its range error; its
-        first epoch is held out, counted under gnss), "imu samples repaired N" (spikes)
+        first epoch is held out, counted under gnss), "baro jumps N" (likewise the baro's, its
+        first sample counted under baro), "imu samples repaired N" (spikes)
     chi2_per_dof, chi2_dof : float, int  the consistency figure that needs no truth: the EKF's
         mean squared standardized innovation over its ``chi2_dof`` accepted innovations; a graph
         solution's reduced chi-square, twice the graph error at the solution over its degrees of

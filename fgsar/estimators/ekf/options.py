@@ -66,8 +66,10 @@ class EkfOptions:
     #: chi-square quantile of a ``gate_sigma`` normal deviate, its most likely outlier row is
     #: excluded (``updates.Updates._update``). A CHOICE, the default since 2026-12-16 (robust by
     #: default, issue 21): 5 sigmas, a false alarm per 1.7 million clean updates. With the gate on,
-    #: spikes in the IMU increments are also repaired before integration (``fgsar.models.imu_spikes``)
-    #: and receiver clock jumps given to the clock state (``GnssUpdates._clock_jump``).
+    #: spikes in the IMU increments are also repaired before integration (``fgsar.models.imu_spikes``),
+    #: receiver clock jumps given to the clock state (``GnssUpdates._clock_jump``), and steps of one
+    #: satellite's range error or of the baro, confirmed over two epochs, to their states
+    #: (``GnssUpdates._range_jump``, ``Updates._baro_jump``).
     gate_sigma: float | None = 5.0
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median

@@ -150,7 +150,8 @@ class GraphOptions:
     #: ``rejected_measurements``. The prediction's sigmas: the initial estimate's position (and, for
     #: SAR, velocity) sigmas (batch) or the previous epoch's (online). A CHOICE: 5 sigmas, the EKF's gate.
     #: With it on, as in the EKF, spikes in the IMU increments are repaired before the factors are
-    #: made (``fgsar.models.imu_spikes``; counted as "imu samples repaired" in ``rejected_by_kind``).
+    #: made (``fgsar.models.imu_spikes``; counted as "imu samples repaired" in ``rejected_by_kind``),
+    #: and clock jumps, range-error jumps and baro jumps are let through their processes' steps.
     gate_sigma: float | None = 5.0
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
