@@ -82,6 +82,15 @@ the EKF, the batch's build and iSAM2 online. Figures: baro samples held out, jum
 largest statistic. Reading, fixed before the runs: fit for the default if no sample is held out
 and no jump confirmed on any clean mission. ``python -m benchmarks.dev_fault_cascade baro`` writes
 ``benchmarks/results/dev-baro-jumps.json``.
+
+Eighth part, the baro jumps again after a change (committed before its run): the probe's IMU burst
+(ten increments +0.5 m/s) made the EKF confirm false baro jumps (4.90 -> 6.75 m RMS): its reference
+was the baro's post-fit residual before the same epoch's GNSS update, which moved the height by
+metres while the prediction was off. The EKF's reference is now the sample against the epoch's
+final solution, and both estimators confirm a step only if its second failure has the first's size
+(a pulled prediction's error grows). Missions: as the seventh part's, seeds 7416-7420 (fresh).
+Reading, fixed before the runs: as the seventh's. ``python -m benchmarks.dev_fault_cascade baro2``
+writes ``benchmarks/results/dev-baro-jumps-2.json``.
 """
 
 from __future__ import annotations
@@ -342,7 +351,7 @@ def main_range_ekf(seeds=range(7396, 7401), out="dev-range-jumps-ekf"):
     print(write(out, summary + cases, __doc__))
 
 
-def main_baro():
+def main_baro(seeds=range(7411, 7416), out="dev-baro-jumps"):
     from benchmarks.dev_sar_screen import _isam2_builder
     from fgsar.estimators import ekf, graph
     from fgsar.estimators.ekf.filter import _Filter as Filter
@@ -367,7 +376,7 @@ def main_baro():
             scen = scen.truncated(duration)
         rows = []
         for rx in ("sgps", "dgps", "cpgps"):
-            for seed in range(7411, 7416):
+            for seed in seeds:
                 m, _, _ = simulate(scen, rx, seed)
                 e = ekf.run(m)
                 bb = graph.build(m, e).builder
@@ -390,10 +399,11 @@ def main_baro():
                         "threshold": 5.0, "fit_for_default": found == 0})
         print(summary[-1], flush=True)
     summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write("dev-baro-jumps", summary + cases, __doc__))
+    print(write(out, summary + cases, __doc__))
 
 
 if __name__ == "__main__":
     {"imu": main_imu, "clock": main_clock, "range": main_range, "rangeekf": main_range_ekf,
      "range2": lambda: main_range(range(7401, 7406), "dev-range-jumps-2"),
-     "rangeekf2": lambda: main_range_ekf(range(7406, 7411), "dev-range-jumps-ekf-2"), "baro": main_baro}.get(sys.argv[1] if sys.argv[1:] else "", main)()
+     "rangeekf2": lambda: main_range_ekf(range(7406, 7411), "dev-range-jumps-ekf-2"), "baro": main_baro,
+     "baro2": lambda: main_baro(range(7416, 7421), "dev-baro-jumps-2")}.get(sys.argv[1] if sys.argv[1:] else "", main)()

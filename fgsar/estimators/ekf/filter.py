@@ -166,7 +166,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.range_jump_stat = np.zeros(R)  # the jump test's largest statistic, per run (clean-data checks)
         # ``_baro_jump``'s: the last baro sample taken and its post-fit residual, a first failure's sample.
         self._baro_ref_k, self._baro_ref = np.full(R, -(10**9)), np.zeros(R)
-        self._baro_pend_k = np.full(R, -(10**9))
+        self._baro_pend_k, self._baro_pend_d = np.full(R, -(10**9)), np.zeros(R)
         self.baro_jumps = np.zeros(R, dtype=np.int64)
         self.baro_jump_stat = np.zeros(R)
         nav, x, P = self._initial()
@@ -253,9 +253,10 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 H[:, 0, L.baro.start] = 1.0
                 Rb = np.full((R, 1, 1), s.baro_noise_sigma_m**2)
                 P, y, H, held = self._baro_jump(kb, P, y, H, Rb)
-                x1, P = self._update(x, P, y, H, Rb, kind="baro")
-                self._remember_baro(kb, x, x1, y, H, held)
-                x = x1
+                x, P = self._update(x, P, y, H, Rb, kind="baro")
+                if held.any():
+                    self.innov[-1][held] = np.nan  # held out: no innovation, as the gate's exclusions
+                baro_taken = np.isfinite(self.innov[-1][:, 0])
                 # Feed back after every update, so the next one is linearized at the
                 # corrected solution with zero navigation error states.
                 nav, x = self._feedback(nav, x)
@@ -265,6 +266,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
             # (A SAR-only event has no navigation errors to feed back: the propagation zeroed them.)
             if "sar" in ev:
                 nav, x, P = self._sar_update(ev["sar"], nav, x, P)
+            if "baro" in ev:  # the baro jump test's reference: the sample against this epoch's final solution
+                self._remember_baro(kb, z, nav, x, baro_taken)
             if "gnss" in ev:
                 k = ev["gnss"]
                 out_pos[:, k], out_vel[:, k], out_att[:, k] = nav.r_e, nav.v_e, nav.C_eb

@@ -95,8 +95,9 @@ class Updates:
         beyond ``gate_sigma`` times the sigma of that difference (white noise twice, the baro error's
         Gauss-Markov change over the interval), with the innovation within the gate with the baro
         error's whole sigma added (a larger one is the gate's). A first failure holds the sample out
-        (zeroed, counted as a baro rejection); a second at the next sample confirms a step: the baro
-        error's variance grows by (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared; counted per
+        (zeroed, counted as a baro rejection); a second at the next sample, of the same size within
+        the test's reach, confirms a step (one that grows is a pulled prediction, an INS fault: the
+        sample is taken and the gate judges it): the baro error's variance grows by (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared; counted per
         run (``baro_jumps``). Without it a +20 m baro step (sgps, 600 s) gave the EKF 6.4 m RMS
         against 2.9 m clean. Returns ``P, y, H, held (R, 1)``."""
         s = self.spec
@@ -117,14 +118,17 @@ class Updates:
             S = np.einsum("rin,rnm,rim->ri", H, P, H)[:, 0] + Rm[:, 0, 0] + s.baro_gm_sigma_m**2
             bad &= np.abs(y[:, 0]) <= self.opt.gate_sigma * np.sqrt(S)
         was = self._baro_pend_k >= kb - 1
-        confirm, first = bad & was, bad & ~was
-        self._baro_pend_k = np.where(first, kb, np.where(ok & ~bad, -(10**9), self._baro_pend_k))
+        # a step holds its size against the same reference; a prediction pulled by an INS fault
+        # does not (its error grows): then neither held nor confirmed, the gate judges the sample
+        same = np.abs(d - self._baro_pend_d) <= self.opt.gate_sigma * sig
+        confirm, first = bad & was & same, bad & ~was
+        self._baro_pend_k = np.where(first, kb, np.where(ok & ~first, -(10**9), self._baro_pend_k))
+        self._baro_pend_d = np.where(first, d, self._baro_pend_d)
         if confirm.any():
             P = P.copy()
             i = self.L.baro.start
             P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm]) ** 2
             self.baro_jumps += confirm
-            self._baro_pend_k[confirm] = -(10**9)
         if first.any():
             held[:, 0] = first
             y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)
@@ -132,17 +136,16 @@ class Updates:
             self.rejected_kind["baro"] = self.rejected_kind.get("baro", 0) + first.astype(np.int64)
         return P, y, H, held
 
-    def _remember_baro(self, kb, x_before, x, y, H, held):
-        """Baro sample ``kb``'s post-fit residual, where it was taken: ``_baro_jump``'s reference."""
+    def _remember_baro(self, kb, z, nav, x, taken):
+        """Baro sample ``kb`` (``z``, (R,)) against the epoch's final solution (after every update
+        at its time: a GNSS update after it can move the height by metres when the prediction was
+        off), where it was taken (``taken`` (R,): not held out, not excluded by the gate):
+        ``_baro_jump``'s reference."""
         if self.opt.gate_sigma is None:
             return
-        w = self.innov[-1]
-        if held.any():
-            w[held] = np.nan
-        taken = np.isfinite(w[:, 0])
-        post = (y - np.einsum("run,rn->ru", H, x - x_before))[:, 0]
+        resid = z - (earth.ecef_to_geodetic(nav.r_e)[:, 2] + x[:, self.L.baro.start] + x[:, self.L.p.start + 2])
         self._baro_ref_k = np.where(taken, kb, self._baro_ref_k)
-        self._baro_ref = np.where(taken, post, self._baro_ref)
+        self._baro_ref = np.where(taken, resid, self._baro_ref)
 
     def _screen(self, P, y, H, Rm, minority=False):
         """Fault detection and exclusion (see :meth:`_update`); returns the masked ``y, H, Rm``,

@@ -133,7 +133,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.range_pending = {}  # satellite -> (epoch, jump m) of a first failure, held out
         self.code_taken = None  # (epoch, channels, antenna, residuals) of the last epoch's pseudoranges taken
         # The baro jump test (``_baro_jump``): the last sample taken (epoch, sample), its reference
-        # residual (epoch, m), a first failure's epoch, the samples held out, the jumps confirmed.
+        # residual (epoch, m), a first failure (epoch, m), the samples held out, the jumps confirmed.
         self.baro_taken, self.baro_ref, self.baro_pending, self.baro_held, self.baro_jumps = None, None, None, set(), []
         self.baro_jump_stat = 0.0
         self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
@@ -412,7 +412,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         failed the test on clean data), beyond ``gate_sigma`` times the sigma of that difference
         (white noise twice, the Gauss-Markov change over the interval; ``BARO_JUMP_MARGIN`` more,
         a CHOICE from clean data). A first failure holds the sample out (``baro_held``), a second at
-        the next epoch confirms a step, let through the baro error's Gauss-Markov step from k-1
+        the next epoch of the same size (within the test's reach; one that grows is a prediction
+        pulled by an INS fault, taken) confirms a step, let through the baro error's Gauss-Markov step from k-1
         with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. Without it a +20 m step of the
         baro (sgps, 600 s) gave batch 6.7 m RMS, iSAM2 8.3 m (clean 2.9)."""
         s, opt = self.s, self.opt
@@ -435,14 +436,16 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         dt = float(self.t[k] - self.t[self.baro_ref[0]])
         sig = np.sqrt(2.0 * s.baro_noise_sigma_m**2 + 2.0 * s.baro_gm_sigma_m**2 * (1.0 - np.exp(-dt / s.baro_gm_tau_s)))
         self.baro_jump_stat = max(self.baro_jump_stat, abs(d) / sig)
-        if abs(d) <= opt.gate_sigma * BARO_JUMP_MARGIN * sig:
-            self.baro_pending = None
+        thr = opt.gate_sigma * BARO_JUMP_MARGIN * sig
+        pending, self.baro_pending = self.baro_pending, None
+        if abs(d) <= thr:
             return 0.0
-        if self.baro_pending is not None and self.baro_pending >= k - 1:
-            self.baro_pending = None
-            self.baro_jumps.append((k, d))
-            return d
-        self.baro_pending = k
+        if pending is not None and pending[0] >= k - 1:
+            if abs(d - pending[1]) <= thr:  # a step holds its size; a growing one is a pulled prediction
+                self.baro_jumps.append((k, d))
+                return d
+            return 0.0
+        self.baro_pending = (k, d)
         self.baro_held.add((k, j))
         return 0.0
 
