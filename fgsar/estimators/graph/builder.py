@@ -413,9 +413,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         (white noise twice, the Gauss-Markov change over the interval; ``BARO_JUMP_MARGIN`` more,
         a CHOICE from clean data). A first failure holds the sample out (``baro_held``), a second at
         the next epoch of the same size (within the test's reach; one that grows is a prediction
-        pulled by an INS fault, taken) confirms a step, let through the baro error's Gauss-Markov step from k-1
-        with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. Without it a +20 m step of the
-        baro (sgps, 600 s) gave batch 6.7 m RMS, iSAM2 8.3 m (clean 2.9)."""
+        pulled by an INS fault, taken) confirms a step, let through the baro error's Gauss-Markov
+        step from k-1 with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. Without it a +20 m
+        step of the baro (sgps, 600 s) gave batch 6.7 m RMS, iSAM2 8.3 m (clean 2.9)."""
         s, opt = self.s, self.opt
         samples = self.baro_at.get(k, ())
         if opt.gate_sigma is None or pred_sigma_m is None or not np.isfinite(pred_sigma_m) or not samples:
