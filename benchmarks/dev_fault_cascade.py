@@ -221,10 +221,10 @@ def main_imu():
 CLOCK_SEEDS = (7321, 7322, 7323)
 
 
-def main_clock():
-    from benchmarks.dev_sar_screen import _isam2_builder
-    from fgsar.estimators import ekf, graph
-    from fgsar.estimators.graph import GraphOptions
+def _clean_check(receivers, seeds, row_of, summarize, out):
+    """The clean-data checks' loop: every scenario of ``CASES``, receiver and seed simulated,
+    ``row_of(mission)`` (a dict of figures) per mission, ``summarize(name, rows)`` per scenario
+    (first in the file), and the wall time; writes ``benchmarks/results/{out}.json``."""
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
@@ -235,24 +235,52 @@ def main_clock():
         if duration is not None:
             scen = scen.truncated(duration)
         rows = []
-        for rx in ("sgps", "dgps"):
-            for seed in CLOCK_SEEDS:
+        for rx in receivers:
+            for seed in seeds:
                 m, _, _ = simulate(scen, rx, seed)
-                e = ekf.run(m)
-                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
-                       "ekf_jumps": int("clock jumps repaired" in e.rejected_by_kind),
-                       "batch_jumps": len(graph.build(m, e).builder.clock_jumps),
-                       "isam2_jumps": len(_isam2_builder(m, GraphOptions()).clock_jumps)}
-                rows.append(row)
-                print(row, flush=True)
+                rows.append({"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size), **row_of(m)})
+                print(rows[-1], flush=True)
         cases += rows
-        found = sum(r["ekf_jumps"] + r["batch_jumps"] + r["isam2_jumps"] for r in rows)
-        summary.append({"case": f"{name}: receiver clock jumps found on clean missions (EKF, batch, iSAM2)",
-                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "jumps_found": found,
-                        "fit_for_default": found == 0})
+        figures = summarize(name, rows)
+        summary.append({"case": figures.pop("case"), "missions": len(rows), "epochs": sum(r["epochs"] for r in rows),
+                        **figures})
         print(summary[-1], flush=True)
     summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write("dev-clock-jumps", summary + cases, __doc__))
+    print(write(out, summary + cases, __doc__))
+
+
+def _ekf_statistic(attribute):
+    """Record the EKF's largest ``attribute`` (a per-run array) after each run; returns the list."""
+    from fgsar.estimators.ekf.filter import _Filter
+
+    stats, run0 = [], _Filter.run
+
+    def run(self):  # one run per call in these checks
+        out = run0(self)
+        stats.append(float(getattr(self, attribute).max()))
+        return out
+
+    _Filter.run = run
+    return stats
+
+
+def main_clock():
+    from benchmarks.dev_sar_screen import _isam2_builder
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.graph import GraphOptions
+
+    def row_of(m):
+        e = ekf.run(m)
+        return {"ekf_jumps": int("clock jumps repaired" in e.rejected_by_kind),
+                "batch_jumps": len(graph.build(m, e).builder.clock_jumps),
+                "isam2_jumps": len(_isam2_builder(m, GraphOptions()).clock_jumps)}
+
+    def summarize(name, rows):
+        found = sum(r["ekf_jumps"] + r["batch_jumps"] + r["isam2_jumps"] for r in rows)
+        return {"case": f"{name}: receiver clock jumps found on clean missions (EKF, batch, iSAM2)",
+                "jumps_found": found, "fit_for_default": found == 0}
+
+    _clean_check(("sgps", "dgps"), CLOCK_SEEDS, row_of, summarize, "dev-clock-jumps")
 
 
 RANGE_SEEDS = range(7391, 7396)
@@ -270,136 +298,74 @@ def main_range(seeds=RANGE_SEEDS, out="dev-range-jumps"):
     from benchmarks.dev_sar_screen import _isam2_builder
     from fgsar.estimators import ekf, graph
     from fgsar.estimators.graph import GraphOptions
-    from fgsar.scenario import load_scenario
-    from fgsar.simulation.simulate import simulate
 
-    t_start = time.perf_counter()
-    cases, summary = [], []
-    for name, duration in CASES:
-        scen = load_scenario(REPO / "scenarios" / name)
-        if duration is not None:
-            scen = scen.truncated(duration)
-        rows = []
-        for rx in ("sgps", "dgps"):
-            for seed in seeds:
-                m, _, _ = simulate(scen, rx, seed)
-                bb = graph.build(m, ekf.run(m)).builder
-                ib = _isam2_builder(m, GraphOptions())
-                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
-                       "batch_jumps": len(bb.range_jumps), "isam2_jumps": len(ib.range_jumps),
-                       "batch_gnss_rejected": sum(r[1] == "gnss" for r in bb.rejected),
-                       "isam2_gnss_rejected": sum(r[1] == "gnss" for r in ib.rejected),
-                       "batch_largest_statistic": round(bb.range_jump_stat, 3),
-                       "isam2_largest_statistic": round(ib.range_jump_stat, 3)}
-                rows.append(row)
-                print(row, flush=True)
-        cases += rows
+    def row_of(m):
+        bb = graph.build(m, ekf.run(m)).builder
+        ib = _isam2_builder(m, GraphOptions())
+        return {"batch_jumps": len(bb.range_jumps), "isam2_jumps": len(ib.range_jumps),
+                "batch_gnss_rejected": sum(r[1] == "gnss" for r in bb.rejected),
+                "isam2_gnss_rejected": sum(r[1] == "gnss" for r in ib.rejected),
+                "batch_largest_statistic": round(bb.range_jump_stat, 3),
+                "isam2_largest_statistic": round(ib.range_jump_stat, 3)}
+
+    def summarize(name, rows):
         found = sum(r["batch_jumps"] + r["isam2_jumps"] for r in rows)
         rejected = sum(r["batch_gnss_rejected"] + r["isam2_gnss_rejected"] for r in rows)
-        summary.append({"case": f"{name}: range-error jumps found on clean missions (batch, iSAM2)",
-                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "jumps_found": found,
-                        "gnss_rejected": rejected,
-                        "largest_statistic": max(max(r["batch_largest_statistic"], r["isam2_largest_statistic"])
-                                                 for r in rows),
-                        "threshold": 5.0, "fit_for_default": found == 0 and rejected == 0})
-        print(summary[-1], flush=True)
-    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write(out, summary + cases, __doc__))
+        return {"case": f"{name}: range-error jumps found on clean missions (batch, iSAM2)", "jumps_found": found,
+                "gnss_rejected": rejected,
+                "largest_statistic": max(max(r["batch_largest_statistic"], r["isam2_largest_statistic"]) for r in rows),
+                "threshold": 5.0, "fit_for_default": found == 0 and rejected == 0}
+
+    _clean_check(("sgps", "dgps"), seeds, row_of, summarize, out)
 
 
 def main_range_ekf(seeds=range(7396, 7401), out="dev-range-jumps-ekf"):
     from fgsar.estimators import ekf
-    from fgsar.estimators.ekf.filter import _Filter as Filter
-    from fgsar.scenario import load_scenario
-    from fgsar.simulation.simulate import simulate
 
-    stats = []
-    run0 = Filter.run
+    stats = _ekf_statistic("range_jump_stat")
 
-    def run(self):  # record the filter's largest statistic (one run per call here)
-        out = run0(self)
-        stats.append(float(self.range_jump_stat.max()))
-        return out
+    def row_of(m):
+        e = ekf.run(m)
+        return {"ekf_jumps": int("range-error jumps" in e.rejected_by_kind), "ekf_rejected_by_kind": e.rejected_by_kind,
+                "ekf_gnss_rejected": _gnss_rejected(e.rejected_by_kind), "ekf_largest_statistic": round(stats[-1], 3)}
 
-    Filter.run = run
-    t_start = time.perf_counter()
-    cases, summary = [], []
-    for name, duration in CASES:
-        scen = load_scenario(REPO / "scenarios" / name)
-        if duration is not None:
-            scen = scen.truncated(duration)
-        rows = []
-        for rx in ("sgps", "dgps"):
-            for seed in seeds:
-                m, _, _ = simulate(scen, rx, seed)
-                e = ekf.run(m)
-                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
-                       "ekf_jumps": int("range-error jumps" in e.rejected_by_kind), "ekf_rejected_by_kind": e.rejected_by_kind,
-                       "ekf_gnss_rejected": _gnss_rejected(e.rejected_by_kind),
-                       "ekf_largest_statistic": round(stats[-1], 3)}
-                rows.append(row)
-                print(row, flush=True)
-        cases += rows
+    def summarize(name, rows):
         found = sum(r["ekf_jumps"] for r in rows)
         rejected = sum(r["ekf_gnss_rejected"] for r in rows)
-        summary.append({"case": f"{name}: range-error jumps found on clean missions (EKF)", "missions": len(rows),
-                        "epochs": sum(r["epochs"] for r in rows), "missions_with_jumps": found, "gnss_rejected": rejected,
-                        "largest_statistic": max(r["ekf_largest_statistic"] for r in rows), "threshold": 5.0,
-                        "fit_for_default": found == 0 and rejected == 0})
-        print(summary[-1], flush=True)
-    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write(out, summary + cases, __doc__))
+        return {"case": f"{name}: range-error jumps found on clean missions (EKF)", "missions_with_jumps": found,
+                "gnss_rejected": rejected, "largest_statistic": max(r["ekf_largest_statistic"] for r in rows),
+                "threshold": 5.0, "fit_for_default": found == 0 and rejected == 0}
+
+    _clean_check(("sgps", "dgps"), seeds, row_of, summarize, out)
 
 
 def main_baro(seeds=range(7411, 7416), out="dev-baro-jumps"):
     from benchmarks.dev_sar_screen import _isam2_builder
     from fgsar.estimators import ekf, graph
-    from fgsar.estimators.ekf.filter import _Filter as Filter
     from fgsar.estimators.graph import GraphOptions
-    from fgsar.scenario import load_scenario
-    from fgsar.simulation.simulate import simulate
 
-    stats = []
-    run0 = Filter.run
+    stats = _ekf_statistic("baro_jump_stat")
 
-    def run(self):  # record the EKF's largest statistic (one run per call here)
-        out = run0(self)
-        stats.append(float(self.baro_jump_stat.max()))
-        return out
+    def row_of(m):
+        e = ekf.run(m)
+        bb = graph.build(m, e).builder
+        ib = _isam2_builder(m, GraphOptions())
+        return {"ekf_rejected_by_kind": e.rejected_by_kind, "ekf_largest_statistic": round(stats[-1], 3),
+                "batch_held": len(bb.baro_held), "batch_jumps": len(bb.baro_jumps),
+                "batch_largest_statistic": round(bb.baro_jump_stat, 3),
+                "isam2_held": len(ib.baro_held), "isam2_jumps": len(ib.baro_jumps),
+                "isam2_largest_statistic": round(ib.baro_jump_stat, 3)}
 
-    Filter.run = run
-    t_start = time.perf_counter()
-    cases, summary = [], []
-    for name, duration in CASES:
-        scen = load_scenario(REPO / "scenarios" / name)
-        if duration is not None:
-            scen = scen.truncated(duration)
-        rows = []
-        for rx in ("sgps", "dgps", "cpgps"):
-            for seed in seeds:
-                m, _, _ = simulate(scen, rx, seed)
-                e = ekf.run(m)
-                bb = graph.build(m, e).builder
-                ib = _isam2_builder(m, GraphOptions())
-                row = {"case": f"{name} {rx} seed {seed}", "epochs": int(m.gnss.time_s.size),
-                       "ekf_rejected_by_kind": e.rejected_by_kind, "ekf_largest_statistic": round(stats[-1], 3),
-                       "batch_held": len(bb.baro_held), "batch_jumps": len(bb.baro_jumps),
-                       "batch_largest_statistic": round(bb.baro_jump_stat, 3),
-                       "isam2_held": len(ib.baro_held), "isam2_jumps": len(ib.baro_jumps),
-                       "isam2_largest_statistic": round(ib.baro_jump_stat, 3)}
-                rows.append(row)
-                print(row, flush=True)
-        cases += rows
+    def summarize(name, rows):
         found = sum(r["batch_held"] + r["batch_jumps"] + r["isam2_held"] + r["isam2_jumps"]
                     + ("baro" in r["ekf_rejected_by_kind"]) for r in rows)
-        summary.append({"case": f"{name}: baro samples held out or jumps confirmed on clean missions (EKF, batch, iSAM2)",
-                        "missions": len(rows), "epochs": sum(r["epochs"] for r in rows), "found": found,
-                        "largest_statistic": max(max(r["ekf_largest_statistic"], r["batch_largest_statistic"],
-                                                     r["isam2_largest_statistic"]) for r in rows),
-                        "threshold": 5.0, "fit_for_default": found == 0})
-        print(summary[-1], flush=True)
-    summary.append({"case": "wall time", "median_s": round(time.perf_counter() - t_start, 1)})
-    print(write(out, summary + cases, __doc__))
+        return {"case": f"{name}: baro samples held out or jumps confirmed on clean missions (EKF, batch, iSAM2)",
+                "found": found,
+                "largest_statistic": max(max(r["ekf_largest_statistic"], r["batch_largest_statistic"],
+                                             r["isam2_largest_statistic"]) for r in rows),
+                "threshold": 5.0, "fit_for_default": found == 0}
+
+    _clean_check(("sgps", "dgps", "cpgps"), seeds, row_of, summarize, out)
 
 
 if __name__ == "__main__":
