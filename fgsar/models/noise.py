@@ -28,10 +28,11 @@ from fgsar.models.measurements import SAR_SCALE_UNIT, elevation, iono_obliquity,
 #: satellite that the estimators' guess of the antenna puts at the horizon).
 ELEVATION_FLOOR_RAD = 0.05
 
-#: A range-error jump (one satellite's code stepping between epochs; ``GnssRows._range_jumps``,
-#: ``GnssUpdates._range_jump``) enters its satellite's range error as a step of this many times its
-#: size as sigma (a CHOICE, as the graph's clock jump: the step then weighs as a tenth of a sigma).
-RANGE_JUMP_SIGMAS = 10.0
+#: A jump found in a slowly varying error (one satellite's range error, ``GnssRows._range_jumps``,
+#: ``GnssUpdates._range_jump``; the baro's, ``GraphBuilder._baro_jump``, ``Updates._baro_jump``)
+#: enters that error as a step of this many times its size as sigma (a CHOICE, as the graph's
+#: clock jump: the step then weighs as a tenth of a sigma).
+JUMP_STEP_SIGMAS = 10.0
 
 
 @dataclass(frozen=True)

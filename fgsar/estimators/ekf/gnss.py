@@ -91,7 +91,7 @@ class GnssUpdates:
         ``range_error_var`` (R, m) added to its variance (as the graph's screen; a larger one is
         the gate's). A first failure holds the row out (zeroed, counted as rejected); a second at
         the next epoch confirms a step: the satellite's range-error variance grows by
-        (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared, as the graph's link, and the row is
+        (``noise.JUMP_STEP_SIGMAS`` times the jump) squared, as the graph's link, and the row is
         taken; counted per run (``range_jumps``). Without it a +10 m step on one satellite (sgps,
         600 s) gave 5.9 m RMS against 2.9 m clean. Returns ``P, y, H, held (R, u)``."""
         held = np.zeros(y.shape, bool)
@@ -127,7 +127,7 @@ class GnssUpdates:
             P = P.copy()
             r, c = np.nonzero(confirm)
             i = self.L.rbias.start + slots[c]
-            P[r, i, i] += (noise.RANGE_JUMP_SIGMAS * d[r, c]) ** 2
+            P[r, i, i] += (noise.JUMP_STEP_SIGMAS * d[r, c]) ** 2
             self.range_jumps += np.count_nonzero(confirm, axis=1)
         if held.any():
             y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)

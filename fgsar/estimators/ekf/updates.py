@@ -97,8 +97,8 @@ class Updates:
         error's whole sigma added (a larger one is the gate's). A first failure holds the sample out
         (zeroed, counted as a baro rejection); a second at the next sample, of the same size within
         the test's reach, confirms a step (one that grows is a pulled prediction, an INS fault: the
-        sample is taken and the gate judges it): the baro error's variance grows by (``noise.RANGE_JUMP_SIGMAS`` times the jump) squared; counted per
-        run (``baro_jumps``). Without it a +20 m baro step (sgps, 600 s) gave the EKF 6.4 m RMS
+        sample is taken and the gate judges it): the baro error's variance grows by
+        (``noise.JUMP_STEP_SIGMAS`` times the jump) squared; counted per run (``baro_jumps``). Without it a +20 m baro step (sgps, 600 s) gave the EKF 6.4 m RMS
         against 2.9 m clean. Returns ``P, y, H, held (R, 1)``."""
         s = self.spec
         held = np.zeros(y.shape, bool)
@@ -127,7 +127,7 @@ class Updates:
         if confirm.any():
             P = P.copy()
             i = self.L.baro.start
-            P[confirm, i, i] += (noise.RANGE_JUMP_SIGMAS * d[confirm]) ** 2
+            P[confirm, i, i] += (noise.JUMP_STEP_SIGMAS * d[confirm]) ** 2
             self.baro_jumps += confirm
         if first.any():
             held[:, 0] = first

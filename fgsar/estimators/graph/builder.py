@@ -130,7 +130,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.clock_jumps = []  # (epoch, jump m) of the receiver clock jumps found
         self.range_jumps = []  # (epoch, channel, jump m) of the range-error jumps found (``_range_jumps``)
         self.code_ref = {}  # satellite -> (epoch, code residual) of its last measurement taken (``_range_jumps``)
-        self.range_pending = {}  # satellite -> (epoch, jump m) of a first failure, held out
+        self.range_pending = {}  # satellite -> epoch of a first failure, held out
         self.code_taken = None  # (epoch, channels, antenna, residuals) of the last epoch's pseudoranges taken
         # The baro jump test (``_baro_jump``): the last sample taken (epoch, sample), its reference
         # residual (epoch, m), a first failure (epoch, m), the samples held out, the jumps confirmed.
@@ -369,7 +369,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             nav_pred = Nav(pred.attitude().matrix(), pred.position(), pred.velocity())
             baro_jump_m = self._baro_jump(k, nav_k, nav_pred, nav_prev, pred_sigma_m)
         graph.add(linear.gauss_markov(K.H(k - 1), K.H(k), dtk, s.baro_gm_tau_s, s.baro_gm_sigma_m / C_MPS, at=at,
-                                      step_var=(noise.RANGE_JUMP_SIGMAS * baro_jump_m / C_MPS) ** 2))
+                                      step_var=(noise.JUMP_STEP_SIGMAS * baro_jump_m / C_MPS) ** 2))
         if rx.has_clock:
             jump_m = self._clock_jump_m(k, nav_k, pred_sigma_m)  # a step the clock factor lets through
             for f in linear.clock(K.C(k - 1), K.D(k - 1), K.C(k), K.D(k), dtk, self.k_clk * s.clock_bias_psd_m2ps / C_MPS**2,
@@ -414,7 +414,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         a CHOICE from clean data). A first failure holds the sample out (``baro_held``), a second at
         the next epoch of the same size (within the test's reach; one that grows is a prediction
         pulled by an INS fault, taken) confirms a step, let through the baro error's Gauss-Markov
-        step from k-1 with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. Without it a +20 m
+        step from k-1 with ``noise.JUMP_STEP_SIGMAS`` times its size as sigma. Without it a +20 m
         step of the baro (sgps, 600 s) gave batch 6.7 m RMS, iSAM2 8.3 m (clean 2.9)."""
         s, opt = self.s, self.opt
         samples = self.baro_at.get(k, ())

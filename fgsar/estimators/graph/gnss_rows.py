@@ -138,7 +138,7 @@ class GnssRows:
         them. A first failure holds the measurement out (an outlier or a step's first epoch:
         rejected); a second failure at the next epoch, against the same reference, confirms a step:
         ``_pseudoranges`` lets it through that channel's Gauss-Markov step (from the variable before
-        the held-out epoch) with ``noise.RANGE_JUMP_SIGMAS`` times its size as sigma. An outlier
+        the held-out epoch) with ``noise.JUMP_STEP_SIGMAS`` times its size as sigma. An outlier
         that does not persist costs its own measurement, not the chain (a jump let through at once
         cut the chain on every outlier: dgps with 5 % N(0, 30 m) outliers, batch 2.6 m RMS against
         0.9 m)."""
@@ -156,7 +156,7 @@ class GnssRows:
                 ref[int(g.sv_id[k - 1, j])] = (k - 1, float(rr))
         sats = [int(g.sv_id[k, j]) for j in used]
         cand = [n for n, sat in enumerate(sats) if sat in ref and ref[sat][0] >= k - 2]
-        for sat in [sat for sat, (kp, _) in pend.items() if kp < k - 1]:
+        for sat in [sat for sat, kp in pend.items() if kp < k - 1]:
             del pend[sat]
         if len(cand) < 3:
             return {}, []
@@ -173,7 +173,7 @@ class GnssRows:
                 jumps[j] = float(dn)
                 del pend[sat]
             elif b:
-                pend[sat] = (k, float(dn))
+                pend[sat] = k
                 held.append(j)
             else:
                 pend.pop(sat, None)
@@ -229,7 +229,7 @@ class GnssRows:
             if opt.range_bias_states:
                 rb_key = K.R(k, j)
                 self._range_error_link(k, j, K.R, sig2[j], graph, at,
-                                       step_var=(noise.RANGE_JUMP_SIGMAS * jumps[j]) ** 2 if j in jumps else 0.0)
+                                       step_var=(noise.JUMP_STEP_SIGMAS * jumps[j]) ** 2 if j in jumps else 0.0)
             trop_key = K.W(k) if rx.station_corrected else K.Z(k)
             graph.add(fgnss.pseudorange(K.X(k), K.C(k), rb_key, trop_key, pr, sv, s.gps_lever_arm_b_m, mapping, sig_pr, r_ant,
                                         opt.huber_k))
