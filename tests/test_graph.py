@@ -291,8 +291,9 @@ def test_whole_solves_stop_after_a_small_step_with_the_same_answer(scenario, sol
 def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenario, monkeypatch):
     """The batch smoother compensates its IMU intervals ``PREPARE_INTERVALS`` at a time (its peak
     memory, ``benchmarks/probe_batch_memory.py``): with blocks of 7 intervals on a 300 s sgps
-    mission (seed 31) every interval of the build and of each rebuild comes from a block pass
-    (300 intervals: ceil(300 / 7) = 43 passes, none of one interval alone), and the answer and
+    mission (seed 31) every interval of the build comes from a block pass (300 intervals:
+    ceil(300 / 7) = 43 passes, none of one interval alone; the outer relinearization then folds
+    every factor, ``ImuRows._fold``, and compensates none again), and the answer and
     covariances are those of one pass over the whole mission to 1e-6 m and 1e-9 of the largest
     covariance (the within-interval sums are taken per block: rounding only; measured 7e-10 m^2
     on covariances of 11 m^2)."""
@@ -307,15 +308,23 @@ def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenar
         passes.append(len(ks))
         return real(self, ks, *args)
 
+    folds = []
+    real_fold = imu_rows.ImuRows._fold
+
+    def fold_counted(self, navs):
+        again = real_fold(self, navs)
+        folds.append(again.size)
+        return again
+
     monkeypatch.setattr(imu_rows.ImuRows, "_intervals", counted)
+    monkeypatch.setattr(imu_rows.ImuRows, "_fold", fold_counted)
     monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 7)
     blocks = graph.batch(m, init=e)
-    n_builds = len(passes) // 43
-    assert n_builds >= 2 and passes == ([7] * 42 + [6]) * n_builds  # the build and each rebuild
+    assert passes == [7] * 42 + [6] and folds and set(folds) == {0}  # the build; each rebuild folded all
     monkeypatch.setattr(imu_rows, "PREPARE_INTERVALS", 10**6)
     passes.clear()
     whole = graph.batch(m, init=e)
-    assert passes == [300] * n_builds
+    assert passes == [300]
     assert np.max(np.abs(blocks.position_e_m - whole.position_e_m)) < 1e-6
     assert np.max(np.abs(blocks.target_position_e_m - whole.target_position_e_m)) < 1e-6
     scale = np.abs(whole.position_cov_n_m2).max()  # the QR sweep's rounding on this stiff chain: 1e-10 of it
@@ -478,3 +487,54 @@ def test_ambiguity_spans_bound_each_variable_and_keep_the_answer(scenario):
                    (graph.isam2(m, smoothed=False)[0], graph.isam2(m, off, smoothed=False)[0])):
         assert np.max(np.abs(on.position_e_m - of.position_e_m)) < 1e-5
         assert np.nanmax(np.abs(on.target_position_e_m - of.target_position_e_m)) < 1e-5
+
+
+@pytest.mark.parametrize("k", [50, 360])  # straight and level (50); in the first turn (360)
+def test_a_folded_imu_factor_equals_one_compensated_again(mission_700s, k):
+    """The outer relinearization moves an IMU factor to a new trajectory through its gravity and
+    Earth rate (``ImuRows._fold``) instead of compensating its samples again. Moved by 1e-3 rad
+    of attitude, 5 m and 0.1 m/s (more than the smoother moves the EKF's trajectory), the folded
+    factor's error must equal that of a factor compensated and preintegrated at the new state
+    (seed 6, 700 s; measured rotation 1.3e-12 rad, position 4.9e-8 m, velocity 6.0e-9 m/s straight,
+    3.9e-12 rad / 1.1e-7 m / 1.5e-7 m/s in the turn; the factor's own sigmas 6e-7 rad, 1.1e-4 m,
+    2e-4 m/s), where the factor left as it was is off by 3e-8 rad, 1e-5 m, 2e-5 m/s (checked, so
+    the test can fail); a turn beyond ``FOLD_MAX_ROTATION_RAD`` is left to the full rebuild, its
+    factor untouched."""
+    from scipy.spatial.transform import Rotation
+
+    from factors import keys as K
+    from fgsar.estimators.graph import imu_rows
+    from fgsar.estimators.graph.builder import GraphBuilder
+    from fgsar.estimators.graph.nav import Nav
+
+    m, e = mission_700s
+    opts = graph.GraphOptions()
+    nav = Nav(e.C_eb[k - 1], e.position_e_m[k - 1], e.velocity_e_mps[k - 1])
+    b = GraphBuilder(m, opts, complete=True)
+    folded = b.imu_factor(k, nav)
+    kept = GraphBuilder(m, opts, complete=True).imu_factor(k, nav)
+    turn = Rotation.from_rotvec([3e-4, -5e-4, 8e-4]).as_matrix()  # 1e-3 rad
+    moved = Nav(turn @ nav.C_eb, nav.r_e + np.array([3.0, -4.0, 0.0]), nav.v_e + np.array([0.06, 0.0, -0.08]))
+    assert b._fold({k - 1: moved}).tolist() == [kk for kk in range(1, b.n) if kk != k]
+    b2 = GraphBuilder(m, opts, complete=True)
+    fresh = b2.imu_factor(k, moved)
+    bias = gtsam.imuBias.ConstantBias(np.array([2e-4, -1e-4, 3e-4]), np.array([1e-7, 2e-7, -1e-7]))
+    end = b2.preintegrate(k, moved).predict(gtsam.NavState(gtsam.Rot3(moved.C_eb), moved.r_e, moved.v_e), bias)
+    vals = gtsam.Values()
+    vals.insert(K.X(k - 1), gtsam.Pose3(gtsam.Rot3(moved.C_eb), moved.r_e))
+    vals.insert(K.V(k - 1), moved.v_e)
+    vals.insert(K.X(k), gtsam.Pose3(end.attitude(), end.position()))
+    vals.insert(K.V(k), end.velocity())
+    vals.insert(K.B(int(b.seg[k - 1])), bias)
+    want = np.asarray(fresh.unwhitenedError(vals))
+    np.testing.assert_allclose(want, 0.0, atol=1e-9)
+    got = np.asarray(folded.unwhitenedError(vals)) - want
+    off = np.abs(np.asarray(kept.unwhitenedError(vals)) - want)
+    assert np.abs(got[:3]).max() < 1e-10 and np.abs(got[3:6]).max() < 5e-7 and np.abs(got[6:]).max() < 1e-6
+    assert off[:3].max() > 1e-8 and off[3:6].max() > 5e-6 and off[6:].max() > 1e-5
+    # Beyond the fold's reach: rebuilt in full, the factor as it was.
+    far = Rotation.from_rotvec([0.0, 0.0, 2.0 * imu_rows.FOLD_MAX_ROTATION_RAD]).as_matrix()
+    b3 = GraphBuilder(m, opts, complete=True)
+    f3 = b3.imu_factor(k, nav)
+    assert k in b3._fold({k - 1: Nav(far @ nav.C_eb, nav.r_e, nav.v_e)}).tolist()
+    np.testing.assert_array_equal(np.asarray(f3.unwhitenedError(vals)), np.asarray(kept.unwhitenedError(vals)))

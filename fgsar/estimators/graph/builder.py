@@ -174,6 +174,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._prepared: dict = {}
         #: SAR intervals: epoch -> (guess, compensated increments) of its newest IMU factor.
         self._sar_compensation: dict = {}
+        #: Epoch -> (its IMU factor's parameters, guess, gravity, Coriolis parts), for ``ImuRows._fold``.
+        self._fold_parts: dict = {}
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.

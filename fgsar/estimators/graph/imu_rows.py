@@ -16,6 +16,14 @@ from fgsar.models.noise import maneuver_imu_psd
 # 26,000 samples, a few MB a pass; the whole mission in one pass held its transient arrays at
 # once, 180 MiB at 3,700 s, measured).
 PREPARE_INTERVALS = 256
+#: An IMU factor is moved to a new trajectory by its gravity and Earth rate (``ImuRows._fold``)
+#: while the new attitude at the interval's start is within this of the one its samples were
+#: compensated with; farther, its samples are compensated and preintegrated again (a CHOICE: the
+#: fold is first order in that rotation; what it leaves out, the rotation times the change of
+#: the Coriolis acceleration within the interval and the manoeuvre noise's down direction, is
+#: of order 1e-2 of the terms it moves at this bound. The smoother's trajectory differs from the
+#: EKF's by 1e-4 to 1e-3 rad, where the fold and the full rebuild agreed to 0.06 mm, measured).
+FOLD_MAX_ROTATION_RAD = 1e-2
 
 
 class ImuRows:
@@ -95,7 +103,9 @@ class ImuRows:
         of their samples.
 
         ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
-        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs).
+        Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs,
+        (the mean specific-force velocity since its start in start body axes, the mean time), the
+        Coriolis term's parts for :meth:`_fold`).
         """
         ks = np.asarray(ks)
         sidx, counts, dt = self._samples(ks)
@@ -123,24 +133,31 @@ class ImuRows:
         # local down direction in body axes at its start.
         heads = np.cumsum(counts) - counts
         span_s = np.add.reduceat(dt, heads)[:, None]
+        # The velocity's parts the Coriolis term saw, as means over the interval (``_fold``): the
+        # specific force's velocity since the start (start body axes) and the time (gravity's).
+        sf_b = np.einsum("nij,nj->ni", rel, dv)
+        sf_mean = np.add.reduceat((excl_cumsum(sf_b) + 0.5 * sf_b) * dt[:, None], heads) / span_s
+        tau_mean = np.add.reduceat(tau * dt, heads) / span_s[:, 0]
         lla = earth.ecef_to_geodetic(np.asarray(r_prev))
         down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
         acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
                                     down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr,
+                        zip(sf_mean, tau_mean)))
 
     def _intervals(self, ks, C_prev, r_prev, v_prev):
         """Per interval ending at keyframes ``ks``: (gravity_e, accel and gyro manoeuvre PSDs,
-        the samples GTSAM preintegrates as (acc, gyro, dt), the compensated increments or None),
-        at the guesses at the intervals' starts: every sample, compensated one by one
-        (``imu_block_samples`` 1), or two per block from :meth:`_coarse`."""
+        the samples GTSAM preintegrates as (acc, gyro, dt), the compensated increments or None,
+        the Coriolis term's parts for :meth:`_fold` or None), at the guesses at the intervals'
+        starts: every sample, compensated one by one (``imu_block_samples`` 1), or two per block
+        from :meth:`_coarse` (not folded: rebuilt in full)."""
         if self.opt.imu_block_samples > 1:
-            return [out + (None,) for out in self._coarse(ks, C_prev, r_prev, v_prev)]
+            return [out + (None, None) for out in self._coarse(ks, C_prev, r_prev, v_prev)]
         # Every sample: the increments themselves too (the interval's SAR rows place their
         # samples with them, :meth:`compensation`).
-        return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt), (dth_e, dv_c, dt, g_e))
-                for dth_e, dv_c, dt, g_e, acc, gyr in self._compensate(ks, C_prev, r_prev, v_prev)]
+        return [(g_e, acc, gyr, (dv_c / dt[:, None], dth_e / dt[:, None], dt), (dth_e, dv_c, dt, g_e), parts)
+                for dth_e, dv_c, dt, g_e, acc, gyr, parts in self._compensate(ks, C_prev, r_prev, v_prev)]
 
     def prepare(self, guesses, ks):
         """Compensate the intervals ending at keyframes ``ks`` in one vectorized pass from
@@ -157,10 +174,10 @@ class ImuRows:
         s = self.s
         hit = self._prepared.pop(k, None)
         if hit is not None and hit[0] is nav_prev:
-            g_e, acc, gyr, samples, increments = hit[1]
+            g_e, acc, gyr, samples, increments, parts = hit[1]
         else:
-            g_e, acc, gyr, samples, increments = self._intervals([k], nav_prev.C_eb[None], nav_prev.r_e[None],
-                                                                 nav_prev.v_e[None])[0]
+            g_e, acc, gyr, samples, increments, parts = self._intervals([k], nav_prev.C_eb[None], nav_prev.r_e[None],
+                                                                        nav_prev.v_e[None])[0]
         if increments is not None and k in self.sar_at:
             self._sar_compensation[k] = (nav_prev, increments)
         scale = self.imu_fault_scale.get(k)
@@ -172,6 +189,10 @@ class ImuRows:
             p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts * np.sqrt(lg), s.accel_vrw_mps_per_rts * np.sqrt(la),
                                   1e-6 * np.sqrt(la), None if gyr is None else gyr * lg,
                                   None if acc is None else acc * la)
+        if parts is None:
+            self._fold_parts.pop(k, None)
+        else:
+            self._fold_parts[k] = (p, nav_prev, g_e) + tuple(parts)
         return fimu.preintegrate_samples(p, *samples)
 
     def compensation(self, k, nav_prev: Nav):
@@ -196,16 +217,72 @@ class ImuRows:
         return self._imu(k, self.preintegrate(k, nav_prev))
 
     def imu_factors_at(self, values):
-        """Every interval's IMU factor recompensated at the trajectory in ``values`` (the
-        intervals compensated ``PREPARE_INTERVALS`` at a time, :meth:`prepare_block`): yields
-        ``(k, factor)`` for k = 1..n-1."""
+        """Every interval's IMU factor moved to the trajectory in ``values`` (the outer
+        relinearization): folded in place where it can be (:meth:`_fold`: every graph holding the
+        factor sees the change), else compensated and preintegrated again (``PREPARE_INTERVALS``
+        at a time, :meth:`prepare`); yields ``(k, factor)`` for the intervals built again, whose
+        new factors replace the old."""
         navs = [Nav.from_values(values, k) for k in range(self.n - 1)]
-        for k in range(1, self.n):
-            self.prepare_block(navs.__getitem__, k)
-            yield k, self.imu_factor(k, navs[k - 1])
+        again = self._fold(navs)
+        for start in range(0, again.size, PREPARE_INTERVALS):
+            block = again[start:start + PREPARE_INTERVALS]
+            self.prepare(navs.__getitem__, block)
+            for k in block:
+                yield int(k), self.imu_factor(int(k), navs[k - 1])
 
     def prepare_block(self, guesses, k):
         """At the first interval of each block of ``PREPARE_INTERVALS``, compensate the block
-        (:meth:`prepare`): the whole mission a block at a time."""
+        (:meth:`prepare`): the whole mission a block at a time (``build_all``)."""
         if (k - 1) % PREPARE_INTERVALS == 0:
             self.prepare(guesses, np.arange(k, min(k + PREPARE_INTERVALS, self.n)))
+
+    def _fold(self, navs):
+        """Move the IMU factors of intervals k = 1..n-1 to the start states ``navs[k - 1]`` without
+        their samples: returns the intervals it could not move (array of k).
+
+        A factor's samples were compensated at a guess (:meth:`_compensate`): the Earth rate and
+        the Coriolis acceleration resolved in body axes by the guess's attitude, the Coriolis
+        acceleration at the guess's velocity, and gravity at its midpoint (the factor's
+        parameters). At a new start state, what changes is, to first order in the rotation ``D``
+        from the old attitude to the new, constant over the interval in Earth axes: gravity at
+        the new midpoint; the Coriolis acceleration, ``D c_old - c_new`` (its old part turned by
+        ``D``, as the new attitude resolves the samples, less the new), with ``c`` the interval's
+        mean of ``2 w_ie x v`` along the velocity the compensation used; and the Earth rate,
+        ``w_ie - D w_ie`` left in the samples. GTSAM applies gravity and a navigation-frame rate
+        (``omegaCoriolis``) when it evaluates the factor, from its parameters, so both are set
+        there; the rate's own Coriolis terms (GTSAM's ``-2 w x v`` at the factor's start velocity)
+        are taken back out of gravity at the new velocity. The fold is measured against the full
+        rebuild in ``benchmarks/probe_imu_fold.py`` (sgps 1,200 s, tuning seed: 0.06 mm; gravity
+        and the velocity's change alone left 53 mm: the attitude's Earth-rate term is the largest).
+        Not folded: the factors without the parts (blocks of samples, ``imu_block_samples``) and
+        those whose attitude turned by more than ``FOLD_MAX_ROTATION_RAD``. The manoeuvre noise
+        stays at the old guess's."""
+        ks = np.arange(1, self.n)
+        parts = [self._fold_parts.get(int(k)) for k in ks]
+        have = np.array([q is not None for q in parts], dtype=bool)
+        if not have.any():
+            return ks
+        fk = ks[have]
+        p, old, g_old, sf_mean, tau_mean = zip(*(parts[i] for i in np.flatnonzero(have)))
+        C0 = np.stack([o.C_eb for o in old])
+        v0 = np.stack([o.v_e for o in old])
+        C1 = np.stack([navs[k - 1].C_eb for k in fk])
+        r1 = np.stack([navs[k - 1].r_e for k in fk])
+        v1 = np.stack([navs[k - 1].v_e for k in fk])
+        sf_mean, tau_mean, g_old = np.stack(sf_mean), np.asarray(tau_mean), np.stack(g_old)
+        span = self.t[fk] - self.t[fk - 1]
+        g_new = earth.gravity_ecef(r1 + 0.5 * span[:, None] * v1)
+        w = earth.OMEGA_IE_E
+        c_old = 2.0 * cross(w, v0 + np.einsum("nij,nj->ni", C0, sf_mean) + g_old * tau_mean[:, None])
+        c_new = 2.0 * cross(w, v1 + np.einsum("nij,nj->ni", C1, sf_mean) + g_new * tau_mean[:, None])
+        D = np.einsum("nij,nkj->nik", C1, C0)
+        w_left = w - D @ w
+        gravity = g_new + np.einsum("nij,nj->ni", D, c_old) - c_new + 2.0 * cross(w_left, v1)
+        turn = np.arccos(np.clip(0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0), -1.0, 1.0))
+        ok = turn <= FOLD_MAX_ROTATION_RAD
+        for i in np.flatnonzero(ok):
+            k = int(fk[i])
+            p[i].n_gravity = gravity[i]
+            p[i].setOmegaCoriolis(w_left[i])
+            self.guess[k - 1] = navs[k - 1]
+        return np.sort(np.concatenate([ks[~have], fk[~ok]]))

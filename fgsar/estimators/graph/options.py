@@ -80,7 +80,9 @@ class GraphOptions:
     target_every: int = 100
     #: Outer relinearization: the IMU factors' gravity and Earth-rate/Coriolis compensation are
     #: evaluated at a guess of the trajectory; when the solution is farther than these from
-    #: the guess, the IMU factors are rebuilt at the solution and the solve repeated (a CHOICE:
+    #: the guess, the IMU factors are moved to the solution (their gravity and Earth rate,
+    #: ``imu_rows.ImuRows._fold``; compensated again sample by sample where the attitude turned
+    #: beyond ``imu_rows.FOLD_MAX_ROTATION_RAD``) and the solve repeated (a CHOICE:
     #: 0.25 m moves gravity by 8e-7 m/s^2 and 0.02 m/s the Coriolis term by 3e-6 m/s^2, against
     #: an accelerometer bias sigma of 2.5e-4 m/s^2; measured, the batch and iSAM2 smoothed
     #: solutions then agree to well under a centimetre).
