@@ -31,6 +31,13 @@ too, 0.06 mm in position, 0.02 mm in the target; the batch 2.9-3.9 -> 2.6 s (a n
   within 1e-3 m in position and target, 1e-4 m/s in velocity and 1e-4 relative in the position
   sigmas (issue 20's "within 1 mm"); otherwise the full rebuild comes back. Reported either way.
 
+Outcome (2026-12-24, 4.6 min, this 2-core VM at its noisiest: single repetitions of the same code
+ran 1.9-4.6 s; ``benchmarks/results/probe-imu-fold.json``): the rule was met and the fold stays.
+The batch's median per-repetition ratio 0.940 (sgps; 2.51 -> 2.40 s), 0.789 (dgps; 4.06 -> 2.63 s),
+0.830 (cpgps; 3.22 -> 3.08 s); iSAM2 with its smoothed answer 0.916, 1.019, 0.970; the answers
+within 2.3e-5 m in position, 7.0e-5 m in the target, 3.1e-7 m/s in velocity and 8.8e-8 relative
+in the position sigmas (batch and iSAM2 smoothed alike).
+
 ``python -m benchmarks.probe_imu_fold`` writes ``benchmarks/results/probe-imu-fold.json``.
 """
 
