@@ -31,9 +31,12 @@ NEXT_LEVER = {
              "the time on sgps (a development run, 2026-12-22; 0.76 on 2026-12-17 before the "
              "sample path got faster), answers moved by 6.5 mm (targets 2.4 cm): not adopted. "
              "The covariance sweep visits the needed cliques only since 2026-12-22 "
-             "(probe-marginal-subtree.json: 0.87 / 0.90). The time inside GTSAM's calls is 1.52 s on sgps "
-             "(probe-cpp-floor.json: eliminations 0.50, the 240,000 integrateMeasurement calls "
-             "0.42), so this goal needs fewer GTSAM calls, not only cheaper Python.",
+             "(probe-marginal-subtree.json: 0.87 / 0.90). Since 2026-12-24 the outer relinearization "
+             "moves the IMU factors by their gravity and Earth rate instead of preintegrating "
+             "120,000 samples again (probe-imu-fold.json: 0.94 / 0.79 / 0.83 on sgps / dgps / cpgps); "
+             "the first build's 120,000 integrateMeasurement calls remain. The time inside GTSAM's calls "
+             "was 1.52 s on sgps before it (probe-cpp-floor.json: eliminations 0.50, the 240,000 "
+             "integrateMeasurement calls 0.42), so this goal needs fewer GTSAM calls, not only cheaper Python.",
     "memory": "At 3,700 s the process's peak through the batch holds the imports (117 MiB; the "
               "simulation peaks at 250 MiB with them) and the batch's QR Bayes tree (+200 MiB), as "
               "measured by stage in probe-batch-memory.json's notes. Next: the tree, the largest "
@@ -53,7 +56,10 @@ NEXT_LEVER = {
                  "probe-lag-joint-reads.json) are in since its confirmation on a fresh seed "
                  "(probe-lag-joint-reads-cpgps.json: 0.898 / 0.944): a few per cent, not the goal. "
                  "The block marginalization itself (GTSAM re-orders the whole window) is 63 % of the "
-                 "update time and cannot be steered from the smoother's Python API (design notes).",
+                 "update time and cannot be steered from the smoother's Python API (design notes); "
+                 "marginalizing the old variables with ISAM2.marginalizeLeaves without that re-ordering "
+                 "fails at the first block (2026-12-24: 'variables ... not unused', GTSAM issue 1101's "
+                 "clique-ordering assumption).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
              "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
              "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "
