@@ -511,11 +511,14 @@ def test_a_folded_imu_factor_equals_one_compensated_again(mission_700s, k):
     opts = graph.GraphOptions()
     nav = Nav(e.C_eb[k - 1], e.position_e_m[k - 1], e.velocity_e_mps[k - 1])
     b = GraphBuilder(m, opts, complete=True)
+    b.keep_fold_parts = True  # as the batch and iSAM2's smoothed answer set it
     folded = b.imu_factor(k, nav)
-    kept = GraphBuilder(m, opts, complete=True).imu_factor(k, nav)
+    kept_b = GraphBuilder(m, opts, complete=True)  # without: nothing to fold with, left to the full rebuild
+    kept = kept_b.imu_factor(k, nav)
     turn = Rotation.from_rotvec([3e-4, -5e-4, 8e-4]).as_matrix()  # 1e-3 rad
     moved = Nav(turn @ nav.C_eb, nav.r_e + np.array([3.0, -4.0, 0.0]), nav.v_e + np.array([0.06, 0.0, -0.08]))
     assert b._fold({k - 1: moved}).tolist() == [kk for kk in range(1, b.n) if kk != k]
+    assert k in kept_b._fold({k - 1: moved}).tolist()
     b2 = GraphBuilder(m, opts, complete=True)
     fresh = b2.imu_factor(k, moved)
     bias = gtsam.imuBias.ConstantBias(np.array([2e-4, -1e-4, 3e-4]), np.array([1e-7, 2e-7, -1e-7]))
@@ -535,6 +538,7 @@ def test_a_folded_imu_factor_equals_one_compensated_again(mission_700s, k):
     # Beyond the fold's reach: rebuilt in full, the factor as it was.
     far = Rotation.from_rotvec([0.0, 0.0, 2.0 * imu_rows.FOLD_MAX_ROTATION_RAD]).as_matrix()
     b3 = GraphBuilder(m, opts, complete=True)
+    b3.keep_fold_parts = True
     f3 = b3.imu_factor(k, nav)
     assert k in b3._fold({k - 1: Nav(far @ nav.C_eb, nav.r_e, nav.v_e)}).tolist()
     np.testing.assert_array_equal(np.asarray(f3.unwhitenedError(vals)), np.asarray(kept.unwhitenedError(vals)))

@@ -174,8 +174,11 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self._prepared: dict = {}
         #: SAR intervals: epoch -> (guess, compensated increments) of its newest IMU factor.
         self._sar_compensation: dict = {}
-        #: Epoch -> (its IMU factor's parameters, guess, gravity, Coriolis parts), for ``ImuRows._fold``.
+        #: Epoch -> (its IMU factor's parameters, guess, gravity, Coriolis parts), for ``ImuRows._fold``;
+        #: kept only where ``keep_fold_parts`` (set by the estimators that relinearize: the batch
+        #: and iSAM2's smoothed answer; the others would hold them for nothing, a live run for hours).
         self._fold_parts: dict = {}
+        self.keep_fold_parts = False
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
@@ -554,6 +557,7 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
     # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
     b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults)
+    b.keep_fold_parts = True  # the outer relinearization folds the IMU factors
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
                         lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))),
                         lambda k: float(np.sqrt(np.trace(init.velocity_cov_n_m2ps2[k]))))

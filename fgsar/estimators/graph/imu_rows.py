@@ -189,7 +189,7 @@ class ImuRows:
             p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts * np.sqrt(lg), s.accel_vrw_mps_per_rts * np.sqrt(la),
                                   1e-6 * np.sqrt(la), None if gyr is None else gyr * lg,
                                   None if acc is None else acc * la)
-        if parts is None:
+        if parts is None or not self.keep_fold_parts:
             self._fold_parts.pop(k, None)
         else:
             self._fold_parts[k] = (p, nav_prev, g_e) + tuple(parts)
@@ -254,8 +254,9 @@ class ImuRows:
         are taken back out of gravity at the new velocity. The fold is measured against the full
         rebuild in ``benchmarks/probe_imu_fold.py`` (sgps 1,200 s, tuning seed: 0.06 mm; gravity
         and the velocity's change alone left 53 mm: the attitude's Earth-rate term is the largest).
-        Not folded: the factors without the parts (blocks of samples, ``imu_block_samples``) and
-        those whose attitude turned by more than ``FOLD_MAX_ROTATION_RAD``. The manoeuvre noise
+        Not folded: the factors without the parts (blocks of samples, ``imu_block_samples``, or a
+        builder without ``keep_fold_parts``) and those whose attitude turned by more than
+        ``FOLD_MAX_ROTATION_RAD``. The manoeuvre noise
         stays at the old guess's."""
         ks = np.arange(1, self.n)
         parts = [self._fold_parts.get(int(k)) for k in ks]
