@@ -251,13 +251,13 @@ class ImuRows:
         ``w_ie - D w_ie`` left in the samples. GTSAM applies gravity and a navigation-frame rate
         (``omegaCoriolis``) when it evaluates the factor, from its parameters, so both are set
         there; the rate's own Coriolis terms (GTSAM's ``-2 w x v`` at the factor's start velocity)
-        are taken back out of gravity at the new velocity. The fold is measured against the full
-        rebuild in ``benchmarks/probe_imu_fold.py`` (sgps 1,200 s, tuning seed: 0.06 mm; gravity
-        and the velocity's change alone left 53 mm: the attitude's Earth-rate term is the largest).
-        Not folded: the factors without the parts (blocks of samples, ``imu_block_samples``, or a
-        builder without ``keep_fold_parts``) and those whose attitude turned by more than
-        ``FOLD_MAX_ROTATION_RAD``. The manoeuvre noise
-        stays at the old guess's."""
+        are taken back out of gravity at the new velocity. Against the full rebuild (sgps
+        1,200 s, tuning seed 1001): 0.06 mm, where gravity and the velocity's change alone left
+        53 mm (the attitude's Earth-rate term is the largest); the pre-registered
+        ``benchmarks/probe_imu_fold.py`` (seed 6400, every receiver): within 7e-5 m. Not folded:
+        the factors without the parts (blocks of samples, ``imu_block_samples``, or a builder
+        without ``keep_fold_parts``) and those whose attitude turned by more than
+        ``FOLD_MAX_ROTATION_RAD``. The manoeuvre noise stays at the old guess's."""
         ks = np.arange(1, self.n)
         parts = [self._fold_parts.get(int(k)) for k in ks]
         have = np.array([q is not None for q in parts], dtype=bool)
