@@ -267,9 +267,9 @@ def _cmd_estimate(args) -> int:
                              "and the batch or isam2 estimator")
         opts = graph.GraphOptions(lag_s=args.lag, fix_ambiguities=args.fix_ambiguities, huber_k=args.huber,
                                   height_constraint=args.height_constraint, **robust)
-        update, bar = _progress(args.estimator)
+        update, bar = _progress(args.estimator) if args.estimator != "batch" else (None, None)  # batch: no epochs
         try:
-            got = estimate(mission, args.estimator, opts, progress=update if args.estimator != "batch" else None)
+            got = estimate(mission, args.estimator, opts, progress=update)
             est = got[0]
             outs = [(args.out, est)] + ([(args.smoothed_out, got[1])] if args.smoothed_out else [])
         finally:
