@@ -63,7 +63,6 @@ class _Tracker:
         self.pred_sigma_m = None  # the last epoch's 3-D position sigma (m): the next prediction's, for the screen
         self.prev_sigmas = None  # and its 3-D position (m) and velocity (m/s) sigmas, for the SAR screen
         self.fixer = None
-        self._block_stamp = None  # fixed-lag: the stamp of the block the last epoch was in
         if options.fix_ambiguities and builder.rx.carrier and not fixed_lag:
             self.fixer = AmbiguityFixer(options)
 
@@ -90,17 +89,6 @@ class _Tracker:
                     keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
                 stamp = self._stamp(float(b.t[k]))
                 stamps = {int(key): stamp for key in list(vals.keys()) + keep}
-                if k > 0 and stamp != self._block_stamp and self.opt.lag_marginalize_every_s > 0.0:
-                    # A new block: its marginalization in an update of its own (the variables that
-                    # live on re-stamped: the smoother's clock moves), so that the epoch's update
-                    # is a plain one, its new variables eliminated last. In one update, GTSAM's
-                    # ordering for the marginalization (the old block first, every other variable
-                    # after it) left them anywhere: the covariance read after it cost 1.02 ms
-                    # against 0.08 ms, and the next update 1.5 against 0.3 ms (benchmarks/probe_lag_split.py).
-                    isam = solver.getISAM2()
-                    solver.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
-                                  {int(key): stamp for key in keep if isam.valueExists(key)})
-                self._block_stamp = stamp
                 solver.update(graph, vals, stamps)
             else:
                 # At a target refresh, re-eliminate the targets last, into the root of the tree:
