@@ -25,6 +25,14 @@ linearization points; only the order of the two updates differs).
   answer is within 1e-5 m in position and target, 1e-6 m/s in velocity and 1e-6 relative in the
   position sigmas; otherwise the smoother's updates go back to one per epoch. Reported either way.
 
+Outcome (2026-12-24, 1.3 min, a quiet VM: each code's repetitions within 2 %;
+``benchmarks/results/probe-lag-split.json``): **the rule failed and the change was reverted.**
+Median per-repetition ratios sgps 1.028 (2.71 -> 2.79 s), dgps 1.033 (3.00 -> 3.09 s), cpgps 0.969
+(3.27 -> 3.16 s); answers within 3.1e-7 m. The extra update costs about what the cheaper reads and
+the plain update after it save (the development run's per-call times: the marginalization alone
+4.2 ms, the epoch's update after it 1.4 ms, against 4.0 and 1.5 ms for the joint update and the
+one after it), and the tuning seed's gain (0.974 sgps) did not carry to the evaluation seed.
+
 ``python -m benchmarks.probe_lag_split`` writes ``benchmarks/results/probe-lag-split.json``.
 """
 
