@@ -59,7 +59,8 @@ NEXT_LEVER = {
                  "update time and cannot be steered from the smoother's Python API (design notes); "
                  "marginalizing the old variables with ISAM2.marginalizeLeaves without that re-ordering "
                  "fails at the first block (2026-12-24: 'variables ... not unused', GTSAM issue 1101's "
-                 "clique-ordering assumption).",
+                 "clique-ordering assumption), and the block's marginalization in an update of its own "
+                 "failed its pre-registered rule (probe-lag-split.json: sgps 1.028, dgps 1.033, cpgps 0.969).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
              "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
              "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "
