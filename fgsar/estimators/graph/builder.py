@@ -501,8 +501,6 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         screen at epoch 0 only, with the alignment's sigma), and ``velocity_sigmas(k)``, its 3-D
         velocity sigma (m/s), for the SAR screen's test against the prediction (None: not made)."""
         navs = [guesses(k) for k in range(self.n)]
-        lever = np.asarray(self.s.gps_lever_arm_b_m, dtype=float)
-        self.prepare_noise(np.stack([nav.r_e + nav.C_eb @ lever for nav in navs]))
         sig = (lambda k: None) if sigmas is None else sigmas
         prev = (lambda k: None) if sigmas is None or velocity_sigmas is None else (
             lambda k: (sig(k), velocity_sigmas(k)))

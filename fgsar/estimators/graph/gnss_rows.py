@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-from dataclasses import replace
 
 import numpy as np
 
@@ -26,33 +25,10 @@ RANGE_JUMP_MARGIN = 1.0
 class GnssRows:
     """The builder's GNSS part (a mixin of :class:`GraphBuilder`)."""
 
-    _noise_all = None  # (antennas (n, 3), GnssNoise over the epochs) from ``prepare_noise``
-
-    def prepare_noise(self, r_ants):
-        """The GNSS noise of every epoch at once for the antennas ``r_ants`` (n, 3) at the guesses
-        (the batch: ``build_all``); :meth:`gnss_noise` takes an epoch's row when its antenna is the
-        one given here (``noise.gnss_noise`` is vectorized over its leading axis; one epoch at a time
-        it was 0.06 s of a 1.65 s sgps batch, measured; ``benchmarks/probe_batch_noise.py``)."""
-        self._noise_all = None
-        self._noise_all = (np.asarray(r_ants, dtype=float), self._noise_at(slice(0, len(r_ants)), r_ants))
-
-    def _noise_at(self, ks, r_ant):
-        g = self.m.gnss
-        if not self.rx.differential:
-            return noise.gnss_noise(self.s, self.rx, r_ant, g.rover.sv_position_e_m[ks])
-        return noise.gnss_noise(self.s, self.rx, r_ant, g.rover.sv_position_e_m[ks], g.base_position_e_m,
-                                g.base.sv_position_e_m[ks])
-
     def gnss_noise(self, k, r_ant):
         """The GNSS noise the graph assumes at epoch ``k`` for the antenna at ``r_ant`` (3,):
         ``noise.gnss_noise``, the EKF's function, on a runs axis of one (the graph always has the
-        station troposphere as a variable); the epoch's row of :meth:`prepare_noise`'s where its
-        antenna is this one."""
-        pre = self._noise_all
-        if pre is not None and k < len(pre[0]) and np.array_equal(pre[0][k], r_ant):
-            nz, sl = pre[1], slice(k, k + 1)
-            return replace(nz, range_error_var_m2=nz.range_error_var_m2[sl],
-                           station_tropo_partial=None if nz.station_tropo_partial is None else nz.station_tropo_partial[sl])
+        station troposphere as a variable)."""
         g = self.m.gnss
         if not self.rx.differential:
             return noise.gnss_noise(self.s, self.rx, r_ant[None], g.rover.sv_position_e_m[k][None])
