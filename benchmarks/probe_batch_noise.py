@@ -21,6 +21,12 @@ in one process each): batch sgps 1.355 -> 1.29 s, cpgps 1.85 -> 1.75 s; answers 
   and every answer is within 1e-6 m in position and target, 1e-7 m/s in velocity and 1e-6
   relative in the position sigmas; otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-24, 1.4 min, a quiet VM; ``benchmarks/results/probe-batch-noise.json``): **the
+rule failed on sgps and the change was reverted.** Median per-repetition ratios sgps 0.979 (1.359
+-> 1.331 s) against the rule's 0.97, dgps 0.919 (1.584 -> 1.465 s), cpgps 0.964 (2.071 -> 1.913 s);
+answers within 2.1e-8 m. The budget is a few per cent of a batch; the prototype's 4.7 % on sgps
+did not carry to the evaluation seed.
+
 ``python -m benchmarks.probe_batch_noise`` writes ``benchmarks/results/probe-batch-noise.json``.
 """
 
