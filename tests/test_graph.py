@@ -510,8 +510,7 @@ def test_a_folded_imu_factor_equals_one_compensated_again(mission_700s, k):
     m, e = mission_700s
     opts = graph.GraphOptions()
     nav = Nav(e.C_eb[k - 1], e.position_e_m[k - 1], e.velocity_e_mps[k - 1])
-    b = GraphBuilder(m, opts, complete=True)
-    b.keep_fold_parts = True  # as the batch and iSAM2's smoothed answer set it
+    b = GraphBuilder(m, opts, complete=True, keep_fold_parts=True)  # as the batch and iSAM2's smoothed answer
     folded = b.imu_factor(k, nav)
     kept_b = GraphBuilder(m, opts, complete=True)  # without: nothing to fold with, left to the full rebuild
     kept = kept_b.imu_factor(k, nav)
@@ -537,8 +536,7 @@ def test_a_folded_imu_factor_equals_one_compensated_again(mission_700s, k):
     assert off[:3].max() > 1e-8 and off[3:6].max() > 5e-6 and off[6:].max() > 1e-5
     # Beyond the fold's reach: rebuilt in full, the factor as it was.
     far = Rotation.from_rotvec([0.0, 0.0, 2.0 * imu_rows.FOLD_MAX_ROTATION_RAD]).as_matrix()
-    b3 = GraphBuilder(m, opts, complete=True)
-    b3.keep_fold_parts = True
+    b3 = GraphBuilder(m, opts, complete=True, keep_fold_parts=True)
     f3 = b3.imu_factor(k, nav)
     assert k in b3._fold({k - 1: Nav(far @ nav.C_eb, nav.r_e, nav.v_e)}).tolist()
     np.testing.assert_array_equal(np.asarray(f3.unwhitenedError(vals)), np.asarray(kept.unwhitenedError(vals)))

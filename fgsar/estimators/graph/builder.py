@@ -62,7 +62,8 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
     """
 
     def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None,
-                 link_horizon_s: float = np.inf, complete: bool = False, imu_faults: dict | None = None):
+                 link_horizon_s: float = np.inf, complete: bool = False, imu_faults: dict | None = None,
+                 keep_fold_parts: bool = False):
         self.m = mission
         self.rx = noise.receiver(mission.receiver)
         self.opt = options
@@ -175,10 +176,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         #: SAR intervals: epoch -> (guess, compensated increments) of its newest IMU factor.
         self._sar_compensation: dict = {}
         #: Epoch -> (its IMU factor's parameters, guess, gravity, Coriolis parts), for ``ImuRows._fold``;
-        #: kept only where ``keep_fold_parts`` (set by the estimators that relinearize: the batch
-        #: and iSAM2's smoothed answer; the others would hold them for nothing, a live run for hours).
+        #: kept only with ``keep_fold_parts`` (the estimators that relinearize: the batch and iSAM2's
+        #: smoothed answer; the others would compute and hold them for nothing, a live run for hours).
         self._fold_parts: dict = {}
-        self.keep_fold_parts = False
+        self.keep_fold_parts = keep_fold_parts
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
@@ -556,8 +557,8 @@ def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions
         raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
     # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
-    b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults)
-    b.keep_fold_parts = True  # the outer relinearization folds the IMU factors
+    # The outer relinearization folds the IMU factors: the builder keeps what that needs.
+    b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults, keep_fold_parts=True)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
                         lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))),
                         lambda k: float(np.sqrt(np.trace(init.velocity_cov_n_m2ps2[k]))))

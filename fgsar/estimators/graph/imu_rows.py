@@ -105,7 +105,7 @@ class ImuRows:
         ``C_prev, r_prev, v_prev`` (len(ks), ...) are the guesses at the intervals' starts.
         Returns, per interval, (dtheta_e, dv_e, dt, gravity_e, accel and gyro manoeuvre PSDs,
         (the mean specific-force velocity since its start in start body axes, the mean time), the
-        Coriolis term's parts for :meth:`_fold`).
+        Coriolis term's parts for :meth:`_fold`, or None without ``keep_fold_parts``).
         """
         ks = np.asarray(ks)
         sidx, counts, dt = self._samples(ks)
@@ -134,17 +134,19 @@ class ImuRows:
         heads = np.cumsum(counts) - counts
         span_s = np.add.reduceat(dt, heads)[:, None]
         # The velocity's parts the Coriolis term saw, as means over the interval (``_fold``): the
-        # specific force's velocity since the start (start body axes) and the time (gravity's).
-        sf_b = np.einsum("nij,nj->ni", rel, dv)
-        sf_mean = np.add.reduceat((excl_cumsum(sf_b) + 0.5 * sf_b) * dt[:, None], heads) / span_s
-        tau_mean = np.add.reduceat(tau * dt, heads) / span_s[:, 0]
+        # specific force's velocity since the start (start body axes) and the time (gravity's);
+        # only for a builder that keeps them (the online estimators compensate every epoch).
+        parts = [None] * ks.size
+        if self.keep_fold_parts:
+            sf_b = np.einsum("nij,nj->ni", rel, dv)
+            sf_mean = np.add.reduceat((excl_cumsum(sf_b) + 0.5 * sf_b) * dt[:, None], heads) / span_s
+            parts = list(zip(sf_mean, np.add.reduceat(tau * dt, heads) / span_s[:, 0]))
         lla = earth.ecef_to_geodetic(np.asarray(r_prev))
         down_b = np.einsum("nji,nj->ni", np.asarray(C_prev), earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])[:, :, 2])
         acc, gyr = maneuver_imu_psd(self.s, np.add.reduceat(dv_c, heads) / span_s, np.add.reduceat(dth_e, heads) / span_s,
                                     down_b, self.opt.maneuver_noise_time_s)
         cuts = np.cumsum(counts)[:-1]
-        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr,
-                        zip(sf_mean, tau_mean)))
+        return list(zip(np.split(dth_e, cuts), np.split(dv_c, cuts), np.split(dt, cuts), g_e, acc, gyr, parts))
 
     def _intervals(self, ks, C_prev, r_prev, v_prev):
         """Per interval ending at keyframes ``ks``: (gravity_e, accel and gyro manoeuvre PSDs,
@@ -189,7 +191,7 @@ class ImuRows:
             p = fimu.plain_params(g_e, s.gyro_arw_rad_per_rts * np.sqrt(lg), s.accel_vrw_mps_per_rts * np.sqrt(la),
                                   1e-6 * np.sqrt(la), None if gyr is None else gyr * lg,
                                   None if acc is None else acc * la)
-        if parts is None or not self.keep_fold_parts:
+        if parts is None:
             self._fold_parts.pop(k, None)
         else:
             self._fold_parts[k] = (p, nav_prev, g_e) + tuple(parts)

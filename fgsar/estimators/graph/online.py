@@ -240,8 +240,8 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     validate_mission(mission)
     check_determined(mission)
     t_start = time.perf_counter()
-    b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, fixed_lag), complete=True)
-    b.keep_fold_parts = smoothed and not fixed_lag  # the smoothed answer folds the IMU factors
+    b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, fixed_lag), complete=True,
+                     keep_fold_parts=smoothed and not fixed_lag)  # the smoothed answer folds the IMU factors
     n = b.n
     tr = _Tracker(b, options, fixed_lag)
     solver = tr.solver
