@@ -288,6 +288,44 @@ def test_whole_solves_stop_after_a_small_step_with_the_same_answer(scenario, sol
     assert np.max(np.abs(rel - 1.0)) < 1e-4
 
 
+def test_batch_takes_its_first_step_by_cholesky_with_the_qr_answer(scenario, monkeypatch):
+    """The batch's first Gauss-Newton step is GTSAM's sequential Cholesky where GTSAM takes it
+    (``batch._cholesky_step``, receivers without carrier phase; ``probe_batch_cholesky``): on a
+    300 s sgps mission (seed 31) it is taken once, it returns a step, and the answer, the sigmas
+    and the iteration count are those of the QR-only batch to 1e-6 m and 1e-6 relative (both end
+    on QR's converged step: measured 1e-8 m). A system GTSAM calls indeterminate gives None (the
+    caller then takes QR's step)."""
+    import importlib
+
+    batch_module = importlib.import_module("fgsar.estimators.graph.batch")
+    m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
+    e = ekf.run(m)
+    steps = []
+    real = batch_module._cholesky_step
+
+    def counted(lin, ordering):
+        d = real(lin, ordering)
+        steps.append(d is not None)
+        return d
+
+    monkeypatch.setattr(batch_module, "_cholesky_step", counted)
+    chol = graph.batch(m, init=e)
+    assert steps == [True]
+    monkeypatch.setattr(batch_module, "_cholesky_step", lambda lin, ordering: None)
+    qr = graph.batch(m, init=e)
+    assert chol.solver_iterations == qr.solver_iterations
+    assert np.max(np.abs(chol.position_e_m - qr.position_e_m)) < 1e-6
+    assert np.max(np.abs(chol.target_position_e_m - qr.target_position_e_m)) < 1e-6
+    rel = np.sqrt(np.trace(chol.position_cov_n_m2, axis1=1, axis2=2) / np.trace(qr.position_cov_n_m2, axis1=1, axis2=2))
+    assert np.max(np.abs(rel - 1.0)) < 1e-6
+    singular = gtsam.GaussianFactorGraph()  # x1 appears only beside x0 in one row: indeterminate
+    singular.add(gtsam.JacobianFactor(0, np.eye(1), 1, np.ones((1, 1)), np.zeros(1), gtsam.noiseModel.Unit.Create(1)))
+    order = gtsam.Ordering()
+    order.push_back(0)
+    order.push_back(1)
+    assert real(singular, order) is None
+
+
 def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenario, monkeypatch):
     """The batch smoother compensates its IMU intervals ``PREPARE_INTERVALS`` at a time (its peak
     memory, ``benchmarks/probe_batch_memory.py``): with blocks of 7 intervals on a 300 s sgps

@@ -116,7 +116,9 @@ def _relinearizing_gauss_newton(mg, options, ordering):
     farther than ``relin_sar_target_m`` from its SAR factors' point), those factors are rebuilt
     at the new solution (at most ``max_outer`` times) and the iteration goes on with them, instead
     of first converging on the old factors (measured, sgps 600 s: 5 eliminations -> 3; with the
-    small-step test below, 2 on the U-2 missions of 1,200 s).
+    small-step test below, 2 on the U-2 missions of 1,200 s). The first step, whose elimination
+    no covariance reads, is by sequential Cholesky where GTSAM takes it (:func:`_cholesky_step`;
+    receivers without carrier phase).
     Converged, with no rebuild due: a step that lowers the error by less than 1e-8 relative (as
     :func:`~fgsar.estimators.graph.solve._gauss_newton`), or one that turns no attitude by more
     than ``converge_rotation_rad`` and moves no pose by more than ``converge_translation_m``
@@ -132,8 +134,11 @@ def _relinearizing_gauss_newton(mg, options, ordering):
         while it < options.max_iterations:
             it += 1
             tree = None  # the last elimination goes before the next is made (two would coexist)
-            tree = graph.linearize(values).eliminateMultifrontal(ordering, gtsam.EliminateQR)
-            delta = tree.optimize()
+            lin = graph.linearize(values)
+            delta = _cholesky_step(lin, ordering) if it == 1 and not b.rx.carrier else None
+            if delta is None:
+                tree = lin.eliminateMultifrontal(ordering, gtsam.EliminateQR)
+                delta = tree.optimize()
             new = values.retract(delta)
             new_err = graph.error(new)
             if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
@@ -156,8 +161,28 @@ def _relinearizing_gauss_newton(mg, options, ordering):
                 err = graph.error(values)
                 continue
             if converged:
+                if tree is None:  # the Cholesky step converged: the covariances need QR's tree there
+                    tree = lin.eliminateMultifrontal(ordering, gtsam.EliminateQR)
                 break
     except RuntimeError as exc:
         raise FgsarError(_unconstrained_message(exc)) from None
     return values, tree, it
 
+
+def _cholesky_step(lin, ordering):
+    """The Gauss-Newton step of the linearized graph ``lin`` by GTSAM's sequential Cholesky
+    (``eliminateSequential``'s default, ``EliminatePreferCholesky``), or None where GTSAM refuses
+    the system as indeterminate (the caller takes QR's step then).
+
+    For the first step only: its elimination is not kept (the outer relinearization follows it,
+    and the covariances are read from the converged step's QR tree), so it needs no Bayes tree,
+    and the sequential Cholesky eliminates the sgps / dgps graphs in about 0.4 of the multifrontal
+    QR's time (tuning seed 1001, 1,200 s: 63 / 96 ms against 163 / 196 ms; the step within
+    1.1e-4 of QR's in any coordinate, the final answer within 5.7e-7 m, the position sigmas
+    1.6e-6 relative, both being one QR step from the end). The multifrontal Cholesky and the
+    carrier-phase graphs are refused (a frontal block's condition; ``dev-cholesky.json``), so
+    carrier receivers do not try it. Kept under ``probe_batch_cholesky``'s pre-registered rule."""
+    try:
+        return lin.eliminateSequential(ordering).optimize()
+    except RuntimeError:
+        return None
