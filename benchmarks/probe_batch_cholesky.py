@@ -27,6 +27,12 @@ scenarios); where GTSAM refuses it, the step is QR's as before.
   margin), 1e-5 m/s in velocity and 1e-4 relative in the position sigmas; otherwise it is
   reverted. Reported either way.
 
+Outcome (2026-12-24, 2.5 min, calibration 20.8 / 12.0 / 5.4 ms, a fast VM hour;
+``benchmarks/results/probe-batch-cholesky.json``): **the rule was met and the change kept.** Median
+per-repetition ratios sgps 0.937 (1.348 -> 1.289 s), dgps 0.919 (1.670 -> 1.480 s), sgps at 3,700 s
+0.922 (3.953 -> 3.644 s), cpgps 0.989 (the control: 1.999 -> 1.972 s); answers within 7.3e-7 m in
+position, 1.7e-6 m in the targets, 7.1e-9 m/s, position sigmas 1.4e-10 relative.
+
 ``python -m benchmarks.probe_batch_cholesky`` writes ``benchmarks/results/probe-batch-cholesky.json``.
 """
 
