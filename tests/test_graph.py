@@ -288,17 +288,19 @@ def test_whole_solves_stop_after_a_small_step_with_the_same_answer(scenario, sol
     assert np.max(np.abs(rel - 1.0)) < 1e-4
 
 
-def test_batch_takes_its_first_step_by_cholesky_with_the_qr_answer(scenario, monkeypatch):
+@pytest.mark.parametrize("receiver", ["sgps", "cpgps"])
+def test_batch_takes_its_first_step_by_cholesky_with_the_qr_answer(scenario, monkeypatch, receiver):
     """The batch's first Gauss-Newton step is GTSAM's sequential Cholesky where GTSAM takes it
-    (``batch._cholesky_step``, receivers without carrier phase; ``probe_batch_cholesky``): on a
-    300 s sgps mission (seed 31) it is taken once, it returns a step, and the answer, the sigmas
-    and the iteration count are those of the QR-only batch to 1e-6 m and 1e-6 relative (both end
-    on QR's converged step: measured 1e-8 m). A system GTSAM calls indeterminate gives None (the
-    caller then takes QR's step)."""
+    (``batch._cholesky_step``; ``probe_batch_cholesky``, ``probe_batch_cholesky_carrier``): on a
+    300 s mission (seed 31; cpgps with its ambiguity links, which at 1e-6 cycles made GTSAM refuse
+    it) it is taken once, it returns a step, and the answer, the sigmas and the iteration count are
+    those of the QR-only batch to 1e-6 m and 1e-6 relative (both end on QR's converged step:
+    measured 1e-8 m). A system GTSAM calls indeterminate gives None (the caller then takes QR's
+    step)."""
     import importlib
 
     batch_module = importlib.import_module("fgsar.estimators.graph.batch")
-    m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
+    m, _, _ = simulate(scenario.truncated(300.0), receiver, 31)
     e = ekf.run(m)
     steps = []
     real = batch_module._cholesky_step
@@ -503,7 +505,7 @@ def test_ambiguity_spans_bound_each_variable_and_keep_the_answer(scenario):
     ambiguity variable is tied to more than a span's epochs (each epoch's tie, the arc's prior and
     the links to the spans either side), while one variable per arc (``ambiguity_span_s`` None)
     is tied to every epoch of its arc; and the batch and iSAM2 online answers agree to 1e-5 m (the
-    links hold the copies equal to 1e-6 cycles, 0.2 um)."""
+    links hold the copies equal to 1e-4 cycles, 19 um)."""
     m, _, _ = simulate(scenario, "cpgps", 31)
     e = ekf.run(m)
     off = graph.GraphOptions(ambiguity_span_s=None)

@@ -117,8 +117,7 @@ def _relinearizing_gauss_newton(mg, options, ordering):
     at the new solution (at most ``max_outer`` times) and the iteration goes on with them, instead
     of first converging on the old factors (measured, sgps 600 s: 5 eliminations -> 3; with the
     small-step test below, 2 on the U-2 missions of 1,200 s). The first step, whose elimination
-    no covariance reads, is by sequential Cholesky where GTSAM takes it (:func:`_cholesky_step`;
-    receivers without carrier phase).
+    no covariance reads, is by sequential Cholesky where GTSAM takes it (:func:`_cholesky_step`).
     Converged, with no rebuild due: a step that lowers the error by less than 1e-8 relative (as
     :func:`~fgsar.estimators.graph.solve._gauss_newton`), or one that turns no attitude by more
     than ``converge_rotation_rad`` and moves no pose by more than ``converge_translation_m``
@@ -135,7 +134,7 @@ def _relinearizing_gauss_newton(mg, options, ordering):
             it += 1
             tree = None  # the last elimination goes before the next is made (two would coexist)
             lin = graph.linearize(values)
-            delta = _cholesky_step(lin, ordering) if it == 1 and not b.rx.carrier else None
+            delta = _cholesky_step(lin, ordering) if it == 1 else None
             if delta is None:
                 tree = lin.eliminateMultifrontal(ordering, gtsam.EliminateQR)
                 delta = tree.optimize()
@@ -179,9 +178,12 @@ def _cholesky_step(lin, ordering):
     and the sequential Cholesky eliminates the sgps / dgps graphs in about 0.4 of the multifrontal
     QR's time (tuning seed 1001, 1,200 s: 63 / 96 ms against 163 / 196 ms; the step within
     1.1e-4 of QR's in any coordinate, the final answer within 5.7e-7 m, the position sigmas
-    1.6e-6 relative, both being one QR step from the end). The multifrontal Cholesky and the
-    carrier-phase graphs are refused (a frontal block's condition; ``dev-cholesky.json``), so
-    carrier receivers do not try it. Kept under ``probe_batch_cholesky``'s pre-registered rule."""
+    1.6e-6 relative, both being one QR step from the end). The multifrontal Cholesky is refused (a
+    frontal block's condition; ``dev-cholesky.json``). Kept under ``probe_batch_cholesky``'s
+    pre-registered rule (sgps, dgps); the carrier-phase graphs, refused at their ambiguity links
+    while those were 1e-6 cycles, take it since ``probe_batch_cholesky_carrier`` (links 1e-4
+    cycles: passed at 300 to 14,800 s, the fighter and the RTK scenarios). At 14,800 s the first
+    elimination is 1.25 / 1.04 s against QR's 4.49 / 3.08 s (sgps / cpgps, development look)."""
     try:
         return lin.eliminateSequential(ordering).optimize()
     except RuntimeError:

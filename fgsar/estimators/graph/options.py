@@ -6,10 +6,13 @@ from dataclasses import dataclass
 
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
 #: Sigma (cycles) of the factor that equates an ambiguity arc's variable of one span with the next
-#: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 0.2 um, the tightness of ``ZERO_SIGMA``, a
-#: thousand times below the fixed-ambiguity sigma; a 6-hour arc's 360 links let its first and last
-#: variables differ by 2e-5 cycles, 4 um, one sigma).
-AMBIGUITY_LINK_SIGMA_CYCLES = 1e-6
+#: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 1e-4 cycles, 19 um, a hundred times below
+#: the 3 mm carrier noise; a 6-hour arc's 360 links let its first and last variables differ by
+#: 1.9e-3 cycles, 0.36 mm, one sigma). It was 1e-6 (0.2 um) until 2026-12-24, so tight that GTSAM's
+#: Cholesky refused the cpgps graph at a link (information 1e12 beside the double differences' 4e3
+#: a cycle squared; at 1e-5 it still refused at 3,700 s); the answers moved by less than 5.3e-6 m
+#: with it (``benchmarks/probe_batch_cholesky_carrier.py``).
+AMBIGUITY_LINK_SIGMA_CYCLES = 1e-4
 #: Fixed-lag: how long (in range-error correlation times) a satellite out of view keeps its range
 #: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
 #: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
