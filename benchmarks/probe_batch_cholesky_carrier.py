@@ -33,6 +33,14 @@ The change: ``AMBIGUITY_LINK_SIGMA_CYCLES`` 1e-4 and the Cholesky first step for
   within 1e-4 m in position and target, 1e-5 m/s in velocity and 1e-4 relative in the position
   sigmas; otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-24, 3.0 min, calibration 21.0 / 12.0 / 5.0 ms;
+``benchmarks/results/probe-batch-cholesky-carrier.json``): **the rule was met and the change
+kept.** Median per-repetition ratios of the batch: cpgps 1,200 s 0.900 (2.196 -> 1.976 s; the new
+code's repetitions 2.26 / 1.98 / 1.80 s, a noisy VM), cpgps 3,700 s 0.956 (5.828 -> 5.490 s), sgps
+control 1.018 (1.326 -> 1.310 s, its answers bit-identical); answers within 6.5e-7 m in position and
+4.5e-7 m in the targets (batch), iSAM2 online and the fixed-lag smoother within 3.2e-7 m and
+2.0e-6 m, sigmas 3.5e-7 relative.
+
 ``python -m benchmarks.probe_batch_cholesky_carrier`` writes
 ``benchmarks/results/probe-batch-cholesky-carrier.json``.
 """
