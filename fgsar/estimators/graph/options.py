@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
 #: Sigma (cycles) of the factor that equates an ambiguity arc's variable of one span with the next
-#: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 1e-4 cycles, 19 um, a hundred times below
+#: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 1e-4 cycles, 19 um, 150 times below
 #: the 3 mm carrier noise; a 6-hour arc's 360 links let its first and last variables differ by
 #: 1.9e-3 cycles, 0.36 mm, one sigma). It was 1e-6 (0.2 um) until 2026-12-24, so tight that GTSAM's
 #: Cholesky refused the cpgps graph at a link (information 1e12 beside the double differences' 4e3
