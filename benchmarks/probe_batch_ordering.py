@@ -33,6 +33,14 @@ plain COLAMD where the mission has none.
   base's, and every answer is within 1e-5 m in position and target, 1e-6 m/s in velocity and 1e-5
   relative in the position sigmas; otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-24, 6.7 min, calibration 22.2 / 12.6 / 5.6 ms;
+``benchmarks/results/probe-batch-ordering.json``): **the rule failed and the change was reverted.**
+Median per-repetition ratios: sgps 14,800 s 1.007 (16.20 -> 16.29 s) against the rule's 0.97, sgps
+1,200 s 1.034 (against at most 1.02), sgps 3,700 s 0.985, cpgps 1,200 s 0.983; peak memory equal
+(1,608 MiB at 14,800 s); answers within 4.7e-7 m. The development look's 4.1 -> 2.5 s elimination
+at 14,800 s (tuning seed 1002, the first linearization) and its one-repetition 18.8 -> 17.0 s batch
+did not carry to the evaluation seed, where the batch took 16.3 s either way.
+
 ``python -m benchmarks.probe_batch_ordering`` writes ``benchmarks/results/probe-batch-ordering.json``.
 """
 
