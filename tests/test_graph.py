@@ -328,31 +328,6 @@ def test_batch_takes_its_first_step_by_cholesky_with_the_qr_answer(scenario, mon
     assert real(singular, order) is None
 
 
-def test_batch_orders_the_targets_and_sar_biases_last_with_the_same_answer(scenario, monkeypatch):
-    """The batch eliminates the targets and the SAR collections' bias variables last
-    (``batch._ordering``; ``probe_batch_ordering``): on a 300 s sgps mission (seed 31) those keys
-    end its ordering, and the answer and sigmas are plain COLAMD's to 1e-6 m and 1e-6 relative (QR
-    eliminating in another order: rounding)."""
-    import importlib
-
-    from fgsar.estimators.graph.builder import build
-
-    batch_module = importlib.import_module("fgsar.estimators.graph.batch")
-    m, _, _ = simulate(scenario.truncated(300.0), "sgps", 31)
-    e = ekf.run(m)
-    mg = build(m, e, graph.GraphOptions(), {})
-    order = batch_module._ordering(mg)
-    last = {key for key in mg.initial.keys() if chr(gtsam.Symbol(key).chr()) in "ts"}
-    assert len(last) >= 2 and {order.at(i) for i in range(order.size() - len(last), order.size())} == last
-    ours = graph.batch(m, init=e)
-    monkeypatch.setattr(batch_module, "_ordering", lambda mg: gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph))
-    plain = graph.batch(m, init=e)
-    assert np.max(np.abs(ours.position_e_m - plain.position_e_m)) < 1e-6
-    assert np.max(np.abs(ours.target_position_e_m - plain.target_position_e_m)) < 1e-6
-    rel = np.sqrt(np.trace(ours.position_cov_n_m2, axis1=1, axis2=2) / np.trace(plain.position_cov_n_m2, axis1=1, axis2=2))
-    assert np.max(np.abs(rel - 1.0)) < 1e-6
-
-
 def test_batch_compensates_the_imu_a_block_at_a_time_with_the_same_answer(scenario, monkeypatch):
     """The batch smoother compensates its IMU intervals ``PREPARE_INTERVALS`` at a time (its peak
     memory, ``benchmarks/probe_batch_memory.py``): with blocks of 7 intervals on a 300 s sgps

@@ -30,7 +30,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     faults, iterations = {}, 0
     for _ in range(MAX_IMU_FAULTS + 1):  # one solve, and one more for each interval left out
         mg = build(mission, init, options, faults)
-        ordering = _ordering(mg)  # the structure stays while relinearizing
+        ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
         values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
         iterations += its
         fault = _imu_fault(mg, values, options) if len(faults) < MAX_IMU_FAULTS else None
@@ -188,17 +188,3 @@ def _cholesky_step(lin, ordering):
         return lin.eliminateSequential(ordering).optimize()
     except RuntimeError:
         return None
-
-
-def _ordering(mg):
-    """The batch's elimination ordering: COLAMD with the targets and the SAR collections' bias
-    variables last (the variables every collection's factors share), plain COLAMD where the mission
-    has none. Left to COLAMD, the tree's top held some 80 poses of the first SAR set with their
-    range errors and clocks (sgps 1,200 s), and one QR elimination grew faster than the mission
-    (tuning seed 1002: 0.22 / 0.65 / 4.1 s at 1,200 / 3,700 / 14,800 s; with the targets and biases
-    last 0.18 / 0.63 / 2.5 s; with the IMU bias segments last too, slower). Under
-    ``probe_batch_ordering``'s pre-registered rule."""
-    last = [key for key in mg.initial.keys() if chr(gtsam.Symbol(key).chr()) in "ts"]
-    if not last:
-        return gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)
-    return gtsam.Ordering.ColamdConstrainedLastNonlinearFactorGraph(mg.graph, gtsam.KeyVector(last))
