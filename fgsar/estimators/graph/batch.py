@@ -132,12 +132,13 @@ def _relinearizing_gauss_newton(mg, options, ordering):
     try:
         while it < options.max_iterations:
             it += 1
-            tree = None  # the last elimination goes before the next is made (two would coexist)
+            tree = lin = None  # the last elimination and linear graph go before the next are made
             lin = graph.linearize(values)
             delta = _cholesky_step(lin, ordering) if it == 1 else None
             if delta is None:
                 tree = lin.eliminateMultifrontal(ordering, gtsam.EliminateQR)
                 delta = tree.optimize()
+                lin = None  # kept only after a Cholesky step, for the QR tree a convergence there needs
             new = values.retract(delta)
             new_err = graph.error(new)
             if not np.isfinite(new_err) or new_err > err * (1.0 + 1e-8):
