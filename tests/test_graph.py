@@ -149,6 +149,35 @@ def test_fixed_lag_keeps_a_satellites_range_error_while_it_is_out_of_view(scenar
     assert np.max(np.abs(fl.target_position_e_m[-1] - on.target_position_e_m[-1])) < 0.01
 
 
+def test_isam2_and_fixed_lag_on_one_builder_give_their_own_answers(scenario):
+    """The study's pair (``graph.isam2_and_fixed_lag``): on one builder, iSAM2's online and
+    smoothed answers are ``isam2``'s to the bit and the fixed-lag smoother's ``fixed_lag``'s to
+    1e-5 m (its factors made at iSAM2's online answer instead of its own: 4e-7 m at 1,200 s,
+    measured); where the builders would differ (a link horizon shorter than the mission) the two
+    run apart, with exactly their own answers."""
+    from fgsar.estimators.graph.online import lockstep
+
+    m, _, _ = simulate(scenario.truncated(120.0), "cpgps", 44)
+    opt = graph.GraphOptions(lag_s=20.0)
+    assert lockstep(m, opt) and not lockstep(m, dataclasses.replace(opt, fix_ambiguities=True))
+    on, sm = graph.isam2(m, opt)
+    fl = graph.fixed_lag(m, opt)
+    on2, sm2, fl2 = graph.isam2_and_fixed_lag(m, opt)
+    for a, b in ((on, on2), (sm, sm2)):
+        for key in ("position_e_m", "velocity_e_mps", "position_cov_n_m2", "target_position_e_m", "target_cov_e_m2"):
+            np.testing.assert_array_equal(getattr(b, key), getattr(a, key))
+    np.testing.assert_allclose(fl2.position_e_m, fl.position_e_m, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fl2.target_position_e_m, fl.target_position_e_m, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fl2.position_cov_n_m2, fl.position_cov_n_m2, rtol=1e-5, atol=1e-9)
+    assert fl2.compute_time_s > 0 and fl2.epoch_compute_time_s.shape == fl.epoch_compute_time_s.shape
+    short = dataclasses.replace(m, spec=dataclasses.replace(m.spec, pseudorange_correlation_time_s=10.0))
+    assert not lockstep(short, opt)  # a 30 s horizon against 120 s
+    on3, sm3, fl3 = graph.isam2_and_fixed_lag(short, opt, smoothed=False)
+    assert sm3 is None
+    np.testing.assert_array_equal(fl3.position_e_m, graph.fixed_lag(short, opt).position_e_m)
+    np.testing.assert_array_equal(on3.position_e_m, graph.isam2(short, opt, smoothed=False)[0].position_e_m)
+
+
 def test_a_satellite_keeps_its_range_error_when_it_changes_channel(scenario):
     """As the EKF's: the range-error variables chain per satellite, so the same data with two
     satellites in each other's channel from epoch 30 on give the same batch solution."""

@@ -284,6 +284,23 @@ def test_a_stopped_study_stops_its_workers(tmp_path, how):
             proc.kill()
 
 
+def test_a_run_with_isam2_and_the_fixed_lag_smoother_gives_each_run_alones_answer():
+    """A run asking for both builds their factors once (``graph.isam2_and_fixed_lag``): iSAM2's
+    stored numbers are those of a run without the fixed-lag smoother to the bit, and the fixed-lag
+    smoother's those of a run without iSAM2 to 1e-6 m (its factors made at iSAM2's online answer)."""
+    both, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed", "fixed-lag"), DURATION_S,
+                                     score=run_errors)
+    alone, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed"), DURATION_S,
+                                      score=run_errors)
+    lag, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "fixed-lag"), DURATION_S, score=run_errors)
+    for name in ("ekf", "isam2", "isam2-smoothed"):
+        for key, v in alone[name].items():
+            if "compute_time" not in key:
+                np.testing.assert_array_equal(both[name][key], v, err_msg=f"{name} {key}")
+    for key in ("position_n_m", "velocity_n_mps", "target_n_m", "position_sigma_m"):
+        np.testing.assert_allclose(both["fixed-lag"][key], lag["fixed-lag"][key], rtol=1e-6, atol=1e-6, err_msg=key)
+
+
 def test_a_capped_estimator_runs_on_the_first_seeds_only_and_the_report_pairs_the_rest(tmp_path):
     """``Study.capped``: iSAM2 on the first two of three seeds and its smoothed answer on the
     first only, the EKF and batch on all three (so iSAM2's smoothed answer is computed only where

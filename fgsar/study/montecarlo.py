@@ -167,7 +167,7 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     :func:`prepare_block` (the mission simulated and its EKFs run with the block's), or None.
     """
     from fgsar.estimators import estimate
-    from fgsar.estimators.graph import GraphOptions
+    from fgsar.estimators.graph import GraphOptions, isam2_and_fixed_lag
 
     if prepared is None:
         scen, duration, mission, truth, report = _simulate(scenario_path, receiver, seed, duration_s)
@@ -188,10 +188,14 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
         (ests["batch"],) = estimate(mission, "batch", opts, init=e_ekf)
     if "batch-fixed" in estimators and receiver == "cpgps":
         (ests["batch-fixed"],) = estimate(mission, "batch", dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
-    if "isam2" in estimators or "isam2-smoothed" in estimators:
+    want_isam2 = "isam2" in estimators or "isam2-smoothed" in estimators
+    if want_isam2 and "fixed-lag" in estimators:  # one builder for the two where it makes the same factors
+        answers = isam2_and_fixed_lag(mission, opts, smoothed="isam2-smoothed" in estimators)
+        ests.update((name, e) for name, e in zip(("isam2", "isam2-smoothed", "fixed-lag"), answers) if name in estimators)
+    elif want_isam2:
         answers = estimate(mission, "isam2", opts, smoothed="isam2-smoothed" in estimators)
         ests.update((name, e) for name, e in zip(("isam2", "isam2-smoothed"), answers) if name in estimators)
-    if "fixed-lag" in estimators:
+    elif "fixed-lag" in estimators:
         (ests["fixed-lag"],) = estimate(mission, "fixed-lag", opts)
     for name, est in ests.items():
         r = score(est, truth)

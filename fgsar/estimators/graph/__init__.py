@@ -63,12 +63,12 @@ from fgsar.estimators.graph.covariance import marginals
 from fgsar.estimators.graph.fixing import AmbiguityFixer, resolve_ambiguities
 from fgsar.estimators.graph.live import OnlineEstimator
 from fgsar.estimators.graph.nav import Nav
-from fgsar.estimators.graph.online import fixed_lag, isam2
+from fgsar.estimators.graph.online import fixed_lag, isam2, isam2_and_fixed_lag
 from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, ZERO_SIGMA, GraphOptions
 from fgsar.estimators.graph.solve import NO_INFORMATION_SIGMA_M, check_determined
 
 __all__ = [
     "AmbiguityFixer", "C_MPS", "FIXED_LAG_HOLD_TAUS", "GraphBuilder", "GraphOptions", "MissionGraph",
     "NO_INFORMATION_SIGMA_M", "Nav", "OnlineEstimator", "ZERO_SIGMA", "batch", "build", "check_determined",
-    "fixed_lag", "isam2", "marginals", "resolve_ambiguities",
+    "fixed_lag", "isam2", "isam2_and_fixed_lag", "marginals", "resolve_ambiguities",
 ]

@@ -24,7 +24,7 @@ from fgsar.estimators.graph.fixing import (
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import FIXED_LAG_HOLD_TAUS, GraphOptions
 from fgsar.estimators.graph.solve import _isam2_params, _solve_whole, _unconstrained_message, check_determined
-from fgsar.models import earth
+from fgsar.models import earth, noise
 
 
 def link_horizon_s(spec, fixed_lag):
@@ -68,25 +68,44 @@ class _Tracker:
 
     def process(self, k):
         """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
-        b, solver = self.b, self.solver
         t0 = time.perf_counter()
+        graph, vals = self.build(k)
+        return self.absorb(k, graph, vals, t0)
+
+    def build(self, k):
+        """Epoch k's new factors and variables from the builder, predicted from this tracker's
+        answer at k-1: ``(graph, values)``."""
+        b, solver = self.b, self.solver
         if k == 0:
-            graph, vals = b.first(self.nav)
-        else:
-            key = K.B(int(b.seg[k - 1]))
-            bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
-            # SAR factors are linearized at the current target estimate.
-            targets = None
-            if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
-                targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
-            graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m, self.prev_sigmas)
+            return b.first(self.nav)
+        key = K.B(int(b.seg[k - 1]))
+        bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
+        # SAR factors are linearized at the current target estimate.
+        targets = None
+        if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
+            targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
+        graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m, self.prev_sigmas)
+        return graph, vals
+
+    def keep(self, k):
+        """Fixed-lag: the variables that live on after epoch k's step (target, SAR biases, the
+        bias segment, held range errors, the ambiguities of arcs still tracked), re-stamped at
+        each update so they stay in the window (read from the builder's state after its step k)."""
+        b = self.b
+        keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
+        if b.rx.carrier:
+            keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
+        return keep
+
+    def absorb(self, k, graph, vals, t0, keep=None):
+        """Update the solver with epoch k's ``graph`` and ``vals`` (made by :meth:`build`, of
+        this tracker or of its lockstep partner, :func:`isam2_and_fixed_lag`) and read the online
+        answer at k; its ``compute_time_s`` is counted from ``t0``. ``keep``: fixed-lag, the
+        :meth:`keep` list of epoch k when the builder has moved on (None: read now)."""
+        b, solver = self.b, self.solver
         try:
             if self.fixed_lag:
-                # Variables that live on (target, SAR biases, the bias segment, the
-                # ambiguities of arcs still tracked) are re-stamped so they stay in the window.
-                keep = self.persistent + [K.S(c) for c in b.sar_started] + [K.B(int(b.seg[k]))] + b.held_range_errors(k)
-                if b.rx.carrier:
-                    keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
+                keep = self.keep(k) if keep is None else keep
                 stamp = self._stamp(float(b.t[k]))
                 stamps = {int(key): stamp for key in list(vals.keys()) + keep}
                 solver.update(graph, vals, stamps)
@@ -242,24 +261,85 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     t_start = time.perf_counter()
     b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, fixed_lag), complete=True,
                      keep_fold_parts=smoothed and not fixed_lag)  # the smoothed answer folds the IMU factors
-    n = b.n
     tr = _Tracker(b, options, fixed_lag)
-    solver = tr.solver
     snaps = []
-    for k in range(n):
+    for k in range(b.n):
         snaps.append(tr.process(k))
         if progress is not None:
-            progress(k + 1, n)
+            progress(k + 1, b.n)
+    online = _online_answer(mission, tr, snaps, time.perf_counter() - t_start)
+    if fixed_lag or not smoothed:
+        return online, None
+    return online, _smoothed_answer(mission, options, tr, online, snaps)
+
+
+def lockstep(mission, options):
+    """Whether :func:`isam2_and_fixed_lag` runs the two in lockstep on one builder: when the
+    builders of the two would make the same factors (the mission no longer than the fixed-lag
+    smoother's range-error link horizon, ``link_horizon_s``, so no link reaches past it) and
+    iSAM2 makes no ambiguity fixes (which would move the shared predictions)."""
+    t = mission.gnss.time_s
+    span_s = float(t[-1] - t[0]) if t.size else 0.0
+    fixer = options.fix_ambiguities and noise.receiver(mission.receiver).carrier
+    return not fixer and span_s <= link_horizon_s(mission.spec, True)
+
+
+def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None, smoothed=True):
+    """iSAM2 and the fixed-lag smoother on one mission: ``(isam2 online, isam2 smoothed or None,
+    fixed-lag)``, as :func:`isam2` and :func:`fixed_lag` give them.
+
+    Where :func:`lockstep` allows, the two run epoch by epoch on one builder: each epoch's factors
+    are made once, from iSAM2's online answer at the epoch before, and given to both solvers
+    (each estimator's answer is its own solver's). iSAM2's answers are then the bit-for-bit
+    answers of :func:`isam2`; the fixed-lag smoother's factors are linearized and screened at
+    iSAM2's online answer instead of its own, which is the same filtered answer (marginalizing
+    keeps the information): the answers differ from :func:`fixed_lag`'s by the two solvers'
+    rounding and relinearization (``benchmarks/results/probe-online-pair.json``). Each answer's
+    ``compute_time_s`` counts the shared builder in full, as if it had run alone. Otherwise the
+    two run one after the other.
+    """
+    validate_mission(mission)
+    check_determined(mission)
+    if not lockstep(mission, options):
+        online, smooth = _online(mission, options, False, progress, smoothed)
+        return online, smooth, _online(mission, options, True)[0]
+    t_start = time.perf_counter()
+    b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, True), complete=True,
+                     keep_fold_parts=smoothed)
+    tr, lag = _Tracker(b, options, False), _Tracker(b, options, True)
+    setup_s = time.perf_counter() - t_start
+    # iSAM2 first, keeping each epoch's factors, then the fixed-lag smoother on them: one pass
+    # after the other (interleaved epoch by epoch, the two solvers' trees and the builder shared
+    # the cores' caches: build 15 %, iSAM2's updates 11 % slower; measured, sgps 1,200 s).
+    snaps, lag_snaps, epochs = [], [], []
+    for k in range(b.n):
+        t0 = time.perf_counter()
+        graph, vals = tr.build(k)
+        built_s = time.perf_counter() - t0
+        epochs.append((graph, vals, lag.keep(k), built_s))
+        snaps.append(tr.absorb(k, graph, vals, t0))
+        if progress is not None:
+            progress(k + 1, 2 * b.n)
+    for k in range(b.n):
+        graph, vals, keep, built_s = epochs[k]
+        epochs[k] = None
+        lag_snaps.append(lag.absorb(k, graph, vals, time.perf_counter() - built_s, keep))
+        if progress is not None:
+            progress(b.n + k + 1, 2 * b.n)
+    fl = _online_answer(mission, lag, lag_snaps, setup_s + sum(sn["compute_time_s"] for sn in lag_snaps))
+    online = _online_answer(mission, tr, snaps, setup_s + sum(sn["compute_time_s"] for sn in snaps))
+    return online, (_smoothed_answer(mission, options, tr, online, snaps) if smoothed else None), fl
+
+
+def _online_answer(mission, tr, snaps, elapsed):
+    """The online Estimate of tracker ``tr`` from its per-epoch answers ``snaps``."""
+    b, solver = tr.b, tr.solver
     stack = lambda key: np.stack([sn[key] for sn in snaps])  # noqa: E731
     pos, vel, att = stack("position_e_m"), stack("velocity_e_mps"), stack("C_eb")
     Pp, Pv, Pa = stack("position_cov_n_m2"), stack("velocity_cov_n_m2ps2"), stack("attitude_cov_n_rad2")
     tp, tc = stack("target_position_e_m"), stack("target_cov_e_m2")
     times = np.array([sn["compute_time_s"] for sn in snaps])
-    imu_index = np.full(n, -1)
-    for k, i in tr.imu_index.items():
-        imu_index[k] = i
-    elapsed = time.perf_counter() - t_start
-    name = "fixed-lag" if fixed_lag else "isam2"
+    name = "fixed-lag" if tr.fixed_lag else "isam2"
     online = _estimate(mission, name, 0, pos, vel, att, (Pp, Pv, Pa), tp, tc, elapsed, times,
                        solver.getLinearizationPoint().dim())
     if tr.fixer is not None:
@@ -267,8 +347,18 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
         online.ambiguity_dd_cycles = stack("ambiguity_dd_cycles")
     online.rejected_measurements = len(b.rejected)
     online.rejected_by_kind = b.rejected_by_kind()
-    if fixed_lag or not smoothed:
-        return online, None
+    return online
+
+
+def _smoothed_answer(mission, options, tr, online, snaps):
+    """iSAM2's final whole-mission answer from tracker ``tr`` after its last epoch (``online``:
+    its online Estimate, whose chi-square it takes)."""
+    b, solver, n = tr.b, tr.solver, tr.b.n
+    elapsed = online.compute_time_s
+    times = np.array([sn["compute_time_s"] for sn in snaps])
+    imu_index = np.full(n, -1)
+    for k, i in tr.imu_index.items():
+        imu_index[k] = i
     # Smoothed: iterate iSAM2 to convergence on the whole graph, covariances by QR.
     t0 = time.perf_counter()
     values = _converge(solver, n, options)
@@ -312,7 +402,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     online.chi2_per_dof, online.chi2_dof = smoothed.chi2_per_dof, smoothed.chi2_dof  # the same data, at the end
     if flags is not None:
         smoothed.ambiguity_fixed, smoothed.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
-    return online, smoothed
+    return smoothed
 
 
 def _converge(solver, n, options):
