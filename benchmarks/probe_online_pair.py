@@ -32,6 +32,15 @@ the caches); iSAM2's answers equal to the bit, the fixed-lag smoother's within 3
   velocity and 1e-5 relative in the position and target sigmas; otherwise it is reverted.
   Reported either way.
 
+Outcome (2026-12-24, 242 s, calibration 26.6 / 13.6 / 6.0 ms, a slow VM hour;
+``benchmarks/results/probe-online-pair.json``): **the rule was met and the change kept.** The
+four-estimator run's median per-repetition ratio: sgps 0.899 (12.27 -> 11.03 s), dgps 0.732
+(16.37 -> 13.21 s; one base repetition slow at 18.0 s, so the machine's noise is in this one),
+cpgps 0.883 (11.77 -> 10.32 s). The EKF's, the batch's and iSAM2's answers equal to the bit on
+every receiver; the fixed-lag smoother's within 1.9e-8 m in position, 3.2e-7 m in the target,
+4.2e-9 m/s, position sigmas 5.5e-11 and target covariances 5.9e-10 relative. Its own
+``compute_time_s`` (the builder counted in full) moved by -5 % to +8 %, the machine's noise.
+
 ``python -m benchmarks.probe_online_pair`` writes ``benchmarks/results/probe-online-pair.json``.
 """
 
