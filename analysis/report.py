@@ -246,7 +246,8 @@ def _tables(rows, paper_mission):
          "first target's rows carry the estimator's name alone, the others name the target and its NEES", ["receiver", "estimator", "after set 1 (ft)", "after set 2 (ft)",
                                   "RMS 3-D after set 2 (ft)", "improvement (%)"], tgt),
         ("Consistency and cost: mean NEES (3 dof) of the aircraft position (20 epochs of the window) and of the "
-         "target after set 2, against the 95 % band; median compute time per run and per epoch. "
+         "target after set 2, against the 95 % band; median compute time per run and per epoch (iSAM2 and the "
+         "fixed-lag smoother of one run share the factors' building, which each one's time counts in full). "
          + nees_outside_sentence(rows),
          ["receiver", "estimator", "runs", "position NEES", "target NEES", "95 % band", "run (s)", "epoch median (ms)",
           "epoch p99 (ms)", "states"], cons),

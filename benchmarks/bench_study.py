@@ -44,7 +44,8 @@ def _run_times(out):
     for path in sorted(Path(out, "runs").glob("*/run-*.h5")):
         with h5py.File(path, "r") as f:
             meta = json.loads(f.attrs["meta"])
-            rows.append({"receiver": meta["receiver"], "wall_s": meta["wall_s"]}
+            rows.append({"receiver": meta["receiver"], "wall_s": meta["wall_s"],
+                         "shared_build_s": float(meta.get("shared_build_s", 0.0))}
                         | {name: float(f[name]["compute_time_s"][()]) for name in ESTIMATORS})
     return rows
 
@@ -60,10 +61,14 @@ def acceptance_case(reps=ACCEPTANCE_REPEAT):
             reports.append(_fgsar("report", out))
     per_run = {name: statistics.median(r[name] for r in runs) for name in ESTIMATORS}
     wall = statistics.median(r["wall_s"] for r in runs)
+    # iSAM2's and the fixed-lag smoother's times each count the builder they share (compute_run):
+    # the rest counts it once
+    shared = statistics.median(r["shared_build_s"] for r in runs)
     return {"case": "acceptance command: fgsar " + " ".join(ACCEPTANCE[:1] + ("SCENARIO",) + ACCEPTANCE[2:]),
             "median_s": statistics.median(walls), "min_s": min(walls), "max_s": max(walls), "repeat": reps,
             "runs": len(runs) // reps,
-            "per_run_median_s": {"wall": wall} | per_run | {"simulation and the rest": wall - sum(per_run.values())},
+            "per_run_median_s": {"wall": wall} | per_run | {"shared by isam2 and fixed-lag": shared,
+                                                              "simulation and the rest": wall - sum(per_run.values()) + shared},
             "report_rerendered_s": statistics.median(reports),
             "note": "per run: one worker's wall time for one mission (simulate, four estimators, scoring, "
                     "writing); the command's 6 runs go 3 to each of its 2 workers, then the report"}

@@ -62,7 +62,12 @@ NEXT_LEVER = {
                  "marginalizing the old variables with ISAM2.marginalizeLeaves without that re-ordering "
                  "fails at the first block (2026-12-24: 'variables ... not unused', GTSAM issue 1101's "
                  "clique-ordering assumption), and the block's marginalization in an update of its own "
-                 "failed its pre-registered rule (probe-lag-split.json: sgps 1.028, dgps 1.033, cpgps 0.969).",
+                 "failed its pre-registered rule (probe-lag-split.json: sgps 1.028, dgps 1.033, cpgps 0.969). "
+                 "Its marginalizing update re-eliminates most of the window (332-429 of ~700 variables "
+                 "on a 300 s look, 2026-12-24): the range errors held for out-of-view satellites and "
+                 "the block's newer clique-mates sit at the bottom of the tree. In a study run with "
+                 "iSAM2 the builder is shared since 2026-12-24 (probe-online-pair.json), which this "
+                 "figure, the smoother run alone, does not show.",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
              "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
              "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "
@@ -70,7 +75,9 @@ NEXT_LEVER = {
              "9.7 s (cpgps) for the four (probe-cpp-floor.json, 2026-12-22). Next: fewer GTSAM "
              "operations per run (fewer estimators per run, or the online answers read at fewer "
              "epochs); GTSAM's Cholesky is refused on the stiff inertial chain whatever the units "
-             "(dev-cholesky.json). What the "
+             "(dev-cholesky.json). Since 2026-12-24 iSAM2 and the fixed-lag smoother share one "
+             "builder in a study run (probe-online-pair.json: the four-estimator run 0.90 / 0.73 / "
+             "0.88 on sgps / dgps / cpgps). What the "
              "study offers instead: --estimators ekf,batch, 300 runs projected at 14.9 min on 2 "
              "workers (probe-study-subsets.json; with iSAM2 30.4, with the four 49.8 min).",
 }

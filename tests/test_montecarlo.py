@@ -288,10 +288,12 @@ def test_a_run_with_isam2_and_the_fixed_lag_smoother_gives_each_run_alones_answe
     """A run asking for both builds their factors once (``graph.isam2_and_fixed_lag``): iSAM2's
     stored numbers are those of a run without the fixed-lag smoother to the bit, and the fixed-lag
     smoother's those of a run without iSAM2 to 1e-6 m (its factors made at iSAM2's online answer)."""
-    both, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed", "fixed-lag"), DURATION_S,
-                                     score=run_errors)
-    alone, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed"), DURATION_S,
-                                      score=run_errors)
+    both, meta = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed", "fixed-lag"),
+                                        DURATION_S, score=run_errors)
+    alone, meta_alone = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "isam2", "isam2-smoothed"), DURATION_S,
+                                               score=run_errors)
+    # the shared builder's time, which both estimators' times count, is in the run's meta
+    assert 0.0 < meta["shared_build_s"] < both["isam2"]["compute_time_s"] and "shared_build_s" not in meta_alone
     lag, _ = montecarlo.compute_run(SCENARIO, "cpgps", 3, ("ekf", "fixed-lag"), DURATION_S, score=run_errors)
     for name in ("ekf", "isam2", "isam2-smoothed"):
         for key, v in alone[name].items():

@@ -184,13 +184,14 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
     e_ekf = ekfs["ekf"]  # the smoother's starting point, and the study's baseline
     ests = {name: e for name, e in ekfs.items() if name in estimators}
     opts = GraphOptions(lag_s=lag_s)
+    timing = {}  # the builder iSAM2 and the fixed-lag smoother share, whose time each of them counts
     if "batch" in estimators:
         (ests["batch"],) = estimate(mission, "batch", opts, init=e_ekf)
     if "batch-fixed" in estimators and receiver == "cpgps":
         (ests["batch-fixed"],) = estimate(mission, "batch", dataclasses.replace(opts, fix_ambiguities=True), init=e_ekf)
     want_isam2 = "isam2" in estimators or "isam2-smoothed" in estimators
     if want_isam2 and "fixed-lag" in estimators:  # one builder for the two where it makes the same factors
-        answers = isam2_and_fixed_lag(mission, opts, smoothed="isam2-smoothed" in estimators)
+        answers = isam2_and_fixed_lag(mission, opts, smoothed="isam2-smoothed" in estimators, timing=timing)
         ests.update((name, e) for name, e in zip(("isam2", "isam2-smoothed", "fixed-lag"), answers) if name in estimators)
     elif want_isam2:
         answers = estimate(mission, "isam2", opts, smoothed="isam2-smoothed" in estimators)
@@ -233,6 +234,8 @@ def compute_run(scenario_path, receiver, seed, estimators, duration_s=None, lag_
         "fgsar": __version__,
         "format": RUN_FORMAT,
     }
+    if timing:
+        meta["shared_build_s"] = float(timing["shared_build_s"])
     return results, meta
 
 

@@ -284,22 +284,27 @@ def lockstep(mission, options):
     return not fixer and span_s <= link_horizon_s(mission.spec, True)
 
 
-def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None, smoothed=True):
+def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions(), progress=None, smoothed=True,
+                        timing: dict | None = None):
     """iSAM2 and the fixed-lag smoother on one mission: ``(isam2 online, isam2 smoothed or None,
     fixed-lag)``, as :func:`isam2` and :func:`fixed_lag` give them.
 
-    Where :func:`lockstep` allows, the two run epoch by epoch on one builder: each epoch's factors
-    are made once, from iSAM2's online answer at the epoch before, and given to both solvers
-    (each estimator's answer is its own solver's). iSAM2's answers are then the bit-for-bit
+    Where :func:`lockstep` allows, the two share one builder: each epoch's factors are made once,
+    from iSAM2's online answer at the epoch before, iSAM2 takes them as they are made and the
+    fixed-lag smoother takes the same factors after it (each estimator's answer is its own
+    solver's). iSAM2's answers are then the bit-for-bit
     answers of :func:`isam2`; the fixed-lag smoother's factors are linearized and screened at
     iSAM2's online answer instead of its own, which is the same filtered answer (marginalizing
     keeps the information): the answers differ from :func:`fixed_lag`'s by the two solvers'
     rounding and relinearization (``benchmarks/results/probe-online-pair.json``). Each answer's
-    ``compute_time_s`` counts the shared builder in full, as if it had run alone. Otherwise the
-    two run one after the other.
+    ``compute_time_s`` counts the shared builder in full, as if it had run alone; ``timing``, a
+    dict, gets that builder's time as ``"shared_build_s"`` (0.0 when not shared), so a sum of the
+    two can count it once. Otherwise the two run one after the other.
     """
     validate_mission(mission)
     check_determined(mission)
+    if timing is not None:
+        timing["shared_build_s"] = 0.0
     if not lockstep(mission, options):
         online, smooth = _online(mission, options, False, progress, smoothed)
         return online, smooth, _online(mission, options, True)[0]
@@ -312,10 +317,12 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
     # after the other (interleaved epoch by epoch, the two solvers' trees and the builder shared
     # the cores' caches: build 15 %, iSAM2's updates 11 % slower; measured, sgps 1,200 s).
     snaps, lag_snaps, epochs = [], [], []
+    shared_s = setup_s
     for k in range(b.n):
         t0 = time.perf_counter()
         graph, vals = tr.build(k)
         built_s = time.perf_counter() - t0
+        shared_s += built_s
         epochs.append((graph, vals, lag.keep(k), built_s))
         snaps.append(tr.absorb(k, graph, vals, t0))
         if progress is not None:
@@ -326,6 +333,8 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
         lag_snaps.append(lag.absorb(k, graph, vals, time.perf_counter() - built_s, keep))
         if progress is not None:
             progress(b.n + k + 1, 2 * b.n)
+    if timing is not None:
+        timing["shared_build_s"] = shared_s
     fl = _online_answer(mission, lag, lag_snaps, setup_s + sum(sn["compute_time_s"] for sn in lag_snaps))
     online = _online_answer(mission, tr, snaps, setup_s + sum(sn["compute_time_s"] for sn in snaps))
     return online, (_smoothed_answer(mission, options, tr, online, snaps) if smoothed else None), fl
