@@ -155,11 +155,11 @@ def test_isam2_and_fixed_lag_on_one_builder_give_their_own_answers(scenario):
     1e-5 m (its factors made at iSAM2's online answer instead of its own: 4e-7 m at 1,200 s,
     measured); where the builders would differ (a link horizon shorter than the mission) the two
     run apart, with exactly their own answers."""
-    from fgsar.estimators.graph.online import lockstep
+    from fgsar.estimators.graph.online import shares_builder
 
     m, _, _ = simulate(scenario.truncated(120.0), "cpgps", 44)
     opt = graph.GraphOptions(lag_s=20.0)
-    assert lockstep(m, opt) and not lockstep(m, dataclasses.replace(opt, fix_ambiguities=True))
+    assert shares_builder(m, opt) and not shares_builder(m, dataclasses.replace(opt, fix_ambiguities=True))
     on, sm = graph.isam2(m, opt)
     fl = graph.fixed_lag(m, opt)
     on2, sm2, fl2 = graph.isam2_and_fixed_lag(m, opt)
@@ -171,7 +171,7 @@ def test_isam2_and_fixed_lag_on_one_builder_give_their_own_answers(scenario):
     np.testing.assert_allclose(fl2.position_cov_n_m2, fl.position_cov_n_m2, rtol=1e-5, atol=1e-9)
     assert fl2.compute_time_s > 0 and fl2.epoch_compute_time_s.shape == fl.epoch_compute_time_s.shape
     short = dataclasses.replace(m, spec=dataclasses.replace(m.spec, pseudorange_correlation_time_s=10.0))
-    assert not lockstep(short, opt)  # a 30 s horizon against 120 s
+    assert not shares_builder(short, opt)  # a 30 s horizon against 120 s
     on3, sm3, fl3 = graph.isam2_and_fixed_lag(short, opt, smoothed=False)
     assert sm3 is None
     np.testing.assert_array_equal(fl3.position_e_m, graph.fixed_lag(short, opt).position_e_m)

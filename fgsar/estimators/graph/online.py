@@ -99,7 +99,7 @@ class _Tracker:
 
     def absorb(self, k, graph, vals, t0, keep=None):
         """Update the solver with epoch k's ``graph`` and ``vals`` (made by :meth:`build`, of
-        this tracker or of its lockstep partner, :func:`isam2_and_fixed_lag`) and read the online
+        this tracker or of the tracker it shares a builder with, :func:`isam2_and_fixed_lag`) and read the online
         answer at k; its ``compute_time_s`` is counted from ``t0``. ``keep``: fixed-lag, the
         :meth:`keep` list of epoch k when the builder has moved on (None: read now)."""
         b, solver = self.b, self.solver
@@ -273,8 +273,8 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     return online, _smoothed_answer(mission, options, tr, online, snaps)
 
 
-def lockstep(mission, options):
-    """Whether :func:`isam2_and_fixed_lag` runs the two in lockstep on one builder: when the
+def shares_builder(mission, options):
+    """Whether :func:`isam2_and_fixed_lag` runs the two on one builder: when the
     builders of the two would make the same factors (the mission no longer than the fixed-lag
     smoother's range-error link horizon, ``link_horizon_s``, so no link reaches past it) and
     iSAM2 makes no ambiguity fixes (which would move the shared predictions)."""
@@ -289,14 +289,15 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
     """iSAM2 and the fixed-lag smoother on one mission: ``(isam2 online, isam2 smoothed or None,
     fixed-lag)``, as :func:`isam2` and :func:`fixed_lag` give them.
 
-    Where :func:`lockstep` allows, the two share one builder: each epoch's factors are made once,
-    from iSAM2's online answer at the epoch before, iSAM2 takes them as they are made and the
-    fixed-lag smoother takes the same factors after it (each estimator's answer is its own
-    solver's). iSAM2's answers are then the bit-for-bit
-    answers of :func:`isam2`; the fixed-lag smoother's factors are linearized and screened at
-    iSAM2's online answer instead of its own, which is the same filtered answer (marginalizing
-    keeps the information): the answers differ from :func:`fixed_lag`'s by the two solvers'
-    rounding and relinearization (``benchmarks/results/probe-online-pair.json``). Each answer's
+    Where :func:`shares_builder` allows, the two share one builder: each epoch's factors are made
+    once, from iSAM2's online answer at the epoch before; iSAM2 takes them as they are made and
+    the fixed-lag smoother takes the same factors after it (each estimator's answer is its own
+    solver's). iSAM2's answers are then the bit-for-bit answers of :func:`isam2`; the fixed-lag
+    smoother's factors are linearized and screened at iSAM2's online answer instead of its own,
+    which is the same filtered answer (marginalizing keeps the information): its answers differ
+    from :func:`fixed_lag`'s by the two solvers' rounding and relinearization, and would by more
+    only where a screen's test fell within that rounding of its threshold
+    (``benchmarks/results/probe-online-pair.json``: 3.2e-7 m at most). Each answer's
     ``compute_time_s`` counts the shared builder in full, as if it had run alone; ``timing``, a
     dict, gets that builder's time as ``"shared_build_s"`` (0.0 when not shared), so a sum of the
     two can count it once. Otherwise the two run one after the other.
@@ -305,7 +306,7 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
     check_determined(mission)
     if timing is not None:
         timing["shared_build_s"] = 0.0
-    if not lockstep(mission, options):
+    if not shares_builder(mission, options):
         online, smooth = _online(mission, options, False, progress, smoothed)
         return online, smooth, _online(mission, options, True)[0]
     t_start = time.perf_counter()
