@@ -6,7 +6,6 @@ import time
 
 import gtsam
 import numpy as np
-import scipy.linalg
 
 from factors import keys as K
 from factors import linear
@@ -80,7 +79,7 @@ class _Tracker:
         if k == 0:
             return b.first(self.nav)
         key = K.B(int(b.seg[k - 1]))
-        bias = self._bias(key)
+        bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
         # SAR factors are linearized at the current target estimate.
         targets = None
         if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
@@ -133,16 +132,25 @@ class _Tracker:
         fixed = False
         if self.fixer is not None:
             fixed = self._fix(k)
-        # The linearization point (0.01 ms to read at 1,200 epochs, measured) plus the delta; a
-        # fix's update may have relinearized the new variables.
-        theta = solver.getLinearizationPoint()
-        dx, cov, dv, cov_v = self._nav_marginal(k)
-        pose = theta.atPose3(K.X(k)).retract(dx)
-        nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + dv)
+        if self.fixed_lag:
+            pose = solver.calculateEstimatePose3(K.X(k))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), solver.calculateEstimateVector(K.V(k)))
+        else:  # the linearization point (0.01 ms to read at 1,200 epochs, measured) plus the delta
+            theta = solver.getLinearizationPoint()  # (a fix's update may relinearize the new variables)
+            pose = theta.atPose3(K.X(k)).retract(self._delta(K.X(k)))
+            nav = Nav(pose.rotation().matrix(), pose.translation(), theta.atVector(K.V(k)) + self._delta(K.V(k)))
         self.nav = nav
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[0], lla[1])
         c_nb = c_en.T @ nav.C_eb
+        if self.fixed_lag:  # one joint marginal of the two: where the separators hold tracked arcs'
+            # ambiguities (cpgps) each marginal walks them again (probe_lag_joint_reads_cpgps, fresh
+            # seed: fixed-lag sgps 0.90, cpgps 0.94 of the time; seed 6000: 0.99 / 0.88; sigmas equal
+            # to 6e-11 relative); in iSAM2's tree the two cost the same
+            jm = solver.getISAM2().jointMarginalCovariance([K.X(k), K.V(k)])
+            cov, cov_v = jm.at(K.X(k), K.X(k)), jm.at(K.V(k), K.V(k))
+        else:
+            cov, cov_v = solver.marginalCovariance(K.X(k)), solver.marginalCovariance(K.V(k))
         self.pred_sigma_m = float(np.sqrt(np.trace(cov[3:, 3:])))
         self.prev_sigmas = (self.pred_sigma_m, float(np.sqrt(np.trace(cov_v))))
         out = {
@@ -152,14 +160,16 @@ class _Tracker:
         }
         # The target moves with every epoch's data (through its correlation with the aircraft
         # at the looks); it is refreshed at each look and every ``target_every`` epochs, and
-        # carried between. iSAM2 re-eliminated it at the root in this update, so its marginal
-        # is cheap to read; the fixed-lag smoother's tree cannot be told so, and its marginal
-        # walks the target's path to the root.
+        # carried between. iSAM2 re-eliminated it at the root in this update, so its delta is
+        # current (an update re-eliminates the root, and a fix's update after it the root's
+        # path); the fixed-lag smoother's tree cannot be told so, and takes a full solve.
         if self._target_fresh(k) and self.tids:
-            theta = solver.getLinearizationPoint()
-            marg = [self._marginal(K.T(t)) for t in self.tids]
-            pos = [theta.atPoint3(K.T(t)) + d for t, (d, _) in zip(self.tids, marg)]
-            self.last_target = (np.array(pos), np.array([c for _, c in marg]))
+            if self.fixed_lag:
+                best = solver.getISAM2().calculateBestEstimate()
+                pos = [best.atPoint3(K.T(t)) for t in self.tids]
+            else:
+                pos = [self.solver.getLinearizationPoint().atPoint3(K.T(t)) + self._delta(K.T(t)) for t in self.tids]
+            self.last_target = (np.array(pos), np.array([solver.marginalCovariance(K.T(t)) for t in self.tids]))
         elif not self.tids:
             self.last_target = (np.zeros((0, 3)), np.zeros((0, 3, 3)))
         out["target_position_e_m"], out["target_cov_e_m2"] = self.last_target
@@ -228,43 +238,21 @@ class _Tracker:
         return self.fixer.is_fixed(arcs)
 
     # Reading the online answer. ``calculateEstimate`` would first bring every variable's delta
-    # up to date (GTSAM's back-substitution of every re-eliminated clique; with the default
-    # wildfire threshold, of every clique whose separator holds a root variable: the targets, the
-    # ambiguities of the tracked arcs), so each read cost time growing with the mission in iSAM2
-    # (cpgps, 1,200 s: 22 ms an epoch, half of iSAM2's time; measured 2026-12-17) and the whole
-    # window's in the fixed-lag smoother. The mean of a variable's marginal is its exact delta
-    # in the current linear system, and the variables read here sit at the top of the tree, so
-    # each is read once, mean and covariance from one marginal (both estimators; see
-    # ``benchmarks/probe_online_marginals.py``). GTSAM still brings every delta up to date itself
-    # before it checks relinearization (every ``relinearizeSkip`` updates) and for the smoothed
-    # answer.
+    # up to date (GTSAM's wildfire back-substitution), and every clique whose separator holds a
+    # root variable (the targets, the ambiguities of the tracked arcs: variables alive since
+    # their first epoch) is back-substituted on that pass, so each read cost time growing with
+    # the mission (cpgps, 1,200 s: 22 ms an epoch, half of iSAM2's time; measured 2026-12-17).
+    # The variables read here sit at the top of the tree, and the mean of a variable's marginal
+    # is its delta, computed on the path to the root only (the marginals' own cost). GTSAM still
+    # brings every delta up to date itself before it checks relinearization (every
+    # ``relinearizeSkip`` updates) and for the smoothed answer.
 
-    def _isam(self):
-        return self.solver.getISAM2() if self.fixed_lag else self.solver
-
-    def _marginal(self, key):
-        """One variable's marginal from the tree: its delta (the marginal's mean) and its
-        covariance (the information's inverse, as GTSAM's ``marginalCovariance`` from the same
-        QR elimination)."""
-        f = self._isam().marginalFactor(key, gtsam.EliminateQR)
-        return f.solve(gtsam.VectorValues()).at(key), np.linalg.inv(f.information())
-
-    def _nav_marginal(self, k):
-        """Keyframe k's pose and velocity from their joint marginal (by QR, as the marginals;
-        GTSAM's default Cholesky moved the covariances by 7e-6 relative, measured): ``(pose
-        delta, its covariance, velocity delta, its covariance)``."""
-        keys = [K.X(k), K.V(k)]
-        # The joint's whitened rows, the pose's 6 columns first, solved by one QR.
-        A, rhs = self._isam().joint(keys[0], keys[1], gtsam.EliminateQR).jacobian(gtsam.Ordering(keys))
-        q, r = np.linalg.qr(A)
-        d = scipy.linalg.solve_triangular(r, q.T @ rhs)
-        r_inv = scipy.linalg.solve_triangular(r, np.eye(r.shape[1]))
-        cov = r_inv @ r_inv.T
-        return d[:6], cov[:6, :6], d[6:], cov[6:, 6:]
+    def _delta(self, key):
+        """The current delta of one variable from the tree (the mean of its marginal)."""
+        return self.solver.marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
 
     def _bias(self, key):
-        d = self._isam().marginalFactor(key, gtsam.EliminateQR).solve(gtsam.VectorValues()).at(key)
-        return self.solver.getLinearizationPoint().atConstantBias(key).retract(d)
+        return self.solver.getLinearizationPoint().atConstantBias(key).retract(self._delta(key))
 
 
 def _online(mission, options, fixed_lag, progress=None, smoothed=True):
