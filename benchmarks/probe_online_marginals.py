@@ -42,11 +42,11 @@ reverted** (it is commit 846da02). sgps: the pair 6.70 -> 6.74 s (median of the 
 ratios 1.005), the fixed-lag smoother alone 4.27 -> 4.47 s (1.047), iSAM2 alone 3.68 -> 3.71 s
 (1.056); cpgps: 0.970 (the rule: below 0.97), 0.984, 0.952. The answers within 3.8e-7 m (target),
 1.9e-8 m (position), sigmas 6e-11 relative. The reads' own time, which the prototype's timing of
-each GTSAM call showed falling by about 0.6 s a run, does not show in the runs: the work
-``calculateEstimate`` did moves into the next updates (GTSAM's back-substitution before its
-relinearization check covers every clique replaced since the last one) and the order of the
-reads moves what the tree caches. A read's cost is not a run's cost; the whole-run A/B is the
-measure.
+each GTSAM call showed falling by about 0.6 s a run, does not show in the runs. Likely causes,
+not measured: the work ``calculateEstimate`` did moves into the next updates (GTSAM's
+back-substitution before its relinearization check covers every clique replaced since the last
+one), and the reads' order moves what the tree caches. A read's own time is not a run's cost;
+the whole-run A/B is the measure.
 
 ``python -m benchmarks.probe_online_marginals`` writes ``benchmarks/results/probe-online-marginals.json``.
 """
