@@ -103,37 +103,40 @@ def _differences(new, old):
     return d
 
 
-def run(quick=False):
+def run(quick=False, seed=SEED, receivers=RECEIVERS, lengths=LENGTHS_S, name="probe-lag-block-length", doc=__doc__):
+    """The protocol's runs and decision (``seed``, ``receivers``, ``lengths``: the first the
+    reference) written to ``benchmarks/results/<name>.json`` with ``doc``'s protocol."""
     t0 = time.perf_counter()
     repeat = 1 if quick else REPEAT
-    runs = {rx: [] for rx in RECEIVERS}
+    runs = {rx: [] for rx in receivers}
     with tempfile.TemporaryDirectory() as tmp:
         script = Path(tmp) / "one.py"
         script.write_text("import sys, time\nimport numpy as np\n"
-                          + "".join(f"{k} = {v!r}\n" for k, v in {"SEED": SEED, "DURATION_S": DURATION_S,
-                                                                   "LENGTHS_S": LENGTHS_S, "FIELDS": FIELDS,
+                          + "".join(f"{k} = {v!r}\n" for k, v in {"SEED": seed, "DURATION_S": DURATION_S,
+                                                                   "LENGTHS_S": tuple(lengths), "FIELDS": FIELDS,
                                                                    "SIGMAS": SIGMAS}.items())
                           + __import__("inspect").getsource(_one)
                           + "\n_one(sys.argv[1], int(sys.argv[2]), sys.argv[3])\n")
         for rep in range(repeat):
-            for rx in RECEIVERS:
+            for rx in receivers:
                 path = Path(tmp) / f"{rx}-{rep}.npz"
                 subprocess.run([sys.executable, str(script), rx, str(rep), str(path)], cwd=ROOT, check=True,
                                env={**__import__("os").environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"})
                 runs[rx].append(dict(np.load(path)))
     cases, passing = [], {}
-    for every in LENGTHS_S[1:]:
+    ref = f"{lengths[0]:g}"
+    for every in lengths[1:]:
         tag, ok, ratios = f"{every:g}", True, []
         for rx, reps in runs.items():
             fl = np.array([float(d[f"{tag}/fl/time_s"]) for d in reps])
-            fl10 = np.array([float(d["10/fl/time_s"]) for d in reps])
+            fl10 = np.array([float(d[f"{ref}/fl/time_s"]) for d in reps])
             pair = np.array([float(d[f"{tag}/pair/time_s"]) for d in reps])
-            pair10 = np.array([float(d["10/pair/time_s"]) for d in reps])
+            pair10 = np.array([float(d[f"{ref}/pair/time_s"]) for d in reps])
             p99 = float(np.median([float(d[f"{tag}/fl/p99_ms"]) for d in reps]))
             r_fl, r_pair = float(np.median(fl / fl10)), float(np.median(pair / pair10))
             last = reps[-1]
             diff = _differences({k: last[f"{tag}/fl/{k}"] for k in list(FIELDS) + list(SIGMAS)},
-                                {k: last[f"10/fl/{k}"] for k in list(FIELDS) + list(SIGMAS)})
+                                {k: last[f"{ref}/fl/{k}"] for k in list(FIELDS) + list(SIGMAS)})
             ans_ok = (all(diff[f"{k}_max"] < v for k, v in FIELDS.items())
                       and all(diff[f"{k}_rel_max"] < v for k, v in SIGMAS.items()))
             ok &= r_fl < LIMIT_FL and r_pair < LIMIT_PAIR and p99 <= LIMIT_P99_MS and ans_ok
@@ -143,15 +146,15 @@ def run(quick=False):
                           "times_s": {"fixed-lag 10 s": fl10.tolist(), f"fixed-lag {tag} s": fl.tolist(),
                                       "pair 10 s": pair10.tolist(), f"pair {tag} s": pair.tolist()},
                           "ratio_fixed_lag": r_fl, "ratio_pair": r_pair, "p99_epoch_ms": p99,
-                          "p99_epoch_ms_10s": float(np.median([float(d["10/fl/p99_ms"]) for d in reps])),
+                          "p99_epoch_ms_10s": float(np.median([float(d[f"{ref}/fl/p99_ms"]) for d in reps])),
                           "differences_from_10s": diff})
         if ok:
             passing[every] = float(np.mean(ratios))
-    choice = min(passing, key=passing.get) if passing else 10.0
+    choice = min(passing, key=passing.get) if passing else float(lengths[0])
     seconds = time.perf_counter() - t0
     cases.append({"case": "decision", "median_s": seconds, "min_s": seconds, "max_s": seconds,
                   "passing_lengths_s": sorted(passing), "default_s": choice})
-    return write("probe-lag-block-length", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+    return write(name, cases, doc.split("Pre-registered: ")[1].split("``python -m")[0].strip())
 
 
 if __name__ == "__main__":
