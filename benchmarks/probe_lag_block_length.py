@@ -30,8 +30,9 @@ an option (``GraphOptions.lag_marginalize_every_s``), so one code runs all three
   ratio (the mean over the two receivers); if neither passes, 10 s stays. Reported either way.
 
 Outcome (2026-12-24, 273 s on 2 cores, calibration 27.7 / 15.3 / 6.5 ms;
-``benchmarks/results/probe-lag-block-length.json``): **60 s passes and becomes the default; 30 s
-fails.** Blocks of 60 s against 10 s: the fixed-lag smoother sgps 0.858 (median 4.44 -> 3.54 s),
+``benchmarks/results/probe-lag-block-length.json``): **60 s passes and became the default (96e9895); 30 s
+fails.** Its confirmation on a fresh seed and all three receivers (``probe_lag_block_length_fresh``)
+failed on dgps's p99 epoch (39 ms), and the default went back to 10 s. Blocks of 60 s against 10 s: the fixed-lag smoother sgps 0.858 (median 4.44 -> 3.54 s),
 cpgps 0.814 (4.99 -> 4.04 s); the pair 0.830 and 0.813; p99 epoch 26.4 and 28.4 ms (10 s: 20.3
 and 27.7); answers within 6.7e-9 / 1.3e-8 m (position), 2.7e-8 / 4.6e-7 m (target), sigmas
 9e-11 relative. Blocks of 30 s: sgps 0.878 (pair 0.856), cpgps **1.097** (pair 0.963; the

@@ -21,6 +21,15 @@ back to 10 s.
   and every answer within 1e-5 m (position, target), 1e-6 m/s and 1e-5 relative (sigmas);
   otherwise the default goes back to 10 s. Reported either way.
 
+Outcome (2026-12-24, 300 s on 2 cores, calibration 23.8 / 13.9 / 6.6 ms;
+``benchmarks/results/probe-lag-block-length-fresh.json``): **the rule failed on dgps's latency and
+the default went back to 10 s.** 60 s blocks against 10 s: the fixed-lag smoother sgps 0.777,
+dgps 0.918, cpgps 0.674; the pair 0.951, 0.902, 0.851; the answers within 1.7e-7 m (position) and
+5.6e-7 m (target), sigmas 8e-11 relative; the median p99 epoch sgps 28.4 ms (10 s: 19.5), **dgps
+39.0 ms** (22.8), cpgps 28.8 ms (29.7). Faster everywhere, but a block's marginalization over a
+window of up to 120 s is the smoother's longest epoch, and on dgps it passed the 30 ms the rule
+allows. ``lag_marginalize_every_s`` 60 is an option for a user who wants the time, not the latency.
+
 ``python -m benchmarks.probe_lag_block_length_fresh`` writes ``benchmarks/results/probe-lag-block-length-fresh.json``.
 """
 

@@ -53,13 +53,14 @@ class GraphOptions:
     #: epoch, a window of exactly ``lag_s``). GTSAM's IncrementalFixedLagSmoother re-orders every
     #: variable of the window at each update that marginalizes anything (it constrains the
     #: marginalized ones first), so marginalizing every epoch re-eliminates the whole window every
-    #: epoch; a block costs that once per block. A CHOICE of 60 s (the default lag's length): 10 s
-    #: blocks against every epoch, sgps 600 s, seed 1: total 40.3 s -> 8.6 s, median epoch 67 ->
-    #: 9 ms, positions within 5e-9 m (marginalization keeps the information); 60 s against 10 s,
-    #: pre-registered (``benchmarks/probe_lag_block_length.py``, seed 7441, 1,200 s): the
-    #: smoother 0.86 (sgps) and 0.81 (cpgps) of the time, p99 epoch 26-28 ms against 20-28 ms,
-    #: answers within 4.6e-7 m; 30 s blocks were no faster on cpgps (1.10).
-    lag_marginalize_every_s: float = 60.0
+    #: epoch; a block costs that once per block. A CHOICE of 10 s, measured on the U-2 sgps
+    #: mission of 600 s, seed 1: total 40.3 s -> 8.6 s, median epoch 67 -> 9 ms, positions
+    #: within 5e-9 m of the every-epoch window's (marginalization keeps the information).
+    #: Longer blocks are faster and slower to answer at their marginalizing epochs: 60 s blocks
+    #: (pre-registered ``probe_lag_block_length`` and its confirmation ``_fresh``, 1,200 s) took
+    #: 0.67-0.92 of the smoother's time on every receiver, but raised its p99 epoch to 39 ms on
+    #: dgps (23 ms with 10 s), past the rule's 30 ms, so 10 s stays; 60 s is an option.
+    lag_marginalize_every_s: float = 10.0
     #: iSAM2 relinearization thresholds on the tangent-space delta, by variable type (a CHOICE,
     #: measured on the U-2 mission: the models are nonlinear in attitude, almost linear in
     #: position and velocity (pseudorange curvature 1/(2 x 20,000 km), the IMU factor through
