@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
+from benchmarks.probe_online_pair import _differences
 
 SEED, REPEAT, DURATION_S = 7441, 4, 1200.0
 RECEIVERS = ("sgps", "cpgps")
@@ -89,21 +90,6 @@ def _one(receiver, rep, out_path):
     np.savez(out_path, **out)
 
 
-def _differences(new, old):
-    d = {}
-    for key in FIELDS:
-        d[f"{key}_max"] = float(np.nanmax(np.abs(new[key] - old[key]))) if new[key].size else 0.0
-    for key in SIGMAS:
-        a, b = new[key], old[key]
-        if not a.size:
-            d[f"{key}_rel_max"] = 0.0
-            continue
-        axes = tuple(range(1, a.ndim))
-        scale = np.nanmax(np.abs(b), axis=axes, keepdims=True) if axes else np.abs(b)
-        d[f"{key}_rel_max"] = float(np.nanmax(np.abs(a - b) / np.maximum(scale, 1e-300)))
-    return d
-
-
 def run(quick=False, seed=SEED, receivers=RECEIVERS, lengths=LENGTHS_S, name="probe-lag-block-length", doc=__doc__):
     """The protocol's runs and decision (``seed``, ``receivers``, ``lengths``: the first the
     reference) written to ``benchmarks/results/<name>.json`` with ``doc``'s protocol."""
@@ -136,8 +122,9 @@ def run(quick=False, seed=SEED, receivers=RECEIVERS, lengths=LENGTHS_S, name="pr
             p99 = float(np.median([float(d[f"{tag}/fl/p99_ms"]) for d in reps]))
             r_fl, r_pair = float(np.median(fl / fl10)), float(np.median(pair / pair10))
             last = reps[-1]
-            diff = _differences({k: last[f"{tag}/fl/{k}"] for k in list(FIELDS) + list(SIGMAS)},
-                                {k: last[f"{ref}/fl/{k}"] for k in list(FIELDS) + list(SIGMAS)})
+            keys = list(FIELDS) + list(SIGMAS)
+            diff = _differences({f"fl/{k}": last[f"{tag}/fl/{k}"] for k in keys},
+                                {f"fl/{k}": last[f"{ref}/fl/{k}"] for k in keys}, "fl")
             ans_ok = (all(diff[f"{k}_max"] < v for k, v in FIELDS.items())
                       and all(diff[f"{k}_rel_max"] < v for k, v in SIGMAS.items()))
             ok &= r_fl < LIMIT_FL and r_pair < LIMIT_PAIR and p99 <= LIMIT_P99_MS and ans_ok

@@ -58,6 +58,7 @@ import time
 import numpy as np
 
 from benchmarks.probe_coarse_preintegration import alternated, write_decision
+from benchmarks.probe_online_pair import _differences
 
 BASE_COMMIT = "2f30e57"
 SEED, REPEAT, DURATION_S = 7431, 4, 1200.0
@@ -98,23 +99,6 @@ def _one(receiver, out_path):
     i2_alone = estimate(mission, "isam2", opts, smoothed=False)[0]
     keep("isam2 alone", i2_alone)
     np.savez(out_path, **out)
-
-
-def _differences(new, old, name):
-    """Largest differences of answer ``name``: absolute, and relative for the sigmas."""
-    d = {}
-    for key in FIELDS:
-        a, b = new[f"{name}/{key}"], old[f"{name}/{key}"]
-        d[f"{key}_max"] = float(np.nanmax(np.abs(a - b))) if a.size else 0.0
-    for key in SIGMAS:  # per epoch, relative to the epoch's largest entry (a covariance's off-diagonal may be ~0)
-        a, b = new[f"{name}/{key}"], old[f"{name}/{key}"]
-        if not a.size:
-            d[f"{key}_rel_max"] = 0.0
-            continue
-        axes = tuple(range(1, a.ndim))
-        scale = np.nanmax(np.abs(b), axis=axes, keepdims=True) if axes else np.abs(b)
-        d[f"{key}_rel_max"] = float(np.nanmax(np.abs(a - b) / np.maximum(scale, 1e-300)))
-    return d
 
 
 def run(quick=False):
