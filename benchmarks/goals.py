@@ -38,14 +38,20 @@ NEXT_LEVER = {
              "120,000 samples again (probe-imu-fold.json: 0.94 / 0.79 / 0.83 on sgps / dgps / cpgps); "
              "the first build's 120,000 integrateMeasurement calls remain. The time inside GTSAM's calls "
              "was 1.52 s on sgps before it (probe-cpp-floor.json: eliminations 0.50, the 240,000 "
-             "integrateMeasurement calls 0.42), so this goal needs fewer GTSAM calls, not only cheaper Python.",
+             "integrateMeasurement calls 0.42), so this goal needs fewer GTSAM calls, not only cheaper Python. "
+             "On this VM the same batch code met both times on 2026-12-24 at 16:09 UTC (1.39 / 3.90 s, "
+             "calibration 21.6 ms) and missed them at 19:07 (2.09 / 6.24 s, calibration 43.9 ms): the hour "
+             "moves the figure by more than the goal's margin.",
     "memory": "At 3,700 s the process's peak through the batch holds the imports (117 MiB; the "
               "simulation peaks at 250 MiB with them) and the batch's QR Bayes tree (+200 MiB), as "
               "measured by stage in probe-batch-memory.json's notes. Next: the tree, the largest "
               "part of the batch's own; not measured further.",
     "isam2": "GTSAM's per-update cost (the relinearization check every 10th update, target "
              "refreshes, the collection epochs) and the builder's Python work an epoch. Next: the "
-             "builder in compiled code.",
+             "builder in compiled code. The same code's sgps median was 1.7 ms at 16:09 UTC on "
+             "2026-12-24 and 3.1 ms at 19:07 (the VM's hour, benchmarks/dev_isam2_same_hour.py); "
+             "reading each variable's mean and covariance from one marginal did not pay "
+             "(probe-online-marginals.json: 1.056 / 0.952 on sgps / cpgps; reverted).",
     "fixed-lag": "The same builder as iSAM2, GTSAM's update with its marginalization every 10 s, and "
                  "reads through calculateEstimate over the window. On sgps the smoother's time "
                  "inside GTSAM alone (3.54 s: update 1.9, marginalCovariance 0.7) is above the "
@@ -67,7 +73,15 @@ NEXT_LEVER = {
                  "on a 300 s look, 2026-12-24): the range errors held for out-of-view satellites and "
                  "the block's newer clique-mates sit at the bottom of the tree. In a study run with "
                  "iSAM2 the builder is shared since 2026-12-24 (probe-online-pair.json), which this "
-                 "figure, the smoother run alone, does not show.",
+                 "figure, the smoother run alone, does not show. Later on 2026-12-24: 60 s blocks took "
+                 "0.67-0.92 of the smoother's time on every receiver (probe-lag-block-length.json, "
+                 "probe-lag-block-length-fresh.json) but raised dgps's p99 epoch to 39 ms against the "
+                 "rules' 30 ms, so they are an option, not the default; a smoother of our own on ISAM2 "
+                 "keeping the window in time order (a development look) was slower (7.2-8.2 against "
+                 "5.6-6.0 s at 1,200 s: the kept variables in the root make every update dearer, and "
+                 "ISAM2.marginalizeLeaves drops a non-leaf's subtree without an error in the release "
+                 "wheel, so each block needs a tree check from ISAM2.dot(); docs/upstream.md). The "
+                 "remaining lever is GTSAM's (createOrderingConstraints, docs/upstream.md).",
     "study": "The sum of the four estimators' run times plus the simulation (see the per-run "
              "breakdown). Each estimator alone takes 2.6-7.2 s of a 1,200 s run on one core "
              "(2026-12-20 and 22); together they do not fit in 6 s, and no Python work can make "
@@ -77,7 +91,8 @@ NEXT_LEVER = {
              "epochs); GTSAM's Cholesky is refused on the stiff inertial chain whatever the units "
              "(dev-cholesky.json). Since 2026-12-24 iSAM2 and the fixed-lag smoother share one "
              "builder in a study run (probe-online-pair.json: the four-estimator run 0.90 / 0.73 / "
-             "0.88 on sgps / dgps / cpgps). What the "
+             "0.88 on sgps / dgps / cpgps); the four-estimator run measured 9.7-14.6 s on that day's "
+             "runs, the VM's hour moving it by half. What the "
              "study offers instead: --estimators ekf,batch, 300 runs projected at 14.9 min on 2 "
              "workers (probe-study-subsets.json; with iSAM2 30.4, with the four 49.8 min).",
 }
