@@ -43,6 +43,8 @@ rule: below 0.95 and 0.98), p99 23.1 and 28.3 ms. The window now holds 60 to 120
 
 from __future__ import annotations
 
+import inspect
+import os
 import subprocess
 import sys
 import tempfile
@@ -102,13 +104,13 @@ def run(quick=False, seed=SEED, receivers=RECEIVERS, lengths=LENGTHS_S, name="pr
                           + "".join(f"{k} = {v!r}\n" for k, v in {"SEED": seed, "DURATION_S": DURATION_S,
                                                                    "LENGTHS_S": tuple(lengths), "FIELDS": FIELDS,
                                                                    "SIGMAS": SIGMAS}.items())
-                          + __import__("inspect").getsource(_one)
+                          + inspect.getsource(_one)
                           + "\n_one(sys.argv[1], int(sys.argv[2]), sys.argv[3])\n")
         for rep in range(repeat):
             for rx in receivers:
                 path = Path(tmp) / f"{rx}-{rep}.npz"
                 subprocess.run([sys.executable, str(script), rx, str(rep), str(path)], cwd=ROOT, check=True,
-                               env={**__import__("os").environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"})
+                               env={**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"})
                 runs[rx].append(dict(np.load(path)))
     cases, passing = [], {}
     ref = f"{lengths[0]:g}"
