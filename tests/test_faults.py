@@ -290,6 +290,56 @@ def test_one_faulty_imu_increment_does_not_cascade():
         _target_error_m(b1, truth), _target_error_m(b0, truth))
 
 
+def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
+    """sgps, seed 43, the mission and burst of the test above (ten accelerometer increments +0.5
+    m/s from 140 s, in the SAR collection), for the online estimators: iSAM2 (online and smoothed)
+    and the fixed-lag smoother, on one builder (``isam2_and_fixed_lag``). The IMU watch
+    (``imu_watch``: dead reckoning from the online estimate against time-differenced
+    pseudoranges) finds the burst within seconds and the builder makes the flagged intervals'
+    factors again with the accelerometers' noise scaled, which the trackers swap into their
+    solvers: aircraft within 1.5x of clean plus 0.3 m, target within 1.5x plus 0.5 m (measured
+    2026-12-24: online 3.77 against 3.04 m, target 6.5 against 5.2 m; smoothed 3.14 against
+    2.47 m). Without the watch the online estimators took the burst into the trajectory (22.4 m
+    RMS, target 87 m), which the last assertion checks is still so, so the screen is what holds it."""
+    import importlib
+
+    online = importlib.import_module("fgsar.estimators.graph.online")
+    builder = importlib.import_module("fgsar.estimators.graph.builder")
+    watches = []
+
+    class Recorded(builder.ImuWatch):
+        def __init__(self, *args):
+            super().__init__(*args)
+            watches.append(self)
+
+    monkeypatch.setattr(builder, "ImuWatch", Recorded)
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dv_b_mps=mission.imu.dv_b_mps.copy()))
+    i = int(np.searchsorted(mission.imu.time_s, 140.0))
+    faulty.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    k_burst = int(np.searchsorted(mission.gnss.time_s, 140.0))  # the keyframe at the burst's start
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    clean = online.isam2_and_fixed_lag(mission, graph.GraphOptions())
+    bad = online.isam2_and_fixed_lag(faulty, graph.GraphOptions())
+    for name, c, f in zip(("isam2", "isam2 smoothed", "fixed-lag"), clean, bad):
+        assert c.rejected_by_kind == "", (name, c.rejected_by_kind)
+        assert f.rejected_by_kind.startswith("imu "), (name, f.rejected_by_kind)
+        assert rms(f) <= 1.5 * rms(c) + 0.3, (name, rms(f), rms(c))
+        assert _target_error_m(f, truth) <= 1.5 * _target_error_m(c, truth) + 0.5, (
+            name, _target_error_m(f, truth), _target_error_m(c, truth))
+    # one failure, found within 5 s, its intervals (k: keyframes k-1 to k) around the burst's
+    # (its samples from the keyframe at 140 s on: interval k_burst + 1, or k_burst for the first)
+    assert len(watches) == 2 and watches[0].repairs == [] and len(watches[1].repairs) == 1, [w.repairs for w in watches]
+    found, flagged, _ = watches[1].repairs[0]
+    assert k_burst < found <= k_burst + 5, (found, k_burst)
+    assert set(flagged) & {k_burst, k_burst + 1} and all(k_burst - 1 <= f <= k_burst + 3 for f in flagged), (flagged, k_burst)
+    off = online.isam2_and_fixed_lag(faulty, graph.GraphOptions(imu_watch_span_s=None), smoothed=False)
+    assert rms(off[0]) > 3.0 * rms(clean[0]), (rms(off[0]), rms(clean[0]))
+
+
 def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
     """``imu_spikes.repaired`` on a 100 Hz stream with LN-93-class noise (seed 5): a 9 g step
     (a manoeuvre's onset, 0 to 9 g in one sample), a 50 g/s ramp and the noise are left as they

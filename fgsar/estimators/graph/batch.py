@@ -15,6 +15,7 @@ from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
+from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE  # noqa: F401  (the screen's scale, named here too)
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
@@ -57,10 +58,6 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     return est
 
 
-#: An IMU interval the screen leaves out keeps its factor with the faulty sensor's noise scaled by
-#: this (a CHOICE: sigmas 1e5 times the model's; the U-2's 1 s interval's velocity sigma, 3e-3 m/s,
-#: becomes 300 m/s, so a 5 m/s fault weighs as 0.02 sigma; at 1e6, 3 m/s, it still pulled).
-IMU_FAULT_SCALE = 1e10
 #: At most this many intervals are left out, one a solve (a CHOICE: a mission with more faulty
 #: intervals than this needs its IMU record looked at, not screened).
 MAX_IMU_FAULTS = 5

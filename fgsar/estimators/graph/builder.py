@@ -15,7 +15,8 @@ from fgsar.data.estimate import Estimate, kinds_line
 from fgsar.data.mission import ImuData, Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.gnss_rows import GnssRows
-from fgsar.estimators.graph.imu_rows import ImuRows
+from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE, ImuRows
+from fgsar.estimators.graph.imu_watch import ImuWatch
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.sar_rows import SarRows
@@ -63,7 +64,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
 
     def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None,
                  link_horizon_s: float = np.inf, complete: bool = False, imu_faults: dict | None = None,
-                 keep_fold_parts: bool = False):
+                 keep_fold_parts: bool = False, watch_imu: bool = False):
         self.m = mission
         self.rx = noise.receiver(mission.receiver)
         self.opt = options
@@ -180,6 +181,12 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         #: smoothed answer; the others would compute and hold them for nothing, a live run for hours).
         self._fold_parts: dict = {}
         self.keep_fold_parts = keep_fold_parts
+        #: The online estimators' IMU-interval screen (``imu_watch``; ``watch_imu``, with the gate
+        #: and ``GraphOptions.imu_watch_span_s``); ``imu_replaced`` the factors of the last step()
+        #: that replace an interval's factor made before: [(interval k, factor)].
+        self.imu_watch = (ImuWatch(self, options.imu_watch_span_s)
+                          if watch_imu and options.gate_sigma is not None and options.imu_watch_span_s else None)
+        self.imu_replaced = []
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
@@ -390,6 +397,19 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             vals.insert(new_vals)
         self.sar_local = []
         self._sar(k, nav_prev, graph, vals, targets, prev_sigmas)
+        self.imu_replaced = []
+        if self.imu_watch is not None and prev_sigmas is not None:
+            for f in self.imu_watch.observe(k, pim, gtsam.imuBias.ConstantBias() if bias is None else bias, nav_prev,
+                                            prev_sigmas[1]):
+                if f in self.imu_fault_scale:
+                    continue
+                self.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)  # the accelerometers (module docstring)
+                self.rejected.append((f, "imu", f))
+                factor = self._imu(f, self.preintegrate(f, self.guess[f - 1]))
+                if f == k:  # this epoch's own: not in any solver yet
+                    graph.replace(self.imu_local, factor)
+                else:
+                    self.imu_replaced.append((f, factor))
         self._next = k + 1
         return graph, vals, nav_k
 

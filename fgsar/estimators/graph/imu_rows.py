@@ -12,6 +12,12 @@ from fgsar.models import earth
 from fgsar.models.attitude import cross
 from fgsar.models.noise import maneuver_imu_psd
 
+#: An IMU interval a screen leaves out (the batch's, ``batch._imu_fault``; the online estimators',
+#: ``imu_watch``) keeps its factor with the faulty sensor's noise scaled by this (a CHOICE: sigmas
+#: 1e5 times the model's; the U-2's 1 s interval's velocity sigma, 3e-3 m/s, becomes 300 m/s, so a
+#: 5 m/s fault weighs as 0.02 sigma; at 1e6, 3 m/s, it still pulled).
+IMU_FAULT_SCALE = 1e10
+
 # Intervals compensated in one vectorized pass (a CHOICE: 256 one-second intervals are about
 # 26,000 samples, a few MB a pass; the whole mission in one pass held its transient arrays at
 # once, 180 MiB at 3,700 s, measured).

@@ -109,7 +109,7 @@ class OnlineEstimator:
         mission = self._mission()
         if self.builder is None:  # the samples are checked as they arrive (a Mission's checks need a whole file)
             self.builder = GraphBuilder(mission, self.options,
-                                        link_horizon_s=link_horizon_s(self.spec, self.fixed_lag))
+                                        link_horizon_s=link_horizon_s(self.spec, self.fixed_lag), watch_imu=True)
             self.tracker = _Tracker(self.builder, self.options, self.fixed_lag)
         else:
             self.builder.extend(mission)

@@ -69,15 +69,16 @@ class _Tracker:
     def process(self, k):
         """Add epoch k; returns the online answer at k (a dict of arrays, NED covariances)."""
         t0 = time.perf_counter()
-        graph, vals = self.build(k)
-        return self.absorb(k, graph, vals, t0)
+        graph, vals, replaced = self.build(k)
+        return self.absorb(k, graph, vals, t0, replaced=replaced)
 
     def build(self, k):
         """Epoch k's new factors and variables from the builder, predicted from this tracker's
-        answer at k-1: ``(graph, values)``."""
+        answer at k-1: ``(graph, values, replaced)``, ``replaced`` the IMU factors that replace
+        earlier intervals' (the builder's ``imu_replaced``: [(interval, factor)])."""
         b, solver = self.b, self.solver
         if k == 0:
-            return b.first(self.nav)
+            return b.first(self.nav) + ([],)
         key = K.B(int(b.seg[k - 1]))
         bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
         # SAR factors are linearized at the current target estimate.
@@ -85,7 +86,7 @@ class _Tracker:
         if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
             targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
         graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m, self.prev_sigmas)
-        return graph, vals
+        return graph, vals, list(b.imu_replaced)
 
     def keep(self, k):
         """Fixed-lag: the variables that live on after epoch k's step (target, SAR biases, the
@@ -97,18 +98,26 @@ class _Tracker:
             keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
         return keep
 
-    def absorb(self, k, graph, vals, t0, keep=None):
+    def absorb(self, k, graph, vals, t0, keep=None, replaced=()):
         """Update the solver with epoch k's ``graph`` and ``vals`` (made by :meth:`build`, of
         this tracker or of the tracker it shares a builder with, :func:`isam2_and_fixed_lag`) and read the online
         answer at k; its ``compute_time_s`` is counted from ``t0``. ``keep``: fixed-lag, the
-        :meth:`keep` list of epoch k when the builder has moved on (None: read now)."""
+        :meth:`keep` list of epoch k when the builder has moved on (None: read now).
+        ``replaced``: :meth:`build`'s, the IMU factors swapped for the earlier ones of their
+        intervals in the same update."""
         b, solver = self.b, self.solver
+        remove = []
+        if replaced:
+            graph = gtsam.NonlinearFactorGraph(graph)  # the builder's graph may be another tracker's too
+            for f, factor in replaced:
+                remove.append(self._imu_factor_index(f))
+                graph.add(factor)
         try:
             if self.fixed_lag:
                 keep = self.keep(k) if keep is None else keep
                 stamp = self._stamp(float(b.t[k]))
                 stamps = {int(key): stamp for key in list(vals.keys()) + keep}
-                solver.update(graph, vals, stamps)
+                solver.update(graph, vals, stamps, remove)
             else:
                 # At a target refresh, re-eliminate the targets last, into the root of the tree:
                 # the clique of a target sinks by one level an epoch after its last
@@ -116,12 +125,19 @@ class _Tracker:
                 # 1,200 s 0.6 s a refresh, growing with the mission, measured); re-eliminated at
                 # each refresh, it is never deeper than the epochs since the last one.
                 if k > 0 and self.tids and self._target_fresh(k):
-                    res = solver.update(graph, vals, self._targets_to_root(vals, K.B(int(b.seg[k]))))
+                    p = self._targets_to_root(vals, K.B(int(b.seg[k])))
+                    if remove:
+                        p.removeFactorIndices = remove
+                    res = solver.update(graph, vals, p)
+                elif remove:
+                    res = solver.update(graph, vals, remove)
                 else:
                     res = solver.update(graph, vals)
                 new_idx = res.getNewFactorsIndices()
                 if k > 0:
                     self.imu_index[k] = new_idx[b.imu_local]
+                for i, (f, _) in enumerate(replaced):
+                    self.imu_index[f] = new_idx[graph.size() - len(replaced) + i]
                 if b.dd_local >= 0:
                     self.dd_index[k] = new_idx[b.dd_local]
                 first_block = len(b.sar_blocks) - len(b.sar_local)
@@ -180,6 +196,18 @@ class _Tracker:
                                           else np.full(width, np.nan))
         out["compute_time_s"] = time.perf_counter() - t0
         return out
+
+    def _imu_factor_index(self, f):
+        """The solver's index of interval f's IMU factor: iSAM2's from its updates' results; the
+        fixed-lag smoother's (whose update does not return them) found by its keys in the window."""
+        if not self.fixed_lag:
+            return int(self.imu_index[f])
+        want = [K.X(f - 1), K.V(f - 1), K.X(f), K.V(f), K.B(int(self.b.seg[f - 1]))]
+        factors = self.solver.getISAM2().getFactorsUnsafe()
+        for i in range(factors.size() - 1, -1, -1):
+            if factors.exists(i) and list(factors.at(i).keys()) == want:
+                return i
+        raise RuntimeError(f"fixed-lag: the IMU factor of interval {f} is not in the window")
 
     def _stamp(self, t_s):
         """Fixed-lag timestamp of the variables of an epoch at ``t_s``: the start of its block of
@@ -260,7 +288,7 @@ def _online(mission, options, fixed_lag, progress=None, smoothed=True):
     check_determined(mission)
     t_start = time.perf_counter()
     b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, fixed_lag), complete=True,
-                     keep_fold_parts=smoothed and not fixed_lag)  # the smoothed answer folds the IMU factors
+                     keep_fold_parts=smoothed and not fixed_lag, watch_imu=True)  # the smoothed answer folds the IMU factors
     tr = _Tracker(b, options, fixed_lag)
     snaps = []
     for k in range(b.n):
@@ -311,7 +339,7 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
         return online, smooth, _online(mission, options, True)[0]
     t_start = time.perf_counter()
     b = GraphBuilder(mission, options, link_horizon_s=link_horizon_s(mission.spec, True), complete=True,
-                     keep_fold_parts=smoothed)
+                     keep_fold_parts=smoothed, watch_imu=True)
     tr, lag = _Tracker(b, options, False), _Tracker(b, options, True)
     setup_s = time.perf_counter() - t_start
     # iSAM2 first, keeping each epoch's factors, then the fixed-lag smoother on them: one pass
@@ -321,17 +349,17 @@ def isam2_and_fixed_lag(mission: Mission, options: GraphOptions = GraphOptions()
     shared_s = setup_s
     for k in range(b.n):
         t0 = time.perf_counter()
-        graph, vals = tr.build(k)
+        graph, vals, replaced = tr.build(k)
         built_s = time.perf_counter() - t0
         shared_s += built_s
-        epochs.append((graph, vals, lag.keep(k), built_s))
-        snaps.append(tr.absorb(k, graph, vals, t0))
+        epochs.append((graph, vals, lag.keep(k), built_s, replaced))
+        snaps.append(tr.absorb(k, graph, vals, t0, replaced=replaced))
         if progress is not None:
             progress(k + 1, 2 * b.n)
     for k in range(b.n):
-        graph, vals, keep, built_s = epochs[k]
+        graph, vals, keep, built_s, replaced = epochs[k]
         epochs[k] = None
-        lag_snaps.append(lag.absorb(k, graph, vals, time.perf_counter() - built_s, keep))
+        lag_snaps.append(lag.absorb(k, graph, vals, time.perf_counter() - built_s, keep, replaced))
         if progress is not None:
             progress(b.n + k + 1, 2 * b.n)
     if timing is not None:

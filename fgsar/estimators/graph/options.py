@@ -162,6 +162,11 @@ class GraphOptions:
     #: made (``fgsar.models.imu_spikes``; counted as "imu samples repaired" in ``rejected_by_kind``),
     #: and clock jumps, range-error jumps and baro jumps are let through their processes' steps.
     gate_sigma: float | None = 5.0
+    #: The online estimators' IMU-interval screen (``fgsar.estimators.graph.imu_watch``; with the
+    #: gate): the span (s) of each dead-reckoning chain against the time-differenced pseudoranges
+    #: (None or 0: off). A CHOICE: 20 s, so a fault is watched for 10 s at least, while the
+    #: anchor's velocity sigma (about 0.05 m/s) adds 1 m over the span.
+    imu_watch_span_s: float | None = 20.0
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
