@@ -35,6 +35,19 @@ statistic 15.7 against the gate's 31.8; the watch's own time 0.25-0.4 ms an epoc
   a repair (so its answers are those without the watch). Otherwise the watch goes off by default
   (``imu_watch_span_s`` None) and stays an option. Reported either way.
 
+Outcome (2026-12-24, 20:07-20:21 UTC, 814 s on 2 cores; ``benchmarks/results/probe-imu-watch.json``):
+**every rule passed; the watch stays on by default.** A: 70 clean missions, no repair; the largest
+statistic 22.1 (U-2), 15.3 (fighter_targeting), 14.1 (fighter_turns) against the gate's 31.8.
+B1: every burst run found within 2-3 s (at epoch 302 or 303, the burst at 300), two or three
+intervals repaired (301-302 or 301-303); iSAM2 online with / without the watch against clean, sgps
+4.83 / 28.2 (4.75), 4.50 / 28.4 (4.47), 5.92 / 28.3 (5.90) m; dgps 1.25 / 72.4 (1.02), 1.17 /
+203.7 (0.78), 0.99 / 201.3 (0.81) m; cpgps 0.75 / 51.5 (0.56), 0.53 / 51.1 (0.45), 0.63 / 49.1
+(0.45) m; iSAM2's smoothed answer and the fixed-lag smoother alike (smoothed 0.44-6.16 m with it,
+45-178 m without). B2: no repair in any of the other 30 corrupt-record runs (largest statistic
+9.1-9.5). C: the pair with the watch took 0.948 of its time without (median of 4 alternated
+pairs, 9.9-12.6 s each): the watch's cost, about 0.3 ms an epoch measured by its own timer, is
+inside the VM's spread.
+
 ``python -m benchmarks.probe_imu_watch`` writes ``benchmarks/results/probe-imu-watch.json``.
 """
 

@@ -28,9 +28,10 @@ the best fit are returned to the builder, which makes their factors again with t
 accelerometers' noise scaled as the batch's screen does (the tracker swaps them in its solver).
 Then both chains re-anchor at the next epoch (the repaired estimate).
 
-What it does not see: a fault smaller than the gate over half a span (about 1 m/s), a gyro fault
-(its displacement grows as g times the tilt times the time squared; it is flagged, but the
-accelerometers' noise alone is scaled, so the rotation stays wrong), and epochs with fewer than
+What it does not see (a development look, docs/design-notes.md): an accelerometer step under
+about 1 m/s (2 m/s is found after 5 s, 1 m/s after 11-14 s, 0.5 m/s not); a gyro step of 1 mrad
+(its displacement grows as g times the tilt times half the time squared; a larger one would be
+flagged with the accelerometers' noise alone scaled, its rotation kept); epochs with fewer than
 four satellites common to the anchor and the current epoch (not tested).
 """
 
