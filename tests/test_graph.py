@@ -220,11 +220,15 @@ def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
 
 def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
     """The live API, fed in arrival order, gives isam2's online answer at every epoch; with one
-    spike in the IMU (+1 m/s in one increment mid-interval), both repair it alike."""
+    spike in the IMU (+1 m/s in one increment mid-interval) and a burst (ten increments +0.5 m/s
+    at 90 s, which the IMU watch finds and repairs), both repair them alike."""
     m, _, _ = simulate(scenario.truncated(130.0), "cpgps", 44)
     m.imu.dv_b_mps[int(np.searchsorted(m.imu.time_s, 60.0)) + 50, 1] += 1.0
+    i = int(np.searchsorted(m.imu.time_s, 90.0))
+    m.imu.dv_b_mps[i : i + 10, 0] += 0.5
     on, _ = graph.isam2(m)
-    assert on.rejected_by_kind == "imu samples repaired 1", on.rejected_by_kind
+    assert on.rejected_by_kind.startswith("imu ") and on.rejected_by_kind.endswith(", imu samples repaired 1"), (
+        on.rejected_by_kind)
     g = m.gnss
     live = graph.OnlineEstimator(m.receiver, m.spec, m.alignment, m.targets, g.sv_id.shape[1], g.base_position_e_m)
     t_imu = m.imu.time_s
@@ -246,6 +250,7 @@ def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
             np.testing.assert_allclose(est["target_position_e_m"], on.target_position_e_m[k], rtol=0, atol=1e-6)
         prev = t
     assert live.current() is est and live.builder.imu_repaired == 1
+    assert live.builder.imu_fault_scale and min(live.builder.imu_fault_scale) >= int(np.searchsorted(g.time_s, 90.0))
     with pytest.raises(FgsarError, match="does not follow"):
         live.add_gnss(g.time_s[-1], g.sv_id[-1], g.rover.pseudorange_m[-1], g.rover.carrier_phase_m[-1],
                       g.rover.sv_position_e_m[-1], g.base.pseudorange_m[-1], g.base.carrier_phase_m[-1],
