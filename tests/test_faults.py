@@ -297,10 +297,12 @@ def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
     (``imu_watch``: dead reckoning from the online estimate against time-differenced
     pseudoranges) finds the burst within seconds and the builder makes the flagged intervals'
     factors again with the accelerometers' noise scaled, which the trackers swap into their
-    solvers: aircraft within 1.5x of clean plus 0.3 m, target within 1.5x plus 0.5 m (measured
-    2026-12-24: online 3.77 against 3.04 m, target 6.5 against 5.2 m; smoothed 3.14 against
-    2.47 m). Without the watch the online estimators took the burst into the trajectory (22.4 m
-    RMS, target 87 m), which the last assertion checks is still so, so the screen is what holds it."""
+    solvers, and leaves out those intervals' SAR samples (placed through the faulty increments):
+    aircraft within 1.2x of clean plus 0.3 m, target within 1.1x plus 0.3 m (measured 2026-12-24:
+    online 3.30 against 3.04 m, target 5.10 against 5.20 m; smoothed 2.45 against 2.47 m; with the
+    samples kept, target 6.5 m). Without the watch the online estimators took the burst into the
+    trajectory (22.4 m RMS, target 87 m), which the last assertion checks is still so, so the
+    screen is what holds it."""
     import importlib
 
     online = importlib.import_module("fgsar.estimators.graph.online")
@@ -326,9 +328,9 @@ def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
     bad = online.isam2_and_fixed_lag(faulty, graph.GraphOptions())
     for name, c, f in zip(("isam2", "isam2 smoothed", "fixed-lag"), clean, bad):
         assert c.rejected_by_kind == "", (name, c.rejected_by_kind)
-        assert f.rejected_by_kind.startswith("imu "), (name, f.rejected_by_kind)
-        assert rms(f) <= 1.5 * rms(c) + 0.3, (name, rms(f), rms(c))
-        assert _target_error_m(f, truth) <= 1.5 * _target_error_m(c, truth) + 0.5, (
+        assert f.rejected_by_kind.startswith("imu ") and ", sar " in f.rejected_by_kind, (name, f.rejected_by_kind)
+        assert rms(f) <= 1.2 * rms(c) + 0.3, (name, rms(f), rms(c))
+        assert _target_error_m(f, truth) <= 1.1 * _target_error_m(c, truth) + 0.3, (
             name, _target_error_m(f, truth), _target_error_m(c, truth))
     # one failure, found within 5 s, its intervals (k: keyframes k-1 to k) around the burst's
     # (its samples from the keyframe at 140 s on: interval k_burst + 1, or k_burst for the first)

@@ -111,6 +111,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         #: Each SAR factor made: (epoch k, collection, sample indices); ``sar_local`` the indices of
         #: those of the last first()/step() in the graph it returned.
         self.sar_blocks = []
+        self.sar_keys = []  # each block's factor's keys (the fixed-lag smoother finds it by them)
         self.sar_local = []
         self.sar_lin_targets = {}  # target id -> the point its newest SAR factors are linearized at
         self.target_init = {} if target_init is None else dict(target_init)  # id -> initial value
@@ -187,6 +188,11 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.imu_watch = (ImuWatch(self, options.imu_watch_span_s)
                           if watch_imu and options.gate_sigma is not None and options.imu_watch_span_s else None)
         self.imu_replaced = []
+        #: SAR blocks (numbers in ``sar_blocks``) the watch left out, their samples' antenna placed
+        #: through a repaired interval (as the batch leaves them out); ``sar_dropped_now`` those of
+        #: the last step() that a solver holds already.
+        self.sar_dropped = set()
+        self.sar_dropped_now = []
 
     def extend(self, mission: Mission):
         """Streaming: ``mission`` holds the data received so far, one GNSS epoch more than before.
@@ -397,21 +403,41 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             vals.insert(new_vals)
         self.sar_local = []
         self._sar(k, nav_prev, graph, vals, targets, prev_sigmas)
-        self.imu_replaced = []
+        self.imu_replaced, self.sar_dropped_now = [], []
         if self.imu_watch is not None and prev_sigmas is not None:
             for f in self.imu_watch.observe(k, pim, gtsam.imuBias.ConstantBias() if bias is None else bias, nav_prev,
                                             prev_sigmas[1]):
-                if f in self.imu_fault_scale:
-                    continue
-                self.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)  # the accelerometers (module docstring)
-                self.rejected.append((f, "imu", f))
-                factor = self._imu(f, self.preintegrate(f, self.guess[f - 1]))
-                if f == k:  # this epoch's own: not in any solver yet
-                    graph.replace(self.imu_local, factor)
-                else:
-                    self.imu_replaced.append((f, factor))
+                if f not in self.imu_fault_scale:
+                    self._repair_interval(k, f, graph)
         self._next = k + 1
         return graph, vals, nav_k
+
+    def _repair_interval(self, k, f, graph):
+        """The IMU watch's repair of interval f found at epoch k: its factor made again with the
+        accelerometers' noise scaled (module ``imu_watch``), its SAR blocks left out. Those of
+        epoch k itself are changed in ``graph``, this step's; earlier ones are listed for the
+        solvers (``imu_replaced``, ``sar_dropped_now``)."""
+        self.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)
+        self.rejected.append((f, "imu", f))
+        factor = self._imu(f, self.preintegrate(f, self.guess[f - 1]))
+        if f == k:  # this epoch's own: not in any solver yet
+            graph.replace(self.imu_local, factor)
+        else:
+            self.imu_replaced.append((f, factor))
+        blocks = []
+        for i in range(len(self.sar_blocks) - 1, -1, -1):  # blocks are made in epoch order
+            if self.sar_blocks[i][0] < f:
+                break
+            if self.sar_blocks[i][0] == f and i not in self.sar_dropped:
+                blocks.append(i)
+        for i in blocks:
+            self.sar_dropped.add(i)
+            self.rejected.extend((f, "sar", int(j)) for j in self.sar_blocks[i][2])
+        if f == k and blocks:  # this step's blocks are its graph's last factors (``_sar``)
+            graph.resize(min(self.sar_local))
+            self.sar_local = []
+        elif blocks:
+            self.sar_dropped_now.extend(blocks)
 
     def _baro_alt(self, j, k, nav_k: Nav, lla):
         """Baro sample j moved to keyframe k with the guessed vertical speed."""

@@ -25,7 +25,8 @@ When a chain's displacement difference fails its gate (a chi-square of three row
 ``gate_sigma``), the fault's interval is found by fitting a velocity step at each candidate
 interval to the chain's differences since its anchor, and ``IMU_WATCH_FLAGGED`` intervals around
 the best fit are returned to the builder, which makes their factors again with the
-accelerometers' noise scaled as the batch's screen does (the tracker swaps them in its solver).
+accelerometers' noise scaled and leaves their SAR samples out, as the batch's screen does (the
+trackers swap the factors and remove the SAR blocks in their solvers).
 Then both chains re-anchor at the next epoch (the repaired estimate).
 
 What it does not see (a development look, docs/design-notes.md): an accelerometer step under

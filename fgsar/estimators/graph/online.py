@@ -74,11 +74,12 @@ class _Tracker:
 
     def build(self, k):
         """Epoch k's new factors and variables from the builder, predicted from this tracker's
-        answer at k-1: ``(graph, values, replaced)``, ``replaced`` the IMU factors that replace
-        earlier intervals' (the builder's ``imu_replaced``: [(interval, factor)])."""
+        answer at k-1: ``(graph, values, replaced)``, ``replaced`` what the IMU watch changed in
+        earlier epochs' factors: the IMU factors that replace their intervals' and the SAR blocks
+        left out (the builder's ``imu_replaced`` and ``sar_dropped_now``)."""
         b, solver = self.b, self.solver
         if k == 0:
-            return b.first(self.nav) + ([],)
+            return b.first(self.nav) + (((), ()),)
         key = K.B(int(b.seg[k - 1]))
         bias = solver.calculateEstimateConstantBias(key) if self.fixed_lag else self._bias(key)
         # SAR factors are linearized at the current target estimate.
@@ -86,7 +87,7 @@ class _Tracker:
         if b.sar_at.get(k) and self.last_target is not None and len(self.last_target[0]):
             targets = {t: self.last_target[0][i] for i, t in enumerate(self.tids)}
         graph, vals, _ = b.step(k, self.nav, None, bias, targets, self.pred_sigma_m, self.prev_sigmas)
-        return graph, vals, list(b.imu_replaced)
+        return graph, vals, (list(b.imu_replaced), list(b.sar_dropped_now))
 
     def keep(self, k):
         """Fixed-lag: the variables that live on after epoch k's step (target, SAR biases, the
@@ -98,20 +99,23 @@ class _Tracker:
             keep += [b.arc_key(int(a)) for a in b.arc[b.prev_ids > 0]]
         return keep
 
-    def absorb(self, k, graph, vals, t0, keep=None, replaced=()):
+    def absorb(self, k, graph, vals, t0, keep=None, replaced=((), ())):
         """Update the solver with epoch k's ``graph`` and ``vals`` (made by :meth:`build`, of
         this tracker or of the tracker it shares a builder with, :func:`isam2_and_fixed_lag`) and read the online
         answer at k; its ``compute_time_s`` is counted from ``t0``. ``keep``: fixed-lag, the
         :meth:`keep` list of epoch k when the builder has moved on (None: read now).
         ``replaced``: :meth:`build`'s, the IMU factors swapped for the earlier ones of their
-        intervals in the same update."""
+        intervals and the SAR blocks removed, in the same update."""
         b, solver = self.b, self.solver
         remove = []
-        if replaced:
+        imu_new, sar_out = replaced
+        if imu_new:
             graph = gtsam.NonlinearFactorGraph(graph)  # the builder's graph may be another tracker's too
-            for f, factor in replaced:
+            for f, factor in imu_new:
                 remove.append(self._imu_factor_index(f))
                 graph.add(factor)
+        for i in sar_out:
+            remove.append(self._sar_factor_index(i))
         try:
             if self.fixed_lag:
                 keep = self.keep(k) if keep is None else keep
@@ -136,8 +140,8 @@ class _Tracker:
                 new_idx = res.getNewFactorsIndices()
                 if k > 0:
                     self.imu_index[k] = new_idx[b.imu_local]
-                for i, (f, _) in enumerate(replaced):
-                    self.imu_index[f] = new_idx[graph.size() - len(replaced) + i]
+                for i, (f, _) in enumerate(imu_new):
+                    self.imu_index[f] = new_idx[graph.size() - len(imu_new) + i]
                 if b.dd_local >= 0:
                     self.dd_index[k] = new_idx[b.dd_local]
                 first_block = len(b.sar_blocks) - len(b.sar_local)
@@ -202,12 +206,22 @@ class _Tracker:
         fixed-lag smoother's (whose update does not return them) found by its keys in the window."""
         if not self.fixed_lag:
             return int(self.imu_index[f])
-        want = [K.X(f - 1), K.V(f - 1), K.X(f), K.V(f), K.B(int(self.b.seg[f - 1]))]
+        return self._window_index([K.X(f - 1), K.V(f - 1), K.X(f), K.V(f), K.B(int(self.b.seg[f - 1]))])
+
+    def _sar_factor_index(self, i):
+        """The solver's index of SAR block i's factor (as :meth:`_imu_factor_index`); iSAM2's
+        record of it is dropped with it."""
+        if not self.fixed_lag:
+            return int(self.sar_index.pop(i))
+        return self._window_index(self.b.sar_keys[i])
+
+    def _window_index(self, keys):
+        """The index of the newest factor on exactly ``keys`` in the fixed-lag smoother's window."""
         factors = self.solver.getISAM2().getFactorsUnsafe()
         for i in range(factors.size() - 1, -1, -1):
-            if factors.exists(i) and list(factors.at(i).keys()) == want:
+            if factors.exists(i) and list(factors.at(i).keys()) == keys:
                 return i
-        raise RuntimeError(f"fixed-lag: the IMU factor of interval {f} is not in the window")
+        raise RuntimeError(f"fixed-lag: no factor on {keys} in the window")
 
     def _stamp(self, t_s):
         """Fixed-lag timestamp of the variables of an epoch at ``t_s``: the start of its block of

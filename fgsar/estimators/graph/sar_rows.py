@@ -59,6 +59,7 @@ class SarRows:
             f = sar.collection_factor(terms, residual, sigmas, at)
             self.sar_local.append(graph.size())
             self.sar_blocks.append((k, int(c), sel))
+            self.sar_keys.append(list(f.keys()))
             graph.add(f)
 
     def _sar_screen(self, k, js, residual, sigmas, terms=None, prev_sigmas=None):
@@ -204,6 +205,8 @@ class SarRows:
     def sar_factors_at(self, values):
         """Every SAR factor built again at the solution in ``values``: yields (block number, factor)."""
         for i, (k, c, js) in enumerate(self.sar_blocks):
+            if i in self.sar_dropped:  # left out by the online IMU watch
+                continue
             tid = int(self.m.sar.target_id[js[0]])
             nav = Nav.from_values(values, max(k - 1, 0))
             t_lin = np.asarray(values.atPoint3(K.T(tid)))
