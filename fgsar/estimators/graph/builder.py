@@ -15,7 +15,7 @@ from fgsar.data.estimate import Estimate, kinds_line
 from fgsar.data.mission import ImuData, Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.graph.gnss_rows import GnssRows
-from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE, ImuRows
+from fgsar.estimators.graph.imu_rows import ImuRows
 from fgsar.estimators.graph.imu_watch import ImuWatch
 from fgsar.estimators.graph.nav import Nav
 from fgsar.estimators.graph.options import GraphOptions
@@ -408,36 +408,9 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             for f in self.imu_watch.observe(k, pim, gtsam.imuBias.ConstantBias() if bias is None else bias, nav_prev,
                                             prev_sigmas[1]):
                 if f not in self.imu_fault_scale:
-                    self._repair_interval(k, f, graph)
+                    self.imu_watch.repair(k, f, graph)
         self._next = k + 1
         return graph, vals, nav_k
-
-    def _repair_interval(self, k, f, graph):
-        """The IMU watch's repair of interval f found at epoch k: its factor made again with the
-        accelerometers' noise scaled (module ``imu_watch``), its SAR blocks left out. Those of
-        epoch k itself are changed in ``graph``, this step's; earlier ones are listed for the
-        solvers (``imu_replaced``, ``sar_dropped_now``)."""
-        self.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)
-        self.rejected.append((f, "imu", f))
-        factor = self._imu(f, self.preintegrate(f, self.guess[f - 1]))
-        if f == k:  # this epoch's own: not in any solver yet
-            graph.replace(self.imu_local, factor)
-        else:
-            self.imu_replaced.append((f, factor))
-        blocks = []
-        for i in range(len(self.sar_blocks) - 1, -1, -1):  # blocks are made in epoch order
-            if self.sar_blocks[i][0] < f:
-                break
-            if self.sar_blocks[i][0] == f and i not in self.sar_dropped:
-                blocks.append(i)
-        for i in blocks:
-            self.sar_dropped.add(i)
-            self.rejected.extend((f, "sar", int(j)) for j in self.sar_blocks[i][2])
-        if f == k and blocks:  # this step's blocks are its graph's last factors (``_sar``)
-            graph.resize(min(self.sar_local))
-            self.sar_local = []
-        elif blocks:
-            self.sar_dropped_now.extend(blocks)
 
     def _baro_alt(self, j, k, nav_k: Nav, lla):
         """Baro sample j moved to keyframe k with the guessed vertical speed."""

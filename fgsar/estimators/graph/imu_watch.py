@@ -42,6 +42,7 @@ import gtsam
 import numpy as np
 
 from fgsar.estimators.ekf.updates import gate_thresholds
+from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
 from fgsar.models import noise
 
 #: Intervals flagged for one failure: the best-fitting onset's and one on each side (a CHOICE:
@@ -229,3 +230,31 @@ class ImuWatch:
         lo = max(c.anchor + 1, best_f - IMU_WATCH_FLAGGED)
         hi = min(int(ks[-1]), best_f + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
+
+    def repair(self, k, f, graph):
+        """The repair of interval f found at epoch k, in the builder: its factor made again with
+        the accelerometers' noise scaled (the module docstring), its SAR blocks left out. Those of
+        epoch k itself are changed in ``graph``, the builder's step's; earlier ones are listed for
+        the solvers (the builder's ``imu_replaced``, ``sar_dropped_now``)."""
+        b = self.b
+        b.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)
+        b.rejected.append((f, "imu", f))
+        factor = b._imu(f, b.preintegrate(f, b.guess[f - 1]))
+        if f == k:  # this epoch's own: not in any solver yet
+            graph.replace(b.imu_local, factor)
+        else:
+            b.imu_replaced.append((f, factor))
+        blocks = []
+        for i in range(len(b.sar_blocks) - 1, -1, -1):  # blocks are made in epoch order
+            if b.sar_blocks[i][0] < f:
+                break
+            if b.sar_blocks[i][0] == f and i not in b.sar_dropped:
+                blocks.append(i)
+        for i in blocks:
+            b.sar_dropped.add(i)
+            b.rejected.extend((f, "sar", int(j)) for j in b.sar_blocks[i][2])
+        if f == k and blocks:  # this step's blocks are its graph's last factors (``_sar``)
+            graph.resize(min(b.sar_local))
+            b.sar_local = []
+        elif blocks:
+            b.sar_dropped_now.extend(blocks)
