@@ -56,8 +56,9 @@ IMU_WATCH_MAX_REPAIRS = 5
 #: is within the code noise).
 IMU_WATCH_MIN_SPAN_S = 2.0
 #: The tilt (rad) the dead reckoning's budget allows for the anchor's attitude error, times the
-#: specific force and half the span squared (a CHOICE: ten times the U-2's attitude sigma after
-#: alignment, 1e-4 rad; a fighter's turns at 9 g then give 4 m over 10 s).
+#: specific force and half the span squared (a CHOICE: about six times the U-2 scenario's
+#: alignment attitude sigmas, 0.008-0.01 deg or 1.4-1.7e-4 rad; a fighter's turns at 9 g then give
+#: 4 m over 10 s).
 IMU_WATCH_TILT_RAD = 1e-3
 
 
