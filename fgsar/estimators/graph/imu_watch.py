@@ -11,8 +11,8 @@ error at a 5 m sigma 200 s later).
 This screen tests the IMU over a span of seconds by a measurement it does not depend on: the
 change of each pseudorange between an anchor epoch and the current one. The slow parts of the
 range errors (ionosphere, troposphere, satellite clock and orbit: correlation times of 30 min and
-more) cancel in the difference, the receiver clock's change is a free unknown, and what is left
-is the code noise of the two epochs, so the difference measures the antenna's displacement to a
+more) mostly cancel in the difference (their change is in the test's budget), the receiver
+clock's change is a free unknown, and what is left is mainly the code noise of the two epochs, so the difference measures the antenna's displacement to a
 few metres (four satellites) whatever the absolute errors. The IMU's own displacement over the
 same span, predicted from the anchor's online estimate through each interval's preintegrated
 increments (dead reckoning), is good to a metre over 20 s (the anchor's velocity sigma times the
