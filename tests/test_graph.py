@@ -227,8 +227,7 @@ def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
     i = int(np.searchsorted(m.imu.time_s, 90.0))
     m.imu.dv_b_mps[i : i + 10, 0] += 0.5
     on, _ = graph.isam2(m)
-    assert on.rejected_by_kind.startswith("imu ") and on.rejected_by_kind.endswith(", imu samples repaired 1"), (
-        on.rejected_by_kind)
+    assert on.rejected_by_kind == "imu 3, imu samples repaired 1", on.rejected_by_kind  # measured, seed 44
     g = m.gnss
     live = graph.OnlineEstimator(m.receiver, m.spec, m.alignment, m.targets, g.sv_id.shape[1], g.base_position_e_m)
     t_imu = m.imu.time_s
@@ -250,7 +249,8 @@ def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
             np.testing.assert_allclose(est["target_position_e_m"], on.target_position_e_m[k], rtol=0, atol=1e-6)
         prev = t
     assert live.current() is est and live.builder.imu_repaired == 1
-    assert live.builder.imu_fault_scale and min(live.builder.imu_fault_scale) >= int(np.searchsorted(g.time_s, 90.0))
+    flagged = sorted(live.builder.imu_fault_scale)
+    assert len(flagged) == 3 and flagged[0] >= int(np.searchsorted(g.time_s, 90.0)), flagged
     with pytest.raises(FgsarError, match="does not follow"):
         live.add_gnss(g.time_s[-1], g.sv_id[-1], g.rover.pseudorange_m[-1], g.rover.carrier_phase_m[-1],
                       g.rover.sv_position_e_m[-1], g.base.pseudorange_m[-1], g.base.carrier_phase_m[-1],

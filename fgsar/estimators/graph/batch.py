@@ -15,7 +15,7 @@ from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
-from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE  # noqa: F401  (the screen's scale, named here too)
+from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
 from fgsar.estimators.graph.options import GraphOptions
 from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
