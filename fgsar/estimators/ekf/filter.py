@@ -86,6 +86,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.n_sats = int(sats.size)
         if options.sar_bias not in ("full", "lumped"):
             raise FgsarError(f"ekf: sar_bias must be 'full' or 'lumped', got {options.sar_bias!r}")
+        if options.prediction_inflation not in ("scaled", "added"):
+            raise FgsarError(f"ekf: prediction_inflation must be 'scaled' or 'added', got {options.prediction_inflation!r}")
         self.sar_coll = m0.sar.collections()
         self.coll_slot, n_slots = _collection_slots(m0.sar.time_s, self.sar_coll)
         self.sar_first = np.zeros(self.sar_coll.size, dtype=bool)  # the first sample of each collection

@@ -71,6 +71,13 @@ class EkfOptions:
     #: satellite's range error or of the baro, confirmed over two epochs, to their states
     #: (``GnssUpdates._range_jump``, ``Updates._baro_jump``).
     gate_sigma: float | None = 5.0
+    #: How the prediction is widened where a majority of a GNSS update's rows fail the gate (the
+    #: prediction is what is off: an IMU fault; ``Updates._inflated``): "scaled", ``D P D`` on the
+    #: navigation and clock states (every correlation coefficient kept); "added", ``P + (f - 1)
+    #: P_ff``, the same states' block grown as process noise the model did not have (their
+    #: covariances with the other states kept, so their correlations shrink). A CHOICE, compared by
+    #: the pre-registered ``benchmarks/probe_ekf_fault_inflation.py``.
+    prediction_inflation: str = "scaled"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.

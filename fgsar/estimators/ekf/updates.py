@@ -187,13 +187,16 @@ class Updates:
     def _inflated(self, P, y, H, Rm, runs):
         """``P`` with the predicted covariance of the strapdown's position, velocity and attitude
         errors and of the receiver clock (the states a fault in the prediction lives in: an IMU
-        fault, a clock jump) scaled by the factor that brings the update's normalized innovation
-        squared down to its mean (the row count), in ``runs`` (R,) bool: the runs whose update a
-        majority of rows failed (:meth:`_screen`, ``minority``). The scaling is ``D P D`` with
-        ``D`` the square root of the factor on those states and 1 elsewhere, so ``P`` stays
-        positive definite and their correlations with the rest keep their coefficients. The
-        factor is found by bisection on its logarithm, between 1 and 1e6 (a CHOICE: sigmas at
-        most 1,000 times the prediction's)."""
+        fault, a clock jump) widened by the factor ``f`` that brings the update's normalized
+        innovation squared down to its mean (the row count), in ``runs`` (R,) bool: the runs whose
+        update a majority of rows failed (:meth:`_screen`, ``minority``). By
+        ``EkfOptions.prediction_inflation``: "scaled", ``D P D`` with ``D`` the square root of
+        ``f`` on those states and 1 elsewhere (their correlations with the rest keep their
+        coefficients); "added", ``P + (f - 1) P_ff`` with ``P_ff`` those states' block of ``P``
+        (a positive semi-definite addition: process noise of the fault's shape, independent of
+        the other states, whose covariances with them are kept). Either keeps ``P`` positive
+        definite. The factor is found by bisection on its logarithm, between 1 and 1e6 (a CHOICE:
+        sigmas at most 1,000 times the prediction's)."""
         L, k = self.L, y.shape[1]
         states = np.zeros(L.n, bool)
         for sl in (L.p, L.v, L.psi, L.clock):
@@ -201,10 +204,16 @@ class Updates:
                 states[sl] = True
         r = np.flatnonzero(runs)
         Pr, Hr, Rr, yr = P[r], H[r], Rm[r], y[r]
+        if self.opt.prediction_inflation == "added":
+            Pff = np.where(states[:, None] & states[None, :], Pr, 0.0)
 
-        def scaled(log_f):
-            d = np.where(states, np.exp(0.5 * log_f)[:, None], 1.0)  # (len(r), n)
-            return Pr * d[:, :, None] * d[:, None, :]
+            def scaled(log_f):
+                return Pr + np.expm1(log_f)[:, None, None] * Pff
+        else:
+
+            def scaled(log_f):
+                d = np.where(states, np.exp(0.5 * log_f)[:, None], 1.0)  # (len(r), n)
+                return Pr * d[:, :, None] * d[:, None, :]
 
         def nis(log_f):
             S = Hr @ scaled(log_f) @ np.swapaxes(Hr, -1, -2) + Rr
