@@ -49,6 +49,23 @@ other eleven corrupt-record cases on any receiver.
   (equal to the bit where none fired, the pooled RMS at most 1.05 times where one did).
   Otherwise "scaled" stays the default. Reported either way.
 
+Outcome (2026-12-24, 11 min, calibration 33.2 / 23.7 / 10.4 ms; commit af3de37;
+``benchmarks/results/probe-ekf-fault-inflation.json``): **the rule was missed; "scaled" stays the
+default.** A and C passed: no widening on any of the 180 clean runs nor in the 270 other-fault
+runs, the estimates equal to the bit. B3 passed. B1 missed in one cell: the full EKF, cpgps, the
+2 m/s burst, NEES excess 34.4 -> 30.1 (both far over-confident: post-burst mean position NEES
+12-260 per run against a clean 3.3; its position RMS 2.07 -> 1.98 m). B2 missed in ``ekf-white-
+bias`` sgps: the 5 m/s burst's target RMS 9.48 -> 11.03 m (1.16 > 1.10; position 5.71 -> 5.03 m,
+excess 13.3 -> 1.45), the 2 m/s burst's position RMS 6.67 -> 7.53 m (1.13 > 1.05; one run 9.3 ->
+17.1 m, excess 17.4 -> 4.1). Elsewhere "added" was the better: the full EKF's NEES excess sgps
+12.9 -> 1.17 (5 m/s) and 21.9 -> 4.80 (2 m/s), dgps 2.39 -> 1.07 and 4.50 -> 1.96, cpgps 5.51 ->
+1.85; position RMS lower in every full-EKF cell (sgps 5.69 -> 4.81 m, 7.40 -> 7.13), target RMS
+lower too (sgps 11.2 -> 9.4, 31.9 -> 28.2 m). Also seen: ``ekf-paper`` on sgps never widened
+(its pseudorange noise carries the range-error budget times 200, so no update fails the gate):
+the 5 m/s burst gave it 68.7 m RMS (clean 7.45), its target 107 m, NEES excess 153, with nothing
+flagged; the 2 m/s burst 25.5 m, excess 20. The option stays for a user who prefers "added" (the
+probe reruns it); the over-confidence after a burst stays open (design notes).
+
 ``python -m benchmarks.probe_ekf_fault_inflation`` writes
 ``benchmarks/results/probe-ekf-fault-inflation.json``.
 """

@@ -222,3 +222,52 @@ def test_paper_configuration_has_the_papers_state_counts(window_scenario, receiv
     assert est.state_count == states
     err = run_errors(est, t)
     assert np.all(np.isfinite(err.position_n_m))
+
+
+@pytest.mark.parametrize("form", ["scaled", "added"])
+def test_the_prediction_widening_brings_the_nis_to_its_mean(form):
+    """``Updates._inflated`` at a majority failure, both ``EkfOptions.prediction_inflation``
+    forms, on a random positive-definite P (seed 41) of the sgps layout: the widened update's NIS
+    equals the row count (to the bisection's tolerance), P stays positive definite and the
+    un-widened states' block is untouched; "scaled" keeps the correlation coefficients of the
+    widened states with the rest, "added" keeps their covariances (so the coefficients shrink)."""
+    from types import SimpleNamespace
+
+    from fgsar.estimators.ekf.layout import _Layout
+    from fgsar.estimators.ekf.updates import Updates
+    from fgsar.models.noise import RECEIVERS
+
+    rng = np.random.default_rng(41)
+    L = _Layout(RECEIVERS["sgps"], 6, 1, True, True, True, 6)
+    A = rng.normal(size=(L.n, L.n))
+    P = (A @ A.T / L.n + 0.1 * np.eye(L.n))[None]
+    H = rng.normal(size=(1, 6, L.n))
+    Rm = np.eye(6)[None]
+    S = H @ P @ np.swapaxes(H, -1, -2) + Rm
+    y = (np.linalg.cholesky(S[0]) @ rng.normal(size=6) * 8.0)[None]  # an innovation far over the gate
+    me = SimpleNamespace(L=L, opt=ekf.EkfOptions(prediction_inflation=form))
+    Pw = Updates._inflated(me, P, y, H, Rm, np.array([True]))[0]
+    Sw = H[0] @ Pw @ H[0].T + Rm[0]
+    assert y[0] @ np.linalg.solve(Sw, y[0]) == pytest.approx(6.0, rel=1e-6)
+    assert np.all(np.linalg.eigvalsh(Pw) > 0)
+    wide = np.zeros(L.n, bool)
+    for sl in (L.p, L.v, L.psi, L.clock):
+        wide[sl] = True
+    rest = ~wide
+    np.testing.assert_array_equal(Pw[np.ix_(rest, rest)], P[0][np.ix_(rest, rest)])
+    cross, cross0 = Pw[np.ix_(wide, rest)], P[0][np.ix_(wide, rest)]
+    if form == "added":
+        np.testing.assert_array_equal(cross, cross0)
+    else:
+        corr = cross / np.sqrt(np.outer(np.diag(Pw)[wide], np.diag(Pw)[rest]))
+        corr0 = cross0 / np.sqrt(np.outer(np.diag(P[0])[wide], np.diag(P[0])[rest]))
+        np.testing.assert_allclose(corr, corr0, rtol=1e-12)
+    assert np.all(np.diag(Pw)[wide] > 1.5 * np.diag(P[0])[wide])
+
+
+def test_an_unknown_prediction_widening_is_refused(window_scenario):
+    from fgsar.simulation.simulate import simulate
+
+    mission, _, _ = simulate(window_scenario, "sgps", 41)
+    with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled' or 'added'"):
+        ekf.run(mission, ekf.EkfOptions(prediction_inflation="multiplied"))

@@ -75,8 +75,10 @@ class EkfOptions:
     #: prediction is what is off: an IMU fault; ``Updates._inflated``): "scaled", ``D P D`` on the
     #: navigation and clock states (every correlation coefficient kept); "added", ``P + (f - 1)
     #: P_ff``, the same states' block grown as process noise the model did not have (their
-    #: covariances with the other states kept, so their correlations shrink). A CHOICE, compared by
-    #: the pre-registered ``benchmarks/probe_ekf_fault_inflation.py``.
+    #: covariances with the other states kept, so their correlations shrink). A CHOICE: "scaled"
+    #: stays the default, the pre-registered ``benchmarks/probe_ekf_fault_inflation.py`` having found
+    #: "added" the better after an accelerometer burst in most cells but missing its rule in two
+    #: (2026-12-24; design notes).
     prediction_inflation: str = "scaled"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median
