@@ -46,6 +46,21 @@ against 8.549, batch 2.905 / 2.906, iSAM2 2.869 / 2.870; targets within 0.02 m).
   RMS and target error on each burst mission within 1.02 times its clean figure plus 0.02 m; D,
   the same samples masked in every other case. Otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-24, 7.9 min, calibration 44.3 / 27.0 / 14.7 ms; commit 4b43303;
+``benchmarks/results/probe-imu-bursts.json``): **the rule was missed on B; the change was
+reverted (57d2ccc).** A passed (no sample repaired on the 60 clean missions; the largest adjacent
+jump 1.1 % of its threshold, fighter_turns' gyro), C passed (with the repair every estimator
+within 1.02x + 0.02 m of clean on both bursts, every receiver and seed; without it the
+accelerometer burst gave ``ekf-paper`` sgps 63-68 m RMS, target 118-121 m, and the gyro burst
+gave iSAM2 online 98-329 m RMS, the EKF cpgps 49-55 m, ``ekf-paper`` sgps 76-80 m), D passed
+(the other cases' masks unchanged). B: all 480 bursts found exactly and every edge case left
+alone, but three 5 rad/s gyro bursts were repaired with errors of 12, 22 and 57 noise sigmas
+(limit 5; 5, 10 and 100 samples long): the offset taken from the two edge jumps carries the
+airframe's own body-rate change across each edge sample, which in fighter_turns' rolls is many
+gyro noise sigmas (tiny in attitude: tens of microradians), and the tuning seeds' 192 bursts had
+not met one (worst 3.1 sigmas). The probe runs on 4b43303 (``imu_spikes._bursts`` is not in
+the tree after the revert).
+
 ``python -m benchmarks.probe_imu_bursts`` writes ``benchmarks/results/probe-imu-bursts.json``.
 """
 
