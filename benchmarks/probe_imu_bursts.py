@@ -76,7 +76,6 @@ from benchmarks.harness import write
 
 BASE_COMMIT = "aeaa904"
 SEEDS = tuple(range(7481, 7501))
-B_SEEDS, C_SEEDS = SEEDS[:5], SEEDS[:3]
 RECEIVERS = ("sgps", "dgps", "cpgps")
 G0 = 9.80665
 LENGTHS = (5, 10, 30, 100)
@@ -148,7 +147,9 @@ def _estimators(m):
             "isam2": graph.isam2(m, smoothed=False)[0]}
 
 
-def run(quick=False):
+def run(quick=False, seeds=SEEDS, name="probe-imu-bursts", doc=__doc__, base_commit=BASE_COMMIT):
+    """The protocol on ``seeds`` (A: all, B: the first five, C: the first three, D: the first),
+    written to ``benchmarks/results/<name>.json`` with ``doc``'s protocol as its notes."""
     from benchmarks.probe_gross_errors import CASES, PREDICTION_CASES, SAR_CASES, corrupt
     from fgsar.models import imu_spikes
     from fgsar.scenario import load_scenario
@@ -156,7 +157,8 @@ def run(quick=False):
 
     t_start = time.perf_counter()
     cases = []
-    seeds = SEEDS[:2] if quick else SEEDS
+    b_seeds, c_seeds, d_seed = seeds[:5], seeds[:3], seeds[0]
+    seeds = seeds[:2] if quick else seeds
     # A: clean missions
     a_ok = True
     for name in ("u2_racetrack", "fighter_targeting", "fighter_turns"):
@@ -176,7 +178,7 @@ def run(quick=False):
     scen = load_scenario(ROOT / "scenarios" / "fighter_turns.toml")
     found = total = 0
     worst = 0.0
-    for seed in B_SEEDS[:1] if quick else B_SEEDS:
+    for seed in b_seeds[:1] if quick else b_seeds:
         m, _, _ = simulate(scen, "sgps", seed)
         rng = np.random.default_rng(seed)
         n = m.imu.dv_b_mps.shape[0]
@@ -212,7 +214,7 @@ def run(quick=False):
         return g
 
     for rx in RECEIVERS:
-        for seed in C_SEEDS[:1] if quick else C_SEEDS:
+        for seed in c_seeds[:1] if quick else c_seeds:
             clean, truth, _ = simulate(scen, rx, seed)
             ref = {k: _rms_target(e, truth) for k, e in _estimators(clean).items()}
             for label, bad in (("accel burst", corrupt(clean, "IMU burst +0.5 m/s x10")), ("gyro burst", gyro_burst(clean))):
@@ -231,7 +233,7 @@ def run(quick=False):
     d_ok = True
     others = CASES[1:] + SAR_CASES + tuple(k for k in PREDICTION_CASES if k != "IMU burst +0.5 m/s x10")
     for rx in RECEIVERS:
-        clean, _, _ = simulate(scen, rx, SEEDS[0])
+        clean, _, _ = simulate(scen, rx, d_seed)
         for kind in others:
             bad = corrupt(clean, kind)
             _, _, m_new = imu_spikes.repaired(bad.imu.time_s, bad.imu.dtheta_b_rad, bad.imu.dv_b_mps, bad.spec)
@@ -245,8 +247,8 @@ def run(quick=False):
     keep = a_ok and b_ok and c_ok and d_ok
     cases.append({"case": "decision", "median_s": seconds, "a_pass": bool(a_ok), "b_pass": bool(b_ok),
                   "c_pass": bool(c_ok), "d_pass": bool(d_ok), "burst_repair_kept": bool(keep),
-                  "base_commit": BASE_COMMIT})
-    return write("probe-imu-bursts", cases, __doc__.split("Pre-registered: ")[1].split("``python -m")[0].strip())
+                  "base_commit": base_commit})
+    return write(name, cases, doc.split("Pre-registered: ")[1].split("``python -m")[0].strip())
 
 
 if __name__ == "__main__":
