@@ -16,6 +16,15 @@ The threshold is the larger of a physical floor and ``SPIKE_NOISE_SIGMAS`` times
 white noise per sample (the Mission's ``SensorSpec``), so a noisy IMU is not repaired into a
 smooth one. Clean missions: ``benchmarks/results/dev-imu-spikes.json``.
 
+A burst, longer than the median can hold (5 to ``BURST_MAX_SAMPLES`` samples: a corrupt stretch
+of frames), is found by its edges instead: the stream jumps by more than the threshold between
+two adjacent samples and jumps back by about as much (``BURST_EDGE_AGREEMENT``) later; the samples
+between lose the two jumps' mean, each fitted with a line through the samples beside it (the
+airframe's own change across the edge is the line's), so what the airframe did is kept. A jump with no
+jump back (a sensor's new bias), a burst that fades in under the floors, or one longer than
+``BURST_MAX_SAMPLES`` is left to the estimators' screens (the batch's IMU screen, the online IMU
+watch, the EKF's majority rule). ``benchmarks/probe_imu_bursts.py``.
+
 The test uses ``HALF_WINDOW_SAMPLES`` samples after each one, a latency of 40 ms at 100 Hz that a
 real-time system pays (the online estimators run from a Mission use them; the live estimator
 screens what it has been fed, the last samples of each interval with a window truncated there).
@@ -39,6 +48,14 @@ SPIKE_FLOOR_BODY_RATE_RPS = 1.0
 #: Multiple of the white noise per sample below which no sample is a spike (a CHOICE: 20 sigmas,
 #: never reached by Gaussian noise in any mission length).
 SPIKE_NOISE_SIGMAS = 20.0
+#: Bursts (longer than ``HALF_WINDOW_SAMPLES``, which the median follows): the stream jumps by more
+#: than the threshold from one sample to the next (no airframe does, by the floors' argument) and
+#: jumps back by about as much within ``BURST_MAX_SAMPLES`` (a CHOICE: 1 s at 100 Hz, a corrupt
+#: stretch of frames rather than a sensor's new bias, which has no edge back); "about": the two
+#: jumps' sum within ``BURST_EDGE_AGREEMENT`` of the first's size (a CHOICE, 0.25: far wider
+#: than the noise of two differences, narrower than a second fault's step).
+BURST_MAX_SAMPLES = 100
+BURST_EDGE_AGREEMENT = 0.25
 
 
 def thresholds(spec, dt_s):
@@ -76,6 +93,47 @@ def _repair(rate, limit, start=0):
     return tuple(cand[rows].T) + (axes,), med[rows, axes]
 
 
+def _step(r, e, before, after):
+    """The step of ``r`` (n,) between samples ``e`` and ``e + 1``, fitted with a line through the
+    ``before`` samples up to ``e`` and the ``after`` samples from ``e + 1`` (least squares: offset,
+    slope, step), so that the airframe's own change across the edge (a roll's onset) is the
+    line's, not the step's."""
+    j = np.arange(max(e - before + 1, 0), min(e + after, r.size - 1) + 1)
+    A = np.stack([np.ones(j.size), j - e - 0.5, (j > e).astype(float)], axis=1)
+    return float(np.linalg.lstsq(A, r[j], rcond=None)[0][2])
+
+
+def _bursts(rate, limit, start=0):
+    """Bursts of ``rate`` (n, 3) whose first sample is at ``start`` or later: a jump between
+    adjacent samples beyond ``limit``, then one of the opposite sign whose sum with it is within
+    ``BURST_EDGE_AGREEMENT`` of its size, ``HALF_WINDOW_SAMPLES + 1`` to ``BURST_MAX_SAMPLES``
+    samples later. Returns (samples, axes, offsets): every sample of each burst on its axis, and
+    the burst's offset (the two jumps' mean size, signed, each by :func:`_step`), which the
+    repair takes off."""
+    rows, axes, offs = [], [], []
+    d = np.diff(rate, axis=0)  # d[k] = rate[k + 1] - rate[k]
+    for ax in range(rate.shape[1]):
+        edges = np.flatnonzero(np.abs(d[:, ax]) > limit)
+        i = 0
+        while i < edges.size:
+            e1 = edges[i]
+            later = edges[(edges > e1 + HALF_WINDOW_SAMPLES) & (edges <= e1 + BURST_MAX_SAMPLES)]
+            back = later[np.abs(d[later, ax] + d[e1, ax]) <= BURST_EDGE_AGREEMENT * abs(d[e1, ax])]
+            if e1 + 1 >= start and back.size:
+                e2 = back[0]
+                w = min(HALF_WINDOW_SAMPLES, int(e2 - e1))
+                off = 0.5 * (_step(rate[:, ax], e1, HALF_WINDOW_SAMPLES, w) - _step(rate[:, ax], e2, w, HALF_WINDOW_SAMPLES))
+                rows.append(np.arange(e1 + 1, e2 + 1))
+                axes.append(np.full(e2 - e1, ax))
+                offs.append(np.full(e2 - e1, off))
+                i = int(np.searchsorted(edges, e2, side="right"))
+            else:
+                i += 1
+    if not rows:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    return np.concatenate(rows), np.concatenate(axes), np.concatenate(offs)
+
+
 def repaired(time_s, dtheta_b_rad, dv_b_mps, spec, start=0):
     """The increments with their spikes repaired, and the mask of samples repaired.
 
@@ -99,5 +157,11 @@ def repaired(time_s, dtheta_b_rad, dv_b_mps, spec, start=0):
                     inc, copied = inc.copy(), True
                 inc[lead][idx] = med * dt[idx[0]]
                 mask[lead][idx[0]] = True
+            rows, axes, offs = _bursts(inc[lead] / dt[:, None], limit, start)
+            if rows.size:
+                if not copied:
+                    inc, copied = inc.copy(), True
+                inc[lead][rows, axes] -= offs * dt[rows]
+                mask[lead][rows] = True
         out.append(inc)
     return out[0], out[1], mask
