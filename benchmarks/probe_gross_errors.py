@@ -28,6 +28,10 @@ SAR_CASES = ("SAR range +1 km", "SAR range rate +50 m/s")
 #: Later still: the IMU spike repair (``imu_spikes``) takes the +5 m/s increment out before any
 #: estimator sees it; ten increments +0.5 m/s each (a burst, 100 ms: the median moves with it, no
 #: spike) still reach the screens behind it.
+#: Since the burst repair (``imu_spikes._bursts``, ``probe_imu_bursts``) that burst is repaired
+#: before any estimator sees it too; ``IMU burst +0.25 m/s x20`` (2.5 g for 200 ms, under the
+#: repair's 4 g floor: the same 5 m/s step) is the one that reaches the screens (not in the lists
+#: below, whose figures predate it).
 #: And a step of one satellite's pseudoranges, +30 m from the epoch on (under the graph's code
 #: screen; a satellite clock jump or a tracking fault): the range-error jump tests.
 #: And the baro +20 m from the epoch on (under the baro screen): the baro jump tests.
@@ -52,6 +56,9 @@ def corrupt(mission, kind, k=EPOCH):
     elif kind == "IMU burst +0.5 m/s x10":
         i = int(np.searchsorted(m.imu.time_s, g.time_s[k]))
         m.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    elif kind == "IMU burst +0.25 m/s x20":
+        i = int(np.searchsorted(m.imu.time_s, g.time_s[k]))
+        m.imu.dv_b_mps[i : i + 20, 0] += 0.25
     elif kind == "one satellite +30 m from the epoch on":
         g.rover.pseudorange_m[(g.sv_id == g.sv_id[k, j]) & (np.arange(g.time_s.size) >= k)[:, None]] += 30.0
     elif kind == "baro +20 m from the epoch on":

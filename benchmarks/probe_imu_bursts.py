@@ -161,8 +161,8 @@ def run(quick=False, seeds=SEEDS, name="probe-imu-bursts", doc=__doc__, base_com
     seeds = seeds[:2] if quick else seeds
     # A: clean missions
     a_ok = True
-    for name in ("u2_racetrack", "fighter_targeting", "fighter_turns"):
-        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    for scen_name in ("u2_racetrack", "fighter_targeting", "fighter_turns"):
+        scen = load_scenario(ROOT / "scenarios" / f"{scen_name}.toml")
         repaired, jumps = 0, []
         for seed in seeds:
             m, _, _ = simulate(scen, "sgps", seed)
@@ -170,7 +170,7 @@ def run(quick=False, seeds=SEEDS, name="probe-imu-bursts", doc=__doc__, base_com
             repaired += int(mask.sum())
             jumps.append(_jump_over_threshold(m.imu, m.spec))
         a_ok &= repaired == 0
-        cases.append({"case": f"A clean {name}", "missions": len(seeds), "samples_repaired": repaired,
+        cases.append({"case": f"A clean {scen_name}", "missions": len(seeds), "samples_repaired": repaired,
                       "largest_gyro_jump_over_threshold": max(j[0] for j in jumps),
                       "largest_accel_jump_over_threshold": max(j[1] for j in jumps), "pass": repaired == 0})
     # B: bursts written into clean fighter_turns streams

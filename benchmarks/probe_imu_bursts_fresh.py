@@ -21,6 +21,19 @@ spent seeds 7483-7485, repaired again, 0.52, 0.83 and 0.66 sigmas.
 - seeds: 7501-7520 (not used before), none of the tuning seeds;
 - the repair stays if all of A, B, C and D hold; otherwise it is reverted. Reported either way.
 
+Outcome (2026-12-24, 9.1 min, calibration 26.0 / 14.3 / 6.3 ms; commit 3f77d43;
+``benchmarks/results/probe-imu-bursts-fresh.json``): **every rule held; the repair stays.** A: no
+sample repaired on the 60 clean missions (the largest adjacent jump 1.1 % of its threshold). B:
+all 480 bursts found exactly, the largest repair error 3.7 noise sigmas, every edge case left
+alone. C: with the repair every estimator within 0.026 m of its clean RMS and target on both
+bursts (EKF, ``ekf-paper``, batch, iSAM2; every receiver, seeds 7501-7503); without it the
+accelerometer burst gave ``ekf-paper`` sgps 64.8-71.8 m RMS (clean 4.4-8.4) and the gyro burst
+(1.5 rad/s for 100 ms) gave iSAM2 online 101-420 m RMS on every receiver and the cpgps EKF
+49.4-59.5 m, ``ekf-paper`` sgps 76.9-80.6 m. D: the other cases' masks unchanged. (The run wrote
+its file under the name ``fighter_turns.json``: the runner's scenario loop shadowed its ``name``
+argument, mended after the run; the file was copied to its name with its ``benchmark`` field set,
+the figures as written.)
+
 ``python -m benchmarks.probe_imu_bursts_fresh`` writes ``benchmarks/results/probe-imu-bursts-fresh.json``.
 """
 

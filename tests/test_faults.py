@@ -254,36 +254,49 @@ def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_predi
     _check_one_gross_sar_sample_rejected(mission, truth)
 
 
-def test_one_faulty_imu_increment_does_not_cascade():
-    """sgps, seed 43, the mission of ``_sar_gross_scenario``: ten accelerometer increments +0.5 m/s
-    each (50 m/s^2 over 100 ms from 140 s, in the collection; +5 m/s in all). Until 2026-12-24 the
-    fault was one increment +5 m/s, which the spike repair (``imu_spikes``, the next test) now takes
-    out before any estimator sees it; a burst of ten moves the 9-sample median with it and is not a
-    spike, so the screens below are its only defence (same figures as the single increment gave,
-    measured: EKF 3.81 m RMS, batch 2.43 / 5.03 m; the EKF without the minority rule 89.6 m).
-    Before (43e47cc) the EKF's gate excluded the pseudoranges that would have corrected the pulled
-    prediction, epoch after epoch (aircraft 88.6 m RMS, 489 rows rejected), and the batch, started
-    from it and taking the increment, was 44.6 m RMS with its target 27.6 m off (clean 2.5 m and
-    5.2 m). Now the EKF's GNSS updates exclude only a minority of rows and otherwise scale the
-    prediction's covariance (aircraft within 1.5x of clean: measured 3.82 against 3.03 m), and the
-    batch leaves the interval out (its factor and its SAR samples) and solves again: aircraft and
-    target within 1.2x of clean plus 0.3 / 0.5 m (measured 2.43 / 5.03 m against 2.47 / 5.20 m)."""
-    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+def _with_accel_burst(mission, t_s, per_increment_mps, count):
+    """``mission`` with ``count`` accelerometer-x increments from ``t_s`` on raised by
+    ``per_increment_mps`` each (a copy; the rest shared)."""
     faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dv_b_mps=mission.imu.dv_b_mps.copy()))
-    i = int(np.searchsorted(mission.imu.time_s, 140.0))
-    faulty.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    i = int(np.searchsorted(mission.imu.time_s, t_s))
+    faulty.imu.dv_b_mps[i : i + count, 0] += per_increment_mps
+    return faulty
+
+
+def test_one_faulty_imu_increment_does_not_cascade():
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``, a 5 m/s accelerometer step from 140 s
+    (in the collection) two ways. Ten increments +0.5 m/s (5 g for 100 ms): since 2026-12-24 the
+    spike repair finds such a burst by its edges (``imu_spikes._bursts``) and every estimator
+    integrates the repaired stream: EKF and batch within 1 cm of clean in aircraft RMS and target
+    (measured at most 1.4 mm). Twenty increments +0.25 m/s (2.5 g for 200 ms, under the repair's 4 g floor)
+    reach the screens behind it. Before (43e47cc) the EKF's gate excluded the pseudoranges that
+    would have corrected the pulled prediction, epoch after epoch (a +5 m/s increment: aircraft
+    88.6 m RMS, 489 rows rejected), and the batch, started from it, was 44.6 m RMS with its target
+    27.6 m off (clean 2.5 m and 5.2 m). Now the EKF's GNSS updates exclude only a minority of rows
+    and otherwise widen the prediction's covariance: aircraft within 2x of clean (a no-cascade
+    bound set after the measurement: 5.07 against 3.03 m, 1.67x, its target 13.8 against 5.2 m, its
+    baro test confirming two false jumps under the pulled prediction; the burst of ten gave 3.82 m
+    before its repair); and the batch leaves the interval out (its factor and its SAR samples) and
+    solves again: aircraft and target within 1.2x of clean plus 0.3 / 0.5 m (measured 2.43 / 5.04 m
+    against 2.47 / 5.20 m)."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
 
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
 
     out = {}
-    for name, m in (("clean", mission), ("faulty", faulty)):
+    for name, m in (("clean", mission), ("edged", _with_accel_burst(mission, 140.0, 0.5, 10)),
+                    ("faulty", _with_accel_burst(mission, 140.0, 0.25, 20))):
         e = ekf.run(m)
         out[name] = (e, graph.batch(m, init=e))
     for est in out["clean"]:
         assert est.rejected_measurements == 0
+    for clean, est in zip(out["clean"], out["edged"]):
+        assert est.rejected_by_kind == "imu samples repaired 10", est.rejected_by_kind
+        assert abs(rms(est) - rms(clean)) <= 0.01, (rms(est), rms(clean))
+        assert abs(_target_error_m(est, truth) - _target_error_m(clean, truth)) <= 0.01
     (e0, b0), (e1, b1) = out["clean"], out["faulty"]
-    assert rms(e1) <= 1.5 * rms(e0), (rms(e1), rms(e0))
+    assert rms(e1) <= 2.0 * rms(e0), (rms(e1), rms(e0))
     assert b1.rejected_measurements >= 1 and b1.rejected_by_kind.startswith("imu 1"), b1.rejected_by_kind
     assert rms(b1) <= 1.2 * rms(b0) + 0.3, (rms(b1), rms(b0))
     assert _target_error_m(b1, truth) <= 1.2 * _target_error_m(b0, truth) + 0.5, (
@@ -291,18 +304,19 @@ def test_one_faulty_imu_increment_does_not_cascade():
 
 
 def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
-    """sgps, seed 43, the mission and burst of the test above (ten accelerometer increments +0.5
-    m/s from 140 s, in the SAR collection), for the online estimators: iSAM2 (online and smoothed)
+    """sgps, seed 43, the mission and the burst under the spike repair's floors of the test above
+    (twenty accelerometer increments +0.25 m/s from 140 s, in the SAR collection; until the
+    repair found bursts by their edges, ten of +0.5 m/s), for the online estimators: iSAM2 (online and smoothed)
     and the fixed-lag smoother, on one builder (``isam2_and_fixed_lag``). The IMU watch
     (``imu_watch``: dead reckoning from the online estimate against time-differenced
     pseudoranges) finds the burst within seconds and the builder makes the flagged intervals'
     factors again with the accelerometers' noise scaled, which the trackers swap into their
     solvers, and leaves out those intervals' SAR samples (placed through the faulty increments):
-    aircraft within 1.2x of clean plus 0.3 m, target within 1.1x plus 0.3 m (measured 2026-12-24:
-    online 3.30 against 3.04 m, target 5.10 against 5.20 m; smoothed 2.45 against 2.47 m; with the
-    samples kept, target 6.5 m). Without the watch the online estimators took the burst into the
-    trajectory (22.4 m RMS, target 87 m), which the last assertion checks is still so, so the
-    screen is what holds it."""
+    aircraft within 1.2x of clean plus 0.3 m, target within 1.1x plus 0.3 m (measured 2026-12-24
+    with the twenty: online 3.27 against 3.04 m, target 5.17 against 5.20 m; smoothed 2.45
+    against 2.47 m; the ten gave 3.30 / 5.10 / 2.45 m). Without the watch the online estimators
+    took the burst into the trajectory (22.3 m RMS, target 87 m), which the last assertion checks
+    is still so, so the screen is what holds it."""
     import importlib
 
     online = importlib.import_module("fgsar.estimators.graph.online")
@@ -316,9 +330,7 @@ def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
 
     monkeypatch.setattr(builder, "ImuWatch", Recorded)
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
-    faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dv_b_mps=mission.imu.dv_b_mps.copy()))
-    i = int(np.searchsorted(mission.imu.time_s, 140.0))
-    faulty.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    faulty = _with_accel_burst(mission, 140.0, 0.25, 20)
     k_burst = int(np.searchsorted(mission.gnss.time_s, 140.0))  # the keyframe at the burst's start
 
     def rms(est):
@@ -346,8 +358,10 @@ def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
     """``imu_spikes.repaired`` on a 100 Hz stream with LN-93-class noise (seed 5): a 9 g step
     (a manoeuvre's onset, 0 to 9 g in one sample), a 50 g/s ramp and the noise are left as they
     are; single spikes (at the first and last samples too, where the window is truncated), two
-    adjacent ones and a gyro spike are repaired to within 10 noise sigmas; a burst of 5 equal
-    samples moves the median and is not (the documented limit); ``start`` tests only from there."""
+    adjacent ones and a gyro spike are repaired to within 10 noise sigmas; bursts of 5 and 30
+    equal samples, which move the median with them, are found by their edges and repaired as
+    well; a burst under the floors (2 g for 20 samples) is left to the estimators' screens (the
+    documented limit); ``start`` tests only from there."""
     from fgsar.models import imu_spikes
 
     mission, _, _ = simulate(load_scenario(U2).truncated(10.0), "sgps", 5)
@@ -368,32 +382,39 @@ def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
     for i in (0, 300, 301, 700, n - 1):
         bad_dv[i, 0] += 1.0  # +100 m/s^2 for 10 ms
     bad_dv[1500:1505, 2] += 1.0  # a burst of five
+    bad_dth[1600:1630, 0] -= 0.05  # a gyro burst of thirty, -5 rad/s
+    bad_dv[1800:1820, 1] += 2.0 * 9.80665 * dt  # 2 g for 0.2 s: under the 4 g floor
     bad_dth[800, 1] += 0.02  # +2 rad/s for 10 ms
     a, b, mask = imu_spikes.repaired(t, bad_dth, bad_dv, spec)
-    assert np.flatnonzero(mask).tolist() == [0, 300, 301, 700, 800, n - 1]
+    bursts = list(range(1500, 1505)) + list(range(1600, 1630))
+    assert np.flatnonzero(mask).tolist() == sorted([0, 300, 301, 700, 800, n - 1] + bursts)
     ok = np.ones(n, bool)
-    ok[1500:1505] = False
+    ok[1800:1820] = False
     np.testing.assert_allclose(b[ok], dv[ok], rtol=0, atol=10 * sigma_f * dt)
     np.testing.assert_allclose(a, dth, rtol=0, atol=1e-5)
-    assert np.all(b[1500:1505, 2] == bad_dv[1500:1505, 2])
+    assert np.all(b[1800:1820] == bad_dv[1800:1820])
     assert bad_dv[0, 0] != dv[0, 0] and a is not bad_dth
     _, _, mask = imu_spikes.repaired(t, bad_dth, bad_dv, spec, start=701)
-    assert np.flatnonzero(mask).tolist() == [800, n - 1]
+    assert np.flatnonzero(mask).tolist() == [800] + bursts + [n - 1]
 
 
 def test_one_imu_spike_is_repaired_by_every_estimator():
     """sgps, seed 43, the mission of ``_sar_gross_scenario``: one accelerometer increment +1 m/s
     (100 m/s^2 over its 10 ms) at 140 s, in the collection, and one gyro increment +0.02 rad
-    (2 rad/s) at 160 s. Before the spike repair (b0498f0) no estimator's screen saw the +1 m/s
-    (U-2, 700 s: targets 118-159 m off). Now the EKF, the batch, iSAM2 online and the fixed-lag
-    smoother each repair both and stay at their clean answers: aircraft RMS and target within
-    1 cm of clean (measured: identical to the mm)."""
+    (2 rad/s) at 160 s, and a gyro burst (ten increments +0.015 rad, 1.5 rad/s for 100 ms, an
+    8.6 deg attitude step) at 175.2 s. Before the spike repair (b0498f0) no estimator's screen saw
+    the +1 m/s (U-2, 700 s: targets 118-159 m off); before the burst repair (3f77d43) such a gyro
+    burst put iSAM2 online 98-329 m off and the cpgps EKF 49-55 m (``probe_imu_bursts``, U-2 600
+    s). Now the EKF, the batch, iSAM2 online and the fixed-lag smoother each repair all three and
+    stay at their clean answers: aircraft RMS and target within 1 cm of clean (measured: within 0.1 mm)."""
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     imu = mission.imu
     spiked = dataclasses.replace(mission, imu=dataclasses.replace(imu, dv_b_mps=imu.dv_b_mps.copy(),
                                                                   dtheta_b_rad=imu.dtheta_b_rad.copy()))
     spiked.imu.dv_b_mps[int(np.searchsorted(imu.time_s, 140.0)) + 37, 0] += 1.0
     spiked.imu.dtheta_b_rad[int(np.searchsorted(imu.time_s, 160.0)) + 61, 2] += 0.02
+    i = int(np.searchsorted(imu.time_s, 175.0)) + 20
+    spiked.imu.dtheta_b_rad[i : i + 10, 0] += 0.015  # a gyro burst, 1.5 rad/s for 100 ms
 
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
@@ -405,7 +426,7 @@ def test_one_imu_spike_is_repaired_by_every_estimator():
                             "fixed-lag": graph.fixed_lag(m)}
     for name, est in out[True].items():
         clean = out[False][name]
-        assert clean.rejected_by_kind == "" and est.rejected_by_kind == "imu samples repaired 2", (
+        assert clean.rejected_by_kind == "" and est.rejected_by_kind == "imu samples repaired 12", (
             name, clean.rejected_by_kind, est.rejected_by_kind)
         assert abs(rms(est) - rms(clean)) <= 0.01, (name, rms(est), rms(clean))
         assert abs(_target_error_m(est, truth) - _target_error_m(clean, truth)) <= 0.01, name

@@ -220,14 +220,18 @@ def test_estimate_command_with_the_graph_estimators(scenario, tmp_path, capsys):
 
 def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
     """The live API, fed in arrival order, gives isam2's online answer at every epoch; with one
-    spike in the IMU (+1 m/s in one increment mid-interval) and a burst (ten increments +0.5 m/s
-    at 90 s, which the IMU watch finds and repairs), both repair them alike."""
+    spike in the IMU (+1 m/s in one increment mid-interval), a burst the spike repair finds by its
+    edges (ten increments +0.5 m/s from 80 s, inside one interval) and one under its floors (twenty
+    increments +0.25 m/s from 90 s, which the IMU watch finds and repairs), both repair them
+    alike."""
     m, _, _ = simulate(scenario.truncated(130.0), "cpgps", 44)
     m.imu.dv_b_mps[int(np.searchsorted(m.imu.time_s, 60.0)) + 50, 1] += 1.0
-    i = int(np.searchsorted(m.imu.time_s, 90.0))
+    i = int(np.searchsorted(m.imu.time_s, 80.0)) + 30
     m.imu.dv_b_mps[i : i + 10, 0] += 0.5
+    i = int(np.searchsorted(m.imu.time_s, 90.0))
+    m.imu.dv_b_mps[i : i + 20, 0] += 0.25
     on, _ = graph.isam2(m)
-    assert on.rejected_by_kind == "imu 3, imu samples repaired 1", on.rejected_by_kind  # measured, seed 44
+    assert on.rejected_by_kind == "imu 3, imu samples repaired 11", on.rejected_by_kind  # measured, seed 44
     g = m.gnss
     live = graph.OnlineEstimator(m.receiver, m.spec, m.alignment, m.targets, g.sv_id.shape[1], g.base_position_e_m)
     t_imu = m.imu.time_s
@@ -248,7 +252,7 @@ def test_online_estimator_fed_sample_by_sample_equals_isam2(scenario):
         if k - 1 in (int(np.searchsorted(g.time_s, ts)) for ts in m.sar.time_s):
             np.testing.assert_allclose(est["target_position_e_m"], on.target_position_e_m[k], rtol=0, atol=1e-6)
         prev = t
-    assert live.current() is est and live.builder.imu_repaired == 1
+    assert live.current() is est and live.builder.imu_repaired == 11
     flagged = sorted(live.builder.imu_fault_scale)
     assert len(flagged) == 3 and flagged[0] >= int(np.searchsorted(g.time_s, 90.0)), flagged
     with pytest.raises(FgsarError, match="does not follow"):

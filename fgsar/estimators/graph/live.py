@@ -120,7 +120,9 @@ class OnlineEstimator:
     def _screen_imu(self):
         """Repair spikes in the IMU samples fed since the last epoch (``imu_spikes``, with the
         gate), in this estimator's own buffers; the last samples' windows end at the newest sample.
-        Returns the count repaired."""
+        A burst (``imu_spikes._bursts``) is repaired when both its edges have been fed by the same
+        epoch; one that runs on past the epoch is integrated as it is and left to the IMU watch
+        (a Mission's estimators see it whole). Returns the count repaired."""
         n, done = self.dth.n, self._imu_screened
         self._imu_screened = n
         if self.options.gate_sigma is None or n == done:
