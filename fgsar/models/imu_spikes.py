@@ -23,7 +23,7 @@ between lose the two jumps' mean, each fitted with a line through the samples be
 airframe's own change across the edge is the line's), so what the airframe did is kept. A jump with no
 jump back (a sensor's new bias), a burst that fades in under the floors, or one longer than
 ``BURST_MAX_SAMPLES`` is left to the estimators' screens (the batch's IMU screen, the online IMU
-watch, the EKF's majority rule). ``benchmarks/probe_imu_bursts.py``.
+watch, the EKF's majority rule). ``benchmarks/probe_imu_bursts_fresh.py`` (the first try, its offset the jumps' mean: ``probe_imu_bursts``).
 
 The test uses ``HALF_WINDOW_SAMPLES`` samples after each one, a latency of 40 ms at 100 Hz that a
 real-time system pays (the online estimators run from a Mission use them; the live estimator
