@@ -23,7 +23,8 @@ between lose the two jumps' mean, each fitted with a line through the samples be
 airframe's own change across the edge is the line's), so what the airframe did is kept. A jump with no
 jump back (a sensor's new bias), a burst that fades in under the floors, or one longer than
 ``BURST_MAX_SAMPLES`` is left to the estimators' screens (the batch's IMU screen, the online IMU
-watch, the EKF's majority rule). ``benchmarks/probe_imu_bursts_fresh.py`` (the first try, its offset the jumps' mean: ``probe_imu_bursts``).
+watch, the EKF's majority rule). ``benchmarks/probe_imu_bursts_fresh.py`` (the first try, its
+offset the jumps' mean: ``probe_imu_bursts``).
 
 The test uses ``HALF_WINDOW_SAMPLES`` samples after each one, a latency of 40 ms at 100 Hz that a
 real-time system pays (the online estimators run from a Mission use them; the live estimator
@@ -122,7 +123,8 @@ def _bursts(rate, limit, start=0):
             if e1 + 1 >= start and back.size:
                 e2 = back[0]
                 w = min(HALF_WINDOW_SAMPLES, int(e2 - e1))
-                off = 0.5 * (_step(rate[:, ax], e1, HALF_WINDOW_SAMPLES, w) - _step(rate[:, ax], e2, w, HALF_WINDOW_SAMPLES))
+                off = 0.5 * (_step(rate[:, ax], e1, HALF_WINDOW_SAMPLES, w)
+                             - _step(rate[:, ax], e2, w, HALF_WINDOW_SAMPLES))
                 rows.append(np.arange(e1 + 1, e2 + 1))
                 axes.append(np.full(e2 - e1, ax))
                 offs.append(np.full(e2 - e1, off))
