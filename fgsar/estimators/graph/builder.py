@@ -407,7 +407,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         if self.imu_watch is not None and prev_sigmas is not None:
             for f in self.imu_watch.observe(k, pim, gtsam.imuBias.ConstantBias() if bias is None else bias, nav_prev,
                                             prev_sigmas[1]):
-                if f not in self.imu_fault_scale:
+                if self.imu_watch.needs(f):
                     self.imu_watch.repair(k, f, graph)
         self._next = k + 1
         return graph, vals, nav_k

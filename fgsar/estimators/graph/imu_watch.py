@@ -27,7 +27,11 @@ interval to the chain's differences since its anchor, and ``IMU_WATCH_FLAGGED`` 
 the best fit are returned to the builder, which makes their factors again with the
 accelerometers' noise scaled and leaves their SAR samples out, as the batch's screen does (the
 trackers swap the factors and remove the SAR blocks in their solvers).
-Then both chains re-anchor at the next epoch (the repaired estimate).
+Then both chains re-anchor at the next epoch (the repaired estimate). A failure within a span of
+such a repair means the repaired estimate still carries the fault, as a gyro fault's tilt does
+(its displacement grows as g times the tilt times half the time squared, and the accelerometers'
+noise does not free the rotation): that repair's intervals are made again with the gyros' noise
+scaled too (an escalation, ``escalated``), instead of flagging new ones.
 
 What it does not see (a development look, docs/design-notes.md): an accelerometer step under
 about 1 m/s (2 m/s is found after 5 s, 1 m/s after 11-14 s, 0.5 m/s not); a gyro step of 1 mrad
@@ -52,6 +56,9 @@ IMU_WATCH_FLAGGED = 1
 #: At most this many failures are repaired in a mission (a CHOICE, as the batch's
 #: ``MAX_IMU_FAULTS``: a record with more needs looking at, not screening).
 IMU_WATCH_MAX_REPAIRS = 5
+#: Escalate a repair when the watch fails again within a span of it (the module docstring; a
+#: CHOICE, ``benchmarks/probe_imu_watch_gyro.py``).
+IMU_WATCH_ESCALATE = True
 #: The least span (s) tested after an anchor (a CHOICE: below it the displacement a fault makes
 #: is within the code noise).
 IMU_WATCH_MIN_SPAN_S = 2.0
@@ -87,6 +94,10 @@ class ImuWatch:
         self._raw_rx = noise.receiver("sgps")  # the rover's own code, not station-corrected
         self._taken_last = None  # (epoch, channels taken) of the last epoch observed: the next anchor's
         self.code_var_m2 = 0.0  # the code noise's variance (white equivalent, m^2), set at an anchor
+        #: Epochs of the failures that escalated the repair before them (its intervals' gyro noise
+        #: scaled too), and whether the current step's repair does.
+        self.escalated = []
+        self._gyro = False
 
     def _taken(self, k):
         """Channels at epoch k whose pseudoranges no screen of the builder left out (read from the
@@ -165,7 +176,19 @@ class ImuWatch:
             c.hist.append((k, t_k, d, P, chi2))
             self.largest_chi2 = max(self.largest_chi2, chi2)
             if chi2 > self.gate and len(self.repairs) < IMU_WATCH_MAX_REPAIRS and not out:
-                out = self._locate(c)
+                last = self.repairs[-1] if self.repairs else None
+                if (IMU_WATCH_ESCALATE and last is not None and last[0] not in self.escalated
+                        and t_k - float(b.t[last[0]]) <= self.span_s):
+                    # failing again within a span of a repair made with the accelerometers' noise
+                    # alone: the estimate it re-anchored at still carries the fault (a tilt from a
+                    # gyro fault), so that repair's intervals are made again with the gyros'
+                    # noise scaled as well
+                    out = list(last[1])
+                    self.escalated.append(k)
+                    self._gyro = True
+                else:
+                    out = self._locate(c)
+                    self._gyro = False
                 self.repairs.append((k, out, chi2))
         self._taken_last = (k, taken)
         if out:
@@ -232,14 +255,21 @@ class ImuWatch:
         hi = min(int(ks[-1]), best_f + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
 
+    def needs(self, f):
+        """Whether interval f, returned by :meth:`observe`, is still to be repaired as this step's
+        failure asks (not yet, or an escalation of an accelerometers-only repair)."""
+        return self.b.imu_fault_scale.get(f) != (IMU_FAULT_SCALE if self._gyro else 1.0, IMU_FAULT_SCALE)
+
     def repair(self, k, f, graph):
         """The repair of interval f found at epoch k, in the builder: its factor made again with
-        the accelerometers' noise scaled (the module docstring), its SAR blocks left out. Those of
+        the accelerometers' noise scaled (and the gyros', for an escalation; the module
+        docstring), its SAR blocks left out. Those of
         epoch k itself are changed in ``graph``, the builder's step's; earlier ones are listed for
         the solvers (the builder's ``imu_replaced``, ``sar_dropped_now``)."""
         b = self.b
-        b.imu_fault_scale[f] = (1.0, IMU_FAULT_SCALE)
-        b.rejected.append((f, "imu", f))
+        if f not in b.imu_fault_scale:
+            b.rejected.append((f, "imu", f))
+        b.imu_fault_scale[f] = (IMU_FAULT_SCALE if self._gyro else 1.0, IMU_FAULT_SCALE)
         factor = b._imu(f, b.preintegrate(f, b.guess[f - 1]))
         if f == k:  # this epoch's own: not in any solver yet
             graph.replace(b.imu_local, factor)
