@@ -118,7 +118,8 @@ def run(quick=False):
     for rx in RECEIVERS:
         for seed in B_SEEDS[:1] if quick else B_SEEDS:
             clean, truth, _ = simulate(scen, rx, seed)
-            ref = [_figures(e, truth) for e in online.isam2_and_fixed_lag(clean, opt, smoothed=False)]
+            pair = online.isam2_and_fixed_lag(clean, opt, smoothed=False)  # (online, None, fixed-lag)
+            ref = [_figures(pair[0], truth), _figures(pair[2], truth)]
             for sensor, axis in (("gyro", 0), ("gyro", 1), ("gyro", 2), ("accel", 0)):
                 bad = _fault(clean, sensor, axis)
                 row = {"case": f"{'B' if sensor == 'gyro' else 'C'} {sensor} axis {axis} {rx} seed {seed}",
@@ -128,7 +129,7 @@ def run(quick=False):
                     made.clear()
                     out = online.isam2_and_fixed_lag(bad, opt, smoothed=False)
                     row["on" if on else "off"] = {
-                        "isam2_rms_target_m": _figures(out[0], truth), "fixed_lag_rms_target_m": _figures(out[1], truth),
+                        "isam2_rms_target_m": _figures(out[0], truth), "fixed_lag_rms_target_m": _figures(out[2], truth),
                         "repairs": [[int(r[0]), [int(f) for f in r[1]]] for r in made[-1].repairs],
                         "escalations": [int(e) for e in made[-1].escalated]}
                 watch.IMU_WATCH_ESCALATE = True
