@@ -354,6 +354,54 @@ def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
     assert rms(off[0]) > 3.0 * rms(clean[0]), (rms(off[0]), rms(clean[0]))
 
 
+def test_a_gyro_burst_under_the_floors_is_escalated_to_the_gyros(monkeypatch):
+    """sgps, seed 43, the mission of ``_sar_gross_scenario``: ten gyro-x increments +0.008 rad from
+    100 s (0.8 rad/s for 100 ms, under the spike repair's 1 rad/s floor: a 4.6 deg roll step). The
+    IMU watch finds it (at 105 s, intervals 101-103) and repairs it with the accelerometers' noise
+    scaled, which does not free the rotation; it fails again within a span, and the escalation
+    makes the same intervals again with the gyros' noise scaled too. iSAM2 online (the pair):
+    aircraft RMS at most 0.1 of its RMS without the escalation and target within 2x of clean plus
+    1 m (measured 2026-12-24: 8.36 m against 262 m, clean 3.04 m, the 13 s before the escalation
+    dominating a 200 s mission's RMS; target 7.3 against 783 m, clean 5.2 m). Without the
+    escalation the watch failed on at every re-anchor (five repairs), which the last assertions
+    check is still so, so the escalation is what holds it (``probe_imu_watch_gyro``: 1.0-4.5 m
+    against 22-3,370 m on 600 s missions)."""
+    import importlib
+
+    online = importlib.import_module("fgsar.estimators.graph.online")
+    builder = importlib.import_module("fgsar.estimators.graph.builder")
+    watch = importlib.import_module("fgsar.estimators.graph.imu_watch")
+    watches = []
+
+    class Recorded(builder.ImuWatch):
+        def __init__(self, *args):
+            super().__init__(*args)
+            watches.append(self)
+
+    monkeypatch.setattr(builder, "ImuWatch", Recorded)
+    mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
+    faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dtheta_b_rad=mission.imu.dtheta_b_rad.copy()))
+    i = int(np.searchsorted(mission.imu.time_s, 100.0))
+    faulty.imu.dtheta_b_rad[i : i + 10, 0] += 0.008
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    clean = online.isam2_and_fixed_lag(mission, graph.GraphOptions(), smoothed=False)[0]
+    on = online.isam2_and_fixed_lag(faulty, graph.GraphOptions(), smoothed=False)[0]
+    w_on = watches[-1]
+    monkeypatch.setattr(watch, "IMU_WATCH_ESCALATE", False)
+    off = online.isam2_and_fixed_lag(faulty, graph.GraphOptions(), smoothed=False)[0]
+    w_off = watches[-1]
+    k100 = int(np.searchsorted(mission.gnss.time_s, 100.0))
+    assert len(w_on.repairs) == 2 and w_on.escalated == [w_on.repairs[1][0]], (w_on.repairs, w_on.escalated)
+    assert w_on.repairs[0][1] == w_on.repairs[1][1] and k100 + 1 in w_on.repairs[0][1], w_on.repairs  # 100-101 s
+    assert rms(on) <= 0.1 * rms(off), (rms(on), rms(off))
+    assert _target_error_m(on, truth) <= 2.0 * _target_error_m(clean, truth) + 1.0, (
+        _target_error_m(on, truth), _target_error_m(clean, truth))
+    assert w_off.escalated == [] and len(w_off.repairs) >= 3 and rms(off) > 10.0 * rms(clean), (w_off.repairs, rms(off))
+
+
 def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
     """``imu_spikes.repaired`` on a 100 Hz stream with LN-93-class noise (seed 5): a 9 g step
     (a manoeuvre's onset, 0 to 9 g in one sample), a 50 g/s ramp and the noise are left as they
