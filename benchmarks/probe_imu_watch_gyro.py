@@ -40,8 +40,8 @@ the change c65fbab and a mend of the runner's pair indexing, made after its firs
 stopped in A with no result; ``benchmarks/results/probe-imu-watch-gyro.json``): **every rule
 held; the escalation stays on.** A: no repair on the 15 clean missions (largest statistic 15.3
 against the gate's 31.8). B: with the escalation iSAM2 online 1.0-4.5 m RMS on every gyro burst
-(clean 0.58-4.47; x and y axes within 0.03-2.6 m of clean, the z axis 0.05-2.7 m), one
-escalation each, 10-16 s after the burst (z: 27-34 s); without it 59-3,370 m (roll 60-174 m,
+(clean 0.58-4.47; the x and y axes -0.01 to +2.6 m over clean, most under 0.6, the z axis +0.04 to +2.7 m), one
+escalation each, 10-17 s after the burst (z: 27-34 s); without it 22-3,370 m (roll 59-174 m,
 pitch 79-3,370 m, heading 22-238 m), targets up to 4 km off. The fixed-lag smoother alike (1.0-4.5
 m against 22-3,360 m). C: the accelerometer bursts' answers equal with and without (no escalation).
 

@@ -36,7 +36,7 @@ scaled too (an escalation, ``escalated``), instead of flagging new ones.
 What it does not see (a development look, docs/design-notes.md): an accelerometer step under
 about 1 m/s (2 m/s is found after 5 s, 1 m/s after 11-14 s, 0.5 m/s not); a gyro step of 1 mrad
 (its displacement grows as g times the tilt times half the time squared; a 4.6 deg one is found
-in 5 s and escalated 10-16 s after it, a heading step of that size 27-34 s after,
+in 5 s and escalated 10-17 s after it, a heading step of that size 27-34 s after,
 ``benchmarks/probe_imu_watch_gyro.py``); epochs with fewer than four satellites common to the
 anchor and the current epoch (not tested).
 """
