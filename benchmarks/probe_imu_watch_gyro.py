@@ -58,6 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
+from benchmarks.probe_imu_watch import _recorder
 
 BASE_COMMIT = "8c0a34a"
 SEEDS = tuple(range(7521, 7531))
@@ -65,20 +66,6 @@ A_SEEDS, B_SEEDS = SEEDS[:5], SEEDS[:3]
 RECEIVERS = ("sgps", "dgps", "cpgps")
 GYRO_RAD, ACCEL_MPS, EPOCH = 0.008, 0.25, 300
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _recorder():
-    builder = importlib.import_module("fgsar.estimators.graph.builder")
-    made = []
-    base = builder.ImuWatch
-
-    class Recorded(base):
-        def __init__(self, *args):
-            super().__init__(*args)
-            made.append(self)
-
-    builder.ImuWatch = Recorded
-    return made
 
 
 def _fault(mission, sensor, axis):

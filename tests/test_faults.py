@@ -254,6 +254,24 @@ def test_one_gross_sar_sample_in_a_2_hz_collection_is_screened_against_the_predi
     _check_one_gross_sar_sample_rejected(mission, truth)
 
 
+def _recorded_watches(monkeypatch):
+    """The online estimators' module and a list that gets every ``ImuWatch`` made from now on
+    (the builder module's class wrapped for the test)."""
+    import importlib
+
+    online = importlib.import_module("fgsar.estimators.graph.online")
+    builder = importlib.import_module("fgsar.estimators.graph.builder")
+    watches = []
+
+    class Recorded(builder.ImuWatch):
+        def __init__(self, *args):
+            super().__init__(*args)
+            watches.append(self)
+
+    monkeypatch.setattr(builder, "ImuWatch", Recorded)
+    return online, watches
+
+
 def _with_accel_burst(mission, t_s, per_increment_mps, count):
     """``mission`` with ``count`` accelerometer-x increments from ``t_s`` on raised by
     ``per_increment_mps`` each (a copy; the rest shared)."""
@@ -317,18 +335,7 @@ def test_an_imu_burst_is_found_online_and_its_intervals_repaired(monkeypatch):
     against 2.47 m; the ten gave 3.30 / 5.10 / 2.45 m). Without the watch the online estimators
     took the burst into the trajectory (22.3 m RMS, target 87 m), which the last assertion checks
     is still so, so the screen is what holds it."""
-    import importlib
-
-    online = importlib.import_module("fgsar.estimators.graph.online")
-    builder = importlib.import_module("fgsar.estimators.graph.builder")
-    watches = []
-
-    class Recorded(builder.ImuWatch):
-        def __init__(self, *args):
-            super().__init__(*args)
-            watches.append(self)
-
-    monkeypatch.setattr(builder, "ImuWatch", Recorded)
+    online, watches = _recorded_watches(monkeypatch)
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     faulty = _with_accel_burst(mission, 140.0, 0.25, 20)
     k_burst = int(np.searchsorted(mission.gnss.time_s, 140.0))  # the keyframe at the burst's start
@@ -368,17 +375,8 @@ def test_a_gyro_burst_under_the_floors_is_escalated_to_the_gyros(monkeypatch):
     against 22-3,370 m on 600 s missions)."""
     import importlib
 
-    online = importlib.import_module("fgsar.estimators.graph.online")
-    builder = importlib.import_module("fgsar.estimators.graph.builder")
     watch = importlib.import_module("fgsar.estimators.graph.imu_watch")
-    watches = []
-
-    class Recorded(builder.ImuWatch):
-        def __init__(self, *args):
-            super().__init__(*args)
-            watches.append(self)
-
-    monkeypatch.setattr(builder, "ImuWatch", Recorded)
+    online, watches = _recorded_watches(monkeypatch)
     mission, truth, _ = simulate(_sar_gross_scenario(), "sgps", 43)
     faulty = dataclasses.replace(mission, imu=dataclasses.replace(mission.imu, dtheta_b_rad=mission.imu.dtheta_b_rad.copy()))
     i = int(np.searchsorted(mission.imu.time_s, 100.0))
