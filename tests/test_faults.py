@@ -388,6 +388,11 @@ def test_a_gyro_burst_under_the_floors_is_escalated_to_the_gyros(monkeypatch):
     clean = online.isam2_and_fixed_lag(mission, graph.GraphOptions(), smoothed=False)[0]
     on = online.isam2_and_fixed_lag(faulty, graph.GraphOptions(), smoothed=False)[0]
     w_on = watches[-1]
+    # a fixed-lag smoother with a 10 s window: the escalated intervals (101-103 s, at 113 s) have
+    # left it, their information is its marginal's and there is nothing to swap (this raised
+    # "no factor ... in the window" before)
+    lagged = graph.fixed_lag(faulty, graph.GraphOptions(lag_s=10.0, lag_marginalize_every_s=0.0))
+    assert lagged.rejected_by_kind.startswith("imu ") and np.all(np.isfinite(lagged.position_e_m))
     monkeypatch.setattr(watch, "IMU_WATCH_ESCALATE", False)
     off = online.isam2_and_fixed_lag(faulty, graph.GraphOptions(), smoothed=False)[0]
     w_off = watches[-1]

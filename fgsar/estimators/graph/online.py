@@ -112,10 +112,15 @@ class _Tracker:
         if imu_new:
             graph = gtsam.NonlinearFactorGraph(graph)  # the builder's graph may be another tracker's too
             for f, factor in imu_new:
-                remove.append(self._imu_factor_index(f))
+                i = self._imu_factor_index(f)
+                if i is None:  # fixed-lag: the interval has left the window, its information is the
+                    continue  # marginal's (nothing to swap, and its variables are gone)
+                remove.append(i)
                 graph.add(factor)
         for i in sar_out:
-            remove.append(self._sar_factor_index(i))
+            j = self._sar_factor_index(i)
+            if j is not None:
+                remove.append(j)
         try:
             if self.fixed_lag:
                 keep = self.keep(k) if keep is None else keep
@@ -203,7 +208,8 @@ class _Tracker:
 
     def _imu_factor_index(self, f):
         """The solver's index of interval f's IMU factor: iSAM2's from its updates' results; the
-        fixed-lag smoother's (whose update does not return them) found by its keys in the window."""
+        fixed-lag smoother's (whose update does not return them) found by its keys in the window
+        (None once it has left it)."""
         if not self.fixed_lag:
             return int(self.imu_index[f])
         return self._window_index([K.X(f - 1), K.V(f - 1), K.X(f), K.V(f), K.B(int(self.b.seg[f - 1]))])
@@ -216,12 +222,14 @@ class _Tracker:
         return self._window_index(self.b.sar_keys[i])
 
     def _window_index(self, keys):
-        """The index of the newest factor on exactly ``keys`` in the fixed-lag smoother's window."""
+        """The index of the newest factor on exactly ``keys`` in the fixed-lag smoother's window,
+        or None when it has left the window (a repair of an interval older than the lag: the
+        marginal already holds what the factor said)."""
         factors = self.solver.getISAM2().getFactorsUnsafe()
         for i in range(factors.size() - 1, -1, -1):
             if factors.exists(i) and list(factors.at(i).keys()) == keys:
                 return i
-        raise RuntimeError(f"fixed-lag: no factor on {keys} in the window")
+        return None
 
     def _stamp(self, t_s):
         """Fixed-lag timestamp of the variables of an epoch at ``t_s``: the start of its block of
