@@ -407,8 +407,8 @@ def test_a_gyro_burst_under_the_floors_is_escalated_to_the_gyros(monkeypatch):
 
 def test_imu_spikes_are_repaired_and_manoeuvres_are_not():
     """``imu_spikes.repaired`` on a 100 Hz stream with LN-93-class noise (seed 5): a 9 g step
-    (a manoeuvre's onset, 0 to 9 g in one sample), a 50 g/s ramp and the noise are left as they
-    are; single spikes (at the first and last samples too, where the window is truncated), two
+    (0 to 9 g in one sample: the median follows a step, and no jump back makes it a burst), a
+    50 g/s ramp and the noise are left as they are; single spikes (at the first and last samples too, where the window is truncated), two
     adjacent ones and a gyro spike are repaired to within 10 noise sigmas; bursts of 5 and 30
     equal samples, which move the median with them, are found by their edges and repaired as
     well; a burst under the floors (2 g for 20 samples) is left to the estimators' screens (the
