@@ -96,9 +96,8 @@ class ImuWatch:
         self._taken_last = None  # (epoch, channels taken) of the last epoch observed: the next anchor's
         self.code_var_m2 = 0.0  # the code noise's variance (white equivalent, m^2), set at an anchor
         #: Epochs of the failures that escalated the repair before them (its intervals' gyro noise
-        #: scaled too), and whether the current step's repair does.
+        #: scaled too).
         self.escalated = []
-        self._gyro = False
 
     def _taken(self, k):
         """Channels at epoch k whose pseudoranges no screen of the builder left out (read from the
@@ -186,10 +185,8 @@ class ImuWatch:
                     # noise scaled as well
                     out = list(last[1])
                     self.escalated.append(k)
-                    self._gyro = True
                 else:
                     out = self._locate(c)
-                    self._gyro = False
                 self.repairs.append((k, out, chi2))
         self._taken_last = (k, taken)
         if out:
@@ -256,10 +253,16 @@ class ImuWatch:
         hi = min(int(ks[-1]), best_f + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
 
+    def _scale(self):
+        """(gyro, accelerometer) noise scales of the last failure's repair: the gyros' too where it
+        escalated."""
+        gyro = bool(self.repairs) and self.repairs[-1][0] in self.escalated
+        return (IMU_FAULT_SCALE if gyro else 1.0, IMU_FAULT_SCALE)
+
     def needs(self, f):
         """Whether interval f, returned by :meth:`observe`, is still to be repaired as this step's
         failure asks (not yet, or an escalation of an accelerometers-only repair)."""
-        return self.b.imu_fault_scale.get(f) != (IMU_FAULT_SCALE if self._gyro else 1.0, IMU_FAULT_SCALE)
+        return self.b.imu_fault_scale.get(f) != self._scale()
 
     def repair(self, k, f, graph):
         """The repair of interval f found at epoch k, in the builder: its factor made again with
@@ -270,7 +273,7 @@ class ImuWatch:
         b = self.b
         if f not in b.imu_fault_scale:
             b.rejected.append((f, "imu", f))
-        b.imu_fault_scale[f] = (IMU_FAULT_SCALE if self._gyro else 1.0, IMU_FAULT_SCALE)
+        b.imu_fault_scale[f] = self._scale()
         factor = b._imu(f, b.preintegrate(f, b.guess[f - 1]))
         if f == k:  # this epoch's own: not in any solver yet
             graph.replace(b.imu_local, factor)
