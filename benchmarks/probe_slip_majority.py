@@ -1,0 +1,234 @@
+"""Probe (trust; beside issue 20's ledger): a majority of cycle slips at one epoch is the prediction's error.
+
+Pre-registered: this protocol was committed before its runs, and before the change it measures
+was committed beyond a development prototype (BASE_COMMIT is the protocol's parent). Why: the
+cycle-slip test (``noise.slipped_channels``, used by the EKF and the graph alike) compares each
+channel's change of single-difference carrier phase with the change of range over the antenna
+motion the INS predicts, less the median over the channels. An IMU fault makes that prediction
+wrong on every line of sight at once, so the test flags most channels as slipped, and their
+ambiguities restart: the carrier phase, the measurement that would have corrected the fault,
+is thrown away at every epoch while the fault's error grows. Found on a gyro burst under the
+spike repair's floors (ten increments +0.008 rad, 0.8 rad/s for 100 ms: a 4.6 deg roll step;
+tuning seed 1001, the gross-error probe's mission, cpgps): the full EKF flagged 4 of 4 channels
+from 2 s after the burst, went 111 m off with a 1.0 m position sigma for 17 s, 175 m at 350 s,
+then settled 3 m off with a 0.57 m sigma for the rest of the mission (RMS 34.7 m, mean position
+NEES 6,500). The change: as the code screen's rule (``noise.minority``: a screen's verdict is
+kept only while it leaves out fewer than half of the measurements, because a majority failing
+says the reference is wrong), a slip test that flags half or more of the continuing channels
+(three or more) restarts none; the epoch's carrier rows then meet the prediction's error in the
+update's screen (the EKF's widening at a majority failure, the graph's IMU screens). With two
+channels both still restart (no majority is possible). Development look (tuning seeds 1001-1002,
+cpgps, EKF, roll / pitch / heading / accelerometer bursts): RMS 34.7 / 1.63 / 1.65 / 1.50 m ->
+0.52 / 0.55 / 0.62 / 0.53 m on 1001 (clean 0.35), 42.5 / 2.52 / 2.70 / 2.61 -> 2.03 / 2.06 / 2.02 /
+2.08 m on 1002 (clean 1.78), mean position NEES 74-6,500 -> 10-88 (clean 2.0 and 5.2: still
+over-confident after a fault, less so); the graph on 1001: batch pitch 5.80 -> 0.44 m, iSAM2
+online heading 4.19 -> 1.87 m, roll 1.14 -> 0.50 m; clean answers equal.
+
+- code: the working tree; ``noise.SLIP_MAJORITY_RESTARTS_NONE`` True against False, in one
+  process (every estimator reads it at each test);
+- receivers: cpgps only (sgps and dgps have no carrier phase, so no slip test: unaffected);
+- seeds: 7531-7540 (not used before), none of the tuning seeds;
+- A1, clean missions: the U-2 scenario cut at 1,200 s, cpgps, seeds 7531-7535: EKF, ekf-paper,
+  batch and iSAM2 online (with the fixed-lag smoother on one builder), on and off: the largest
+  difference of position and target between the two, and the number of slip tests that flagged a
+  majority (expected none on clean data);
+- A2, true cycle slips: the RTK scenario (``u2_racetrack_rtk``) cut at 300 s, slips at 0.003 per
+  second per satellite (as ``test_cycle_slips_are_detected...``), seeds 7536-7540: the EKF's and
+  the batch builder's detected slips (epoch, channel) and the truth's, on and off, and their RMS
+  3-D position;
+- B, IMU bursts under the floors: the gross-error probe's mission (U-2 600 s, SAR thinned by 5),
+  cpgps, seeds 7531-7536, from epoch 300: ten gyro increments +0.008 rad on the x, y or z axis,
+  twenty accelerometer-x increments +0.25 m/s, and the clean mission; EKF, ekf-paper, batch,
+  iSAM2 online and the fixed-lag smoother, on and off: RMS 3-D position, the final target's 3-D
+  error and the mean position NEES;
+- decision rule (the fixed-lag smoother reported, not judged): the rule stays on if all hold:
+  A1, every estimator's answers within 1 mm on and off; A2, every true slip detected by each of
+  the EKF and the batch builder with the rule on as with it off, and each run's RMS on at most
+  1.05 times off plus 0.02 m; B0, the clean missions of B within 1 mm on and off; B1, for each of
+  EKF, ekf-paper, batch and iSAM2 online, the pooled RMS (root mean square over the 24 faulty
+  runs) on at most off; B2, no faulty run of those four with RMS on above 1.25 times off plus
+  0.1 m; B3, the EKF's mean of the runs' mean position NEES on at most off. Otherwise it is set
+  off. Reported either way.
+
+Outcome: (to be written after the run).
+
+``python -m benchmarks.probe_slip_majority`` writes ``benchmarks/results/probe-slip-majority.json``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import importlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+BASE_COMMIT = "0597745"
+SEEDS = tuple(range(7531, 7541))
+A1_SEEDS, A2_SEEDS, B_SEEDS = SEEDS[:5], SEEDS[5:], SEEDS[:6]
+GYRO_RAD, ACCEL_MPS, EPOCH = 0.008, 0.25, 300
+ROOT = Path(__file__).resolve().parents[1]
+FAULTS = (("gyro", 0), ("gyro", 1), ("gyro", 2), ("accel", 0))
+JUDGED = ("ekf", "ekf-paper", "batch", "isam2")
+
+
+def _fault(mission, sensor, axis):
+    m = copy.deepcopy(mission)
+    i = int(np.searchsorted(m.imu.time_s, m.gnss.time_s[EPOCH]))
+    if sensor == "gyro":
+        m.imu.dtheta_b_rad[i : i + 10, axis] += GYRO_RAD
+    else:
+        m.imu.dv_b_mps[i : i + 20, axis] += ACCEL_MPS
+    return m
+
+
+def _figures(est, truth):
+    """RMS 3-D position (m), final target 3-D error (m), mean position NEES, and the arrays."""
+    from analysis.metrics import run_errors
+
+    r = run_errors(est, truth)
+    e = r.position_n_m
+    nees = np.einsum("ki,kij,kj->k", e, np.linalg.inv(est.position_cov_n_m2), e)
+    return {"rms_m": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
+            "target_m": float(np.linalg.norm(r.target_n_m[-1, 0])), "nees": float(np.mean(nees))}
+
+
+def _answers(mission, opt):
+    """{estimator: Estimate}: EKF, ekf-paper, batch, iSAM2 online and the fixed-lag smoother."""
+    from fgsar.estimators import estimate
+
+    online = importlib.import_module("fgsar.estimators.graph.online")
+    out = {name: estimate(mission, name)[0] for name in ("ekf", "ekf-paper", "batch")}
+    pair = online.isam2_and_fixed_lag(mission, opt, smoothed=False)  # (online, None, fixed-lag)
+    out["isam2"], out["fixed-lag"] = pair[0], pair[2]
+    return out
+
+
+def _largest_difference_m(a, b):
+    return float(max(np.max(np.abs(a.position_e_m - b.position_e_m)),
+                     np.max(np.abs(a.target_position_e_m - b.target_position_e_m))))
+
+
+def _counting(noise):
+    """Wrap ``noise.slipped_channels`` to count the tests that flagged a majority (3+ channels)."""
+    inner = noise.slipped_channels
+    count = [0]
+
+    def wrapped(d_m, threshold_m):
+        hit, d = inner(d_m, threshold_m)
+        raw = np.abs(d) > threshold_m
+        if raw.shape[-1] > 2:
+            count[0] += int(np.count_nonzero(2 * np.count_nonzero(raw, axis=-1) >= raw.shape[-1]))
+        return hit, d
+
+    noise.slipped_channels = wrapped
+    return count, inner
+
+
+def run(quick=False):
+    from fgsar.estimators import ekf, graph
+    from fgsar.estimators.ekf.filter import _Filter
+    from fgsar.estimators.graph import GraphOptions
+    from fgsar.models import noise
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    opt = GraphOptions()
+    t_start = time.perf_counter()
+    cases = []
+    count, inner = _counting(noise)
+    try:
+        # A1: clean 1,200 s missions
+        scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(1200.0)
+        a1_ok = True
+        for seed in A1_SEEDS[:1] if quick else A1_SEEDS:
+            m, _, _ = simulate(scen, "cpgps", seed)
+            got = {}
+            for on in (True, False):
+                noise.SLIP_MAJORITY_RESTARTS_NONE = on
+                count[0] = 0
+                got[on] = (_answers(m, opt), count[0])
+            diff = {n: _largest_difference_m(got[True][0][n], got[False][0][n]) for n in got[True][0]}
+            a1_ok &= all(diff[n] <= 1e-3 for n in JUDGED)
+            cases.append({"case": f"A1 clean cpgps seed {seed}", "largest_difference_m": diff,
+                          "majority_tests_on": got[True][1], "majority_tests_off": got[False][1]})
+        # A2: true cycle slips on the RTK scenario
+        rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
+        errors = dataclasses.replace(rtk.gps.errors, cycle_slip_rate_per_s=0.003)
+        rtk = dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=errors))
+        a2_ok = True
+        for seed in A2_SEEDS[:1] if quick else A2_SEEDS:
+            m, truth, _ = simulate(rtk, "cpgps", seed)
+            true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+            row = {"case": f"A2 cycle slips seed {seed}", "true_slips": sorted(true)}
+            for on in (True, False):
+                noise.SLIP_MAJORITY_RESTARTS_NONE = on
+                filt = _Filter([m], ekf.EkfOptions())
+                e_ekf = filt.run()[0]
+                init = ekf.run(m)
+                builder = graph.build(m, init).builder
+                e_batch = graph.batch(m, opt, init=init)
+                row["on" if on else "off"] = {
+                    "ekf_found": sorted({(int(k), int(j)) for k, j, _ in filt.slips} & true),
+                    "batch_found": sorted({(int(k), int(j)) for k, j, _ in builder.slips} & true),
+                    "ekf": _figures(e_ekf, truth), "batch": _figures(e_batch, truth)}
+            on, off = row["on"], row["off"]
+            a2_ok &= set(map(tuple, on["ekf_found"])) >= set(map(tuple, off["ekf_found"]))
+            a2_ok &= set(map(tuple, on["batch_found"])) >= set(map(tuple, off["batch_found"]))
+            a2_ok &= all(on[n]["rms_m"] <= 1.05 * off[n]["rms_m"] + 0.02 for n in ("ekf", "batch"))
+            cases.append(row)
+        # B: IMU bursts under the floors
+        scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+        b0_ok = b2_ok = True
+        sq = {n: {True: [], False: []} for n in JUDGED}
+        nees_ekf = {True: [], False: []}
+        for seed in B_SEEDS[:1] if quick else B_SEEDS:
+            clean, truth, _ = simulate(scen, "cpgps", seed)
+            for fault in (None,) + FAULTS:
+                m = clean if fault is None else _fault(clean, *fault)
+                label = "clean" if fault is None else f"{fault[0]} axis {fault[1]}"
+                row = {"case": f"B {label} cpgps seed {seed}"}
+                got = {}
+                for on in (True, False):
+                    noise.SLIP_MAJORITY_RESTARTS_NONE = on
+                    count[0] = 0
+                    got[on] = _answers(m, opt)
+                    row["on" if on else "off"] = {n: _figures(e, truth) for n, e in got[on].items()}
+                    row["majority_tests_" + ("on" if on else "off")] = count[0]
+                if fault is None:
+                    diff = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
+                    row["largest_difference_m"] = diff
+                    b0_ok &= all(diff[n] <= 1e-3 for n in JUDGED)
+                else:
+                    for n in JUDGED:
+                        w, wo = row["on"][n]["rms_m"], row["off"][n]["rms_m"]
+                        sq[n][True].append(w**2)
+                        sq[n][False].append(wo**2)
+                        b2_ok &= w <= 1.25 * wo + 0.1
+                    for on in (True, False):
+                        nees_ekf[on].append(row["on" if on else "off"]["ekf"]["nees"])
+                cases.append(row)
+                print(row["case"], {k: {n: round(v["rms_m"], 2) for n, v in row[k].items()} for k in ("on", "off")},
+                      flush=True)
+        pooled = {n: {"on": float(np.sqrt(np.mean(sq[n][True]))), "off": float(np.sqrt(np.mean(sq[n][False])))}
+                  for n in JUDGED}
+        b1_ok = all(p["on"] <= p["off"] for p in pooled.values())
+        b3 = {"on": float(np.mean(nees_ekf[True])), "off": float(np.mean(nees_ekf[False]))}
+        b3_ok = b3["on"] <= b3["off"]
+    finally:
+        noise.slipped_channels = inner
+        noise.SLIP_MAJORITY_RESTARTS_NONE = True
+    verdict = {"A1": a1_ok, "A2": a2_ok, "B0": b0_ok, "B1": b1_ok, "B2": b2_ok, "B3": b3_ok}
+    cases.append({"case": "pooled RMS 3-D position over the faulty runs (m)", "pooled": pooled})
+    cases.append({"case": "EKF mean position NEES over the faulty runs", "nees": b3})
+    cases.append({"case": "decision", "rules": verdict, "keep": all(verdict.values()),
+                  "minutes": (time.perf_counter() - t_start) / 60.0})
+    return cases
+
+
+if __name__ == "__main__":
+    write("probe-slip-majority", run(), notes=__doc__.split("\n\n")[0])
