@@ -30,8 +30,9 @@ online heading 4.19 -> 1.87 m, roll 1.14 -> 0.50 m; clean answers equal.
 - seeds: 7531-7540 (not used before), none of the tuning seeds;
 - A1, clean missions: the U-2 scenario cut at 1,200 s, cpgps, seeds 7531-7535: EKF, ekf-paper,
   batch and iSAM2 online (with the fixed-lag smoother on one builder), on and off: the largest
-  difference of position and target between the two, and the number of slip tests that flagged a
-  majority (expected none on clean data);
+  difference of position and target between the two, the number of slip tests that flagged a
+  majority, the channels restarted (every one a false slip: the simulation has none) and RMS 3-D
+  position and mean position NEES;
 - A2, true cycle slips: the RTK scenario (``u2_racetrack_rtk``) cut at 300 s, slips at 0.003 per
   second per satellite (as ``test_cycle_slips_are_detected...``), seeds 7536-7540: the EKF's and
   the batch builder's detected slips (epoch, channel) and the truth's, on and off, and their RMS
@@ -42,13 +43,23 @@ online heading 4.19 -> 1.87 m, roll 1.14 -> 0.50 m; clean answers equal.
   iSAM2 online and the fixed-lag smoother, on and off: RMS 3-D position, the final target's 3-D
   error and the mean position NEES;
 - decision rule (the fixed-lag smoother reported, not judged): the rule stays on if all hold:
-  A1, every estimator's answers within 1 mm on and off; A2, every true slip detected by each of
+  A1 (and B0, the clean missions of B), restarted channels on at most off, and for each of EKF,
+  ekf-paper, batch and iSAM2 online the pooled RMS on at most 1.02 times off plus 0.01 m and the
+  mean of the runs' mean NEES on at most 1.05 times off; A2, every true slip detected by each of
   the EKF and the batch builder with the rule on as with it off, and each run's RMS on at most
-  1.05 times off plus 0.02 m; B0, the clean missions of B within 1 mm on and off; B1, for each of
+  1.05 times off plus 0.02 m; B1, for each of
   EKF, ekf-paper, batch and iSAM2 online, the pooled RMS (root mean square over the 24 faulty
   runs) on at most off; B2, no faulty run of those four with RMS on above 1.25 times off plus
   0.1 m; B3, the EKF's mean of the runs' mean position NEES on at most off. Otherwise it is set
   off. Reported either way.
+
+Revised before any evaluation run (the first commit of this protocol asked A1 and B0 for answers
+within 1 mm, expecting no majority on clean data): the runner's check on tuning seeds 1001-1010
+(``quick``: one seed per case) found slip tests flagging a majority on a clean 1,200 s mission,
+all in the first three epochs (the prediction before the filter has settled: statistics -0.10 /
++0.19 m against the 0.1 m threshold), false slips that today restart two to four ambiguities;
+with the rule on, none (tuning seed 1001, EKF: RMS 0.588 against 0.591 m, NEES 3.61 both). So a
+clean mission's answers can change, and A1 / B0 now judge them by their errors.
 
 Outcome: (to be written after the run).
 
@@ -116,17 +127,31 @@ def _largest_difference_m(a, b):
 def _counting(noise):
     """Wrap ``noise.slipped_channels`` to count the tests that flagged a majority (3+ channels)."""
     inner = noise.slipped_channels
-    count = [0]
+    count = [0, 0]  # tests that flagged a majority, channels restarted
 
     def wrapped(d_m, threshold_m):
         hit, d = inner(d_m, threshold_m)
         raw = np.abs(d) > threshold_m
         if raw.shape[-1] > 2:
             count[0] += int(np.count_nonzero(2 * np.count_nonzero(raw, axis=-1) >= raw.shape[-1]))
+        count[1] += int(np.count_nonzero(hit))
         return hit, d
 
     noise.slipped_channels = wrapped
     return count, inner
+
+
+def _clean_rules(rows):
+    """A1 / B0 on clean runs: restarted channels on <= off; per judged estimator, pooled RMS on
+    <= 1.02 off + 0.01 m and mean NEES on <= 1.05 off. Returns (held, summary)."""
+    out = {"restarted_on": sum(r["restarted_on"] for r in rows), "restarted_off": sum(r["restarted_off"] for r in rows)}
+    ok = out["restarted_on"] <= out["restarted_off"]
+    for n in JUDGED:
+        rms = {k: float(np.sqrt(np.mean([r[k][n]["rms_m"] ** 2 for r in rows]))) for k in ("on", "off")}
+        nees = {k: float(np.mean([r[k][n]["nees"] for r in rows])) for k in ("on", "off")}
+        out[n] = {"rms_m": rms, "nees": nees}
+        ok &= rms["on"] <= 1.02 * rms["off"] + 0.01 and nees["on"] <= 1.05 * nees["off"]
+    return bool(ok), out
 
 
 def run(quick=False):
@@ -144,18 +169,20 @@ def run(quick=False):
     try:
         # A1: clean 1,200 s missions
         scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(1200.0)
-        a1_ok = True
+        clean_runs = {"A1": [], "B0": []}  # (figures on, figures off, restarted on, restarted off)
         for seed in A1_SEEDS[:1] if quick else A1_SEEDS:
-            m, _, _ = simulate(scen, "cpgps", seed)
-            got = {}
+            m, truth, _ = simulate(scen, "cpgps", seed)
+            got, row = {}, {"case": f"A1 clean cpgps seed {seed}"}
             for on in (True, False):
                 noise.SLIP_MAJORITY_RESTARTS_NONE = on
-                count[0] = 0
-                got[on] = (_answers(m, opt), count[0])
-            diff = {n: _largest_difference_m(got[True][0][n], got[False][0][n]) for n in got[True][0]}
-            a1_ok &= all(diff[n] <= 1e-3 for n in JUDGED)
-            cases.append({"case": f"A1 clean cpgps seed {seed}", "largest_difference_m": diff,
-                          "majority_tests_on": got[True][1], "majority_tests_off": got[False][1]})
+                count[:] = [0, 0]
+                got[on] = _answers(m, opt)
+                key = "on" if on else "off"
+                row[key] = {n: _figures(e, truth) for n, e in got[on].items()}
+                row["majority_tests_" + key], row["restarted_" + key] = count
+            row["largest_difference_m"] = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
+            clean_runs["A1"].append(row)
+            cases.append(row)
         # A2: true cycle slips on the RTK scenario
         rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
         errors = dataclasses.replace(rtk.gps.errors, cycle_slip_rate_per_s=0.003)
@@ -183,7 +210,7 @@ def run(quick=False):
             cases.append(row)
         # B: IMU bursts under the floors
         scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-        b0_ok = b2_ok = True
+        b2_ok = True
         sq = {n: {True: [], False: []} for n in JUDGED}
         nees_ekf = {True: [], False: []}
         for seed in B_SEEDS[:1] if quick else B_SEEDS:
@@ -195,14 +222,14 @@ def run(quick=False):
                 got = {}
                 for on in (True, False):
                     noise.SLIP_MAJORITY_RESTARTS_NONE = on
-                    count[0] = 0
+                    count[:] = [0, 0]
                     got[on] = _answers(m, opt)
-                    row["on" if on else "off"] = {n: _figures(e, truth) for n, e in got[on].items()}
-                    row["majority_tests_" + ("on" if on else "off")] = count[0]
+                    key = "on" if on else "off"
+                    row[key] = {n: _figures(e, truth) for n, e in got[on].items()}
+                    row["majority_tests_" + key], row["restarted_" + key] = count
                 if fault is None:
-                    diff = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
-                    row["largest_difference_m"] = diff
-                    b0_ok &= all(diff[n] <= 1e-3 for n in JUDGED)
+                    row["largest_difference_m"] = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
+                    clean_runs["B0"].append(row)
                 else:
                     for n in JUDGED:
                         w, wo = row["on"][n]["rms_m"], row["off"][n]["rms_m"]
@@ -219,10 +246,14 @@ def run(quick=False):
         b1_ok = all(p["on"] <= p["off"] for p in pooled.values())
         b3 = {"on": float(np.mean(nees_ekf[True])), "off": float(np.mean(nees_ekf[False]))}
         b3_ok = b3["on"] <= b3["off"]
+        a1_ok, clean_summary = _clean_rules(clean_runs["A1"])
+        b0_ok, summary_b0 = _clean_rules(clean_runs["B0"])
+        clean_summary = {"A1": clean_summary, "B0": summary_b0}
     finally:
         noise.slipped_channels = inner
         noise.SLIP_MAJORITY_RESTARTS_NONE = True
     verdict = {"A1": a1_ok, "A2": a2_ok, "B0": b0_ok, "B1": b1_ok, "B2": b2_ok, "B3": b3_ok}
+    cases.append({"case": "clean missions: restarted channels, pooled RMS (m) and mean NEES", "clean": clean_summary})
     cases.append({"case": "pooled RMS 3-D position over the faulty runs (m)", "pooled": pooled})
     cases.append({"case": "EKF mean position NEES over the faulty runs", "nees": b3})
     cases.append({"case": "decision", "rules": verdict, "keep": all(verdict.values()),
