@@ -192,17 +192,29 @@ def sar_sigmas(spec):
     return float(spec.sar_range_sigma_m), float(spec.sar_range_rate_sigma_mps)
 
 
+#: A slip test that flags half or more of three or more continuing channels restarts none of
+#: them: the prediction it measures against is what is off (an IMU fault moves the predicted
+#: antenna on every line of sight at once), as the code screen's rule (:func:`minority`); the
+#: epoch's carrier rows then meet that error in the estimators' own screens. A CHOICE, kept by the
+#: pre-registered ``benchmarks/probe_slip_majority.py``.
+SLIP_MAJORITY_RESTARTS_NONE = True
+
+
 def slipped_channels(d_m, threshold_m):
     """Cycle-slip test on the statistic ``d_m`` (..., c) of the continuing channels (the change
     of each single-difference carrier phase against the predicted range change, m): less the
     median over the channels (the receivers' clock drift difference), beyond ``threshold_m``;
-    with two channels there is no majority, and both restart. Returns ``(hit (..., c) bool,
-    d less its median)``."""
+    with two channels there is no majority, and both restart; with three or more, a verdict of
+    half or more of them is none (``SLIP_MAJORITY_RESTARTS_NONE``). Returns ``(hit (..., c)
+    bool, d less its median)``."""
     d = np.asarray(d_m, float)
     d = d - np.median(d, axis=-1, keepdims=True)
     hit = np.abs(d) > threshold_m
     if d.shape[-1] == 2:
         hit = hit | hit[..., ::-1]
+    elif SLIP_MAJORITY_RESTARTS_NONE and d.shape[-1] > 2:
+        most = 2 * np.count_nonzero(hit, axis=-1, keepdims=True) >= d.shape[-1]
+        hit = hit & ~most
     return hit, d
 
 
