@@ -61,7 +61,21 @@ all in the first three epochs (the prediction before the filter has settled: sta
 with the rule on, none (tuning seed 1001, EKF: RMS 0.588 against 0.591 m, NEES 3.61 both). So a
 clean mission's answers can change, and A1 / B0 now judge them by their errors.
 
-Outcome: (to be written after the run).
+Outcome (2026-12-25, 20.5 min, calibration 47.2 / 28.3 / 15.2 ms, a slow hour; commit bcc53de;
+``benchmarks/results/probe-slip-majority.json``): **B1 and B2 missed; the rule is set off**
+(``SLIP_MAJORITY_RESTARTS_NONE = False``, the per-channel verdict as before). A1, A2, B0 and B3
+held: on the clean 1,200 s missions one majority test in five missions (ekf-paper, seed 7535,
+0.89 m apart: RMS 1.25 against 1.55 m), restarted channels 14 against 16, the other estimators'
+answers equal; every true slip found with the rule as without (24 on five RTK missions), RMS equal;
+the clean 600 s missions equal. Faulty runs, pooled RMS with / without: **EKF 1.49 / 18.1 m** (every
+roll burst 24-43 m without, 1.1-1.8 m with; mean position NEES 45 / 997), **batch 0.48 / 2.71 m**
+(every pitch burst 5.6-6.0 m without, 0.41-0.65 m with), iSAM2 online 1.58 / 2.98 m, but
+**ekf-paper 3.72 / 3.69 m (B1: +0.7 %)**, and three runs worse than the rule's 1.25 x + 0.1 m (B2):
+iSAM2 heading seed 7533 1.95 / 1.45 m, batch pitch seed 7534 0.48 / 0.25 m (clean 0.44), iSAM2
+pitch seed 7535 1.80 / 1.34 m. So the rule is a large gain for the full EKF and the batch's pitch
+bursts, mixed for the paper's reduced filter and for iSAM2 (whose IMU watch repairs these bursts
+anyway). A follow-up with its own protocol and fresh seeds asks for the full-order EKFs only
+(``benchmarks/probe_slip_majority_ekf.py``).
 
 ``python -m benchmarks.probe_slip_majority`` writes ``benchmarks/results/probe-slip-majority.json``.
 """
@@ -166,6 +180,7 @@ def run(quick=False):
     t_start = time.perf_counter()
     cases = []
     count, inner = _counting(noise)
+    saved = noise.SLIP_MAJORITY_RESTARTS_NONE
     try:
         # A1: clean 1,200 s missions
         scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(1200.0)
@@ -251,7 +266,7 @@ def run(quick=False):
         clean_summary = {"A1": clean_summary, "B0": summary_b0}
     finally:
         noise.slipped_channels = inner
-        noise.SLIP_MAJORITY_RESTARTS_NONE = True
+        noise.SLIP_MAJORITY_RESTARTS_NONE = saved
     verdict = {"A1": a1_ok, "A2": a2_ok, "B0": b0_ok, "B1": b1_ok, "B2": b2_ok, "B3": b3_ok}
     cases.append({"case": "clean missions: restarted channels, pooled RMS (m) and mean NEES", "clean": clean_summary})
     cases.append({"case": "pooled RMS 3-D position over the faulty runs (m)", "pooled": pooled})

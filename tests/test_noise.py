@@ -69,12 +69,12 @@ def test_a_slip_verdict_on_half_or_more_of_the_channels_restarts_none(monkeypatc
     rule); per run along the leading axes; two channels still both restart; the flag restores
     the per-channel verdict."""
     d = np.array([[0.0, 0.3, -0.3, 0.01], [0.0, 0.3, 0.01, 0.02], [0.5, -0.4, 0.3, -0.2]])
+    hit, _ = noise.slipped_channels(d, 0.1)  # the default: the per-channel verdict
+    assert hit[0].tolist() == [False, True, True, False] and hit[2].sum() >= 2
+    monkeypatch.setattr(noise, "SLIP_MAJORITY_RESTARTS_NONE", True)
     hit, _ = noise.slipped_channels(d, 0.1)
     assert hit.tolist() == [[False] * 4, [False, True, False, False], [False] * 4]
     assert noise.slipped_channels(np.array([0.0, 0.3]), 0.1)[0].tolist() == [True, True]
-    monkeypatch.setattr(noise, "SLIP_MAJORITY_RESTARTS_NONE", False)
-    hit, _ = noise.slipped_channels(d, 0.1)
-    assert hit[0].tolist() == [False, True, True, False] and hit[2].sum() >= 2
 
 
 def test_unknown_receiver_is_a_clear_error():

@@ -192,12 +192,12 @@ def sar_sigmas(spec):
     return float(spec.sar_range_sigma_m), float(spec.sar_range_rate_sigma_mps)
 
 
-#: A slip test that flags half or more of three or more continuing channels restarts none of
-#: them: the prediction it measures against is what is off (an IMU fault moves the predicted
-#: antenna on every line of sight at once), as the code screen's rule (:func:`minority`); the
-#: epoch's carrier rows then meet that error in the estimators' own screens. A CHOICE, kept by the
-#: pre-registered ``benchmarks/probe_slip_majority.py``.
-SLIP_MAJORITY_RESTARTS_NONE = True
+#: True: a slip test that flags half or more of three or more continuing channels restarts none
+#: of them (the prediction it measures against is what is off: an IMU fault moves the predicted
+#: antenna on every line of sight at once; the code screen's rule, :func:`minority`). Off: the
+#: pre-registered ``benchmarks/probe_slip_majority.py`` missed its rule (a large gain for the full
+#: EKF and the batch, mixed for ekf-paper and iSAM2).
+SLIP_MAJORITY_RESTARTS_NONE = False
 
 
 def slipped_channels(d_m, threshold_m):
