@@ -75,7 +75,9 @@ iSAM2 heading seed 7533 1.95 / 1.45 m, batch pitch seed 7534 0.48 / 0.25 m (clea
 pitch seed 7535 1.80 / 1.34 m. So the rule is a large gain for the full EKF and the batch's pitch
 bursts, mixed for the paper's reduced filter and for iSAM2 (whose IMU watch repairs these bursts
 anyway). A follow-up with its own protocol and fresh seeds asks for the full-order EKFs only
-(``benchmarks/probe_slip_majority_ekf.py``).
+(``benchmarks/probe_slip_majority_ekf.py``). Since that follow-up's change the EKF reads its own
+option (``EkfOptions.slip_majority_restarts_none``), so this runner's switch reaches the graph
+only; its figures are reproduced at bcc53de.
 
 ``python -m benchmarks.probe_slip_majority`` writes ``benchmarks/results/probe-slip-majority.json``.
 """

@@ -624,24 +624,22 @@ def test_cycle_slips_are_detected_and_the_fix_does_not_lock_onto_a_wrong_integer
     assert n_right_blind < n_right
 
 
-def test_an_imu_burst_is_not_taken_for_slips_on_every_channel(monkeypatch):
+def test_an_imu_burst_is_not_taken_for_slips_on_every_channel():
     """A gyro burst under the spike repair's floors (ten increments +0.008 rad: a 4.6 deg roll
     step at 300 s) moves the INS-predicted antenna on every line of sight, so the slip test
     flagged most channels at every epoch and their ambiguities restarted: the carrier phase that
     would correct the fault was thrown away (cpgps EKF, seed 43: 35.7 m RMS against 0.58 m clean).
-    A majority verdict restarting none (``noise.SLIP_MAJORITY_RESTARTS_NONE``, off by default:
-    ``benchmarks/probe_slip_majority.py`` missed its rule): measured 0.59 m; bounded at 1.5x
-    clean plus 0.2 m, and the default is checked to fail (over 10x clean)."""
-    from fgsar.models import noise
-
+    The full-order EKF takes a majority verdict for the prediction's error and restarts none
+    (``EkfOptions.slip_majority_restarts_none``, ``benchmarks/probe_slip_majority_ekf.py``):
+    measured 0.59 m; bounded at 1.5x clean plus 0.2 m, and the option off is checked to fail
+    (over 10x clean)."""
     clean, truth, _ = simulate(_outage_scenario(), "cpgps", 43)
     burst = copy.deepcopy(clean)
     i = int(np.searchsorted(burst.imu.time_s, burst.gnss.time_s[300]))
     burst.imu.dtheta_b_rad[i : i + 10, 0] += 0.008
     base = _rms_m(ekf.run(clean), truth)
-    assert _rms_m(ekf.run(burst), truth) > 10 * base
-    monkeypatch.setattr(noise, "SLIP_MAJORITY_RESTARTS_NONE", True)
     assert _rms_m(ekf.run(burst), truth) <= 1.5 * base + 0.2
+    assert _rms_m(ekf.run(burst, ekf.EkfOptions(slip_majority_restarts_none=False)), truth) > 10 * base
 
 
 def test_the_ekf_detects_cycle_slips_and_restarts_the_ambiguity():

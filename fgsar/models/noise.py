@@ -194,25 +194,28 @@ def sar_sigmas(spec):
 
 #: True: a slip test that flags half or more of three or more continuing channels restarts none
 #: of them (the prediction it measures against is what is off: an IMU fault moves the predicted
-#: antenna on every line of sight at once; the code screen's rule, :func:`minority`). Off: the
+#: antenna on every line of sight at once; the code screen's rule, :func:`minority`). The graph's
+#: (the EKF has its own option, ``EkfOptions.slip_majority_restarts_none``). Off: the
 #: pre-registered ``benchmarks/probe_slip_majority.py`` missed its rule (a large gain for the full
 #: EKF and the batch, mixed for ekf-paper and iSAM2).
 SLIP_MAJORITY_RESTARTS_NONE = False
 
 
-def slipped_channels(d_m, threshold_m):
+def slipped_channels(d_m, threshold_m, majority_restarts_none=None):
     """Cycle-slip test on the statistic ``d_m`` (..., c) of the continuing channels (the change
     of each single-difference carrier phase against the predicted range change, m): less the
     median over the channels (the receivers' clock drift difference), beyond ``threshold_m``;
-    with two channels there is no majority, and both restart; with three or more, a verdict of
-    half or more of them is none (``SLIP_MAJORITY_RESTARTS_NONE``). Returns ``(hit (..., c)
-    bool, d less its median)``."""
+    with two channels there is no majority, and both restart; with three or more and
+    ``majority_restarts_none`` (None: ``SLIP_MAJORITY_RESTARTS_NONE``, the graph's), a verdict of
+    half or more of them is none. Returns ``(hit (..., c) bool, d less its median)``."""
+    if majority_restarts_none is None:
+        majority_restarts_none = SLIP_MAJORITY_RESTARTS_NONE
     d = np.asarray(d_m, float)
     d = d - np.median(d, axis=-1, keepdims=True)
     hit = np.abs(d) > threshold_m
     if d.shape[-1] == 2:
         hit = hit | hit[..., ::-1]
-    elif SLIP_MAJORITY_RESTARTS_NONE and d.shape[-1] > 2:
+    elif majority_restarts_none and d.shape[-1] > 2:
         most = 2 * np.count_nonzero(hit, axis=-1, keepdims=True) >= d.shape[-1]
         hit = hit & ~most
     return hit, d

@@ -271,7 +271,7 @@ class GnssUpdates:
                     - np.linalg.norm(sv_base[:, cont] - r_base, axis=-1))
 
         d = (sd_phase[:, cont] - phase0[:, cont]) - (sd_range(sv_r, sv_b, r_ant) - sd_range(sv_r0, sv_b0, r0))
-        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m)
+        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m, self.opt.slip_majority_restarts_none)
         out[:, cont] = hit
         return out
 

@@ -84,6 +84,13 @@ class EkfOptions:
     #: channel's single-difference phase against the INS-predicted range change, less the median
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.
     slip_threshold_m: float | None = 0.1
+    #: A slip test that flags half or more of three or more channels restarts none of them (the
+    #: INS prediction it measures against is what is off: an IMU fault moves it on every line of
+    #: sight at once; ``noise.slipped_channels``). On for the full-order EKFs, off for the paper's
+    #: reduced filter (``paper_options``) and the graph (``noise.SLIP_MAJORITY_RESTARTS_NONE``): a
+    #: CHOICE by the pre-registered ``benchmarks/probe_slip_majority.py`` (one switch for every
+    #: estimator: missed, mixed for ekf-paper and iSAM2) and ``probe_slip_majority_ekf.py``.
+    slip_majority_restarts_none: bool = True
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
     #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
@@ -145,6 +152,6 @@ def paper_options(receiver, **overrides) -> EkfOptions:
     # The paper's 11 INS states carry no IMU-bias states.
     base = dict(imu_bias_states=False, range_bias_states=False, station_tropo_state=False, dd_code=False, sar_bias="lumped",
                 white_range_error_scale=PAPER_WHITE_RANGE_ERROR_SCALE[receiver], bias_noise_time_s=40.0,
-                name="ekf-paper")
+                slip_majority_restarts_none=False, name="ekf-paper")
     base.update(overrides)
     return EkfOptions(**base)
