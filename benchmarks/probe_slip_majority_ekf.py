@@ -37,7 +37,18 @@ unchanged) and the graph (``noise.SLIP_MAJORITY_RESTARTS_NONE`` stays off).
   times off plus 0.1 m; B3 mean of the faulty runs' mean NEES on at most off. A flavour that
   misses any gets the option off. Reported either way.
 
-Outcome: (to be written after the run).
+Outcome (2026-12-25, 7.7 min, calibration 32.0 / 19.0 / 7.7 ms; commit 01c3b45;
+``benchmarks/results/probe-slip-majority-ekf.json``): **every rule held for both flavours; the
+option stays on for ``ekf`` and ``ekf-white-bias``.** Faulty runs (40 per flavour), pooled RMS 3-D
+position with / without: **ekf 0.90 / 20.9 m**, ekf-white-bias 0.91 / 15.6 m; roll bursts 0.37-1.66
+m against 38.1-42.4 m (ekf), pitch 0.40-1.58 against 1.39-28.8 m, heading 0.39-1.75 against
+1.93-2.98 m, the accelerometer burst 0.37-1.62 against 1.49-2.19 m (clean 0.41-1.33 m); no run
+worse. Mean position NEES 24.6 / 1,015 (ekf): **still over-confident after such a fault** (3 is
+consistent), less so by 40 times. Clean 1,200 s missions: one of ten had a majority test (seed
+7549, at the start: 0 channels restarted against 2; RMS 0.798 against 0.796 m), the rest equal
+to the bit; pooled RMS 0.7646 / 0.7644 m, NEES 3.463 / 3.460. True slips: all 32 on the five RTK
+missions found with the option as without, RMS equal. ekf-paper's default answers equal its
+options with the rule off (unchanged).
 
 ``python -m benchmarks.probe_slip_majority_ekf`` writes ``benchmarks/results/probe-slip-majority-ekf.json``.
 """
