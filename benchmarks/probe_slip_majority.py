@@ -84,7 +84,6 @@ only; its figures are reproduced at bcc53de.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import importlib
 import time
@@ -93,24 +92,16 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
+from benchmarks.probe_imu_watch_gyro import (
+    _fault,  # the same bursts: ten gyro / twenty accelerometer increments at epoch 300
+)
 
 BASE_COMMIT = "0597745"
 SEEDS = tuple(range(7531, 7541))
 A1_SEEDS, A2_SEEDS, B_SEEDS = SEEDS[:5], SEEDS[5:], SEEDS[:6]
-GYRO_RAD, ACCEL_MPS, EPOCH = 0.008, 0.25, 300
 ROOT = Path(__file__).resolve().parents[1]
 FAULTS = (("gyro", 0), ("gyro", 1), ("gyro", 2), ("accel", 0))
 JUDGED = ("ekf", "ekf-paper", "batch", "isam2")
-
-
-def _fault(mission, sensor, axis):
-    m = copy.deepcopy(mission)
-    i = int(np.searchsorted(m.imu.time_s, m.gnss.time_s[EPOCH]))
-    if sensor == "gyro":
-        m.imu.dtheta_b_rad[i : i + 10, axis] += GYRO_RAD
-    else:
-        m.imu.dv_b_mps[i : i + 20, axis] += ACCEL_MPS
-    return m
 
 
 def _figures(est, truth):
@@ -145,8 +136,8 @@ def _counting(noise):
     inner = noise.slipped_channels
     count = [0, 0]  # tests that flagged a majority, channels restarted
 
-    def wrapped(d_m, threshold_m):
-        hit, d = inner(d_m, threshold_m)
+    def wrapped(d_m, threshold_m, *args, **kw):
+        hit, d = inner(d_m, threshold_m, *args, **kw)
         raw = np.abs(d) > threshold_m
         if raw.shape[-1] > 2:
             count[0] += int(np.count_nonzero(2 * np.count_nonzero(raw, axis=-1) >= raw.shape[-1]))
@@ -155,6 +146,20 @@ def _counting(noise):
 
     noise.slipped_channels = wrapped
     return count, inner
+
+
+def _on_off(row, run_one, count, noise):
+    """``run_one()`` with the switch on and off, into ``row`` (figures, majority tests, channels
+    restarted); returns ``{True: answers, False: answers}``."""
+    got = {}
+    for on in (True, False):
+        noise.SLIP_MAJORITY_RESTARTS_NONE = on
+        count[:] = [0, 0]
+        got[on] = run_one()
+        key = "on" if on else "off"
+        row[key] = {n: e[1] for n, e in got[on].items()}
+        row["majority_tests_" + key], row["restarted_" + key] = count
+    return {on: {n: e[0] for n, e in g.items()} for on, g in got.items()}
 
 
 def _clean_rules(rows):
@@ -189,14 +194,9 @@ def run(quick=False):
         clean_runs = {"A1": [], "B0": []}  # (figures on, figures off, restarted on, restarted off)
         for seed in A1_SEEDS[:1] if quick else A1_SEEDS:
             m, truth, _ = simulate(scen, "cpgps", seed)
-            got, row = {}, {"case": f"A1 clean cpgps seed {seed}"}
-            for on in (True, False):
-                noise.SLIP_MAJORITY_RESTARTS_NONE = on
-                count[:] = [0, 0]
-                got[on] = _answers(m, opt)
-                key = "on" if on else "off"
-                row[key] = {n: _figures(e, truth) for n, e in got[on].items()}
-                row["majority_tests_" + key], row["restarted_" + key] = count
+            row = {"case": f"A1 clean cpgps seed {seed}"}
+            got = _on_off(row, lambda m=m, truth=truth: {n: (e, _figures(e, truth)) for n, e in _answers(m, opt).items()},
+                          count, noise)
             row["largest_difference_m"] = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
             clean_runs["A1"].append(row)
             cases.append(row)
@@ -236,14 +236,8 @@ def run(quick=False):
                 m = clean if fault is None else _fault(clean, *fault)
                 label = "clean" if fault is None else f"{fault[0]} axis {fault[1]}"
                 row = {"case": f"B {label} cpgps seed {seed}"}
-                got = {}
-                for on in (True, False):
-                    noise.SLIP_MAJORITY_RESTARTS_NONE = on
-                    count[:] = [0, 0]
-                    got[on] = _answers(m, opt)
-                    key = "on" if on else "off"
-                    row[key] = {n: _figures(e, truth) for n, e in got[on].items()}
-                    row["majority_tests_" + key], row["restarted_" + key] = count
+                got = _on_off(row, lambda m=m, truth=truth: {n: (e, _figures(e, truth)) for n, e in _answers(m, opt).items()},
+                              count, noise)
                 if fault is None:
                     row["largest_difference_m"] = {n: _largest_difference_m(got[True][n], got[False][n]) for n in got[True]}
                     clean_runs["B0"].append(row)

@@ -62,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_slip_majority import FAULTS, _fault, _figures
+from benchmarks.probe_slip_majority import FAULTS, _counting, _fault, _figures
 
 BASE_COMMIT = "18681c1"
 SEEDS = tuple(range(7541, 7556))
@@ -71,27 +71,21 @@ FLAVOURS = ("ekf", "ekf-white-bias")
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _counting(noise):
-    """Wrap ``noise.slipped_channels``: [tests that flagged a majority, channels restarted]."""
-    inner = noise.slipped_channels
-    count = [0, 0]
-
-    def wrapped(d_m, threshold_m, *args, **kw):
-        hit, d = inner(d_m, threshold_m, *args, **kw)
-        raw = np.abs(d) > threshold_m
-        if raw.shape[-1] > 2:
-            count[0] += int(np.count_nonzero(2 * np.count_nonzero(raw, axis=-1) >= raw.shape[-1]))
-        count[1] += int(np.count_nonzero(hit))
-        return hit, d
-
-    noise.slipped_channels = wrapped
-    return count, inner
-
-
 def _options(name, on):
     from fgsar.estimators import default_options
 
     return dataclasses.replace(default_options(name, "cpgps"), slip_majority_restarts_none=on)
+
+
+def _on_off(row, m, truth, name, count):
+    """Flavour ``name`` on ``m`` with the option on and off, into ``row``."""
+    from fgsar.estimators import ekf
+
+    for on in (True, False):
+        count[:] = [0, 0]
+        key = "on" if on else "off"
+        row[key] = _figures(ekf.run(m, _options(name, on)), truth)
+        row["majority_tests_" + key], row["restarted_" + key] = count
 
 
 def _clean_rule(rows):
@@ -121,11 +115,7 @@ def run(quick=False):
             m, truth, _ = simulate(scen, "cpgps", seed)
             for f in FLAVOURS:
                 row = {"case": f"A1 clean {f} seed {seed}"}
-                for on in (True, False):
-                    count[:] = [0, 0]
-                    key = "on" if on else "off"
-                    row[key] = _figures(ekf.run(m, _options(f, on)), truth)
-                    row["majority_tests_" + key], row["restarted_" + key] = count
+                _on_off(row, m, truth, f, count)
                 rows[f]["A1"].append(row)
                 cases.append(row)
         rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
@@ -154,11 +144,7 @@ def run(quick=False):
                 label = "clean" if fault is None else f"{fault[0]} axis {fault[1]}"
                 for f in FLAVOURS:
                     row = {"case": f"B {label} {f} seed {seed}"}
-                    for on in (True, False):
-                        count[:] = [0, 0]
-                        key = "on" if on else "off"
-                        row[key] = _figures(ekf.run(m, _options(f, on)), truth)
-                        row["majority_tests_" + key], row["restarted_" + key] = count
+                    _on_off(row, m, truth, f, count)
                     rows[f]["B0" if fault is None else "B"].append(row)
                     cases.append(row)
                     print(row["case"], round(row["on"]["rms_m"], 2), round(row["off"]["rms_m"], 2), flush=True)
