@@ -66,15 +66,18 @@ def test_slip_test_removes_the_median_and_restarts_both_of_two_channels():
 def test_a_slip_verdict_on_half_or_more_of_the_channels_restarts_none(monkeypatch):
     """An IMU fault moves the predicted antenna on every line of sight: two of four channels (or
     more) beyond the threshold at once are the prediction's error, not slips (``noise.minority``'s
-    rule); per run along the leading axes; two channels still both restart; the flag restores
-    the per-channel verdict."""
+    rule), per run along the leading axes, where asked (the EKF's option, passed in) or where the
+    module's switch is on (the graph's; off by default: the per-channel verdict); two channels
+    still both restart."""
     d = np.array([[0.0, 0.3, -0.3, 0.01], [0.0, 0.3, 0.01, 0.02], [0.5, -0.4, 0.3, -0.2]])
-    hit, _ = noise.slipped_channels(d, 0.1)  # the default: the per-channel verdict
-    assert hit[0].tolist() == [False, True, True, False] and hit[2].sum() >= 2
+    per_channel = [[False, True, True, False], [False, True, False, False], [True] * 4]
+    majority = [[False] * 4, [False, True, False, False], [False] * 4]
+    assert noise.slipped_channels(d, 0.1)[0].tolist() == per_channel  # the graph's default
+    assert noise.slipped_channels(d, 0.1, True)[0].tolist() == majority  # the full EKF's
     monkeypatch.setattr(noise, "SLIP_MAJORITY_RESTARTS_NONE", True)
-    hit, _ = noise.slipped_channels(d, 0.1)
-    assert hit.tolist() == [[False] * 4, [False, True, False, False], [False] * 4]
-    assert noise.slipped_channels(np.array([0.0, 0.3]), 0.1)[0].tolist() == [True, True]
+    assert noise.slipped_channels(d, 0.1)[0].tolist() == majority
+    assert noise.slipped_channels(d, 0.1, False)[0].tolist() == per_channel
+    assert noise.slipped_channels(np.array([0.0, 0.3]), 0.1, True)[0].tolist() == [True, True]
 
 
 def test_unknown_receiver_is_a_clear_error():
