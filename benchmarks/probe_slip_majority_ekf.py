@@ -50,6 +50,17 @@ to the bit; pooled RMS 0.7646 / 0.7644 m, NEES 3.463 / 3.460. True slips: all 32
 missions found with the option as without, RMS equal. ekf-paper's default answers equal its
 options with the rule off (unchanged).
 
+Found after the outcome (not in the protocol, whose true slips were independent per satellite and
+never on a majority at once; a development look, tuning seeds 1001-1003, the outage tests' 600 s
+cpgps mission): true slips on half or more of the channels at one epoch (two, three or all four
+of four, 1 to 5 cycles, from 300 s on, no gap in the record) are not restarted with the option
+on: RMS 0.38 / 0.50 / 1.08 m against 0.35 / 0.34 / 0.36 m off (seed 1001, clean 0.35), 2.33 /
+2.62 / 2.25 against 1.79 / 1.83 / 1.79 (1002, clean 1.79), 1.29 / 1.72 / 1.29 against 0.90 /
+0.95 / 0.90 (1003, clean 0.90). Such slips without a loss of track are rarer than an IMU fault
+(a lost and re-acquired satellite leaves a gap, which starts a new arc whatever the test says),
+but the option trades them for the bursts; telling the two apart (a slip is a step, one epoch's
+verdict; a prediction error recurs at every epoch) is the next step.
+
 ``python -m benchmarks.probe_slip_majority_ekf`` writes ``benchmarks/results/probe-slip-majority-ekf.json``.
 """
 

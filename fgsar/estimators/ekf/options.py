@@ -89,7 +89,10 @@ class EkfOptions:
     #: sight at once; ``noise.slipped_channels``). On for the full-order EKFs, off for the paper's
     #: reduced filter (``paper_options``) and the graph (``noise.SLIP_MAJORITY_RESTARTS_NONE``): a
     #: CHOICE by the pre-registered ``benchmarks/probe_slip_majority.py`` (one switch for every
-    #: estimator: missed, mixed for ekf-paper and iSAM2) and ``probe_slip_majority_ekf.py``.
+    #: estimator: missed, mixed for ekf-paper and iSAM2) and ``probe_slip_majority_ekf.py``. Its
+    #: cost: true slips on half or more of the channels at one epoch, with no gap in the record
+    #: (a gap starts new arcs anyway), are then not restarted (measured after the probe, tuning
+    #: seeds 1001-1003, 600 s: RMS 0.38-2.62 m against 0.34-1.83 m with the option off).
     slip_majority_restarts_none: bool = True
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
