@@ -642,6 +642,26 @@ def test_an_imu_burst_is_not_taken_for_slips_on_every_channel():
     assert _rms_m(ekf.run(burst, ekf.EkfOptions(slip_majority_restarts_none=False)), truth) > 10 * base
 
 
+def test_true_slips_on_every_channel_at_once_are_restarted_one_epoch_later():
+    """Slips on all four channels at 300 s (1, -2, 3 and 5 cycles, no gap in the record) are a
+    majority verdict, like an IMU burst's; a slip is a step, so the next epoch's test is clean and
+    the EKF restarts the four channels there (``EkfOptions.slip_majority_deferred``; that epoch's
+    carrier rows left out). Seed 43, cpgps, 600 s: measured 0.588 m RMS (clean 0.578, the
+    per-channel verdict 0.590), where restarting none left 1.47 m; bounded at 1.1x clean plus
+    0.05 m, and restarting none is checked to stay above it."""
+    from fgsar.estimators.ekf.filter import _Filter
+
+    clean, truth, _ = simulate(_outage_scenario(), "cpgps", 43)
+    slipped = copy.deepcopy(clean)
+    for j, cycles in enumerate((1, -2, 3, 5)):
+        slipped.gnss.rover.carrier_phase_m[300:, j] += cycles * slipped.spec.wavelength_m
+    bound = 1.1 * _rms_m(ekf.run(clean), truth) + 0.05
+    filt = _Filter([slipped], ekf.EkfOptions())
+    assert _rms_m(filt.run()[0], truth) <= bound
+    assert {(k, j) for k, j, _ in filt.slips if 295 <= k <= 305} == {(301, j) for j in range(4)}
+    assert _rms_m(ekf.run(slipped, ekf.EkfOptions(slip_majority_deferred=False)), truth) > bound
+
+
 def test_the_ekf_detects_cycle_slips_and_restarts_the_ambiguity():
     """The paper's cpgps receiver, seed 33, 300 s, slips at 0.002 per second per satellite (two
     here, of -2 and +10 cycles): the EKF's detector finds both at their epoch and channel, and its

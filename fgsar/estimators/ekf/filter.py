@@ -174,6 +174,10 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
+        # cpgps, a majority slip verdict (``EkfOptions.slip_majority_deferred``): the epoch of the
+        # last one, and of a first one still pending (its channels) per run
+        self._slip_major_k, self._slip_pend_k = np.full(R, -(10**9)), np.full(R, -(10**9))
+        self._slip_pend = np.zeros((R, self.channels), dtype=bool)
         self.prev_ids = np.zeros(self.channels, dtype=m0.gnss.sv_id.dtype)
         self.rbias_sigma2 = np.ones((R, self.n_sats))
         self.sat_seen = np.zeros(self.n_sats, dtype=bool)

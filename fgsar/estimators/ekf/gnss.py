@@ -194,7 +194,7 @@ class GnssUpdates:
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
         epoch = k  # (k is reused below for the row count)
         cmc = cp_r - cp_b - (pr_r - pr_b)
-        slipped = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
+        slipped, no_phase = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
         self._channel_changes(ids, x, P, nz.range_error_var_m2, cmc)
         for r, j in zip(*np.nonzero(slipped)):  # restart the ambiguity, keep the ionosphere
             i = L.amb.start + j
@@ -248,21 +248,40 @@ class GnssUpdates:
             y = np.concatenate([y_phase, y_code], axis=1)
         else:
             y = y_phase
+        if no_phase.any():  # a first majority slip verdict: this epoch's carrier rows left out
+            y, H, Rm = y.copy(), H.copy(), Rm.copy()
+            y[no_phase, :nd] = 0.0
+            H[no_phase, :nd] = 0.0
+            Rm[no_phase, :nd, :] = 0.0
+            Rm[no_phase, :, :nd] = 0.0
+            Rm[np.ix_(np.flatnonzero(no_phase), np.arange(nd), np.arange(nd))] = np.eye(nd)
         x, P = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         # The corrected antenna position (the error state's position part is fed back next).
         self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
         return x, P
 
     def _cycle_slips(self, k, ids, r_ant, sv_r, sv_b, r_base, sd_phase):
-        """(R, m) bool: channels whose carrier phase jumped since the previous epoch."""
+        """Channels whose carrier phase jumped since the previous epoch: ``(restart (R, m) bool,
+        no_phase (R,) bool)``, the second the runs whose carrier rows this epoch's update leaves out.
+
+        A verdict on half or more of three or more channels is the prediction's error with
+        ``slip_majority_restarts_none`` (none restarts). With ``slip_majority_deferred`` too, a
+        first such verdict (none at the previous epoch) leaves the run's carrier rows out of this
+        epoch's update; the next epoch tells a step from a prediction error: a clean verdict then
+        (the phases continue from the jumped values) restarts the channels flagged before (true
+        slips at once), another majority keeps them (the prediction is off, and the carrier rows,
+        used again, correct it). A pending verdict whose next epoch has no test (a gap, fewer
+        than two continuing channels) restarts (a CHOICE: the safe side)."""
         out = np.zeros(sd_phase.shape, dtype=bool)
+        no_phase = np.zeros(out.shape[0], dtype=bool)
+        due = self._slip_pend_k == k - 1  # a first majority at the previous epoch, judged now
         prev = self._slip_prev
         if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
-            return out
+            return out | (self._slip_pend & due[:, None]), no_phase
         _, ids0, phase0, r0 = prev
         cont = np.flatnonzero((ids > 0) & (ids == ids0))
         if cont.size < 2:
-            return out
+            return out | (self._slip_pend & due[:, None]), no_phase
         sv_r0 = self.obs["rover", "sv_position_e_m"][:, k - 1]
         sv_b0 = self.obs["base", "sv_position_e_m"][:, k - 1]
 
@@ -271,9 +290,20 @@ class GnssUpdates:
                     - np.linalg.norm(sv_base[:, cont] - r_base, axis=-1))
 
         d = (sd_phase[:, cont] - phase0[:, cont]) - (sd_range(sv_r, sv_b, r_ant) - sd_range(sv_r0, sv_b0, r0))
-        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m, self.opt.slip_majority_restarts_none)
+        deferred = self.opt.slip_majority_restarts_none and self.opt.slip_majority_deferred
+        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m,
+                                        False if deferred else self.opt.slip_majority_restarts_none)
         out[:, cont] = hit
-        return out
+        if not deferred:
+            return out, no_phase
+        most = (2 * np.count_nonzero(hit, axis=1) >= cont.size) & (cont.size > 2)
+        first = most & (self._slip_major_k != k - 1)
+        step = due & ~most  # the previous epoch's first majority, clean now: slips
+        restart = np.where(most[:, None], False, out) | (self._slip_pend & step[:, None])
+        self._slip_pend = np.where(first[:, None], out, False)
+        self._slip_pend_k = np.where(first, k, -(10**9))
+        self._slip_major_k = np.where(most, k, self._slip_major_k)
+        return restart, first
 
     def _channel_changes(self, ids, x, P, range_error_var, code_minus_carrier=None):
         """Per-satellite range errors and per-channel ambiguities at this epoch's channels (in place);

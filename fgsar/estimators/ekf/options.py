@@ -94,6 +94,11 @@ class EkfOptions:
     #: (a gap starts new arcs anyway), are then not restarted (measured after the probe, tuning
     #: seeds 1001-1003, 600 s: RMS 0.38-2.62 m against 0.34-1.83 m with the option off).
     slip_majority_restarts_none: bool = True
+    #: With ``slip_majority_restarts_none``: a first majority verdict leaves that epoch's carrier
+    #: rows out and is judged at the next epoch, a step (true slips on many channels at once:
+    #: restarted then) or a recurring prediction error (none restarts); see
+    #: ``GnssUpdates._cycle_slips``. Measured by the pre-registered ``benchmarks/probe_slip_step.py``.
+    slip_majority_deferred: bool = True
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
     #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
