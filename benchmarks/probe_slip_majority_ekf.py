@@ -59,7 +59,9 @@ on: RMS 0.38 / 0.50 / 1.08 m against 0.35 / 0.34 / 0.36 m off (seed 1001, clean 
 0.95 / 0.90 (1003, clean 0.90). Such slips without a loss of track are rarer than an IMU fault
 (a lost and re-acquired satellite leaves a gap, which starts a new arc whatever the test says),
 but the option trades them for the bursts; telling the two apart (a slip is a step, one epoch's
-verdict; a prediction error recurs at every epoch) is the next step.
+verdict; a prediction error recurs at every epoch) was the next step: ``probe_slip_step.py``
+(``EkfOptions.slip_majority_deferred``, on since; this runner's "on" arm is then the deferred
+rule; its figures here are reproduced at 01c3b45).
 
 ``python -m benchmarks.probe_slip_majority_ekf`` writes ``benchmarks/results/probe-slip-majority-ekf.json``.
 """

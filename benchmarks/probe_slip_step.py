@@ -41,7 +41,17 @@ nothing restarts, as now).
   0.02 m, and at most "none"'s; D, every true slip found that "per-channel" finds, each run's RMS
   at most 1.05 times "per-channel"'s plus 0.02 m. Otherwise it stays off. Reported either way.
 
-Outcome: (to be written after the run).
+Outcome (2026-12-25, 21.2 min, calibration 33.3 / 16.3 / 6.7 ms; commit 9ed3403;
+``benchmarks/results/probe-slip-step.json``): **every rule held; "deferred" is the default**
+(``slip_majority_deferred=True``). Pooled RMS 3-D position, ekf, per-channel / none / deferred:
+A (10 clean 1,200 s missions) 0.943 / 0.943 / 0.943 m, equal to the bit (no majority verdict on
+them), NEES 4.07 all; B (40 IMU bursts) 22.5 / 1.287 / 1.273 m, NEES 1,043 / 41.2 / 37.1, the
+worst run 1.105 times "none"'s (gyro y, seed 7566; within 1.25 x + 0.1 m); **C (30 simultaneous
+slips on 2-4 channels) 1.121 / 1.531 / 1.119 m**, NEES 3.8 / 159 / 3.7, every run within 0.08 m
+of the per-channel verdict; D (five RTK missions, independent slips) 0.176 m in every arm, every
+true slip found. ekf-white-bias alike (B 6.36 / 1.280 / 1.278, C 1.117 / 1.525 / 1.114 m). E: on
+the README's 100 cpgps missions (700 s, seeds 90001-90100) the EKF's answers with "deferred" equal
+"none"'s to the bit, so the targeting rerun on 6ad2a34 stands for this code.
 
 ``python -m benchmarks.probe_slip_step`` writes ``benchmarks/results/probe-slip-step.json``.
 """

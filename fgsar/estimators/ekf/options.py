@@ -89,15 +89,16 @@ class EkfOptions:
     #: sight at once; ``noise.slipped_channels``). On for the full-order EKFs, off for the paper's
     #: reduced filter (``paper_options``) and the graph (``noise.SLIP_MAJORITY_RESTARTS_NONE``): a
     #: CHOICE by the pre-registered ``benchmarks/probe_slip_majority.py`` (one switch for every
-    #: estimator: missed, mixed for ekf-paper and iSAM2) and ``probe_slip_majority_ekf.py``. Its
-    #: cost: true slips on half or more of the channels at one epoch, with no gap in the record
-    #: (a gap starts new arcs anyway), are then not restarted (measured after the probe, tuning
-    #: seeds 1001-1003, 600 s: RMS 0.38-2.62 m against 0.34-1.83 m with the option off).
+    #: estimator: missed, mixed for ekf-paper and iSAM2) and ``probe_slip_majority_ekf.py``. Alone,
+    #: its cost: true slips on half or more of the channels at one epoch, with no gap in the
+    #: record (a gap starts new arcs anyway), are not restarted (``slip_majority_deferred`` mends it).
     slip_majority_restarts_none: bool = True
     #: With ``slip_majority_restarts_none``: a first majority verdict leaves that epoch's carrier
     #: rows out and is judged at the next epoch, a step (true slips on many channels at once:
     #: restarted then) or a recurring prediction error (none restarts); see
-    #: ``GnssUpdates._cycle_slips``. Measured by the pre-registered ``benchmarks/probe_slip_step.py``.
+    #: ``GnssUpdates._cycle_slips``. A CHOICE by the pre-registered ``benchmarks/probe_slip_step.py``
+    #: (fresh seeds: 30 simultaneous slips 1.12 m pooled RMS against 1.53 m without it and 1.12 m
+    #: with the per-channel verdict; 40 IMU bursts 1.27 m against 1.29 m and 22.5 m).
     slip_majority_deferred: bool = True
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
