@@ -138,9 +138,7 @@ def _counting(noise):
 
     def wrapped(d_m, threshold_m, *args, **kw):
         hit, d = inner(d_m, threshold_m, *args, **kw)
-        raw = np.abs(d) > threshold_m
-        if raw.shape[-1] > 2:
-            count[0] += int(np.count_nonzero(2 * np.count_nonzero(raw, axis=-1) >= raw.shape[-1]))
+        count[0] += int(np.count_nonzero(noise.slip_majority(np.abs(d) > threshold_m)))
         count[1] += int(np.count_nonzero(hit))
         return hit, d
 

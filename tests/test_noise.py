@@ -73,7 +73,8 @@ def test_a_slip_verdict_on_half_or_more_of_the_channels_restarts_none(monkeypatc
     per_channel = [[False, True, True, False], [False, True, False, False], [True] * 4]
     majority = [[False] * 4, [False, True, False, False], [False] * 4]
     assert noise.slipped_channels(d, 0.1)[0].tolist() == per_channel  # the graph's default
-    assert noise.slipped_channels(d, 0.1, True)[0].tolist() == majority  # the full EKF's
+    assert noise.slipped_channels(d, 0.1, True)[0].tolist() == majority  # asked (the EKF's undeferred option)
+    assert noise.slip_majority(np.abs(d - np.median(d, axis=-1, keepdims=True)) > 0.1).tolist() == [True, False, True]
     monkeypatch.setattr(noise, "SLIP_MAJORITY_RESTARTS_NONE", True)
     assert noise.slipped_channels(d, 0.1)[0].tolist() == majority
     assert noise.slipped_channels(d, 0.1, False)[0].tolist() == per_channel

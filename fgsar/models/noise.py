@@ -215,10 +215,16 @@ def slipped_channels(d_m, threshold_m, majority_restarts_none=None):
     hit = np.abs(d) > threshold_m
     if d.shape[-1] == 2:
         hit = hit | hit[..., ::-1]
-    elif majority_restarts_none and d.shape[-1] > 2:
-        most = 2 * np.count_nonzero(hit, axis=-1, keepdims=True) >= d.shape[-1]
-        hit = hit & ~most
+    elif majority_restarts_none:
+        hit = hit & ~slip_majority(hit)[..., None]
     return hit, d
+
+
+def slip_majority(hit):
+    """(...,) bool: a slip verdict ``hit`` (..., c) on half or more of three or more channels
+    (the prediction's error rather than slips; :func:`slipped_channels`)."""
+    c = hit.shape[-1]
+    return (2 * np.count_nonzero(hit, axis=-1) >= c) & (c > 2)
 
 
 def gross_channels(residual_m, sigma_m, gate_sigma):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fgsar.estimators.ekf.updates import rows_out
 from fgsar.models import noise
 from fgsar.models.measurements import double_difference_matrix, elevation, pseudorange
 from fgsar.models.noise import new_arc_ambiguity_sigma_m
@@ -249,12 +250,9 @@ class GnssUpdates:
         else:
             y = y_phase
         if no_phase.any():  # a first majority slip verdict: this epoch's carrier rows left out
-            y, H, Rm = y.copy(), H.copy(), Rm.copy()
-            y[no_phase, :nd] = 0.0
-            H[no_phase, :nd] = 0.0
-            Rm[no_phase, :nd, :] = 0.0
-            Rm[no_phase, :, :nd] = 0.0
-            Rm[np.ix_(np.flatnonzero(no_phase), np.arange(nd), np.arange(nd))] = np.eye(nd)
+            keep = np.ones(y.shape, bool)
+            keep[no_phase, :nd] = False
+            y, H, Rm, _ = rows_out(y, H, Rm, keep)
         x, P = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
         # The corrected antenna position (the error state's position part is fed back next).
         self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
@@ -296,7 +294,7 @@ class GnssUpdates:
         out[:, cont] = hit
         if not deferred:
             return out, no_phase
-        most = (2 * np.count_nonzero(hit, axis=1) >= cont.size) & (cont.size > 2)
+        most = noise.slip_majority(hit)
         first = most & (self._slip_major_k != k - 1)
         step = due & ~most  # the previous epoch's first majority, clean now: slips
         restart = np.where(most[:, None], False, out) | (self._slip_pend & step[:, None])

@@ -27,6 +27,15 @@ def gate_thresholds(gate_sigma, rows):
     return _gate_table(float(gate_sigma), int(rows))
 
 
+def rows_out(y, H, Rm, keep):
+    """An update's rows (R, k) without those not in ``keep`` (R, k) bool: their innovation and
+    their row of ``H`` zeroed, their noise decoupled to 1 (so they whiten to exactly 0). Returns
+    ``y, H, Rm`` and the pairs of kept rows (R, k, k)."""
+    pair = keep[:, :, None] & keep[:, None, :]
+    Rm = np.where(pair, Rm, 0.0) + np.eye(y.shape[1]) * (~keep)[:, :, None]
+    return np.where(keep, y, 0.0), H * keep[:, :, None], Rm, pair
+
+
 class Updates:
     """Updates and feedback (a mixin of the filter)."""
 
@@ -177,10 +186,7 @@ class Updates:
             wtest = np.where(keep, np.abs(a) / np.sqrt(np.diagonal(Sinv, axis1=1, axis2=2)), -1.0)
             worst = np.argmax(wtest, axis=1)
             keep[np.flatnonzero(bad), worst[bad]] = False
-            y = np.where(keep, y, 0.0)
-            H = H * keep[:, :, None]
-            pair = keep[:, :, None] & keep[:, None, :]
-            Rm = np.where(pair, Rm, 0.0) + np.eye(k) * (~keep)[:, :, None]
+            y, H, Rm, pair = rows_out(y, H, Rm, keep)
             HPHt = np.where(pair, HPHt, 0.0)
         return y, H, Rm, keep, whole
 
