@@ -88,6 +88,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
             raise FgsarError(f"ekf: sar_bias must be 'full' or 'lumped', got {options.sar_bias!r}")
         if options.prediction_inflation not in ("scaled", "added"):
             raise FgsarError(f"ekf: prediction_inflation must be 'scaled' or 'added', got {options.prediction_inflation!r}")
+        if options.slip_reference not in ("corrected", "fed-back"):
+            raise FgsarError(f"ekf: slip_reference must be 'corrected' or 'fed-back', got {options.slip_reference!r}")
         self.sar_coll = m0.sar.collections()
         self.coll_slot, n_slots = _collection_slots(m0.sar.time_s, self.sar_coll)
         self.sar_first = np.zeros(self.sar_coll.size, dtype=bool)  # the first sample of each collection
@@ -115,6 +117,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 self.obs[side, name] = np.stack([getattr(getattr(m.gnss, side), name) for m in missions])
         self.t_imu = m0.imu.time_s
         self._slip_prev = None  # cpgps: the last epoch's channels, SD phases and antenna (slip test)
+        self._antenna_fed_back_e = np.zeros((len(missions), 3))
 
     # ---------------------------------------------------------------- setup
     def _initial(self):
@@ -174,6 +177,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
+        # Every feedback's antenna correction, summed (the slip test's reference with slip_reference "fed-back")
+        self._antenna_fed_back_e = np.zeros((R, 3))
         # cpgps, a majority slip verdict (``EkfOptions.slip_majority_deferred``): the epoch of the
         # last one, and of a first one still pending (its channels) per run
         self._slip_major_k, self._slip_pend_k = np.full(R, -(10**9)), np.full(R, -(10**9))

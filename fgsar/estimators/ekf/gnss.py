@@ -195,7 +195,8 @@ class GnssUpdates:
         cp_b = self.obs["base", "carrier_phase_m"][:, k]
         epoch = k  # (k is reused below for the row count)
         cmc = cp_r - cp_b - (pr_r - pr_b)
-        slipped, no_phase = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b)
+        slipped, no_phase = self._cycle_slips(epoch, ids, r_ant, sv_r, sv_b, r_base, cp_r - cp_b,
+                                              (c_en, P[:, L.v, L.v], nz.phase_sd_sigma_m))
         self._channel_changes(ids, x, P, nz.range_error_var_m2, cmc)
         for r, j in zip(*np.nonzero(slipped)):  # restart the ambiguity, keep the ionosphere
             i = L.amb.start + j
@@ -254,13 +255,30 @@ class GnssUpdates:
             keep[no_phase, :nd] = False
             y, H, Rm, _ = rows_out(y, H, Rm, keep)
         x, P = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
-        # The corrected antenna position (the error state's position part is fed back next).
-        self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]))
+        if self.opt.slip_reference == "fed-back":
+            # This epoch's antenna before its update, and the corrections fed back so far: the
+            # next test moves it by every correction since (this update's, the baro's and SAR's).
+            self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant.copy(), self._antenna_fed_back_e.copy())
+        else:
+            # The corrected antenna position (the error state's position part is fed back next).
+            self._slip_prev = (epoch, ids.copy(), cp_r - cp_b, r_ant - np.einsum("rij,rj->ri", c_en, x[:, L.p]), None)
         return x, P
 
-    def _cycle_slips(self, k, ids, r_ant, sv_r, sv_b, r_base, sd_phase):
+    def _cycle_slips(self, k, ids, r_ant, sv_r, sv_b, r_base, sd_phase, prior):
         """Channels whose carrier phase jumped since the previous epoch: ``(restart (R, m) bool,
         no_phase (R,) bool)``, the second the runs whose carrier rows this epoch's update leaves out.
+
+        The statistic: each channel's change of single-difference phase less the change of
+        single-difference range over the antenna's motion, less the median over the channels
+        (``noise.slipped_channels``). The motion's reference (``EkfOptions.slip_reference``):
+        "fed-back", the previous epoch's antenna moved by every correction fed back since, so
+        that the motion is the mechanization's alone; "corrected", the previous epoch's corrected
+        antenna (the baro update at this epoch and the SAR updates between then count as motion).
+        ``prior`` = (C_en, the velocity covariance (R, 3, 3) before this update, the
+        single-difference phase sigma): with ``slip_gate_sigma`` the threshold is the larger of
+        ``slip_threshold_m`` and that many sigmas of the statistic as the prediction gives it,
+        ``dt^2 g' P_v g + 2 sigma_sd^2`` with ``g`` the line of sight less the mean over the
+        continuing channels (the mean standing in for the median, a CHOICE).
 
         A verdict on half or more of three or more channels is the prediction's error with
         ``slip_majority_restarts_none`` (none restarts). With ``slip_majority_deferred`` too, a
@@ -276,7 +294,9 @@ class GnssUpdates:
         prev = self._slip_prev
         if prev is None or prev[0] != k - 1 or self.opt.slip_threshold_m is None:
             return out | (self._slip_pend & due[:, None]), no_phase
-        _, ids0, phase0, r0 = prev
+        _, ids0, phase0, r0, fed0 = prev
+        if fed0 is not None:
+            r0 = r0 + (self._antenna_fed_back_e - fed0)
         cont = np.flatnonzero((ids > 0) & (ids == ids0))
         if cont.size < 2:
             return out | (self._slip_pend & due[:, None]), no_phase
@@ -289,7 +309,17 @@ class GnssUpdates:
 
         d = (sd_phase[:, cont] - phase0[:, cont]) - (sd_range(sv_r, sv_b, r_ant) - sd_range(sv_r0, sv_b0, r0))
         deferred = self.opt.slip_majority_restarts_none and self.opt.slip_majority_deferred
-        hit, _ = noise.slipped_channels(d, self.opt.slip_threshold_m,
+        threshold = self.opt.slip_threshold_m
+        if self.opt.slip_gate_sigma is not None:
+            c_en, P_v, sigma_sd = prior
+            P_v_e = c_en @ P_v @ np.swapaxes(c_en, -1, -2)
+            t = self.missions[0].gnss.time_s
+            los = sv_r[:, cont] - r_ant[:, None, :]
+            los = los / np.linalg.norm(los, axis=-1, keepdims=True)
+            g = los - los.mean(axis=1, keepdims=True)
+            var = (t[k] - t[k - 1]) ** 2 * np.einsum("rci,rij,rcj->rc", g, P_v_e, g) + 2.0 * sigma_sd**2
+            threshold = np.maximum(threshold, self.opt.slip_gate_sigma * np.sqrt(var))
+        hit, _ = noise.slipped_channels(d, threshold,
                                         False if deferred else self.opt.slip_majority_restarts_none)
         out[:, cont] = hit
         if not deferred:

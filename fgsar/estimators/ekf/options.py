@@ -100,6 +100,16 @@ class EkfOptions:
     #: (fresh seeds: 30 simultaneous slips 1.12 m pooled RMS against 1.53 m without it and 1.12 m
     #: with the per-channel verdict; 40 IMU bursts 1.27 m against 1.29 m and 22.5 m).
     slip_majority_deferred: bool = True
+    #: The slip test's reference for the previous epoch's antenna (``GnssUpdates._cycle_slips``):
+    #: "fed-back", moved by every correction fed back since (baro, SAR, GNSS), so that the test
+    #: measures the mechanization's motion alone; "corrected", the previous epoch's corrected
+    #: antenna (the baro and SAR updates since count as motion). Under the pre-registered
+    #: ``benchmarks/probe_slip_reference.py``.
+    slip_reference: str = "corrected"
+    #: With a value: the slip threshold is the larger of ``slip_threshold_m`` and this many sigmas
+    #: of the statistic as the prediction's velocity covariance gives it (a one-cycle slip smaller
+    #: than that goes undetected while the velocity is uncertain). None: the fixed threshold.
+    slip_gate_sigma: float | None = None
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
     #: (range clock dr_CL, propagation speed dC, Doppler dr_D, frequency dF; exact); "lumped", the
