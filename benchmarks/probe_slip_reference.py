@@ -55,6 +55,22 @@ the single-difference phase sigma); on the same look ekf-paper 1.55 m, NEES 1.90
   0.98 times "fed-back"'s (the gate's extra mechanism earns its place by 2 %). Otherwise the
   reference stays "corrected". Reported either way.
 
+Outcome (2026-12-25, 16.4 min on 2 cores, commit 38dd1a5; ``benchmarks/results/probe-slip-reference.json``):
+**the rule missed; the reference stays "corrected"** (both candidates rejected). "fed-back" held every
+rule on ekf-paper (A, 20 clean missions: pooled RMS 3-D position 2.138 -> 2.121 m, mean NEES 3.23 ->
+3.24, false restarts 61 -> 24; B: every true slip found, RMS equal; C: pooled 1.989 -> 2.057 m,
+within 1.05 x + 0.02 = 2.109) and every rule but A3 on the full EKF: one false restart more (5
+against 4; seed 7613, a third channel-0 restart at epoch 3, RMS 0.8965 -> 0.8963 m); its pooled
+RMS equal within 0.01 mm. "fed-back-gate4": every false restart gone (A: 0
+for both), but it hid the one-cycle slip at epoch 5 on 4 of 10 ekf-paper missions (C) and missed
+its 2 % on ekf-paper (A 2.148 m against 2.121). What it teaches: on fresh seeds the false restarts
+are rarer than on the tuning seeds of the development look (61 over 20 missions, 51 of them on two,
+against 77 over eight), and removing them is mixed per run for the reduced filter (A: 7613 2.19 ->
+1.72 m, 7610 1.79 -> 1.42, but 7612 1.99 -> 2.21, 7614 1.04 -> 1.28; C seed 7605 1.15-1.34 -> 2.0-2.2
+m): a restart also resets an ambiguity that has absorbed the correlated range errors the reduced
+filter takes as white. So they are not a large part of the graph's cpgps aircraft gain over it
+(ratio 0.21): about 1 % of its pooled aircraft RMS here. E not run (no arm picked).
+
 ``python -m benchmarks.probe_slip_reference`` writes ``benchmarks/results/probe-slip-reference.json``.
 """
 

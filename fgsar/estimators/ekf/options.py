@@ -103,12 +103,16 @@ class EkfOptions:
     #: The slip test's reference for the previous epoch's antenna (``GnssUpdates._cycle_slips``):
     #: "fed-back", moved by every correction fed back since (baro, SAR, GNSS), so that the test
     #: measures the mechanization's motion alone; "corrected", the previous epoch's corrected
-    #: antenna (the baro and SAR updates since count as motion). Under the pre-registered
-    #: ``benchmarks/probe_slip_reference.py``.
+    #: antenna (the baro and SAR updates since count as motion). "corrected" stays, a CHOICE by the
+    #: pre-registered ``benchmarks/probe_slip_reference.py`` (2026-12-25): "fed-back" cut ekf-paper's
+    #: false restarts on 20 clean missions 61 -> 24 (pooled RMS 2.138 -> 2.121 m) but gave the full
+    #: EKF one more (5 against 4), which its rule did not allow.
     slip_reference: str = "corrected"
     #: With a value: the slip threshold is the larger of ``slip_threshold_m`` and this many sigmas
     #: of the statistic as the prediction's velocity covariance gives it (a one-cycle slip smaller
-    #: than that goes undetected while the velocity is uncertain). None: the fixed threshold.
+    #: than that goes undetected while the velocity is uncertain). None: the fixed threshold, a
+    #: CHOICE by the same probe (gate 4: no false restart left, but the one-cycle slip at epoch 5
+    #: hidden on 4 of 10 ekf-paper missions).
     slip_gate_sigma: float | None = None
     #: SAR bias states, per collection (the biases are held over a collection and drawn afresh for
     #: the next, ``fgsar.simulation.sensors.sar``): "full", the four random biases of the paper's truth model
