@@ -271,3 +271,29 @@ def test_an_unknown_prediction_widening_is_refused(window_scenario):
     mission, _, _ = simulate(window_scenario, "sgps", 41)
     with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled' or 'added'"):
         ekf.run(mission, ekf.EkfOptions(prediction_inflation="multiplied"))
+
+
+def test_the_fed_back_slip_reference_counts_no_correction_as_motion():
+    """``EkfOptions.slip_reference``: the slip test's reference moved by every correction fed back
+    since the previous epoch measures the mechanization's motion alone. The paper's reduced filter
+    on a clean cpgps mission (the U-2 scenario cut at 300 s, seed 43; the simulation has no slips):
+    measured, the "corrected" reference (the default, ``benchmarks/probe_slip_reference.py``)
+    restarts ambiguities at epochs 15, 44, 68 and 74, where its baro and SAR corrections are taken
+    for motion; "fed-back" restarts none. An unknown reference is refused."""
+    from fgsar.estimators.ekf.filter import _Filter
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    from .conftest import SCENARIOS
+
+    scen = load_scenario(SCENARIOS / "u2_racetrack.toml").truncated(300.0)
+    mission, _, _ = simulate(scen, "cpgps", 43)
+    restarts = {}
+    for ref in ("corrected", "fed-back"):
+        filt = _Filter([mission], ekf.paper_options("cpgps", slip_reference=ref))
+        filt.run()
+        restarts[ref] = [k for k, _, _ in filt.slips]
+    assert len([k for k in restarts["corrected"] if k > 10]) >= 2
+    assert restarts["fed-back"] == []
+    with pytest.raises(FgsarError, match="slip_reference must be 'corrected' or 'fed-back'"):
+        ekf.run(mission, ekf.EkfOptions(slip_reference="previous"))
