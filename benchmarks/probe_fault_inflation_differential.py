@@ -43,6 +43,21 @@ widened epoch with the error 0.57 m (NEES 100-300 for tens of seconds); "added" 
   times "scaled"'s. Otherwise "scaled" stays for it. sgps keeps "scaled" (not judged). Reported
   either way.
 
+Outcome (2026-12-25, 10.2 min on 2 cores, commit 3ad91d5;
+``benchmarks/results/probe-fault-inflation-differential.json``): **dgps held every rule, so "added"
+is its default; cpgps missed, "scaled" stays for it** (``PREDICTION_INFLATION_BY_RECEIVER``, the
+default ``prediction_inflation="by-receiver"``). A: no widening on any of the 120 clean runs
+(1,200 s U-2 and the fighter, both receivers, every flavour), estimates equal to the bit. B, pooled
+over the 50 faulty runs, scaled / added: dgps ekf RMS 1.612 / 1.474 m, target 8.23 / 6.37 m, NEES
+excess 4.62 / 2.06; ekf-white-bias 1.635 / 1.643 m, 6.59 / 6.55 m, 3.35 / 2.69; ekf-paper 2.872 /
+2.854 m, 6.73 / 6.48 m, 11.7 / 10.7. cpgps ekf 0.577 / **17.65 m** (one pitch burst, seed 7637:
+0.845 -> 124.8 m; the other 49 runs 0.39-1.07 m, NEES excess 0.99-1.06 on the other four bursts
+against 5.6-12.6), target 5.44 / 12.5 m; ekf-white-bias 0.590 / 0.637 m (1.08 x, over 1.05; NEES
+excess 6.69 / 1.05); ekf-paper 2.624 / 2.505 m, excess 4.28 / 2.98. E: no widening on the README's
+100 dgps and 100 cpgps missions for any flavour, answers equal to the bit (no targeting rerun
+needed). The cpgps over-confidence after a sub-floor burst stays open, with "added"'s divergence
+on one pitch burst as the reason not to switch it.
+
 ``python -m benchmarks.probe_fault_inflation_differential`` writes
 ``benchmarks/results/probe-fault-inflation-differential.json``.
 """

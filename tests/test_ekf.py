@@ -269,7 +269,7 @@ def test_an_unknown_prediction_widening_is_refused(window_scenario):
     from fgsar.simulation.simulate import simulate
 
     mission, _, _ = simulate(window_scenario, "sgps", 41)
-    with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled' or 'added'"):
+    with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled', 'added' or 'by-receiver'"):
         ekf.run(mission, ekf.EkfOptions(prediction_inflation="multiplied"))
 
 
@@ -297,3 +297,28 @@ def test_the_fed_back_slip_reference_counts_no_correction_as_motion():
     assert restarts["fed-back"] == []
     with pytest.raises(FgsarError, match="slip_reference must be 'corrected' or 'fed-back'"):
         ekf.run(mission, ekf.EkfOptions(slip_reference="previous"))
+
+
+def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
+    """``prediction_inflation="by-receiver"`` (the default) widens a dgps prediction by adding the
+    fault's process noise (``PREDICTION_INFLATION_BY_RECEIVER``, by the pre-registered
+    ``benchmarks/probe_fault_inflation_differential.py``). Ten accelerometer-x increments +0.2 m/s
+    (under the spike floors) at 300 s of the gross-error mission (U-2 600 s, SAR thinned by 5),
+    seed 42: measured, mean position NEES from 310 s 9.13 against 30.25 with "scaled" (clean
+    5.13), RMS 3.12 against 3.35 m. Bounds: the default's answer is "added"'s to the bit, its NEES
+    under half of "scaled"'s, its RMS at most 1.05 times."""
+    from benchmarks.probe_ekf_fault_inflation import _burst, _figures
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    from .conftest import SCENARIOS
+
+    scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+    mission, truth, _ = simulate(scen, "dgps", 42)
+    burst = _burst(mission, 0.2)
+    default = ekf.run(burst)
+    added, scaled = (ekf.run(burst, ekf.EkfOptions(prediction_inflation=f)) for f in ("added", "scaled"))
+    np.testing.assert_array_equal(default.position_e_m, added.position_e_m)
+    d, s = _figures(default, truth), _figures(scaled, truth)
+    assert d["nees_window"] < 0.5 * s["nees_window"]
+    assert d["pos_sq_m2"] ** 0.5 <= 1.05 * s["pos_sq_m2"] ** 0.5

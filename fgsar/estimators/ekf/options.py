@@ -5,6 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+#: ``EkfOptions.prediction_inflation="by-receiver"``: the widening's form per receiver. dgps
+#: "added" (``benchmarks/probe_fault_inflation_differential.py``, seeds 7631-7640, 50 sub-floor
+#: IMU bursts per flavour: the full EKF's pooled RMS 1.61 -> 1.47 m, target 8.23 -> 6.37 m, NEES
+#: excess 4.62 -> 2.06; no widening on any clean mission); sgps and cpgps "scaled" (sgps: the
+#: earlier probe's misses and a development look, RMS 7.76 -> 8.73 m; cpgps: the same probe, a
+#: pitch burst's run 0.85 -> 125 m under "added", though its NEES excess fell 7.95 -> 7.54 pooled
+#: and to 0.99-1.06 on the other four bursts).
+PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": "scaled"}
+
+
 @dataclass(frozen=True)
 class EkfOptions:
     """Structure and tuning of the EKF.
@@ -75,11 +85,13 @@ class EkfOptions:
     #: prediction is what is off: an IMU fault; ``Updates._inflated``): "scaled", ``D P D`` on the
     #: navigation and clock states (every correlation coefficient kept); "added", ``P + (f - 1)
     #: P_ff``, the same states' block grown as process noise the model did not have (their
-    #: covariances with the other states kept, so their correlations shrink). A CHOICE: "scaled"
-    #: stays the default, the pre-registered ``benchmarks/probe_ekf_fault_inflation.py`` having found
-    #: "added" the better after an accelerometer burst in most cells but missing its rule in two
-    #: (2026-12-24; design notes).
-    prediction_inflation: str = "scaled"
+    #: covariances with the other states kept, so their correlations shrink); "by-receiver" (the
+    #: default), ``PREDICTION_INFLATION_BY_RECEIVER``'s for the Mission's receiver. A CHOICE by two
+    #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
+    #: 2026-12-24: "added" the better in most cells, missed in two) and
+    #: ``probe_fault_inflation_differential.py`` (per receiver, on the code with the slip
+    #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged).
+    prediction_inflation: str = "by-receiver"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median
     #: over the channels; beyond this (m) the channel's ambiguity state restarts. None: off.

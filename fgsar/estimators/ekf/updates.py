@@ -12,6 +12,8 @@ from fgsar.models.attitude import cross, skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
+from .options import PREDICTION_INFLATION_BY_RECEIVER
+
 
 @lru_cache(maxsize=64)
 def _gate_table(gate_sigma, rows):
@@ -202,15 +204,19 @@ class Updates:
         (a positive semi-definite addition: process noise of the fault's shape, independent of
         the other states, whose covariances with them are kept). Either keeps ``P`` positive
         definite. The factor is found by bisection on its logarithm, between 1 and 1e6 (a CHOICE:
-        sigmas at most 1,000 times the prediction's)."""
+        sigmas at most 1,000 times the prediction's). "by-receiver":
+        ``options.PREDICTION_INFLATION_BY_RECEIVER``'s form for the Mission's receiver."""
         L, k = self.L, y.shape[1]
+        form = self.opt.prediction_inflation
+        if form == "by-receiver":
+            form = PREDICTION_INFLATION_BY_RECEIVER[self.receiver]
         states = np.zeros(L.n, bool)
         for sl in (L.p, L.v, L.psi, L.clock):
             if sl is not None:
                 states[sl] = True
         r = np.flatnonzero(runs)
         Pr, Hr, Rr, yr = P[r], H[r], Rm[r], y[r]
-        if self.opt.prediction_inflation == "added":
+        if form == "added":
             Pff = np.where(states[:, None] & states[None, :], Pr, 0.0)
 
             def scaled(log_f):
