@@ -143,6 +143,30 @@ def _equal(a, b):
                and np.array_equal(x.target_position_e_m, y.target_position_e_m) for x, y in zip(a, b))
 
 
+def clean_missions(receivers, seeds):
+    """The A cases' clean missions: ``(scenario name, receiver, missions, truths)`` for the U-2
+    scenario cut at 1,200 s and ``fighter_targeting``, each receiver."""
+    from fgsar.scenario import load_scenario
+
+    for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
+        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+        scen = scen.truncated(dur) if dur else scen
+        for rx in receivers:
+            yield (name, rx, *_sims(scen, rx, seeds))
+
+
+def clean_pair(ms, truths, flavour, counter, options=OPTIONS):
+    """Both options on clean missions ``ms``: ``(widenings scaled, widenings added, equal to the
+    bit, pass)``, pass = equal where none fired, else each run's RMS under the second at most
+    1.05 times the first's plus 0.05 m."""
+    (es, ns), (ea, na) = (_runs(ms, flavour, o, counter) for o in options)
+    eq = _equal(es, ea)
+    ok = eq if ns == 0 and na == 0 else all(
+        _figures(a, t)["pos_sq_m2"] ** 0.5 <= 1.05 * _figures(s, t)["pos_sq_m2"] ** 0.5 + 0.05
+        for s, a, t in zip(es, ea, truths))
+    return ns, na, bool(eq), bool(ok)
+
+
 def _sims(scen, rx, seeds):
     from fgsar.simulation.simulate import simulate
 
@@ -160,20 +184,12 @@ def run(quick=False):
     cases = []
     # A: clean missions
     a_ok = True
-    for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
-        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
-        scen = scen.truncated(dur) if dur else scen
-        for rx in RECEIVERS:
-            ms, truths = _sims(scen, rx, seeds)
-            for fl in FLAVOURS:
-                (es, ns), (ea, na) = (_runs(ms, fl, o, counter) for o in OPTIONS)
-                eq = _equal(es, ea)
-                ok = eq if ns == 0 and na == 0 else all(
-                    _figures(a, t)["pos_sq_m2"] ** 0.5 <= 1.05 * _figures(s, t)["pos_sq_m2"] ** 0.5 + 0.05
-                    for s, a, t in zip(es, ea, truths))
-                a_ok &= bool(ok)
-                cases.append({"case": f"A clean {name} {rx} {fl}", "runs": len(ms), "widened_scaled": ns,
-                              "widened_added": na, "bit_equal": bool(eq), "pass": bool(ok)})
+    for name, rx, ms, truths in clean_missions(RECEIVERS, seeds):
+        for fl in FLAVOURS:
+            ns, na, eq, ok = clean_pair(ms, truths, fl, counter)
+            a_ok &= ok
+            cases.append({"case": f"A clean {name} {rx} {fl}", "runs": len(ms), "widened_scaled": ns,
+                          "widened_added": na, "bit_equal": bool(eq), "pass": bool(ok)})
     # B: bursts on the gross-error probe's mission
     scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     b1_ok = b2_ok = b3_ok = True

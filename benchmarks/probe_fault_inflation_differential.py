@@ -65,13 +65,21 @@ on one pitch burst as the reason not to switch it.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_ekf_fault_inflation import _burst, _Counter, _equal, _figures, _sims
+from benchmarks.probe_ekf_fault_inflation import (
+    _burst,
+    _Counter,
+    _equal,
+    _figures,
+    _runs,
+    _sims,
+    clean_missions,
+    clean_pair,
+)
 from benchmarks.probe_imu_watch_gyro import _fault
 from benchmarks.probe_slip_majority import FAULTS
 
@@ -82,14 +90,6 @@ RECEIVERS = ("dgps", "cpgps")
 FLAVOURS = ("ekf", "ekf-white-bias", "ekf-paper")
 OPTIONS = ("scaled", "added")
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _runs(missions, flavour, option, counter):
-    from fgsar.estimators import default_options, ekf
-
-    opt = replace(default_options(flavour, missions[0].receiver), prediction_inflation=option)
-    counter.runs = 0
-    return ekf.run(missions, opt), counter.runs
 
 
 def _faults(missions):
@@ -111,21 +111,13 @@ def run(quick=False):
     seeds = SEEDS[:2] if quick else SEEDS
     cases, ok = [], {rx: True for rx in RECEIVERS}
     # A: clean missions
-    for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
-        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
-        scen = scen.truncated(dur) if dur else scen
-        for rx in RECEIVERS:
-            missions, truths = _sims(scen, rx, seeds)
-            for fl in FLAVOURS:
-                (s, ns), (a, na) = (_runs(missions, fl, o, counter) for o in OPTIONS)
-                equal = _equal(s, a)
-                fine = equal if ns == na == 0 else all(
-                    _figures(x, t)["pos_sq_m2"] ** 0.5 <= 1.05 * _figures(y, t)["pos_sq_m2"] ** 0.5 + 0.05
-                    for x, y, t in zip(a, s, truths))
-                ok[rx] &= bool(fine)
-                cases.append({"case": f"A {name} {rx} {fl}", "widenings": {"scaled": ns, "added": na},
-                              "equal_to_the_bit": bool(equal), "pass": bool(fine)})
-                print(cases[-1]["case"], ns, na, equal, flush=True)
+    for name, rx, missions, truths in clean_missions(RECEIVERS, seeds):
+        for fl in FLAVOURS:
+            ns, na, equal, fine = clean_pair(missions, truths, fl, counter)
+            ok[rx] &= fine
+            cases.append({"case": f"A {name} {rx} {fl}", "widenings": {"scaled": ns, "added": na},
+                          "equal_to_the_bit": bool(equal), "pass": bool(fine)})
+            print(cases[-1]["case"], ns, na, equal, flush=True)
     # B: bursts
     gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     for rx in RECEIVERS:

@@ -104,6 +104,20 @@ FAULTS = (("gyro", 0), ("gyro", 1), ("gyro", 2), ("accel", 0))
 JUDGED = ("ekf", "ekf-paper", "batch", "isam2")
 
 
+def rtk_slip_mission(seed):
+    """The slip probes' true-slip mission: the RTK scenario cut at 300 s, slips at 0.003 per second
+    per satellite (as ``test_cycle_slips_are_detected...``), cpgps; ``(mission, truth, true)``,
+    ``true`` the set of (epoch, channel) slipped."""
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
+    errors = dataclasses.replace(rtk.gps.errors, cycle_slip_rate_per_s=0.003)
+    m, truth, _ = simulate(dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=errors)), "cpgps", seed)
+    true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+    return m, truth, true
+
+
 def _figures(est, truth):
     """RMS 3-D position (m), final target 3-D error (m), mean position NEES, and the arrays."""
     from analysis.metrics import run_errors
@@ -199,13 +213,9 @@ def run(quick=False):
             clean_runs["A1"].append(row)
             cases.append(row)
         # A2: true cycle slips on the RTK scenario
-        rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
-        errors = dataclasses.replace(rtk.gps.errors, cycle_slip_rate_per_s=0.003)
-        rtk = dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=errors))
         a2_ok = True
         for seed in A2_SEEDS[:1] if quick else A2_SEEDS:
-            m, truth, _ = simulate(rtk, "cpgps", seed)
-            true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+            m, truth, true = rtk_slip_mission(seed)
             row = {"case": f"A2 cycle slips seed {seed}", "true_slips": sorted(true)}
             for on in (True, False):
                 noise.SLIP_MAJORITY_RESTARTS_NONE = on

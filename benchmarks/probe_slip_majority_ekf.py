@@ -75,7 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_slip_majority import FAULTS, _counting, _fault, _figures
+from benchmarks.probe_slip_majority import FAULTS, _counting, _fault, _figures, rtk_slip_mission
 
 BASE_COMMIT = "18681c1"
 SEEDS = tuple(range(7541, 7556))
@@ -131,12 +131,8 @@ def run(quick=False):
                 _on_off(row, m, truth, f, count)
                 rows[f]["A1"].append(row)
                 cases.append(row)
-        rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
-        errors = dataclasses.replace(rtk.gps.errors, cycle_slip_rate_per_s=0.003)
-        rtk = dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=errors))
         for seed in A2_SEEDS[:1] if quick else A2_SEEDS:
-            m, truth, _ = simulate(rtk, "cpgps", seed)
-            true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+            m, truth, true = rtk_slip_mission(seed)
             for f in FLAVOURS:
                 row = {"case": f"A2 cycle slips {f} seed {seed}", "true_slips": sorted(true)}
                 for on in (True, False):

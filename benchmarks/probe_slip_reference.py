@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_slip_majority import _figures
+from benchmarks.probe_slip_majority import _figures, rtk_slip_mission
 from benchmarks.probe_slip_step import _slipped
 
 BASE_COMMIT = "02944f8"
@@ -160,12 +160,8 @@ def run(quick=False):
     for seed in A_SEEDS[:2] if quick else A_SEEDS:
         m, truth, _ = simulate(u2.truncated(700.0), "cpgps", seed)
         add("A", f"clean seed {seed}", m, truth)
-    rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
-    rtk = dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=dataclasses.replace(
-        rtk.gps.errors, cycle_slip_rate_per_s=0.003)))
     for seed in B_SEEDS[:1] if quick else B_SEEDS:
-        m, truth, _ = simulate(rtk, "cpgps", seed)
-        true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+        m, truth, true = rtk_slip_mission(seed)
         add("B", f"cycle slips seed {seed}", m, truth, true)
     for seed in C_SEEDS[:1] if quick else C_SEEDS:
         clean, truth, _ = simulate(_outage_scenario(), "cpgps", seed)

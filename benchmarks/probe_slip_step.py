@@ -66,7 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_slip_majority import FAULTS, _fault, _figures
+from benchmarks.probe_slip_majority import FAULTS, _fault, _figures, rtk_slip_mission
 
 BASE_COMMIT = "113cc78"
 SEEDS = tuple(range(7561, 7576))
@@ -136,12 +136,8 @@ def run(quick=False):
         clean, truth, _ = simulate(_outage_scenario(), "cpgps", seed)
         for chans, cycles in SLIPS:
             add("C", f"{len(chans)} channels slipped seed {seed}", _slipped(clean, chans, cycles), truth)
-    rtk = load_scenario(ROOT / "scenarios" / "u2_racetrack_rtk.toml").truncated(300.0)
-    rtk = dataclasses.replace(rtk, gps=dataclasses.replace(rtk.gps, errors=dataclasses.replace(
-        rtk.gps.errors, cycle_slip_rate_per_s=0.003)))
     for seed in D_SEEDS[:1] if quick else D_SEEDS:
-        m, truth, _ = simulate(rtk, "cpgps", seed)
-        true = {(int(k), int(np.flatnonzero(m.gnss.sv_id[k] == sv)[0])) for k, sv, _ in truth.gnss_cycle_slips}
+        m, truth, true = rtk_slip_mission(seed)
         add("D", f"cycle slips seed {seed}", m, truth)
         groups["D"][-1]["true_slips"] = sorted(true)
     # E: the README's missions, "deferred" against "none"
