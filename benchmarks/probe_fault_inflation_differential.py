@@ -56,7 +56,9 @@ against 5.6-12.6), target 5.44 / 12.5 m; ekf-white-bias 0.590 / 0.637 m (1.08 x,
 excess 6.69 / 1.05); ekf-paper 2.624 / 2.505 m, excess 4.28 / 2.98. E: no widening on the README's
 100 dgps and 100 cpgps missions for any flavour, answers equal to the bit (no targeting rerun
 needed). The cpgps over-confidence after a sub-floor burst stays open, with "added"'s divergence
-on one pitch burst as the reason not to switch it.
+on one pitch burst as the reason not to switch it. Examined after the outcome (design notes): a
+bifurcation; that mission alone gives 3.58 m under "added" (0.845 m "scaled"), seven of its 21
+widenings at the bisection's 1e6 cap.
 
 ``python -m benchmarks.probe_fault_inflation_differential`` writes
 ``benchmarks/results/probe-fault-inflation-differential.json``.
