@@ -246,7 +246,9 @@ def test_the_prediction_widening_brings_the_nis_to_its_mean(form):
     S = H @ P @ np.swapaxes(H, -1, -2) + Rm
     y = (np.linalg.cholesky(S[0]) @ rng.normal(size=6) * 8.0)[None]  # an innovation far over the gate
     me = SimpleNamespace(L=L, opt=ekf.EkfOptions(prediction_inflation=form))
-    Pw = Updates._inflated(me, P, y, H, Rm, np.array([True]))[0]
+    Pw, coast = Updates._inflated(me, P, y, H, Rm, np.array([True]))
+    Pw = Pw[0]
+    assert not coast.any()
     Sw = H[0] @ Pw @ H[0].T + Rm[0]
     assert y[0] @ np.linalg.solve(Sw, y[0]) == pytest.approx(6.0, rel=1e-6)
     assert np.all(np.linalg.eigvalsh(Pw) > 0)
@@ -269,7 +271,7 @@ def test_an_unknown_prediction_widening_is_refused(window_scenario):
     from fgsar.simulation.simulate import simulate
 
     mission, _, _ = simulate(window_scenario, "sgps", 41)
-    with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled', 'added' or 'by-receiver'"):
+    with pytest.raises(FgsarError, match="prediction_inflation must be 'scaled', 'added', 'added-coast' or 'by-receiver'"):
         ekf.run(mission, ekf.EkfOptions(prediction_inflation="multiplied"))
 
 

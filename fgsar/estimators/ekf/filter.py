@@ -86,8 +86,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.n_sats = int(sats.size)
         if options.sar_bias not in ("full", "lumped"):
             raise FgsarError(f"ekf: sar_bias must be 'full' or 'lumped', got {options.sar_bias!r}")
-        if options.prediction_inflation not in ("scaled", "added", "by-receiver"):
-            raise FgsarError("ekf: prediction_inflation must be 'scaled', 'added' or 'by-receiver', "
+        if options.prediction_inflation not in ("scaled", "added", "added-coast", "by-receiver"):
+            raise FgsarError("ekf: prediction_inflation must be 'scaled', 'added', 'added-coast' or 'by-receiver', "
                              f"got {options.prediction_inflation!r}")
         if options.slip_reference not in ("corrected", "fed-back"):
             raise FgsarError(f"ekf: slip_reference must be 'corrected' or 'fed-back', got {options.slip_reference!r}")

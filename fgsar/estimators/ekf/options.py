@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 #: ``EkfOptions.prediction_inflation="by-receiver"``: the widening's form per receiver. dgps
 #: "added" (``benchmarks/probe_fault_inflation_differential.py``, seeds 7631-7640, 50 sub-floor
 #: IMU bursts per flavour: the full EKF's pooled RMS 1.61 -> 1.47 m, target 8.23 -> 6.37 m, NEES
@@ -85,7 +84,9 @@ class EkfOptions:
     #: prediction is what is off: an IMU fault; ``Updates._inflated``): "scaled", ``D P D`` on the
     #: navigation and clock states (every correlation coefficient kept); "added", ``P + (f - 1)
     #: P_ff``, the same states' block grown as process noise the model did not have (their
-    #: covariances with the other states kept, so their correlations shrink); "by-receiver" (the
+    #: covariances with the other states kept, so their correlations shrink); "added-coast",
+    #: "added" but no widening where even the largest (sigmas times 1,000) leaves the update failing
+    #: its gate, and that epoch's GNSS update skipped for the run; "by-receiver" (the
     #: default), ``PREDICTION_INFLATION_BY_RECEIVER``'s for the Mission's receiver. A CHOICE by two
     #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
     #: 2026-12-24: "added" the better in most cells, missed in two) and

@@ -81,7 +81,10 @@ class Updates:
             if np.any(np.sum(w**2, axis=1) > gate_thresholds(self.opt.gate_sigma, y.shape[1])[y.shape[1]]):
                 y, H, Rm, keep, whole = self._screen(P, y, H, Rm, minority)
                 if whole.any():
-                    P = self._inflated(P, y, H, Rm, whole)
+                    P, coast = self._inflated(P, y, H, Rm, whole)
+                    if coast.any():  # no widening explains the update ("added-coast"): skip it
+                        keep = np.where(coast[:, None], False, keep)
+                        y, H, Rm, _ = rows_out(y, H, Rm, keep)
                 S = H @ P @ np.swapaxes(H, -1, -2) + Rm
                 Lc = np.linalg.cholesky(S)
                 w = np.linalg.solve(Lc, y[..., None])[..., 0]
@@ -204,8 +207,12 @@ class Updates:
         (a positive semi-definite addition: process noise of the fault's shape, independent of
         the other states, whose covariances with them are kept). Either keeps ``P`` positive
         definite. The factor is found by bisection on its logarithm, between 1 and 1e6 (a CHOICE:
-        sigmas at most 1,000 times the prediction's). "by-receiver":
-        ``options.PREDICTION_INFLATION_BY_RECEIVER``'s form for the Mission's receiver."""
+        sigmas at most 1,000 times the prediction's). "added-coast": "added", but a run whose NIS
+        still exceeds the row count at that cap is not widened, and is returned in ``coast``
+        (:meth:`_update` then leaves out all its rows: a prediction fault does not explain the
+        update, so neither the widening nor the rows are trusted). "by-receiver":
+        ``options.PREDICTION_INFLATION_BY_RECEIVER``'s form for the Mission's receiver.
+        Returns ``(P, coast (R,) bool)``."""
         L, k = self.L, y.shape[1]
         form = self.opt.prediction_inflation
         if form == "by-receiver":
@@ -216,7 +223,7 @@ class Updates:
                 states[sl] = True
         r = np.flatnonzero(runs)
         Pr, Hr, Rr, yr = P[r], H[r], Rm[r], y[r]
-        if form == "added":
+        if form in ("added", "added-coast"):
             Pff = np.where(states[:, None] & states[None, :], Pr, 0.0)
 
             def scaled(log_f):
@@ -236,9 +243,14 @@ class Updates:
             mid = 0.5 * (lo + hi)
             high = nis(mid) > k
             lo, hi = np.where(high, mid, lo), np.where(high, hi, mid)
+        coast = np.zeros(P.shape[0], bool)
+        if form == "added-coast":
+            at_cap = nis(np.full(r.size, np.log(1e6))) > k
+            coast[r[at_cap]] = True
+            hi = np.where(at_cap, 0.0, hi)
         P = P.copy()
         P[r] = scaled(hi)
-        return P
+        return P, coast
 
     def _feedback(self, nav, x):
         """Correct the strapdown with the estimated navigation errors and reset them; the antenna's
