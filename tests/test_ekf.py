@@ -324,3 +324,38 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
     d, s = _figures(default, truth), _figures(scaled, truth)
     assert d["nees_window"] < 0.5 * s["nees_window"]
     assert d["pos_sq_m2"] ** 0.5 <= 1.05 * s["pos_sq_m2"] ** 0.5
+
+
+def test_a_widening_that_cannot_explain_the_update_coasts():
+    """``prediction_inflation="added-coast"``: where even the largest widening of the navigation
+    and clock states (sigmas times 1,000) leaves the NIS over the row count, the run is not
+    widened and is flagged to coast (its rows left out by ``_update``). Random P (seed 42, the sgps
+    layout); rows that see only the other states (the widened states' columns of H zero) with an
+    innovation far over the gate: coast, P untouched; the same rows seeing the navigation states:
+    widened, no coast."""
+    from types import SimpleNamespace
+
+    from fgsar.estimators.ekf.layout import _Layout
+    from fgsar.estimators.ekf.updates import Updates
+    from fgsar.models.noise import RECEIVERS
+
+    rng = np.random.default_rng(42)
+    L = _Layout(RECEIVERS["sgps"], 6, 1, True, True, True, 6)
+    A = rng.normal(size=(L.n, L.n))
+    P = (A @ A.T / L.n + 0.1 * np.eye(L.n))[None]
+    wide = np.zeros(L.n, bool)
+    for sl in (L.p, L.v, L.psi, L.clock):
+        wide[sl] = True
+    me = SimpleNamespace(L=L, opt=ekf.EkfOptions(prediction_inflation="added-coast"))
+    H = rng.normal(size=(1, 6, L.n))
+    Rm = np.eye(6)[None]
+    for sees_navigation in (False, True):
+        Hs = H if sees_navigation else np.where(wide, 0.0, H)
+        S = Hs @ P @ np.swapaxes(Hs, -1, -2) + Rm
+        y = (np.linalg.cholesky(S[0]) @ rng.normal(size=6) * 8.0)[None]
+        Pw, coast = Updates._inflated(me, P, y, Hs, Rm, np.array([True]))
+        assert coast[0] == (not sees_navigation)
+        if sees_navigation:
+            assert np.all(np.diag(Pw[0])[wide] > np.diag(P[0])[wide])
+        else:
+            np.testing.assert_array_equal(Pw, P)
