@@ -39,6 +39,16 @@ the widening nor the rows are trusted. Development look (7637 pitch alone: 0.73 
   most 1.1 times; and no faulty run's RMS, batched or alone (B'), above 1.25 times its
   "scaled" RMS plus 0.1 m. Otherwise "scaled" stays for it. Reported either way.
 
+Outcome (2026-12-25, 8.6 min on 2 cores, commit 3c5931c; ``benchmarks/results/probe-fault-inflation-cpgps.json``):
+**every rule held for every flavour; "added-coast" is cpgps's form** (``PREDICTION_INFLATION_BY_RECEIVER``).
+A: no widening on any of the 60 clean runs, estimates equal to the bit. B, pooled over the 50 faulty
+runs, scaled / added-coast: ekf RMS 0.959 / 0.893 m, target 4.97 / 4.73 m, NEES excess 11.1 / 1.04
+(widenings 98 / 133); ekf-white-bias 1.077 / 0.912 m, 5.49 / 5.33 m, 21.7 / 1.14; ekf-paper 2.981 /
+2.852 m, 6.78 / 6.58 m, 3.87 / 2.64. No faulty run, batched or alone, past 1.25 times its "scaled"
+RMS plus 0.1 m (largest ratios 1.29, 1.41, 1.15, on runs under 1 m). E: no widening on the README's
+100 cpgps missions, answers equal to the bit (no targeting rerun). The seeds of the last probe (7637's
+pitch burst) were the development look's, so this is its first evaluation.
+
 ``python -m benchmarks.probe_fault_inflation_cpgps`` writes ``benchmarks/results/probe-fault-inflation-cpgps.json``.
 """
 

@@ -628,10 +628,11 @@ def test_an_imu_burst_is_not_taken_for_slips_on_every_channel():
     """A gyro burst under the spike repair's floors (ten increments +0.008 rad: a 4.6 deg roll
     step at 300 s) moves the INS-predicted antenna on every line of sight, so the slip test
     flagged most channels at every epoch and their ambiguities restarted: the carrier phase that
-    would correct the fault was thrown away (cpgps EKF, seed 43: 35.7 m RMS against 0.58 m clean).
+    would correct the fault was thrown away (cpgps EKF, seed 43: 35.3 m RMS against 0.58 m clean).
     The full-order EKF takes a recurring majority verdict for the prediction's error and restarts
     none (``EkfOptions.slip_majority_restarts_none``, ``benchmarks/probe_slip_majority_ekf.py``;
-    deferred one epoch, ``probe_slip_step.py``): measured 0.593 m (0.590 undeferred); bounded at
+    deferred one epoch, ``probe_slip_step.py``): measured 0.606 m with cpgps's widening
+    "added-coast" (0.593 with "scaled", ``probe_fault_inflation_cpgps.py``); bounded at
     1.5x clean plus 0.2 m, and the option off is checked to fail (over 10x clean)."""
     clean, truth, _ = simulate(_outage_scenario(), "cpgps", 43)
     burst = copy.deepcopy(clean)

@@ -7,11 +7,13 @@ from dataclasses import dataclass
 #: ``EkfOptions.prediction_inflation="by-receiver"``: the widening's form per receiver. dgps
 #: "added" (``benchmarks/probe_fault_inflation_differential.py``, seeds 7631-7640, 50 sub-floor
 #: IMU bursts per flavour: the full EKF's pooled RMS 1.61 -> 1.47 m, target 8.23 -> 6.37 m, NEES
-#: excess 4.62 -> 2.06; no widening on any clean mission); sgps and cpgps "scaled" (sgps: the
-#: earlier probe's misses and a development look, RMS 7.76 -> 8.73 m; cpgps: the same probe, a
-#: pitch burst's run 0.85 -> 125 m under "added", though its NEES excess fell 7.95 -> 7.54 pooled
-#: and to 0.99-1.06 on the other four bursts).
-PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": "scaled"}
+#: excess 4.62 -> 2.06; no widening on any clean mission); cpgps "added-coast" (the same probe
+#: missed "added": a pitch burst's run 0.85 -> 125 m, a bifurcation with seven widenings at the
+#: cap; then ``probe_fault_inflation_cpgps.py``, seeds 7646-7655, every flavour held: the full
+#: EKF's pooled RMS 0.959 -> 0.893 m, target 4.97 -> 4.73 m, NEES excess 11.1 -> 1.04, no run
+#: batched or alone past 1.25 x "scaled" + 0.1 m); sgps "scaled" (the earlier probe's misses and a
+#: development look, RMS 7.76 -> 8.73 m).
+PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": "added-coast"}
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,8 @@ class EkfOptions:
     #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
     #: 2026-12-24: "added" the better in most cells, missed in two) and
     #: ``probe_fault_inflation_differential.py`` (per receiver, on the code with the slip
-    #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged).
+    #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged), and
+    #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour).
     prediction_inflation: str = "by-receiver"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median
