@@ -308,12 +308,17 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
     (under the spike floors) at 300 s of the gross-error mission (U-2 600 s, SAR thinned by 5),
     seed 42: measured, mean position NEES from 310 s 9.13 against 30.25 with "scaled" (clean
     5.13), RMS 3.12 against 3.35 m. Bounds: the default's answer is "added"'s to the bit, its NEES
-    under half of "scaled"'s, its RMS at most 1.05 times."""
+    under half of "scaled"'s, its RMS at most 1.05 times. Every receiver has a form."""
     from benchmarks.probe_ekf_fault_inflation import _burst, _figures
+    from fgsar.estimators.ekf.options import PREDICTION_INFLATION_BY_RECEIVER
+    from fgsar.models.noise import RECEIVERS
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
     from .conftest import SCENARIOS
+
+    assert set(PREDICTION_INFLATION_BY_RECEIVER) == set(RECEIVERS)
+    assert set(PREDICTION_INFLATION_BY_RECEIVER.values()) <= {"scaled", "added", "added-coast"}
 
     scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     mission, truth, _ = simulate(scen, "dgps", 42)
