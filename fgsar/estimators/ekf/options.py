@@ -89,9 +89,9 @@ class EkfOptions:
     #: covariances with the other states kept, so their correlations shrink); "added-coast",
     #: "added" but no widening where even the largest (sigmas times 1,000) leaves the update failing
     #: its gate, and that epoch's GNSS update skipped for the run; "by-receiver" (the
-    #: default), ``PREDICTION_INFLATION_BY_RECEIVER``'s for the Mission's receiver. A CHOICE by two
+    #: default), ``PREDICTION_INFLATION_BY_RECEIVER``'s for the Mission's receiver. A CHOICE by three
     #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
-    #: 2026-12-24: "added" the better in most cells, missed in two) and
+    #: 2026-12-24: "added" the better in most cells, missed in two),
     #: ``probe_fault_inflation_differential.py`` (per receiver, on the code with the slip
     #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged), and
     #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour).
