@@ -37,6 +37,8 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         fault = _imu_fault(mg, values, options) if len(faults) < MAX_IMU_FAULTS else None
         if fault is None:
             break
+        if options.imu_fault_candidates > 1:
+            fault = _explaining_interval(mission, init, options, faults, mg, values)
         faults[fault[0]] = fault[1]
         tree = None
     b = mg.builder
@@ -80,12 +82,38 @@ def _imu_fault(mg, values, options):
     if options.gate_sigma is None:
         return None
     b, graph = mg.builder, mg.graph
-    chi2 = np.array([0.0 if k in b.imu_fault_scale else 2.0 * graph.at(int(b.imu_index[k])).error(values)
-                     for k in range(1, mg.n_epochs)])  # an interval already left out is not tested again
+    chi2 = _imu_chi2(mg, values)  # an interval already left out is not tested again
     if not chi2.size or chi2.max() <= gate_thresholds(options.gate_sigma, 9)[9]:
         return None
     k = int(np.argmax(chi2)) + 1
     return k, _faulty_sensors(graph.at(int(b.imu_index[k])), values, options.gate_sigma)
+
+
+def _imu_chi2(mg, values):
+    """Twice each IMU interval's factor error at ``values`` (epochs 1..n-1; 0 for an interval
+    already left out)."""
+    b, graph = mg.builder, mg.graph
+    return np.array([0.0 if k in b.imu_fault_scale else 2.0 * graph.at(int(b.imu_index[k])).error(values)
+                     for k in range(1, mg.n_epochs)])
+
+
+def _explaining_interval(mission, init, options, faults, mg, values):
+    """Of the ``options.imu_fault_candidates`` intervals with the largest chi-squares at the
+    solution ``values``, the one that, left out (with :func:`_faulty_sensors`' scales) and the
+    graph built and solved again, gives the least total error: the interval that explains the
+    fault (the solution spreads a fault, so its largest residual can lie elsewhere). Returns
+    ``(k, scales)`` as :func:`_imu_fault`."""
+    chi2 = _imu_chi2(mg, values)
+    best = None
+    for k in np.argsort(chi2)[::-1][: options.imu_fault_candidates] + 1:
+        k = int(k)
+        trial = {**faults, k: _faulty_sensors(mg.graph.at(int(mg.builder.imu_index[k])), values, options.gate_sigma)}
+        mgt = build(mission, init, options, trial)
+        vt, _, _ = _relinearizing_gauss_newton(mgt, options, gtsam.Ordering.ColamdNonlinearFactorGraph(mgt.graph))
+        err = mgt.graph.error(vt)
+        if best is None or err < best[0]:
+            best = (err, k, trial[k])
+    return best[1], best[2]
 
 
 def _faulty_sensors(factor, values, gate_sigma):

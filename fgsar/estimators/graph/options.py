@@ -167,6 +167,12 @@ class GraphOptions:
     #: (None or 0: off). A CHOICE: 20 s, so a fault is watched for 10 s at least, while the
     #: anchor's velocity sigma (about 0.05 m/s) adds 1 m over the span.
     imu_watch_span_s: float | None = 20.0
+    #: The batch's IMU screen (``batch._imu_fault``; with the gate): when it fires, the intervals
+    #: with this many largest chi-squares are each left out in turn (built and solved again) and
+    #: the one whose solution has the least total error is kept; 1: the largest alone. A smeared
+    #: fault's largest residual can lie off the faulty interval (design notes). Under the
+    #: pre-registered ``benchmarks/probe_batch_imu_candidates.py``.
+    imu_fault_candidates: int = 1
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
