@@ -29,6 +29,17 @@ does not fire on them), so their answers cannot change.
   times; and no faulty run's RMS above 1.25 times its n = 1 RMS plus 0.1 m. Otherwise n = 1
   stays. The batch's time on faulty runs reported (n extra solves per fault found).
 
+Outcome (2026-12-25, 13 min on 2 cores, commit a9e84e3; ``benchmarks/results/probe-batch-imu-candidates-*.json``):
+**the rule missed on one figure; n = 1 stays the default.** A: every clean run equal to the bit. B,
+pooled over 20 faulty runs, n = 1 / n = 5: sgps RMS 12.73 / 12.17 m, target 48.1 / 47.9 m, mean NEES
+20.3 / 18.1 (held); **dgps RMS 2.27 / 0.58 m, target 7.74 / 6.70 m, mean NEES 51.9 / 1.65** (held;
+the pitch bursts 4.7-5.5 -> 0.34-0.67 m); cpgps RMS 0.539 / 0.412 m, target 5.98 / 6.03 m (held),
+**mean NEES 2.32 / 3.48 (missed: the rule allowed 1.05 times; 3.48 is nearer the 3 of a consistent
+3-D error, 2.32 conservative, but the rule as written is what counts)**. No faulty run past 1.25
+times its n = 1 RMS plus 0.1 m (largest ratios 1.05, 1.21, 1.27 on runs under 1 m). Time on faulty
+runs, median n = 1 / n = 5: 3.7 / 9.6 s sgps, 4.3 / 12.0 dgps, 6.0 / 18.4 cpgps (clean runs
+unchanged: the screen does not fire).
+
 ``python -m benchmarks.probe_batch_imu_candidates [RECEIVER ...]`` writes
 ``benchmarks/results/probe-batch-imu-candidates[-RECEIVER].json``; the decision reads every receiver's file.
 """
@@ -63,11 +74,11 @@ def _batch(mission, n):
     return est, time.perf_counter() - t
 
 
-def run_receiver(rx, quick=False):
+def run_receiver(rx, quick=False, seeds=SEEDS):
     from fgsar.scenario import load_scenario
 
     gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-    seeds = SEEDS[:1] if quick else SEEDS
+    seeds = seeds[:1] if quick else seeds
     missions, truths = _sims(gross, rx, seeds)
     cases, equal = [], True
     for m, seed in zip(missions, seeds):

@@ -170,8 +170,10 @@ class GraphOptions:
     #: The batch's IMU screen (``batch._imu_fault``; with the gate): when it fires, the intervals
     #: with this many largest chi-squares are each left out in turn (built and solved again) and
     #: the one whose solution has the least total error is kept; 1: the largest alone. A smeared
-    #: fault's largest residual can lie off the faulty interval (design notes). Under the
-    #: pre-registered ``benchmarks/probe_batch_imu_candidates.py``.
+    #: fault's largest residual can lie off the faulty interval (design notes). 1 stays the default,
+    #: a CHOICE by the pre-registered ``benchmarks/probe_batch_imu_candidates.py`` (2026-12-25:
+    #: with 5, dgps faulty runs 2.27 -> 0.58 m pooled, NEES 51.9 -> 1.65, sgps 12.7 -> 12.2 m, cpgps
+    #: 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times).
     imu_fault_candidates: int = 1
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
