@@ -118,7 +118,6 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 self.obs[side, name] = np.stack([getattr(getattr(m.gnss, side), name) for m in missions])
         self.t_imu = m0.imu.time_s
         self._slip_prev = None  # cpgps: the last epoch's channels, SD phases and antenna (slip test)
-        self._antenna_fed_back_e = np.zeros((len(missions), 3))
 
     # ---------------------------------------------------------------- setup
     def _initial(self):
@@ -178,7 +177,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         nav, x, P = self._initial()
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
-        # Every feedback's antenna correction, summed (the slip test's reference with slip_reference "fed-back")
+        # Every feedback's antenna correction, summed (read only by slip_reference "fed-back")
         self._antenna_fed_back_e = np.zeros((R, 3))
         # cpgps, a majority slip verdict (``EkfOptions.slip_majority_deferred``): the epoch of the
         # last one, and of a first one still pending (its channels) per run

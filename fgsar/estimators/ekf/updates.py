@@ -253,9 +253,10 @@ class Updates:
         return P, coast
 
     def _feedback(self, nav, x):
-        """Correct the strapdown with the estimated navigation errors and reset them; the antenna's
-        correction is summed into ``_antenna_fed_back_e`` (the slip test's reference, which moves
-        with every correction so that what it measures is the mechanization's motion alone)."""
+        """Correct the strapdown with the estimated navigation errors and reset them; with
+        ``slip_reference="fed-back"`` the antenna's correction is summed into
+        ``_antenna_fed_back_e`` (the slip test's reference, which moves with every correction so
+        that what it measures is the mechanization's motion alone)."""
         L = self.L
         lla = earth.ecef_to_geodetic(nav.r_e)
         c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
@@ -263,8 +264,9 @@ class Updates:
         v_e = nav.v_e - np.einsum("rij,rj->ri", c_en, x[:, L.v])
         corr_n = Rotation.from_rotvec(x[:, L.psi]).as_matrix()  # C_nb_true = (I + [psi x]) C_nb_ins
         C_eb = c_en @ corr_n @ np.swapaxes(c_en, -1, -2) @ nav.C_eb
-        self._antenna_fed_back_e = self._antenna_fed_back_e + (r_e - nav.r_e) + np.einsum(
-            "rij,j->ri", C_eb - nav.C_eb, self.spec.gps_lever_arm_b_m)
+        if self.opt.slip_reference == "fed-back":
+            self._antenna_fed_back_e = self._antenna_fed_back_e + (r_e - nav.r_e) + np.einsum(
+                "rij,j->ri", C_eb - nav.C_eb, self.spec.gps_lever_arm_b_m)
         x = x.copy()
         x[:, L.p] = 0.0
         x[:, L.v] = 0.0
