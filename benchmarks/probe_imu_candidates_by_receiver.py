@@ -1,0 +1,115 @@
+"""Probe (trust): the batch's IMU screen with five candidate intervals, judged per receiver.
+
+Pre-registered: this protocol was committed before its runs, and before the change it measures
+(BASE_COMMIT is the protocol's parent). Why: ``benchmarks/probe_batch_imu_candidates.py``
+(seeds 7656-7659, 2026-12-25) judged ``GraphOptions.imu_fault_candidates`` 5 against 1 for every
+receiver at once; its rule held on sgps (pooled RMS after five sub-floor bursts 12.73 -> 12.17 m,
+mean NEES 20.3 -> 18.1) and dgps (2.27 -> 0.58 m, NEES 51.9 -> 1.65) and missed on cpgps (mean
+NEES 2.32 -> 3.48 against 1.05 times; one accelerometer burst's run 4.2 -> 18.9). A development
+look since (tuning seeds 1001-1004, cpgps, the accelerometer bursts; not pre-registered): the
+burst's first increment falls in the interval before the faulty one, and on seed 1003 the two
+intervals' totals are near a tie, so 5 kept 300 where 1 kept 301 (RMS 0.391 -> 0.476 m, NEES
+1.31 -> 6.57). Choosing a per-receiver default on the seeds that showed the split would be
+choosing on the answer, so it is judged again here on fresh seeds, per receiver, with the
+earlier probe's rule unchanged.
+
+- code: the working tree; the batch with ``imu_fault_candidates`` 1 against 5, started from the
+  default EKF; the change this protocol measures lets the option be "by-receiver" (a map in
+  ``fgsar.estimators.graph.options``, every receiver 1 until this outcome);
+- receivers sgps, dgps, cpgps; seeds 7661-7666 (not used before), none of the tuning seeds;
+- A1, clean, the gross-error mission (U-2 600 s, SAR thinned by 5), each receiver and seed: the two
+  arms' answers equal to the bit;
+- A2, clean, the targeting study's missions (U-2 700 s, seeds 90001-90100, every receiver; the
+  stored ``targeting-graph.json``): the batch with today's default, the screen's firings counted
+  (the candidates are tried only where it fires, so where it fires on none no stored figure can
+  move); reported, and a receiver whose screen fires on any of them is not changed by this probe
+  (its stored figures would need the targeting rerun first);
+- B, the five sub-floor bursts (gyro x / y / z ten increments +0.008 rad, accelerometer-x twenty
+  +0.25 m/s, accelerometer-x ten +0.2 m/s) from epoch 300 of the gross-error mission: per run RMS
+  3-D position, mean position NEES from 310 s, final target error, batch time;
+- decision rule, per receiver (the earlier probe's, unchanged): 5 becomes that receiver's default
+  if all hold: A1 equal to the bit; A2 no firing; B over its 30 faulty runs, pooled position RMS at
+  most 1.02 times 1's plus 0.01 m, pooled target RMS at most 1.05 times plus 0.05 m, the mean of
+  the runs' NEES at most 1.05 times; and no faulty run's RMS above 1.25 times its 1 RMS plus
+  0.1 m. Otherwise 1 stays for that receiver. The batch's time on faulty runs reported.
+
+Outcome: not yet run.
+
+``python -m benchmarks.probe_imu_candidates_by_receiver [RECEIVER ...]`` writes
+``benchmarks/results/probe-imu-candidates-by-receiver-RECEIVER.json``;
+``python -m benchmarks.probe_imu_candidates_by_receiver clean`` writes
+``benchmarks/results/probe-imu-candidates-by-receiver-clean.json`` (A2).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+from benchmarks.harness import write
+from benchmarks.probe_batch_imu_candidates import run_receiver
+
+BASE_COMMIT = "d1414a7"
+SEEDS = tuple(range(7661, 7667))
+CLEAN_SEEDS = tuple(range(90001, 90101))
+CLEAN_DURATION_S = 700.0
+RECEIVERS = ("sgps", "dgps", "cpgps")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_clean(seeds=CLEAN_SEEDS):
+    """A2: per receiver, on how many of the targeting study's missions the batch's IMU screen fires."""
+    from fgsar.estimators import estimate
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    batch = importlib.import_module("fgsar.estimators.graph.batch")
+    fired, base = [], batch._imu_fault
+
+    def counted(mg, values, options):
+        out = base(mg, values, options)
+        if out is not None:
+            fired.append(out[0])
+        return out
+
+    batch._imu_fault = counted
+    scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(CLEAN_DURATION_S)
+    cases = []
+    try:
+        for rx in RECEIVERS:
+            runs = []
+            for s in seeds:
+                fired.clear()
+                estimate(simulate(scen, rx, s)[0], "batch")
+                runs.append({"seed": s, "firings": len(fired), "intervals": list(fired)})
+            n = sum(r["firings"] > 0 for r in runs)
+            cases.append({"case": f"A2 {rx}", "missions": len(runs), "missions_where_it_fired": n,
+                          "fired": [r for r in runs if r["firings"]], "pass": n == 0})
+            print(cases[-1]["case"], n, flush=True)
+    finally:
+        batch._imu_fault = base
+    return cases
+
+
+def decision(results_dir=ROOT / "benchmarks" / "results"):
+    """{receiver: pass} from every file (A1 and B per receiver, A2 from the clean file)."""
+    results_dir = Path(results_dir)
+    clean = {c["case"].split()[1]: c["pass"] for c in
+             json.loads((results_dir / "probe-imu-candidates-by-receiver-clean.json").read_text())["cases"]}
+    got = {}
+    for rx in RECEIVERS:
+        cases = json.loads((results_dir / f"probe-imu-candidates-by-receiver-{rx}.json").read_text())["cases"]
+        got[rx] = bool(cases[-1]["pass"] and clean[rx])
+    return got
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:] or [*RECEIVERS, "clean"]
+    for what in args:
+        if what == "clean":
+            write("probe-imu-candidates-by-receiver-clean", run_clean(), notes=__doc__.split("\n\n")[0])
+        else:
+            write(f"probe-imu-candidates-by-receiver-{what}", run_receiver(what, seeds=SEEDS),
+                  notes=__doc__.split("\n\n")[0])
