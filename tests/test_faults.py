@@ -701,3 +701,19 @@ def test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault(
     base = _rms_m(graph.batch(clean), truth)
     assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_candidates=5)), truth) <= 1.25 * base + 0.2
     assert _rms_m(graph.batch(burst), truth) > 3.0 * base
+
+
+def test_the_batch_takes_its_imu_candidate_count_by_receiver_or_as_given():
+    """``imu_fault_candidates="by-receiver"`` (the default) reads the per-receiver map; a whole
+    number >= 1 is taken as given; anything else is refused with the option's name."""
+    import importlib
+
+    from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER
+
+    resolve = importlib.import_module("fgsar.estimators.graph.batch").imu_fault_candidates
+    for rx, n in IMU_FAULT_CANDIDATES_BY_RECEIVER.items():
+        assert resolve(graph.GraphOptions(), rx) == n
+    assert resolve(graph.GraphOptions(imu_fault_candidates=5), "cpgps") == 5
+    for bad in (0, 2.5, "five", True):
+        with pytest.raises(FgsarError, match="imu_fault_candidates must be"):
+            resolve(graph.GraphOptions(imu_fault_candidates=bad), "sgps")

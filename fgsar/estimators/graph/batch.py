@@ -16,7 +16,7 @@ from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
-from fgsar.estimators.graph.options import GraphOptions
+from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER, GraphOptions
 from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
 
@@ -25,6 +25,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     would raise the error, with marginal covariances."""
     validate_mission(mission)
     check_determined(mission)
+    candidates = imu_fault_candidates(options, mission.receiver)
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
@@ -37,8 +38,8 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         fault = _imu_fault(mg, values, options) if len(faults) < MAX_IMU_FAULTS else None
         if fault is None:
             break
-        if options.imu_fault_candidates > 1:
-            fault = _explaining_interval(mission, init, options, faults, mg, values)
+        if candidates > 1:
+            fault = _explaining_interval(mission, init, options, faults, mg, values, candidates)
         faults[fault[0]] = fault[1]
         tree = None
     b = mg.builder
@@ -58,6 +59,17 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
+
+
+def imu_fault_candidates(options, receiver):
+    """How many candidate intervals the batch's IMU screen tries (``GraphOptions.imu_fault_candidates``;
+    "by-receiver": ``IMU_FAULT_CANDIDATES_BY_RECEIVER``'s count for ``receiver``)."""
+    n = options.imu_fault_candidates
+    if n == "by-receiver":
+        return IMU_FAULT_CANDIDATES_BY_RECEIVER[receiver]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise FgsarError(f"batch: imu_fault_candidates must be a whole number >= 1 or 'by-receiver', got {n!r}")
+    return n
 
 
 #: At most this many intervals are left out, one a solve (a CHOICE: a mission with more faulty
@@ -97,15 +109,15 @@ def _imu_chi2(mg, values):
                      for k in range(1, mg.n_epochs)])
 
 
-def _explaining_interval(mission, init, options, faults, mg, values):
-    """Of the ``options.imu_fault_candidates`` intervals with the largest chi-squares at the
+def _explaining_interval(mission, init, options, faults, mg, values, candidates):
+    """Of the ``candidates`` intervals with the largest chi-squares at the
     solution ``values``, the one that, left out (with :func:`_faulty_sensors`' scales) and the
     graph built and solved again, gives the least total error: the interval that explains the
     fault (the solution spreads a fault, so its largest residual can lie elsewhere). Returns
     ``(k, scales)`` as :func:`_imu_fault`."""
     chi2 = _imu_chi2(mg, values)
     best = None
-    for k in np.argsort(chi2)[::-1][: options.imu_fault_candidates] + 1:
+    for k in np.argsort(chi2)[::-1][:candidates] + 1:
         k = int(k)
         trial = {**faults, k: _faulty_sensors(mg.graph.at(int(mg.builder.imu_index[k])), values, options.gate_sigma)}
         mgt = build(mission, init, options, trial)

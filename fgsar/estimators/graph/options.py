@@ -17,6 +17,10 @@ AMBIGUITY_LINK_SIGMA_CYCLES = 1e-4
 #: error in the window (a CHOICE: after 3 the correlation is e^-3 = 5 %; with the scenario's 1,800 s
 #: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
 FIXED_LAG_HOLD_TAUS = 3.0
+#: ``GraphOptions.imu_fault_candidates="by-receiver"``: how many candidate intervals the batch's
+#: IMU screen tries, per receiver. Every receiver 1 (the largest chi-square alone) until the
+#: pre-registered ``benchmarks/probe_imu_candidates_by_receiver.py`` is judged.
+IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 1, "dgps": 1, "cpgps": 1}
 
 
 @dataclass(frozen=True)
@@ -169,12 +173,13 @@ class GraphOptions:
     imu_watch_span_s: float | None = 20.0
     #: The batch's IMU screen (``batch._imu_fault``; with the gate): when it fires, the intervals
     #: with this many largest chi-squares are each left out in turn (built and solved again) and
-    #: the one whose solution has the least total error is kept; 1: the largest alone. A smeared
-    #: fault's largest residual can lie off the faulty interval (design notes). 1 stays the default,
-    #: a CHOICE by the pre-registered ``benchmarks/probe_batch_imu_candidates.py`` (2026-12-25:
-    #: with 5, dgps faulty runs 2.27 -> 0.58 m pooled, NEES 51.9 -> 1.65, sgps 12.7 -> 12.2 m, cpgps
-    #: 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times).
-    imu_fault_candidates: int = 1
+    #: the one whose solution has the least total error is kept; 1: the largest alone; "by-receiver"
+    #: (the default): ``IMU_FAULT_CANDIDATES_BY_RECEIVER``'s count for the Mission's receiver. A
+    #: smeared fault's largest residual can lie off the faulty interval (design notes). The
+    #: pre-registered ``benchmarks/probe_batch_imu_candidates.py`` (2026-12-25, every receiver at
+    #: once) kept 1: with 5, dgps faulty runs 2.27 -> 0.58 m pooled, NEES 51.9 -> 1.65, sgps 12.7 ->
+    #: 12.2 m, cpgps 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times.
+    imu_fault_candidates: int | str = "by-receiver"
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
