@@ -1,0 +1,172 @@
+"""Probe (trust): the batch's second IMU screen, a likelihood-ratio test for a fault its solution
+spread under the first screen's gate.
+
+Pre-registered: this protocol was committed before its runs, and before the change it measures
+was committed beyond a development prototype (BASE_COMMIT is the protocol's parent). Why
+(development look, 2026-12-25, tuning seeds 1001-1003, sgps, the gross-error mission): after ten
+accelerometer-x increments +0.2 m/s at 300 s (a 2 m/s step over 0.1 s, under the spike repair's
+floors) the batch is 22-25 m RMS with mean position NEES 43-69 and its target 91-106 m off (clean
+2.9-5.1 m, 6-10 m), because its IMU screen (``batch._imu_fault``) never fires: the IMU factors'
+noise is conservative, the solution spreads the step along the trajectory, and the largest
+interval chi-square is 15 (the faulty interval, 301) under the gate's 46 for 9 rows; on 36 clean
+missions (600-700 s, seeds 1001-1006, every receiver) the largest is at most 0.27. Leaving the
+faulty interval out lowers twice the total error by about 6,000. The change
+(``GraphOptions.imu_fault_likelihood_ratio``): where no interval passes the gate but one's
+chi-square passes ``batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2`` (1.0), the five largest are each
+left out and solved again, and the one with the least total error is left out when twice the
+fall of the total error (the generalized likelihood ratio of a fault there) is beyond the gate
+for 9 rows. Prototype on seed 1003: 22.19 -> 3.01 m, NEES 43.0 -> 1.0, target 106 -> 8.2 m.
+
+- code: the working tree after the change, the batch with its defaults at the run's commit (the
+  IMU candidate count as ``probe_imu_candidates_by_receiver`` decided), the option off against on,
+  started from the default EKF;
+- receivers sgps, dgps, cpgps; seeds 7667-7676 (not used before), none of the tuning seeds;
+- A1, clean, the gross-error mission (U-2 600 s, SAR thinned by 5), each receiver and seed: the
+  two arms' answers equal to the bit;
+- A2, clean, the targeting study's missions (U-2 700 s, seeds 90001-90100, every receiver; the
+  stored ``targeting-graph.json``): the batch with the option off, the largest interval
+  chi-square at each of its screens recorded; a receiver with any mission past the trigger is
+  not changed by this probe (its stored figures would need the targeting rerun first);
+- B, six sub-floor bursts from epoch 300 of the gross-error mission: the five of the earlier
+  probes (gyro x / y / z ten increments +0.008 rad, accelerometer-x twenty +0.25 m/s,
+  accelerometer-x ten +0.2 m/s) and accelerometer-x ten +0.1 m/s (a 1 m/s step): per run RMS 3-D
+  position, mean position NEES from 310 s, final target error, batch time;
+- decision rule, per receiver (the candidates probes' rule): the option becomes that receiver's
+  default (``IMU_LIKELIHOOD_RATIO_BY_RECEIVER``) if all hold: A1 equal to the bit; A2 no mission
+  past the trigger; B over its 60 faulty runs, pooled position RMS on at most 1.02 times off plus
+  0.01 m, pooled target RMS at most 1.05 times plus 0.05 m, the mean of the runs' NEES at most
+  1.05 times; and no faulty run's RMS on above 1.25 times its off RMS plus 0.1 m. Otherwise it
+  stays off for that receiver. The batch's time on faulty runs reported.
+
+Outcome: not yet run.
+
+``python -m benchmarks.probe_imu_likelihood_ratio [RECEIVER ... | clean]`` writes
+``benchmarks/results/probe-imu-likelihood-ratio-{RECEIVER,clean}.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+from benchmarks.probe_ekf_fault_inflation import _burst, _figures, _sims
+from benchmarks.probe_fault_inflation_differential import _faults, _pooled
+
+BASE_COMMIT = "730d600"
+SEEDS = tuple(range(7667, 7677))
+CLEAN_SEEDS = tuple(range(90001, 90101))
+CLEAN_DURATION_S = 700.0
+RECEIVERS = ("sgps", "dgps", "cpgps")
+ARMS = (False, True)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _batch(mission, on):
+    from fgsar.estimators import default_options, estimate
+
+    opt = dataclasses.replace(default_options("batch", mission.receiver), imu_fault_likelihood_ratio=on)
+    t = time.perf_counter()
+    est = estimate(mission, "batch", opt)[0]
+    return est, time.perf_counter() - t
+
+
+def _name(on):
+    return "on" if on else "off"
+
+
+def run_receiver(rx, quick=False, seeds=SEEDS):
+    from fgsar.scenario import load_scenario
+
+    gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+    seeds = seeds[:1] if quick else seeds
+    missions, truths = _sims(gross, rx, seeds)
+    cases, equal = [], True
+    for m, seed in zip(missions, seeds):
+        a, b = (_batch(m, on)[0] for on in ARMS)
+        same = bool(np.array_equal(a.position_e_m, b.position_e_m) and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2))
+        equal &= same
+        cases.append({"case": f"A1 clean {rx} seed {seed}", "equal_to_the_bit": same})
+    faulty = {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}
+    rows = {on: [] for on in ARMS}
+    for label, ms in faulty.items():
+        for m, t, seed in zip(ms, truths, seeds):
+            row = {"case": f"B {rx} {label} seed {seed}"}
+            for on in ARMS:
+                est, dt = _batch(m, on)
+                f = _figures(est, t)
+                rows[on].append(f)
+                row[_name(on)] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
+                                  "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt,
+                                  "rejected": est.rejected_by_kind}
+            cases.append(row)
+            print(row["case"], {k: round(v["rms_m"], 3) for k, v in row.items() if k in ("off", "on")}, flush=True)
+    summary = {_name(on): {"pooled_rms_m": _pooled(rows[on], "pos_sq_m2"), "pooled_target_m": _pooled(rows[on], "target_sq_m2"),
+                           "mean_nees": float(np.mean([x["nees_window"] for x in rows[on]]))} for on in ARMS}
+    s, c = summary["off"], summary["on"]
+    worst = all(r["on"]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in cases if r["case"].startswith("B"))
+    ok = bool(equal and c["pooled_rms_m"] <= 1.02 * s["pooled_rms_m"] + 0.01
+              and c["pooled_target_m"] <= 1.05 * s["pooled_target_m"] + 0.05
+              and c["mean_nees"] <= 1.05 * s["mean_nees"] and worst)
+    cases.append({"case": f"summary {rx}", "summary": summary, "A1_equal": bool(equal), "no_run_past_its_bound": bool(worst),
+                  "pass": ok})
+    return cases
+
+
+def run_clean(seeds=CLEAN_SEEDS):
+    """A2: per receiver, the largest IMU-interval chi-square at the batch's screens (option off)."""
+    from fgsar.estimators import default_options, estimate
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    batch = importlib.import_module("fgsar.estimators.graph.batch")
+    seen, base = [], batch._imu_fault
+
+    def recorded(mg, values, options):
+        chi2 = batch._imu_chi2(mg, values)
+        seen.append(float(chi2.max()) if chi2.size else 0.0)
+        return base(mg, values, options)
+
+    batch._imu_fault = recorded
+    scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(CLEAN_DURATION_S)
+    cases = []
+    try:
+        for rx in RECEIVERS:
+            opt = dataclasses.replace(default_options("batch", rx), imu_fault_likelihood_ratio=False)
+            largest = []
+            for s in seeds:
+                seen.clear()
+                estimate(simulate(scen, rx, s)[0], "batch", opt)
+                largest.append(max(seen))
+            past = [s for s, x in zip(seeds, largest) if x > batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2]
+            cases.append({"case": f"A2 {rx}", "missions": len(largest), "largest_chi2": float(max(largest)),
+                          "median_of_largest_chi2": float(np.median(largest)), "past_the_trigger": past,
+                          "pass": not past})
+            print(cases[-1]["case"], cases[-1]["largest_chi2"], past, flush=True)
+    finally:
+        batch._imu_fault = base
+    return cases
+
+
+def decision(results_dir=ROOT / "benchmarks" / "results"):
+    """{receiver: pass} from every file (A1 and B per receiver, A2 from the clean file)."""
+    results_dir = Path(results_dir)
+    clean = {c["case"].split()[1]: c["pass"] for c in
+             json.loads((results_dir / "probe-imu-likelihood-ratio-clean.json").read_text())["cases"]}
+    got = {}
+    for rx in RECEIVERS:
+        cases = json.loads((results_dir / f"probe-imu-likelihood-ratio-{rx}.json").read_text())["cases"]
+        got[rx] = bool(cases[-1]["pass"] and clean[rx])
+    return got
+
+
+if __name__ == "__main__":
+    for what in sys.argv[1:] or [*RECEIVERS, "clean"]:
+        runner = run_clean if what == "clean" else (lambda w=what: run_receiver(w))
+        write(f"probe-imu-likelihood-ratio-{what}", runner(), notes=__doc__.split("\n\n")[0])
