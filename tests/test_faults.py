@@ -703,9 +703,27 @@ def test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault(
     assert _rms_m(graph.batch(burst), truth) > 3.0 * base
 
 
-def test_the_batch_takes_its_imu_candidate_count_by_receiver_or_as_given():
-    """``imu_fault_candidates="by-receiver"`` (the default) reads the per-receiver map; a whole
-    number >= 1 is taken as given; anything else is refused with the option's name."""
+def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_ratio():
+    """A 2 m/s accelerometer step under the spike floors (ten x-increments +0.2 m/s at 300 s;
+    sgps, the gross-error mission cut at 450 s, seed 43): the batch's solution spreads it, no
+    interval's chi-square reaches the gate, and the batch is 22.3 m RMS off (clean 1.70 m, measured).
+    The second screen (``imu_fault_likelihood_ratio``): leaving the faulty interval out lowers the
+    total error by far more than its rows explain: measured 1.77 m. Bounds: on, within 1.25 times
+    clean plus 0.2 m; off, past 5 times clean."""
+    from benchmarks.probe_ekf_fault_inflation import _burst
+
+    scen = load_scenario(U2).sar_thinned(5).truncated(450.0)
+    clean, truth, _ = simulate(scen, "sgps", 43)
+    burst = _burst(clean, 0.2)
+    base = _rms_m(graph.batch(clean), truth)
+    assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_likelihood_ratio=True)), truth) <= 1.25 * base + 0.2
+    assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_likelihood_ratio=False)), truth) > 5.0 * base
+
+
+def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
+    """``imu_fault_candidates`` and ``imu_fault_likelihood_ratio`` "by-receiver" (their defaults)
+    read the per-receiver maps; a whole number >= 1 / a bool is taken as given; anything else is
+    refused with the option's name."""
     import importlib
 
     from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER
@@ -717,3 +735,12 @@ def test_the_batch_takes_its_imu_candidate_count_by_receiver_or_as_given():
     for bad in (0, 2.5, "five", True):
         with pytest.raises(FgsarError, match="imu_fault_candidates must be"):
             resolve(graph.GraphOptions(imu_fault_candidates=bad), "sgps")
+    from fgsar.estimators.graph.options import IMU_LIKELIHOOD_RATIO_BY_RECEIVER
+
+    second = importlib.import_module("fgsar.estimators.graph.batch").imu_fault_likelihood_ratio
+    for rx, on in IMU_LIKELIHOOD_RATIO_BY_RECEIVER.items():
+        assert second(graph.GraphOptions(), rx) is on
+    assert second(graph.GraphOptions(imu_fault_likelihood_ratio=True), "sgps") is True
+    for bad in (1, "yes", None):
+        with pytest.raises(FgsarError, match="imu_fault_likelihood_ratio must be"):
+            second(graph.GraphOptions(imu_fault_likelihood_ratio=bad), "sgps")

@@ -16,7 +16,11 @@ from fgsar.estimators.graph.builder import build
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
-from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER, GraphOptions
+from fgsar.estimators.graph.options import (
+    IMU_FAULT_CANDIDATES_BY_RECEIVER,
+    IMU_LIKELIHOOD_RATIO_BY_RECEIVER,
+    GraphOptions,
+)
 from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
 
@@ -26,6 +30,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     validate_mission(mission)
     check_determined(mission)
     candidates = imu_fault_candidates(options, mission.receiver)
+    likelihood_ratio = imu_fault_likelihood_ratio(options, mission.receiver)
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
@@ -35,11 +40,15 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
         values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
         iterations += its
-        fault = _imu_fault(mg, values, options) if len(faults) < MAX_IMU_FAULTS else None
+        fault = None
+        if len(faults) < MAX_IMU_FAULTS:
+            fault = _imu_fault(mg, values, options)
+            if fault is not None and candidates > 1:
+                fault = _explaining_interval(mission, init, options, faults, mg, values, candidates)[1:]
+            elif fault is None and likelihood_ratio:
+                fault = _likelihood_ratio_fault(mission, init, options, faults, mg, values)
         if fault is None:
             break
-        if candidates > 1:
-            fault = _explaining_interval(mission, init, options, faults, mg, values, candidates)
         faults[fault[0]] = fault[1]
         tree = None
     b = mg.builder
@@ -70,6 +79,17 @@ def imu_fault_candidates(options, receiver):
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise FgsarError(f"batch: imu_fault_candidates must be a whole number >= 1 or 'by-receiver', got {n!r}")
     return n
+
+
+def imu_fault_likelihood_ratio(options, receiver):
+    """Whether the batch's second IMU screen runs (``GraphOptions.imu_fault_likelihood_ratio``;
+    "by-receiver": ``IMU_LIKELIHOOD_RATIO_BY_RECEIVER``'s for ``receiver``)."""
+    on = options.imu_fault_likelihood_ratio
+    if on == "by-receiver":
+        return IMU_LIKELIHOOD_RATIO_BY_RECEIVER[receiver]
+    if not isinstance(on, bool):
+        raise FgsarError(f"batch: imu_fault_likelihood_ratio must be True, False or 'by-receiver', got {on!r}")
+    return on
 
 
 #: At most this many intervals are left out, one a solve (a CHOICE: a mission with more faulty
@@ -109,12 +129,44 @@ def _imu_chi2(mg, values):
                      for k in range(1, mg.n_epochs)])
 
 
+#: The batch's second IMU screen (``GraphOptions.imu_fault_likelihood_ratio``) looks only where an
+#: interval's chi-square at the solution is beyond this (a CHOICE: the IMU factors' noise is
+#: conservative, so on clean missions the largest is far below its 9 rows: at most 0.27 on 36
+#: clean U-2 missions of 600-700 s, tuning seeds 1001-1006, every receiver; after a 2 m/s
+#: accelerometer burst on sgps 15, under the gate's 46, with the batch 24 m off). Clean missions
+#: under it take no extra solve.
+IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2 = 1.0
+#: How many intervals (the largest chi-squares) the second screen tries (a CHOICE: five, as
+#: ``benchmarks/probe_batch_imu_candidates.py`` tried).
+IMU_LIKELIHOOD_RATIO_CANDIDATES = 5
+
+
+def _likelihood_ratio_fault(mission, init, options, faults, mg, values):
+    """The batch's second IMU screen, for a fault its solution has spread under the first's gate.
+    The IMU factors' noise is conservative, so a sub-floor fault the solution spreads along the
+    trajectory leaves each interval's residual under the gate while the fit as a whole pays for
+    it: leaving the faulty interval out then lowers the total error by far more than its 9 rows
+    explain. So, where an interval's chi-square passes ``IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2``, the
+    ``IMU_LIKELIHOOD_RATIO_CANDIDATES`` largest are each left out and solved again
+    (:func:`_explaining_interval`), and the best is kept when twice the fall of the total error
+    (the generalized likelihood ratio of a fault in that interval) is beyond the gate for 9 rows
+    (``ekf.updates.gate_thresholds``). Returns ``(k, scales)`` as :func:`_imu_fault`, or None."""
+    if options.gate_sigma is None:
+        return None
+    chi2 = _imu_chi2(mg, values)
+    if not chi2.size or chi2.max() <= IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2:
+        return None
+    err, k, scales = _explaining_interval(mission, init, options, faults, mg, values, IMU_LIKELIHOOD_RATIO_CANDIDATES)
+    ratio = 2.0 * (mg.graph.error(values) - err)
+    return (k, scales) if ratio > gate_thresholds(options.gate_sigma, 9)[9] else None
+
+
 def _explaining_interval(mission, init, options, faults, mg, values, candidates):
     """Of the ``candidates`` intervals with the largest chi-squares at the
     solution ``values``, the one that, left out (with :func:`_faulty_sensors`' scales) and the
     graph built and solved again, gives the least total error: the interval that explains the
     fault (the solution spreads a fault, so its largest residual can lie elsewhere). Returns
-    ``(k, scales)`` as :func:`_imu_fault`."""
+    ``(total error, k, scales)``."""
     chi2 = _imu_chi2(mg, values)
     best = None
     for k in np.argsort(chi2)[::-1][:candidates] + 1:
@@ -125,7 +177,7 @@ def _explaining_interval(mission, init, options, faults, mg, values, candidates)
         err = mgt.graph.error(vt)
         if best is None or err < best[0]:
             best = (err, k, trial[k])
-    return best[1], best[2]
+    return best
 
 
 def _faulty_sensors(factor, values, gate_sigma):

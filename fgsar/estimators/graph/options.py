@@ -21,6 +21,10 @@ FIXED_LAG_HOLD_TAUS = 3.0
 #: IMU screen tries, per receiver. Every receiver 1 (the largest chi-square alone) until the
 #: pre-registered ``benchmarks/probe_imu_candidates_by_receiver.py`` is judged.
 IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 1, "dgps": 1, "cpgps": 1}
+#: ``GraphOptions.imu_fault_likelihood_ratio="by-receiver"``: the batch's second IMU screen, per
+#: receiver. Off for every receiver until the pre-registered
+#: ``benchmarks/probe_imu_likelihood_ratio.py`` is judged.
+IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,13 @@ class GraphOptions:
     #: once) kept 1: with 5, dgps faulty runs 2.27 -> 0.58 m pooled, NEES 51.9 -> 1.65, sgps 12.7 ->
     #: 12.2 m, cpgps 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times.
     imu_fault_candidates: int | str = "by-receiver"
+    #: The batch's second IMU screen (``batch._likelihood_ratio_fault``; with the gate): where no
+    #: interval passes the first's gate but one's chi-square is beyond
+    #: ``batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2``, the five largest are each left out and solved
+    #: again, and the best is kept when the fall of the total error is beyond the gate for 9 rows
+    #: (a fault the solution spread along the trajectory). True / False, or "by-receiver" (the
+    #: default): ``IMU_LIKELIHOOD_RATIO_BY_RECEIVER``'s for the Mission's receiver.
+    imu_fault_likelihood_ratio: bool | str = "by-receiver"
     #: cpgps cycle-slip detection threshold (m) on the time-differenced single-difference
     #: carrier phase against the predicted range change; None: off (a CHOICE: about half the L1
     #: wavelength; on slip-free U-2 runs the statistic stays below 0.06 m, measured, and a slip
