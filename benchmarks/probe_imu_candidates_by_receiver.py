@@ -33,7 +33,23 @@ earlier probe's rule unchanged.
   the runs' NEES at most 1.05 times; and no faulty run's RMS above 1.25 times its 1 RMS plus
   0.1 m. Otherwise 1 stays for that receiver. The batch's time on faulty runs reported.
 
-Outcome: not yet run.
+Outcome (2026-12-25, 35 min on 2 cores beside development runs, calibration 26.7-49.3 / 15.2-29.3 /
+6.4-15.8 ms; run from a1d2317, the protocol's commit: the change 730d600 adds the "by-receiver"
+value only, and the arms name their counts; ``benchmarks/results/probe-imu-candidates-by-receiver-*.json``):
+**every rule held for every receiver; 5 is every receiver's default**
+(``IMU_FAULT_CANDIDATES_BY_RECEIVER``). A1: every clean run equal to the bit. A2: the screen fired
+on none of the 300 targeting missions (no stored figure moves; no targeting rerun). B, pooled over
+30 faulty runs, 1 / 5: **sgps RMS 12.71 / 12.15 m**, target 50.07 / 49.95 m, mean NEES 16.72 /
+15.26 (the pitch bursts 7.8-18.9 -> 3.8-15.5 m); **dgps 2.35 / 1.03 m**, target 5.76 / 5.77 m,
+**mean NEES 51.2 / 3.79** (every pitch burst 4.75-5.03 -> 0.50-1.40 m, NEES 236-248 -> 1.6-5.8);
+**cpgps 0.684 / 0.604 m**, target 5.358 / 5.398 m (bound 5.68), mean NEES 2.506 / 2.554 (bound
+2.63). Largest run ratio 5 / 1: 1.01 sgps, 1.14 dgps, 1.29 cpgps (0.219 -> 0.282 m, inside 1.25 x
++ 0.1 m). Faulty-run time, median 1 / 5: 4.4 / 13.6 s sgps, 4.4 / 11.6 s dgps, 5.6 / 15.9 s cpgps.
+So on these fresh seeds cpgps held what it missed on seeds 7656-7659 (mean NEES 2.32 -> 3.48 there,
+one accelerometer run 4.2 -> 18.9): the accelerometer bursts' first increment falls in the
+interval before the faulty one, the two intervals' totals are near a tie, and which is kept moves
+a run's NEES either way. Over both probes' 50 cpgps faulty runs (descriptive, not a rule): pooled
+RMS 0.630 / 0.535 m, mean NEES 2.43 / 2.92 (3 is consistent).
 
 ``python -m benchmarks.probe_imu_candidates_by_receiver [RECEIVER ...]`` writes
 ``benchmarks/results/probe-imu-candidates-by-receiver-RECEIVER.json``;

@@ -688,19 +688,19 @@ def test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault(
     """A pitch burst under the spike floors (ten gyro-y increments +0.008 rad at 300 s; dgps, the
     gross-error mission: U-2 600 s, SAR thinned by 5, seed 43): the batch's solution spreads the
     fault, so the interval with the largest residual is not the faulty one, and leaving that one
-    out (the default, ``imu_fault_candidates=1``) let the next solve pass 4.8 m RMS off with
-    position NEES 238. Leaving out in turn each of the five largest and keeping the one that
-    explains most (``imu_fault_candidates=5``; ``benchmarks/probe_batch_imu_candidates.py``):
-    measured 0.93 m (clean 0.98 m). Bounds: with 5 within 1.25 times clean plus 0.2 m; with 1 past
-    3 times clean."""
+    out (``imu_fault_candidates=1``, the default until 2026-12-25) let the next solve pass 4.8 m
+    RMS off with position NEES 238. Leaving out in turn each of the five largest and keeping the
+    one that explains most (5, every receiver's default since;
+    ``benchmarks/probe_imu_candidates_by_receiver.py``): measured 0.93 m (clean 0.98 m). Bounds:
+    with the default within 1.25 times clean plus 0.2 m; with 1 past 3 times clean."""
     from benchmarks.probe_imu_watch_gyro import _fault
 
     scen = load_scenario(U2).sar_thinned(5).truncated(600.0)
     clean, truth, _ = simulate(scen, "dgps", 43)
     burst = _fault(clean, "gyro", 1)
     base = _rms_m(graph.batch(clean), truth)
-    assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_candidates=5)), truth) <= 1.25 * base + 0.2
-    assert _rms_m(graph.batch(burst), truth) > 3.0 * base
+    assert _rms_m(graph.batch(burst), truth) <= 1.25 * base + 0.2
+    assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_candidates=1)), truth) > 3.0 * base
 
 
 def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_ratio():

@@ -18,9 +18,12 @@ AMBIGUITY_LINK_SIGMA_CYCLES = 1e-4
 #: every return within a 3,700 s mission links back, as in the EKF and the batch smoother).
 FIXED_LAG_HOLD_TAUS = 3.0
 #: ``GraphOptions.imu_fault_candidates="by-receiver"``: how many candidate intervals the batch's
-#: IMU screen tries, per receiver. Every receiver 1 (the largest chi-square alone) until the
-#: pre-registered ``benchmarks/probe_imu_candidates_by_receiver.py`` is judged.
-IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 1, "dgps": 1, "cpgps": 1}
+#: IMU screen tries, per receiver. Five for every receiver, a CHOICE by the pre-registered
+#: ``benchmarks/probe_imu_candidates_by_receiver.py`` (2026-12-25, fresh seeds 7661-7666, its rule
+#: held for each receiver; pooled over 30 faulty runs, 1 / 5: sgps 12.71 / 12.15 m, NEES 16.7 /
+#: 15.3; dgps 2.35 / 1.03 m, NEES 51.2 / 3.79; cpgps 0.684 / 0.604 m, NEES 2.51 / 2.55; the screen
+#: fired on none of the targeting study's 300 clean missions, so no stored figure moves).
+IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 5, "dgps": 5, "cpgps": 5}
 #: ``GraphOptions.imu_fault_likelihood_ratio="by-receiver"``: the batch's second IMU screen, per
 #: receiver. Off for every receiver until the pre-registered
 #: ``benchmarks/probe_imu_likelihood_ratio.py`` is judged.
@@ -182,7 +185,10 @@ class GraphOptions:
     #: smeared fault's largest residual can lie off the faulty interval (design notes). The
     #: pre-registered ``benchmarks/probe_batch_imu_candidates.py`` (2026-12-25, every receiver at
     #: once) kept 1: with 5, dgps faulty runs 2.27 -> 0.58 m pooled, NEES 51.9 -> 1.65, sgps 12.7 ->
-    #: 12.2 m, cpgps 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times.
+    #: 12.2 m, cpgps 0.54 -> 0.41 m, but cpgps's mean NEES 2.32 -> 3.48 past the rule's 1.05 times;
+    #: judged again per receiver on fresh seeds (``probe_imu_candidates_by_receiver``) it held for
+    #: each, and 5 is every receiver's default since. A faulty run takes about 3 times as long
+    #: (median 4.4-5.6 s -> 11.6-15.9 s); a clean one, where the screen does not fire, the same.
     imu_fault_candidates: int | str = "by-receiver"
     #: The batch's second IMU screen (``batch._likelihood_ratio_fault``; with the gate): where no
     #: interval passes the first's gate but one's chi-square is beyond
