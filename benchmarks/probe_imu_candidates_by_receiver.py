@@ -46,10 +46,12 @@ on none of the 300 targeting missions (no stored figure moves; no targeting reru
 2.63). Largest run ratio 5 / 1: 1.01 sgps, 1.14 dgps, 1.29 cpgps (0.219 -> 0.282 m, inside 1.25 x
 + 0.1 m). Faulty-run time, median 1 / 5: 4.4 / 13.6 s sgps, 4.4 / 11.6 s dgps, 5.6 / 15.9 s cpgps.
 So on these fresh seeds cpgps held what it missed on seeds 7656-7659 (mean NEES 2.32 -> 3.48 there,
-one accelerometer run 4.2 -> 18.9): the accelerometer bursts' first increment falls in the
-interval before the faulty one, the two intervals' totals are near a tie, and which is kept moves
-a run's NEES either way. Over both probes' 50 cpgps faulty runs (descriptive, not a rule): pooled
-RMS 0.630 / 0.535 m, mean NEES 2.43 / 2.92 (3 is consistent).
+one accelerometer run 4.2 -> 18.9). Correction to the Why above: the burst does not reach into the
+interval before the faulty one (the graph's interval k takes the IMU samples from epoch k-1's up to,
+not including, epoch k's, and the burst starts at epoch 300's sample, so it lies wholly in 301);
+that five candidates kept 300 on seed 1003 is a near tie of the two totals whose cause is not
+established. Over both probes' 50 cpgps faulty runs (descriptive, not a rule): pooled RMS 0.630 /
+0.535 m, mean NEES 2.43 / 2.92 (3 is consistent).
 
 ``python -m benchmarks.probe_imu_candidates_by_receiver [RECEIVER ...]`` writes
 ``benchmarks/results/probe-imu-candidates-by-receiver-RECEIVER.json``;
