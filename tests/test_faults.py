@@ -515,8 +515,14 @@ def test_the_imu_screen_ends_when_its_verdict_repeats(monkeypatch):
         return 10, (1.0, batch_mod.IMU_FAULT_SCALE)
 
     monkeypatch.setattr(batch_mod, "_imu_fault", same_interval)
-    est = graph.batch(mission)
+    est = graph.batch(mission, graph.GraphOptions(imu_fault_candidates=1))
     assert len(calls) <= batch_mod.MAX_IMU_FAULTS + 1 and est.rejected_by_kind.startswith("imu 1"), (len(calls), est.rejected_by_kind)
+    # with the default five candidates the interval left out is the best of the five largest, a
+    # new one each time (those left out are not candidates again): the batch still stops
+    calls.clear()
+    est = graph.batch(mission)
+    assert len(calls) <= batch_mod.MAX_IMU_FAULTS + 1, len(calls)
+    assert est.rejected_by_kind.startswith(f"imu {batch_mod.MAX_IMU_FAULTS}"), est.rejected_by_kind
 
 
 def _against_clean(fault):
