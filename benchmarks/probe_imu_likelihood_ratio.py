@@ -38,7 +38,23 @@ for 9 rows. Prototype on seed 1003: 22.19 -> 3.01 m, NEES 43.0 -> 1.0, target 10
   1.05 times; and no faulty run's RMS on above 1.25 times its off RMS plus 0.1 m. Otherwise it
   stays off for that receiver. The batch's time on faulty runs reported.
 
-Outcome: not yet run.
+Outcome (2026-12-25, 62 min on 2 cores, three processes at times beside development runs,
+calibration 32.6-54.6 / 19.9-28.4 / 6.7-14.3 ms: slow hours; code c42761b, the candidates' outcome;
+``benchmarks/results/probe-imu-likelihood-ratio-*.json``): **every rule held for every receiver; the
+second screen is on by default for every receiver** (``IMU_LIKELIHOOD_RATIO_BY_RECEIVER``). A1:
+every clean run equal to the bit. A2: the largest interval chi-square on the 300 targeting missions
+was 0.23 sgps, 0.19 dgps, 0.36 cpgps (medians 0.03 / 0.04 / 0.13), none past the trigger: no stored
+figure moves, no targeting rerun. B, pooled over 60 faulty runs, off / on: **sgps RMS 11.54 / 5.34 m,
+target 48.8 / 8.7 m, mean NEES 13.9 / 3.4** (the 2 m/s step: 20.5-24.4 -> 2.1-9.8 m, targets 90-126 ->
+2.6-16 m; the 1 m/s step: 10.7-14.1 -> 2.6-10.2 m; the other four bursts unchanged, 2.0-11.7 m
+either way); **dgps 2.02 / 0.72 m, target 14.7 / 5.7 m, mean NEES 26.9 / 2.3** (the 1 m/s
+step: 4.4-5.1 m, NEES 140-163, targets 29-39 m -> 0.39-0.98 m, NEES 0.8-4.1, 1.2-9.1 m; the 2 m/s
+step is caught by the first screen there); **cpgps equal, no run changed** (why the second screen
+finds nothing more there was not examined; the rule held as equal). No run worse (largest ratio on /
+off 1.0). Faulty-run time, median off / on: 9.2 / 9.9 s sgps, 15.6 / 16.4 s dgps, 16.9 / 16.6 s
+cpgps (the runs it changes: 2.1-4.7 s -> 8.7-15.7 s). Not covered: the sgps pitch bursts (2.4-11.7
+m here with the first screen's five candidates; clean figures of these seeds not run) and one 1 m/s
+step on sgps (seed 7676, 11.3 -> 10.2 m, NEES 9.7 both).
 
 ``python -m benchmarks.probe_imu_likelihood_ratio [RECEIVER ... | clean]`` writes
 ``benchmarks/results/probe-imu-likelihood-ratio-{RECEIVER,clean}.json``.

@@ -712,17 +712,18 @@ def test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault(
 def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_ratio():
     """A 2 m/s accelerometer step under the spike floors (ten x-increments +0.2 m/s at 300 s;
     sgps, the gross-error mission cut at 450 s, seed 43): the batch's solution spreads it, no
-    interval's chi-square reaches the gate, and the batch is 22.3 m RMS off (clean 1.70 m, measured).
-    The second screen (``imu_fault_likelihood_ratio``): leaving the faulty interval out lowers the
-    total error by far more than its rows explain: measured 1.77 m. Bounds: on, within 1.25 times
-    clean plus 0.2 m; off, past 5 times clean."""
+    interval's chi-square reaches the gate, and without the second screen the batch is 22.3 m RMS
+    off (clean 1.70 m, measured). The second screen (``imu_fault_likelihood_ratio``, on by default
+    since ``benchmarks/probe_imu_likelihood_ratio.py``): leaving the faulty interval out lowers the
+    total error by far more than its rows explain: measured 1.77 m. Bounds: the default within 1.25
+    times clean plus 0.2 m; off, past 5 times clean."""
     from benchmarks.probe_ekf_fault_inflation import _burst
 
     scen = load_scenario(U2).sar_thinned(5).truncated(450.0)
     clean, truth, _ = simulate(scen, "sgps", 43)
     burst = _burst(clean, 0.2)
     base = _rms_m(graph.batch(clean), truth)
-    assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_likelihood_ratio=True)), truth) <= 1.25 * base + 0.2
+    assert _rms_m(graph.batch(burst), truth) <= 1.25 * base + 0.2
     assert _rms_m(graph.batch(burst, graph.GraphOptions(imu_fault_likelihood_ratio=False)), truth) > 5.0 * base
 
 

@@ -132,9 +132,9 @@ def _imu_chi2(mg, values):
 #: The batch's second IMU screen (``GraphOptions.imu_fault_likelihood_ratio``) looks only where an
 #: interval's chi-square at the solution is beyond this (a CHOICE: the IMU factors' noise is
 #: conservative, so on clean missions the largest is far below its 9 rows: at most 0.27 on 36
-#: clean U-2 missions of 600-700 s, tuning seeds 1001-1006, every receiver; after a 2 m/s
-#: accelerometer burst on sgps 15, under the gate's 46, with the batch 24 m off). Clean missions
-#: under it take no extra solve.
+#: clean U-2 missions of 600-700 s, tuning seeds 1001-1006, every receiver, and 0.36 on the
+#: targeting study's 300; after a 2 m/s accelerometer burst on sgps 15, under the gate's 46,
+#: with the batch 24 m off). Clean missions under it take no extra solve.
 IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2 = 1.0
 #: How many intervals (the largest chi-squares) the second screen tries (a CHOICE: five, as
 #: ``benchmarks/probe_batch_imu_candidates.py`` tried).

@@ -25,9 +25,13 @@ FIXED_LAG_HOLD_TAUS = 3.0
 #: fired on none of the targeting study's 300 clean missions, so no stored figure moves).
 IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 5, "dgps": 5, "cpgps": 5}
 #: ``GraphOptions.imu_fault_likelihood_ratio="by-receiver"``: the batch's second IMU screen, per
-#: receiver. Off for every receiver until the pre-registered
-#: ``benchmarks/probe_imu_likelihood_ratio.py`` is judged.
-IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
+#: receiver. On for every receiver, a CHOICE by the pre-registered
+#: ``benchmarks/probe_imu_likelihood_ratio.py`` (2026-12-25, fresh seeds 7667-7676, its rule held
+#: for each receiver; pooled over 60 faulty runs, off / on: sgps 11.54 / 5.34 m, target 48.8 /
+#: 8.7 m, NEES 13.9 / 3.4; dgps 2.02 / 0.72 m, target 14.7 / 5.7 m, NEES 26.9 / 2.3; cpgps equal,
+#: no run changed; on the targeting study's 300 clean missions the largest interval chi-square
+#: was 0.36, under the trigger, so no stored figure moves).
+IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": True, "dgps": True, "cpgps": True}
 
 
 @dataclass(frozen=True)
