@@ -65,57 +65,78 @@ ARMS = (1, 5)
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _batch(mission, n):
+def _batch(mission, option, value):
     from fgsar.estimators import default_options, estimate
 
-    opt = dataclasses.replace(default_options("batch", mission.receiver), imu_fault_candidates=n)
+    opt = dataclasses.replace(default_options("batch", mission.receiver), **{option: value})
     t = time.perf_counter()
     est = estimate(mission, "batch", opt)[0]
     return est, time.perf_counter() - t
 
 
-def run_receiver(rx, quick=False, seeds=SEEDS):
+def compare_arms(rx, seeds, option, arms, names, a_case="A", extra_faults=None, rejected=False):
+    """The batch on the gross-error mission (U-2 600 s, SAR thinned by 5) of receiver ``rx`` and
+    ``seeds``, with ``GraphOptions.<option>`` at each of ``arms`` (the baseline first; labelled
+    ``names``): A, the clean runs equal to the bit; B, the sub-floor bursts (``_faults``, and
+    ``extra_faults(missions)``'s {label: missions}) with per-run RMS, NEES, target and time (and
+    ``rejected_by_kind`` with ``rejected``); the summary with the candidates probes' rule (pooled RMS
+    at most 1.02 x + 0.01 m, target 1.05 x + 0.05 m, mean NEES 1.05 x, no run past 1.25 x + 0.1 m)."""
     from fgsar.scenario import load_scenario
 
     gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-    seeds = seeds[:1] if quick else seeds
     missions, truths = _sims(gross, rx, seeds)
+    base, new = names
     cases, equal = [], True
     for m, seed in zip(missions, seeds):
-        a, b = (_batch(m, n)[0] for n in ARMS)
+        a, b = (_batch(m, option, v)[0] for v in arms)
         same = bool(np.array_equal(a.position_e_m, b.position_e_m) and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2))
         equal &= same
-        cases.append({"case": f"A clean {rx} seed {seed}", "equal_to_the_bit": same})
-    rows = {n: [] for n in ARMS}
-    for label, ms in _faults(missions).items():
+        cases.append({"case": f"{a_case} clean {rx} seed {seed}", "equal_to_the_bit": same})
+    faulty = {**_faults(missions), **(extra_faults(missions) if extra_faults else {})}
+    rows = {name: [] for name in names}
+    for label, ms in faulty.items():
         for m, t, seed in zip(ms, truths, seeds):
             row = {"case": f"B {rx} {label} seed {seed}"}
-            for n in ARMS:
-                est, dt = _batch(m, n)
+            for v, name in zip(arms, names):
+                est, dt = _batch(m, option, v)
                 f = _figures(est, t)
-                rows[n].append(f)
-                row[f"n={n}"] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
-                                 "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt}
+                rows[name].append(f)
+                row[name] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
+                             "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt}
+                if rejected:
+                    row[name]["rejected"] = est.rejected_by_kind
             cases.append(row)
-            print(row["case"], {k: round(v["rms_m"], 3) for k, v in row.items() if k.startswith("n=")}, flush=True)
-    summary = {f"n={n}": {"pooled_rms_m": _pooled(rows[n], "pos_sq_m2"), "pooled_target_m": _pooled(rows[n], "target_sq_m2"),
-                          "mean_nees": float(np.mean([x["nees_window"] for x in rows[n]]))} for n in ARMS}
-    s, c = summary["n=1"], summary["n=5"]
-    worst = all(r["n=5"]["rms_m"] <= 1.25 * r["n=1"]["rms_m"] + 0.1 for r in cases if r["case"].startswith("B"))
+            print(row["case"], {k: round(row[k]["rms_m"], 3) for k in names}, flush=True)
+    summary = {name: {"pooled_rms_m": _pooled(rows[name], "pos_sq_m2"), "pooled_target_m": _pooled(rows[name], "target_sq_m2"),
+                      "mean_nees": float(np.mean([x["nees_window"] for x in rows[name]]))} for name in names}
+    s, c = summary[base], summary[new]
+    worst = all(r[new]["rms_m"] <= 1.25 * r[base]["rms_m"] + 0.1 for r in cases if r["case"].startswith("B"))
     ok = bool(equal and c["pooled_rms_m"] <= 1.02 * s["pooled_rms_m"] + 0.01
               and c["pooled_target_m"] <= 1.05 * s["pooled_target_m"] + 0.05
               and c["mean_nees"] <= 1.05 * s["mean_nees"] and worst)
-    cases.append({"case": f"summary {rx}", "summary": summary, "A_equal": bool(equal), "no_run_past_its_bound": bool(worst),
-                  "pass": ok})
+    cases.append({"case": f"summary {rx}", "summary": summary, f"{a_case}_equal": bool(equal),
+                  "no_run_past_its_bound": bool(worst), "pass": ok})
     return cases
+
+
+def run_receiver(rx, quick=False, seeds=SEEDS):
+    return compare_arms(rx, seeds[:1] if quick else seeds, "imu_fault_candidates", ARMS, tuple(f"n={n}" for n in ARMS))
+
+
+def last_passes(results_dir, stem, receivers, clean=False):
+    """{receiver: the last case's pass} of ``results_dir/<stem>-<receiver>.json``; with ``clean``,
+    and that receiver's case ("A2 <receiver>") of ``<stem>-clean.json``."""
+    read = lambda name: json.loads((Path(results_dir) / f"{stem}-{name}.json").read_text())["cases"]  # noqa: E731
+    got = {rx: bool(read(rx)[-1]["pass"]) for rx in receivers}
+    if clean:
+        ok = {c["case"].split()[1]: bool(c["pass"]) for c in read("clean")}
+        got = {rx: v and ok[rx] for rx, v in got.items()}
+    return got
 
 
 def decision(results_dir=ROOT / "benchmarks" / "results"):
     """Every receiver's file read: {receiver: pass} and the verdict."""
-    got = {}
-    for rx in RECEIVERS:
-        cases = json.loads((Path(results_dir) / f"probe-batch-imu-candidates-{rx}.json").read_text())["cases"]
-        got[rx] = cases[-1]["pass"]
+    got = last_passes(results_dir, "probe-batch-imu-candidates", RECEIVERS)
     return got, all(got.values())
 
 

@@ -62,12 +62,11 @@ established. Over both probes' 50 cpgps faulty runs (descriptive, not a rule): p
 from __future__ import annotations
 
 import importlib
-import json
 import sys
 from pathlib import Path
 
 from benchmarks.harness import write
-from benchmarks.probe_batch_imu_candidates import run_receiver
+from benchmarks.probe_batch_imu_candidates import last_passes, run_receiver
 
 BASE_COMMIT = "d1414a7"
 SEEDS = tuple(range(7661, 7667))
@@ -77,50 +76,53 @@ RECEIVERS = ("sgps", "dgps", "cpgps")
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_clean(seeds=CLEAN_SEEDS):
-    """A2: per receiver, on how many of the targeting study's missions the batch's IMU screen fires."""
+def screened_clean_missions(seeds, record, options=None):
+    """The batch on the targeting study's clean missions (U-2 700 s) of ``seeds``, every receiver,
+    its IMU screen (``batch._imu_fault``) wrapped: ``record(batch module, mg, values, its verdict)``
+    at each call. ``options(receiver)``: the batch's options (None: its defaults). Yields
+    ``(receiver, seed, [what record returned, per screen])``."""
     from fgsar.estimators import estimate
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
     batch = importlib.import_module("fgsar.estimators.graph.batch")
-    fired, base = [], batch._imu_fault
+    seen, base = [], batch._imu_fault
 
-    def counted(mg, values, options):
-        out = base(mg, values, options)
-        if out is not None:
-            fired.append(out[0])
+    def wrapped(mg, values, opt):
+        out = base(mg, values, opt)
+        seen.append(record(batch, mg, values, out))
         return out
 
-    batch._imu_fault = counted
+    batch._imu_fault = wrapped
     scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(CLEAN_DURATION_S)
-    cases = []
     try:
         for rx in RECEIVERS:
-            runs = []
             for s in seeds:
-                fired.clear()
-                estimate(simulate(scen, rx, s)[0], "batch")
-                runs.append({"seed": s, "firings": len(fired), "intervals": list(fired)})
-            n = sum(r["firings"] > 0 for r in runs)
-            cases.append({"case": f"A2 {rx}", "missions": len(runs), "missions_where_it_fired": n,
-                          "fired": [r for r in runs if r["firings"]], "pass": n == 0})
-            print(cases[-1]["case"], n, flush=True)
+                seen.clear()
+                estimate(simulate(scen, rx, s)[0], "batch", None if options is None else options(rx))
+                yield rx, s, list(seen)
     finally:
         batch._imu_fault = base
+
+
+def run_clean(seeds=CLEAN_SEEDS):
+    """A2: per receiver, on how many of the targeting study's missions the batch's IMU screen fires."""
+    runs = {rx: [] for rx in RECEIVERS}
+    for rx, s, got in screened_clean_missions(seeds, lambda batch, mg, values, out: None if out is None else out[0]):
+        fired = [k for k in got if k is not None]
+        runs[rx].append({"seed": s, "firings": len(fired), "intervals": fired})
+    cases = []
+    for rx in RECEIVERS:
+        n = sum(r["firings"] > 0 for r in runs[rx])
+        cases.append({"case": f"A2 {rx}", "missions": len(runs[rx]), "missions_where_it_fired": n,
+                      "fired": [r for r in runs[rx] if r["firings"]], "pass": n == 0})
+        print(cases[-1]["case"], n, flush=True)
     return cases
 
 
 def decision(results_dir=ROOT / "benchmarks" / "results"):
     """{receiver: pass} from every file (A1 and B per receiver, A2 from the clean file)."""
-    results_dir = Path(results_dir)
-    clean = {c["case"].split()[1]: c["pass"] for c in
-             json.loads((results_dir / "probe-imu-candidates-by-receiver-clean.json").read_text())["cases"]}
-    got = {}
-    for rx in RECEIVERS:
-        cases = json.loads((results_dir / f"probe-imu-candidates-by-receiver-{rx}.json").read_text())["cases"]
-        got[rx] = bool(cases[-1]["pass"] and clean[rx])
-    return got
+    return last_passes(results_dir, "probe-imu-candidates-by-receiver", RECEIVERS, clean=True)
 
 
 if __name__ == "__main__":

@@ -64,16 +64,15 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_ekf_fault_inflation import _burst, _figures, _sims
-from benchmarks.probe_fault_inflation_differential import _faults, _pooled
+from benchmarks.probe_batch_imu_candidates import compare_arms, last_passes
+from benchmarks.probe_ekf_fault_inflation import _burst
+from benchmarks.probe_imu_candidates_by_receiver import screened_clean_missions
 
 BASE_COMMIT = "730d600"
 SEEDS = tuple(range(7667, 7677))
@@ -84,102 +83,39 @@ ARMS = (False, True)
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _batch(mission, on):
-    from fgsar.estimators import default_options, estimate
-
-    opt = dataclasses.replace(default_options("batch", mission.receiver), imu_fault_likelihood_ratio=on)
-    t = time.perf_counter()
-    est = estimate(mission, "batch", opt)[0]
-    return est, time.perf_counter() - t
-
-
-def _name(on):
-    return "on" if on else "off"
-
-
 def run_receiver(rx, quick=False, seeds=SEEDS):
-    from fgsar.scenario import load_scenario
-
-    gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-    seeds = seeds[:1] if quick else seeds
-    missions, truths = _sims(gross, rx, seeds)
-    cases, equal = [], True
-    for m, seed in zip(missions, seeds):
-        a, b = (_batch(m, on)[0] for on in ARMS)
-        same = bool(np.array_equal(a.position_e_m, b.position_e_m) and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2))
-        equal &= same
-        cases.append({"case": f"A1 clean {rx} seed {seed}", "equal_to_the_bit": same})
-    faulty = {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}
-    rows = {on: [] for on in ARMS}
-    for label, ms in faulty.items():
-        for m, t, seed in zip(ms, truths, seeds):
-            row = {"case": f"B {rx} {label} seed {seed}"}
-            for on in ARMS:
-                est, dt = _batch(m, on)
-                f = _figures(est, t)
-                rows[on].append(f)
-                row[_name(on)] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
-                                  "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt,
-                                  "rejected": est.rejected_by_kind}
-            cases.append(row)
-            print(row["case"], {k: round(v["rms_m"], 3) for k, v in row.items() if k in ("off", "on")}, flush=True)
-    summary = {_name(on): {"pooled_rms_m": _pooled(rows[on], "pos_sq_m2"), "pooled_target_m": _pooled(rows[on], "target_sq_m2"),
-                           "mean_nees": float(np.mean([x["nees_window"] for x in rows[on]]))} for on in ARMS}
-    s, c = summary["off"], summary["on"]
-    worst = all(r["on"]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in cases if r["case"].startswith("B"))
-    ok = bool(equal and c["pooled_rms_m"] <= 1.02 * s["pooled_rms_m"] + 0.01
-              and c["pooled_target_m"] <= 1.05 * s["pooled_target_m"] + 0.05
-              and c["mean_nees"] <= 1.05 * s["mean_nees"] and worst)
-    cases.append({"case": f"summary {rx}", "summary": summary, "A1_equal": bool(equal), "no_run_past_its_bound": bool(worst),
-                  "pass": ok})
-    return cases
+    extra = lambda missions: {"B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}  # noqa: E731
+    return compare_arms(rx, seeds[:1] if quick else seeds, "imu_fault_likelihood_ratio", ARMS, ("off", "on"),
+                        a_case="A1", extra_faults=extra, rejected=True)
 
 
 def run_clean(seeds=CLEAN_SEEDS):
     """A2: per receiver, the largest IMU-interval chi-square at the batch's screens (option off)."""
-    from fgsar.estimators import default_options, estimate
-    from fgsar.scenario import load_scenario
-    from fgsar.simulation.simulate import simulate
+    from fgsar.estimators import default_options
 
     batch = importlib.import_module("fgsar.estimators.graph.batch")
-    seen, base = [], batch._imu_fault
 
-    def recorded(mg, values, options):
+    def largest(batch, mg, values, out):
         chi2 = batch._imu_chi2(mg, values)
-        seen.append(float(chi2.max()) if chi2.size else 0.0)
-        return base(mg, values, options)
+        return float(chi2.max()) if chi2.size else 0.0
 
-    batch._imu_fault = recorded
-    scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(CLEAN_DURATION_S)
+    options = lambda rx: dataclasses.replace(default_options("batch", rx), imu_fault_likelihood_ratio=False)  # noqa: E731
+    got = {rx: [] for rx in RECEIVERS}
+    for rx, s, seen in screened_clean_missions(seeds, largest, options):
+        got[rx].append((s, max(seen)))
     cases = []
-    try:
-        for rx in RECEIVERS:
-            opt = dataclasses.replace(default_options("batch", rx), imu_fault_likelihood_ratio=False)
-            largest = []
-            for s in seeds:
-                seen.clear()
-                estimate(simulate(scen, rx, s)[0], "batch", opt)
-                largest.append(max(seen))
-            past = [s for s, x in zip(seeds, largest) if x > batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2]
-            cases.append({"case": f"A2 {rx}", "missions": len(largest), "largest_chi2": float(max(largest)),
-                          "median_of_largest_chi2": float(np.median(largest)), "past_the_trigger": past,
-                          "pass": not past})
-            print(cases[-1]["case"], cases[-1]["largest_chi2"], past, flush=True)
-    finally:
-        batch._imu_fault = base
+    for rx in RECEIVERS:
+        past = [s for s, x in got[rx] if x > batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2]
+        big = [x for _, x in got[rx]]
+        cases.append({"case": f"A2 {rx}", "missions": len(big), "largest_chi2": float(max(big)),
+                      "median_of_largest_chi2": float(np.median(big)), "past_the_trigger": past, "pass": not past})
+        print(cases[-1]["case"], cases[-1]["largest_chi2"], past, flush=True)
     return cases
 
 
 def decision(results_dir=ROOT / "benchmarks" / "results"):
     """{receiver: pass} from every file (A1 and B per receiver, A2 from the clean file)."""
-    results_dir = Path(results_dir)
-    clean = {c["case"].split()[1]: c["pass"] for c in
-             json.loads((results_dir / "probe-imu-likelihood-ratio-clean.json").read_text())["cases"]}
-    got = {}
-    for rx in RECEIVERS:
-        cases = json.loads((results_dir / f"probe-imu-likelihood-ratio-{rx}.json").read_text())["cases"]
-        got[rx] = bool(cases[-1]["pass"] and clean[rx])
-    return got
+    return last_passes(results_dir, "probe-imu-likelihood-ratio", RECEIVERS, clean=True)
 
 
 if __name__ == "__main__":
