@@ -1,0 +1,153 @@
+"""Probe (trust): the EKFs' IMU watch, per flavour and receiver.
+
+Pre-registered: this protocol was committed before its runs, and before the change it measures
+was committed beyond a development prototype (BASE_COMMIT is the protocol's parent). Why
+(development look, 2026-12-25, tuning seeds 1001-1002, the gross-error mission: U-2 600 s, SAR
+thinned by 5): under the spike repair's floors an IMU fault leaves the EKFs with errors far past
+their sigmas, because no update fails their gate: the full EKF on sgps after a 1 m/s
+accelerometer step 11.0 / 30.9 m RMS with mean position NEES 117 / 102 (clean 2.9 / 6.3 m);
+``ekf-paper`` on sgps after the gyro bursts 83-140 m, NEES 254-660, and after the 5 m/s
+accelerometer burst 66-69 m, NEES 247-257 (clean 8.6 / 11.8 m). The change
+(``fgsar.estimators.ekf.imu_watch``, ``EkfOptions.imu_watch_span_s``): the online graph
+estimators' watch (dead reckoning from the filter's estimate against time-differenced
+pseudoranges) in the filter, where a failure widens the navigation covariance over the located
+intervals (velocity by three times the fitted step, 0.5-30 m/s; attitude by 0.1 rad when it
+fails again within a span). Prototype on those seeds (off / on): ekf-paper sgps accelerometer
+burst 69 / 66 -> 8.4 / 11.8 m, NEES 1.6 / 6.1; ekf sgps 1 m/s step 11.0 -> 3.2 m; but the gyro
+bursts mixed, ekf sgps 3.2 / 3.6 -> 4.4 / 4.6 m (worse), ekf-paper sgps 87 -> 116 m on one seed,
+85 -> 23 m on the other. Hence a rule per flavour and receiver.
+
+- code: the working tree after the change; ``EkfOptions.imu_watch_span_s`` None (off) against
+  20.0 (on, the graph's span), every other option the flavour's default, in one process;
+- flavours ``ekf`` (the full EKF) and ``ekf-paper``; receivers sgps, dgps, cpgps; seeds 7677-7684
+  (not used before), none of the tuning seeds;
+- A, clean missions: the U-2 scenario cut at 1,200 s and ``fighter_targeting``, each receiver,
+  seeds 7677-7680: the watch's repairs with it on (and the answers of both arms, equal to the bit
+  where it made none);
+- B, the gross-error mission, six sub-floor faults from epoch 300 (the earlier probes' five: gyro
+  x / y / z ten increments +0.008 rad, accelerometer-x twenty +0.25 m/s, accelerometer-x ten +0.2
+  m/s; and accelerometer-x ten +0.1 m/s), seeds 7677-7684: per run RMS 3-D position, mean
+  position NEES from 310 s, final target error, the watch's repairs, the run's time;
+- decision rule, per flavour and receiver: the watch is on by default for it if all hold: A no
+  repair on any clean mission; B over its 48 faulty runs, pooled position RMS on at most 1.02
+  times off plus 0.01 m, pooled target RMS at most 1.05 times plus 0.05 m, the mean of the runs'
+  NEES at most 1.05 times; and no faulty run's RMS on above 1.25 times its off RMS plus 0.1 m.
+  Otherwise it stays off for it (an option). Reported either way.
+
+``python -m benchmarks.probe_ekf_imu_watch [RECEIVER ... | clean]`` writes
+``benchmarks/results/probe-ekf-imu-watch-{RECEIVER,clean}.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+from benchmarks.probe_ekf_fault_inflation import _burst, _figures, _sims
+from benchmarks.probe_fault_inflation_differential import _faults, _pooled
+
+BASE_COMMIT = "849dadc"
+SEEDS = tuple(range(7677, 7685))
+CLEAN_SEEDS = SEEDS[:4]
+RECEIVERS = ("sgps", "dgps", "cpgps")
+FLAVOURS = ("ekf", "ekf-paper")
+ARMS = (None, 20.0)
+NAMES = ("off", "on")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(mission, flavour, span):
+    from fgsar.estimators import default_options, estimate
+
+    opt = dataclasses.replace(default_options(flavour, mission.receiver), imu_watch_span_s=span)
+    t = time.perf_counter()
+    est = estimate(mission, flavour, opt)[0]
+    return est, time.perf_counter() - t
+
+
+def _repairs(est):
+    """The watch's repairs of a run, from its Estimate's ``rejected_by_kind`` line."""
+    for part in est.rejected_by_kind.split(", "):
+        if part.startswith("imu watch repairs "):
+            return int(part.rsplit(" ", 1)[1])
+    return 0
+
+
+def run_receiver(rx, quick=False, seeds=SEEDS):
+    """B: the faulty runs of receiver ``rx``, both flavours, and the rule's summary."""
+    from fgsar.scenario import load_scenario
+
+    seeds = seeds[:1] if quick else seeds
+    gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+    missions, truths = _sims(gross, rx, seeds)
+    faulty = {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}
+    cases = []
+    for fl in FLAVOURS:
+        rows = {n: [] for n in NAMES}
+        runs = []
+        for label, ms in faulty.items():
+            for m, t, seed in zip(ms, truths, seeds):
+                row = {"case": f"B {rx} {fl} {label} seed {seed}"}
+                for span, name in zip(ARMS, NAMES):
+                    est, dt = _run(m, fl, span)
+                    f = _figures(est, t)
+                    rows[name].append(f)
+                    row[name] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
+                                 "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt, "repairs": _repairs(est)}
+                runs.append(row)
+                print(row["case"], {n: round(row[n]["rms_m"], 2) for n in NAMES}, row["on"]["repairs"], flush=True)
+        summary = {n: {"pooled_rms_m": _pooled(rows[n], "pos_sq_m2"), "pooled_target_m": _pooled(rows[n], "target_sq_m2"),
+                       "mean_nees": float(np.mean([x["nees_window"] for x in rows[n]]))} for n in NAMES}
+        s, c = summary["off"], summary["on"]
+        worst = all(r["on"]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in runs)
+        ok = bool(c["pooled_rms_m"] <= 1.02 * s["pooled_rms_m"] + 0.01
+                  and c["pooled_target_m"] <= 1.05 * s["pooled_target_m"] + 0.05
+                  and c["mean_nees"] <= 1.05 * s["mean_nees"] and worst)
+        cases.extend(runs)
+        cases.append({"case": f"summary {rx} {fl}", "summary": summary, "no_run_past_its_bound": bool(worst), "B_pass": ok})
+        print(cases[-1], flush=True)
+    return cases
+
+
+def run_clean(seeds=CLEAN_SEEDS):
+    """A: the watch's repairs on clean missions, each flavour and receiver."""
+    from benchmarks.probe_ekf_fault_inflation import clean_missions
+
+    cases = []
+    for name, rx, missions, _truths in clean_missions(RECEIVERS, seeds):
+        for fl in FLAVOURS:
+            for m, seed in zip(missions, seeds):
+                (a, _), (b, dt) = (_run(m, fl, span) for span in ARMS)
+                n = _repairs(b)
+                same = bool(np.array_equal(a.position_e_m, b.position_e_m)
+                            and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
+                            and np.array_equal(a.target_position_e_m, b.target_position_e_m))
+                cases.append({"case": f"A {name} {rx} {fl} seed {seed}", "repairs": n, "equal_to_the_bit": same,
+                              "seconds_on": dt, "pass": bool(n == 0 and same)})
+                print(cases[-1], flush=True)
+    return cases
+
+
+def decision(results_dir=ROOT / "benchmarks" / "results"):
+    """{(flavour, receiver): on by default} from the stored files."""
+    clean = json.loads((results_dir / "probe-ekf-imu-watch-clean.json").read_text())["cases"]
+    out = {}
+    for rx in RECEIVERS:
+        got = json.loads((results_dir / f"probe-ekf-imu-watch-{rx}.json").read_text())["cases"]
+        for fl in FLAVOURS:
+            a = all(c["pass"] for c in clean if c["case"].split()[2:4] == [rx, fl])
+            b = next(c["B_pass"] for c in got if c["case"] == f"summary {rx} {fl}")
+            out[fl, rx] = bool(a and b)
+    return out
+
+
+if __name__ == "__main__":
+    for what in sys.argv[1:] or [*RECEIVERS, "clean"]:
+        runner = run_clean if what == "clean" else (lambda w=what: run_receiver(w))
+        write(f"probe-ekf-imu-watch-{what}", runner(), notes=__doc__.split("\n\n")[0])
