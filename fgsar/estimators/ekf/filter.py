@@ -11,6 +11,7 @@ from fgsar.data.mission import Mission, validate_mission
 from fgsar.errors import FgsarError
 from fgsar.estimators.ekf.dynamics import Dynamics
 from fgsar.estimators.ekf.gnss import GnssUpdates
+from fgsar.estimators.ekf.imu_watch import ImuWatch
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
 from fgsar.estimators.ekf.options import EkfOptions
 from fgsar.estimators.ekf.updates import Updates
@@ -118,6 +119,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 self.obs[side, name] = np.stack([getattr(getattr(m.gnss, side), name) for m in missions])
         self.t_imu = m0.imu.time_s
         self._slip_prev = None  # cpgps: the last epoch's channels, SD phases and antenna (slip test)
+        self.watch = None  # the IMU watch (``imu_watch``), made by run()
+        self._taken = None  # (epoch, (R, C) channels whose code no screen left out), set by _gnss_update
 
     # ---------------------------------------------------------------- setup
     def _initial(self):
@@ -175,6 +178,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self.baro_jumps = np.zeros(R, dtype=np.int64)
         self.baro_jump_stat = np.zeros(R)
         nav, x, P = self._initial()
+        span = self.opt.imu_watch_span_s
+        self.watch = ImuWatch(self, span) if span and self.opt.gate_sigma is not None else None
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
         # Every feedback's antenna correction, summed (read only by slip_reference "fed-back")
@@ -252,6 +257,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 x = np.einsum("rij,rj->ri", phi, x)
                 x[:, : L.psi.stop] = 0.0
                 P = phi @ P @ np.swapaxes(phi, -1, -2) + Qd
+                if self.watch is not None:
+                    self.watch.propagate(phi, dvv, dt_prop)
                 i_prev = i
             ev = events[i]
             if "baro" in ev:
@@ -281,6 +288,10 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                 self._remember_baro(kb, z, nav, x, baro_taken)
             if "gnss" in ev:
                 k = ev["gnss"]
+                if self.watch is not None:
+                    taken = self._taken[1] if self._taken is not None and self._taken[0] == k else \
+                        np.zeros((R, self.channels), dtype=bool)
+                    P = self.watch.observe(k, nav, P, taken)
                 out_pos[:, k], out_vel[:, k], out_att[:, k] = nav.r_e, nav.v_e, nav.C_eb
                 out_Pp[:, k] = P[:, L.p, L.p]
                 out_Pv[:, k] = P[:, L.v, L.v]
@@ -315,6 +326,7 @@ class _Filter(Dynamics, Updates, GnssUpdates):
                                              "clock jumps repaired": self.clock_jumps[r],
                                              "range-error jumps": self.range_jumps[r],
                                              "baro jumps": self.baro_jumps[r],
+                                             "imu watch repairs": 0 if self.watch is None else self.watch.count[r],
                                              "imu samples repaired": self.imu_repaired[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),

@@ -130,6 +130,8 @@ class GnssUpdates:
             i = self.L.rbias.start + slots[c]
             P[r, i, i] += (noise.JUMP_STEP_SIGMAS * d[r, c]) ** 2
             self.range_jumps += np.count_nonzero(confirm, axis=1)
+            if self.watch is not None:  # the satellite's range error stepped, not the antenna
+                self.watch.forget(r, slots[c])
         if held.any():
             y, H = np.where(held, 0.0, y), np.where(held[..., None], 0.0, H)
             n_out = np.count_nonzero(held, axis=1)
@@ -153,6 +155,13 @@ class GnssUpdates:
         self._ref_epoch[r, slots[c]] = k
         self._ref_val[r, slots[c]] = post[r, c]
 
+    def _code_taken(self, k, used, taken_used):
+        """Epoch k's channels ``used`` whose rows were taken (``taken_used`` (R, u)), for the IMU
+        watch (``imu_watch``)."""
+        taken = np.zeros((self.R, self.channels), dtype=bool)
+        taken[:, used] = taken_used
+        self._taken = (k, taken)
+
     def _gnss_update(self, k, nav, x, P):
         L, s, R = self.L, self.spec, self.R
         g0 = self.missions[0].gnss
@@ -171,6 +180,7 @@ class GnssUpdates:
             P, y, H, held = self._range_jump(k, ids, used, P, y, H, Rm, nz.code_sigma_m, nz.range_error_var_m2)
             x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
             self._remember_post_fit(ids, used, k, x, x1, y, H, held)
+            self._code_taken(k, used, np.isfinite(self.innov[-1]))
             return x1, P1
         r_base = g0.base_position_e_m
         sv_b = self.obs["base", "sv_position_e_m"][:, k]
@@ -189,6 +199,7 @@ class GnssUpdates:
             P, y, H, held = self._range_jump(k, ids, used, P, y, H, Rm, nz.code_sigma_m, nz.range_error_var_m2)
             x1, P1 = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
             self._remember_post_fit(ids, used, k, x, x1, y, H, held)
+            self._code_taken(k, used, np.isfinite(self.innov[-1]))
             return x1, P1
         # cpgps: double differences against the highest satellite of the epoch.
         cp_r = self.obs["rover", "carrier_phase_m"][:, k]
@@ -255,6 +266,13 @@ class GnssUpdates:
             keep[no_phase, :nd] = False
             y, H, Rm, _ = rows_out(y, H, Rm, keep)
         x, P = self._update(x, P, y, H, Rm, minority=True, kind="gnss")
+        # the channels whose code (or, without double-difference code, phase) rows were taken: a
+        # non-reference channel by its row, the reference by any
+        fin = np.isfinite(self.innov[-1][:, nd:] if self.opt.dd_code else self.innov[-1][:, :nd])
+        rows_taken = np.ones((R, used.size), dtype=bool)
+        rows_taken[:, [j for j in range(used.size) if j != ref]] = fin
+        rows_taken[:, ref] = fin.any(axis=1)
+        self._code_taken(epoch, used, rows_taken)
         if self.opt.slip_reference == "fed-back":
             # This epoch's antenna before its update, and the corrections fed back so far: the
             # next test moves it by every correction since (this update's, the baro's and SAR's).

@@ -145,6 +145,11 @@ class EkfOptions:
     #: to the pseudorange (and double-difference) noise as white noise (None: not added). The
     #: paper's reduced-order filter tuning (``paper_options``).
     white_range_error_scale: float | None = None
+    #: The IMU watch (``fgsar.estimators.ekf.imu_watch``; with the gate): the span (s) of each
+    #: dead-reckoning chain against the time-differenced pseudoranges (None or 0: off), as the
+    #: graph's ``GraphOptions.imu_watch_span_s``. Off by default until its pre-registered probe
+    #: (``benchmarks/probe_ekf_imu_watch.py``) decides.
+    imu_watch_span_s: float | None = None
     #: Name written to the Estimate.
     name: str = "ekf"
 

@@ -267,6 +267,8 @@ class Updates:
         if self.opt.slip_reference == "fed-back":
             self._antenna_fed_back_e = self._antenna_fed_back_e + (r_e - nav.r_e) + np.einsum(
                 "rij,j->ri", C_eb - nav.C_eb, self.spec.gps_lever_arm_b_m)
+        if self.watch is not None:
+            self.watch.fed_back(x)
         x = x.copy()
         x[:, L.p] = 0.0
         x[:, L.v] = 0.0

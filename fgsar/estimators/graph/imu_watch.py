@@ -50,24 +50,18 @@ from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
 from fgsar.models import noise
 
-#: Intervals flagged for one failure: the best-fitting onset's and one on each side (a CHOICE:
-#: with four satellites a difference's sigma is about 3-4 m per axis, so a 5 m/s fault's onset is
-#: fixed to about a second at the gate).
-IMU_WATCH_FLAGGED = 1
-#: At most this many failures are repaired in a mission (a CHOICE, as the batch's
-#: ``MAX_IMU_FAULTS``: a record with more needs looking at, not screening).
-IMU_WATCH_MAX_REPAIRS = 5
-#: Escalate a repair when the watch fails again within a span of it (the module docstring; a
-#: CHOICE, ``benchmarks/probe_imu_watch_gyro.py``).
-IMU_WATCH_ESCALATE = True
-#: The least span (s) tested after an anchor (a CHOICE: below it the displacement a fault makes
-#: is within the code noise).
-IMU_WATCH_MIN_SPAN_S = 2.0
-#: The tilt (rad) the dead reckoning's budget allows for the anchor's attitude error, times the
-#: specific force and half the span squared (a CHOICE: about six times the U-2 scenario's
-#: alignment attitude sigmas, 0.008-0.01 deg or 1.4-1.7e-4 rad; a fighter's turns at 9 g then give
-#: 4 m over 10 s).
-IMU_WATCH_TILT_RAD = 1e-3
+# The watch's constants and statistics, shared with the EKF's watch (``fgsar.models.dead_reckoning``;
+# read here as this module's names, so that a test or probe can set them for the graph alone).
+from fgsar.models.dead_reckoning import (
+    IMU_WATCH_ESCALATE,
+    IMU_WATCH_FLAGGED,
+    IMU_WATCH_MAX_REPAIRS,
+    IMU_WATCH_MIN_SPAN_S,
+    dead_reckoning_var,
+    locate_step,
+)
+
+__all__ = ["IMU_WATCH_ESCALATE", "IMU_WATCH_FLAGGED", "IMU_WATCH_MAX_REPAIRS", "IMU_WATCH_MIN_SPAN_S", "ImuWatch"]
 
 
 class _Chain:
@@ -215,7 +209,8 @@ class ImuWatch:
         # z = los . d + the clock's change, d the antenna's error at k less the anchor's: weighted
         # least squares with the clock eliminated (the weighted means taken out), d's information
         # A = sum w (los - mean)(los - mean)^T, and its covariance with the dead reckoning's budget
-        # (A^-1 + dr I, diagonal in A's eigenvectors)
+        # (A^-1 + dr I, diagonal in A's eigenvectors); ``dead_reckoning.displacement_test`` is
+        # the same for many runs
         sw = w.sum()
         lc = los - (w @ los) / sw
         zc = z - (w @ z) / sw
@@ -224,7 +219,7 @@ class ImuWatch:
         if lam[0] <= 1e-9 * lam[-1]:  # no geometry
             return None
         g = Q.T @ (lc.T @ (w * zc))
-        dr_var = (c.vel_sigma * span) ** 2 + (IMU_WATCH_TILT_RAD * c.f_max * 0.5 * span**2) ** 2
+        dr_var = dead_reckoning_var(c.vel_sigma, span, c.f_max)
         d = Q @ (g / lam)
         return d, float(np.sum(1.0 / lam) + 3.0 * dr_var), float(np.sum(g**2 / lam / (1.0 + dr_var * lam)))
 
@@ -235,20 +230,9 @@ class ImuWatch:
         ks = np.array([h[0] for h in c.hist])
         ts = np.array([h[1] for h in c.hist])
         D = np.array([h[2] for h in c.hist])
-        w = np.array([3.0 / h[3] for h in c.hist])
+        tr = np.array([h[3] for h in c.hist])
         b = self.b
-        best, best_f = np.inf, None
-        for f in range(c.anchor + 1, int(ks[-1]) + 1):
-            t0 = float(b.t[f - 1])
-            after = ks >= f
-            rss = float(np.sum(w[~after] * np.sum(D[~after] ** 2, axis=1)))
-            if after.any():
-                A = np.stack([np.ones(after.sum()), ts[after] - t0], axis=1) * np.sqrt(w[after])[:, None]
-                Y = D[after] * np.sqrt(w[after])[:, None]
-                coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
-                rss += float(np.sum((Y - A @ coef) ** 2))
-            if rss < best:
-                best, best_f = rss, f
+        best_f, _ = locate_step(ks, ts, D, tr, c.anchor + 1, lambda f: float(b.t[f - 1]))
         lo = max(c.anchor + 1, best_f - IMU_WATCH_FLAGGED)
         hi = min(int(ks[-1]), best_f + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))

@@ -1,0 +1,279 @@
+"""The EKF's IMU-interval watch: its dead reckoning against time-differenced pseudoranges.
+
+The EKF's innovation gate and its widening of the prediction (``Updates._inflated``) act when an
+update fails; an IMU fault under the spike repair's floors (an accelerometer step of 1-2 m/s, a
+gyro burst of a few degrees) does not make one fail: the filter takes it into its navigation
+states a little at each epoch, with the sigmas of a clean flight (a development look, tuning
+seeds 1001-1002, U-2 600 s: sgps, a 1 m/s step, 11-31 m RMS with position NEES 100-117;
+``ekf-paper``, a 4.6 deg gyro burst, 85-140 m with NEES 270-660).
+
+This is the online graph estimators' screen (``fgsar.estimators.graph.imu_watch``, whose
+docstring has the why, with ``fgsar.models.dead_reckoning``'s statistics), for a filter of many
+runs at once. Two dead-reckoning chains per run are anchored at the filter's estimate after an
+epoch (the second offset by half a span) and carried by the same compensated increments as the
+filter's mechanization. Their state is kept as the chain's deviation from the filter's nominal
+state, in the filter's navigation error states (position, velocity, attitude): the propagation
+carries it by the transition's navigation block, and each feedback of a correction into the
+nominal state moves it by that correction. That is the chain's own integration to first order;
+the deviations it carries are the filter's corrections since the anchor (metres, milliradians).
+
+A failure of a chain's test (a chi-square of three rows at ``gate_sigma``) locates the interval of
+the best-fitting velocity step (``IMU_WATCH_FLAGGED`` each side). A filter cannot make that
+interval's factor again, as the graph does; it widens its navigation covariance now by what the
+accelerometers' noise freed on those intervals would have given, carried to the present by the
+transitions since (``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS``), so that the next updates take the
+navigation from the measurements. A second failure within a span of a repair (the graph's
+escalation: a gyro fault's tilt, which a velocity widening does not free) widens the attitude too
+(``IMU_WATCH_FREED_TILT_SIGMA_RAD``). The chains of a repaired run anchor again one epoch after
+the repair (after the first update with the widened covariance: the filter's repaired estimate).
+
+What it does not do, against the graph's: the updates made between the fault and its finding
+stay made (their information about the fault's interval is not used again; the widening is the
+upper bound of a replay's covariance), and the SAR samples of those intervals stay in the target.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from fgsar.estimators.ekf.updates import gate_thresholds
+from fgsar.models import earth, noise
+from fgsar.models.attitude import skew
+from fgsar.models.dead_reckoning import (
+    IMU_WATCH_ESCALATE,
+    IMU_WATCH_FLAGGED,
+    IMU_WATCH_MAX_REPAIRS,
+    IMU_WATCH_MIN_SPAN_S,
+    dead_reckoning_var,
+    displacement_test,
+    locate_step,
+)
+
+#: A repair widens each flagged interval's velocity by this many times the velocity step the
+#: locator's fit gives (``dead_reckoning.locate_step``), at least ``IMU_WATCH_WIDEN_FLOOR_MPS`` and
+#: at most ``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS`` (CHOICES: freeing the velocity outright, as the
+#: graph frees the interval's factor, left a filter without the velocity it observes a tilt by:
+#: a development look, tuning seed 1001, sgps, a gyro burst 3.2 -> 6.8 m with NEES 9 -> 34).
+IMU_WATCH_WIDEN_SIGMAS = 3.0
+IMU_WATCH_WIDEN_FLOOR_MPS = 0.5
+#: The largest velocity sigma (m/s) a repair gives an interval (a CHOICE: six times the largest
+#: step a burst under the spike repair's 4 g floor makes in 100 ms).
+IMU_WATCH_FREED_VELOCITY_SIGMA_MPS = 30.0
+#: The tilt sigma (rad) an escalated repair gives each flagged interval, as the gyros' noise freed
+#: there (a CHOICE: 0.1 rad, 5.7 deg, above the 4.6 deg a burst of ten gyro increments of 8 mrad
+#: under the spike floors makes).
+IMU_WATCH_FREED_TILT_SIGMA_RAD = 0.1
+_NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
+
+
+class _Chains:
+    """Two dead-reckoning chains of every run: anchors, deviations, the anchors' code residuals."""
+
+    def __init__(self, R, n_sats):
+        self.anchor = np.full((2, R), -1)  # the anchor epoch, -1: none
+        self.t_anchor = np.zeros((2, R))
+        self.delta = np.zeros((2, R, _NAV))  # nominal less chain, in the error states' convention
+        self.res = np.zeros((2, R, n_sats))  # raw code residual at the anchor, by satellite slot (m)
+        self.var = np.zeros((2, R, n_sats))  # its range-error budget's variance (m^2)
+        self.ok = np.zeros((2, R, n_sats), dtype=bool)  # a reference for the satellite
+        self.vel_sigma = np.zeros((2, R))  # the anchor's 3-D velocity sigma (m/s)
+        self.f_max = np.zeros((2, R))  # the largest mean specific force of an interval since (m/s^2)
+        self.hist = ([], [])  # per chain: (epoch, time s, d (R, 3), trace (R,), tested (R,))
+
+
+class ImuWatch:
+    """The watch of one :class:`~fgsar.estimators.ekf.filter._Filter` (its runs at once): fed
+    by :meth:`propagate` (each propagation step), :meth:`fed_back` (each feedback), :meth:`forget`
+    (a satellite's confirmed range-error jump) and :meth:`observe` (each GNSS epoch, after its
+    updates); see the module docstring."""
+
+    def __init__(self, filt, span_s):
+        self.f = filt
+        self.span_s = float(span_s)
+        R = filt.R
+        self.gate = gate_thresholds(filt.opt.gate_sigma, 3)[3]
+        self.c = _Chains(R, filt.n_sats)
+        self.raw_rx = noise.receiver("sgps")  # the rover's own code, not station-corrected
+        self.tau_s = filt.spec.pseudorange_correlation_time_s
+        self.code_var_m2 = np.nan  # the code noise's variance (white equivalent, m^2), set at an anchor
+        self.t = filt.missions[0].gnss.time_s
+        self.sv_id = filt.missions[0].gnss.sv_id
+        self.phi_int = np.broadcast_to(np.eye(_NAV), (R, _NAV, _NAV)).copy()  # this interval's transition
+        self.dv_int = np.zeros((R, 3))
+        self.dt_int = 0.0
+        # (epoch, (R, 9, 9)) of the intervals: a chain's anchor is at most about a span back
+        dt_min = float(np.min(np.diff(self.t))) if self.t.size > 1 else 1.0
+        self.phis = deque(maxlen=int(np.ceil(2.0 * self.span_s / max(dt_min, 1e-3))) + 8)
+        self.repairs = [[] for _ in range(R)]  # per run: (epoch found, intervals, chi-square, escalated)
+        self.largest_chi2 = np.zeros(R)  # the largest statistic, per run (clean-data checks)
+        self.count = np.zeros(R, dtype=np.int64)  # repairs made, per run
+        self._reanchor_after = np.full(R, -1)  # a repaired run's chains anchor after this epoch
+
+    # ------------------------------------------------------------ hooks
+    def propagate(self, phi, dv_b, dt_s):
+        """A propagation step: ``phi`` (R, n, n) its transition, ``dv_b`` (R, s, 3) the
+        compensated velocity increments it integrated over ``dt_s``."""
+        p9 = phi[:, :_NAV, :_NAV]
+        self.c.delta = np.einsum("rij,crj->cri", p9, self.c.delta)
+        self.phi_int = p9 @ self.phi_int
+        self.dv_int += dv_b.sum(axis=1)
+        self.dt_int += float(dt_s)
+
+    def fed_back(self, x):
+        """A feedback of the navigation error states ``x[:, :9]`` into the nominal state."""
+        self.c.delta -= x[None, :, :_NAV]
+
+    def forget(self, runs, slots):
+        """Satellites (slots) whose range-error jump was confirmed in ``runs``: not the antenna's."""
+        self.c.ok[:, runs, slots] = False
+
+    # ------------------------------------------------------------ the test
+    def _antenna(self, nav, delta):
+        """The chain's antenna (R, 3) in ECEF: the nominal state less the deviation ``delta``."""
+        lla = earth.ecef_to_geodetic(nav.r_e)
+        c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+        r = nav.r_e - np.einsum("rij,rj->ri", c_en, delta[:, :3])
+        tilt = np.eye(3) + skew(delta[:, 6:9])  # C_nb of the chain = (I + [psi x]) C_nb of the nominal
+        C_eb = c_en @ tilt @ np.swapaxes(c_en, -1, -2) @ nav.C_eb
+        return r + np.einsum("rij,j->ri", C_eb, self.f.spec.gps_lever_arm_b_m)
+
+    def _residual(self, k, ant):
+        """Raw code residuals (R, C) at epoch k from antennas ``ant`` (R, 3), and the lines of sight."""
+        sv = self.f.obs["rover", "sv_position_e_m"][:, k]
+        rng = sv - ant[:, None, :]
+        dist = np.sqrt(np.einsum("rcj,rcj->rc", rng, rng))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.f.obs["rover", "pseudorange_m"][:, k] - dist, rng / dist[..., None]
+
+    def _anchor(self, i, runs, k, nav, P, taken):
+        c, f = self.c, self.f
+        ids = self.sv_id[k]
+        ch = np.flatnonzero(ids > 0)
+        c.anchor[i, runs] = -1
+        c.ok[i, runs] = False
+        if ch.size == 0:
+            return
+        ant = self._antenna(nav, np.zeros((f.R, _NAV)))
+        res, _ = self._residual(k, ant)
+        nz = noise.gnss_noise(f.spec, self.raw_rx, ant, f.obs["rover", "sv_position_e_m"][:, k][:, ch])
+        self.code_var_m2 = float(nz.code_sigma_m) ** 2
+        slots = f.sat_slot[ids[ch]]
+        use = taken[:, ch] & runs[:, None]
+        r, j = np.nonzero(use)
+        c.res[i, r, slots[j]] = res[r, ch[j]]
+        c.var[i, r, slots[j]] = nz.range_error_var_m2[r, j]
+        c.ok[i, r, slots[j]] = True
+        go = runs & (np.count_nonzero(use, axis=1) >= 4)
+        c.anchor[i, go] = k
+        c.t_anchor[i, go] = self.t[k]
+        c.delta[i, go] = 0.0
+        c.vel_sigma[i, go] = np.sqrt(np.trace(P[go][:, 3:6, 3:6], axis1=1, axis2=2))
+        c.f_max[i, go] = 0.0
+
+    def _test(self, i, k, nav, taken):
+        """Chain i at epoch k: (d (R, 3), trace (R,), chi-square (R,), tested (R,))."""
+        c, f = self.c, self.f
+        ids = self.sv_id[k]
+        span = self.t[k] - c.t_anchor[i]
+        live = (c.anchor[i] >= 0) & (span >= IMU_WATCH_MIN_SPAN_S - 1e-9)
+        slots = f.sat_slot[np.maximum(ids, 0)]
+        use = taken & (ids > 0)[None, :] & c.ok[i][:, slots] & live[:, None]
+        ant = self._antenna(nav, c.delta[i])
+        res, los = self._residual(k, ant)
+        z = np.where(use, res - c.res[i][:, slots], 0.0)
+        los = np.where(use[..., None], los, 0.0)
+        decay = 1.0 - np.exp(-span / self.tau_s)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = np.where(use, 1.0 / (2.0 * self.code_var_m2 + 2.0 * c.var[i][:, slots] * decay[:, None]), 0.0)
+        dr = dead_reckoning_var(c.vel_sigma[i], span, c.f_max[i])
+        d, tr, chi2, ok = displacement_test(z, los, w, dr)
+        tested = live & ok & (np.count_nonzero(use, axis=1) >= 4)
+        return d, tr, np.where(tested, chi2, 0.0), tested
+
+    def observe(self, k, nav, P, taken):
+        """GNSS epoch k, after its updates and feedback: close interval k, test both chains of
+        every run, repair the runs that fail (their covariance ``P`` widened in place), anchor
+        the chains that are due. ``taken`` (R, C): the channels whose pseudoranges no screen left
+        out at k. Returns ``P``."""
+        c = self.c
+        f_int = np.linalg.norm(self.dv_int, axis=1) / max(self.dt_int, 1e-9)
+        self.phis.append((k, self.phi_int))
+        self.phi_int = np.broadcast_to(np.eye(_NAV), self.phi_int.shape).copy()
+        self.dv_int[:] = 0.0
+        self.dt_int = 0.0
+        failed = np.zeros(self.f.R, dtype=bool)
+        for i in range(2):
+            c.f_max[i] = np.maximum(c.f_max[i], f_int)
+            d, tr, chi2, tested = self._test(i, k, nav, taken)
+            if not tested.any():
+                continue
+            c.hist[i].append((k, self.t[k], d, tr, tested))
+            self.largest_chi2 = np.maximum(self.largest_chi2, chi2)
+            for r in np.flatnonzero(tested & (chi2 > self.gate) & ~failed):
+                if self.count[r] >= IMU_WATCH_MAX_REPAIRS:
+                    continue
+                failed[r] = True
+                P = self._repair(r, i, k, float(chi2[r]), P)
+        for r in np.flatnonzero(failed):
+            c.anchor[:, r] = -1
+            self._reanchor_after[r] = k
+        t0 = self.t[0]
+        for i in range(2):
+            phase = np.floor((self.t[k] - t0) / self.span_s + 0.5 * i + 1e-9)
+            due = (c.anchor[i] < 0) | (np.floor((c.t_anchor[i] - t0) / self.span_s + 0.5 * i + 1e-9) != phase)
+            due &= self._reanchor_after < k
+            if due.any():
+                self._anchor(i, due, k, nav, P, taken)
+            start = c.anchor[i][c.anchor[i] >= 0]
+            if start.size:
+                oldest = int(start.min())
+                c.hist[i][:] = [h for h in c.hist[i] if h[0] > oldest]
+            else:
+                c.hist[i].clear()
+        return P
+
+    # ------------------------------------------------------------ the repair
+    def _repair(self, r, i, k, chi2, P):
+        last = self.repairs[r][-1] if self.repairs[r] else None
+        if (IMU_WATCH_ESCALATE and last is not None and not last[3]
+                and self.t[k] - self.t[last[0]] <= self.span_s):
+            # failing again within a span of an accelerometers-only repair: the estimate carries
+            # a tilt (a gyro fault); that repair's intervals widened in attitude too
+            intervals, escalated, sigma = last[1], True, IMU_WATCH_FREED_TILT_SIGMA_RAD
+        else:
+            (intervals, step), escalated = self._locate(r, i), False
+            sigma = float(np.clip(IMU_WATCH_WIDEN_SIGMAS * np.linalg.norm(step), IMU_WATCH_WIDEN_FLOOR_MPS,
+                                  IMU_WATCH_FREED_VELOCITY_SIGMA_MPS))
+        self.repairs[r].append((k, intervals, chi2, escalated, sigma))
+        self.count[r] += 1
+        add = np.zeros((_NAV, _NAV))
+        for fi in intervals:
+            q = np.zeros(_NAV)
+            # the fault is in one of the flagged intervals: the widening spread over them
+            q[slice(6, 9) if escalated else slice(3, 6)] = sigma**2 / len(intervals)
+            T = self._transition(r, fi, k)
+            add += T @ np.diag(q) @ T.T
+        P = P.copy()
+        P[r, :_NAV, :_NAV] += add
+        return P
+
+    def _transition(self, r, f, k):
+        """Run r's navigation transition (9, 9) from the end of interval f to epoch k."""
+        T = np.eye(_NAV)
+        for e, phi in self.phis:
+            if f < e <= k:
+                T = phi[r] @ T
+        return T
+
+    def _locate(self, r, i):
+        """Run r's intervals around the best-fitting onset of a velocity step in chain i's
+        displacements since its anchor (``dead_reckoning.locate_step``)."""
+        a = int(self.c.anchor[i, r])
+        rows = [h for h in self.c.hist[i] if h[0] > a and h[4][r]]
+        ks = np.array([h[0] for h in rows])
+        best, step = locate_step(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
+                           np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
+        lo, hi = max(a + 1, best - IMU_WATCH_FLAGGED), min(int(ks[-1]), best + IMU_WATCH_FLAGGED)
+        return list(range(lo, hi + 1)), step
