@@ -134,12 +134,12 @@ def run_clean(seeds=CLEAN_SEEDS):
     return cases
 
 
-def decision(results_dir=ROOT / "benchmarks" / "results"):
+def decision(results_dir=ROOT / "benchmarks" / "results", stem="probe-ekf-imu-watch"):
     """{(flavour, receiver): on by default} from the stored files."""
-    clean = json.loads((results_dir / "probe-ekf-imu-watch-clean.json").read_text())["cases"]
+    clean = json.loads((results_dir / f"{stem}-clean.json").read_text())["cases"]
     out = {}
     for rx in RECEIVERS:
-        got = json.loads((results_dir / f"probe-ekf-imu-watch-{rx}.json").read_text())["cases"]
+        got = json.loads((results_dir / f"{stem}-{rx}.json").read_text())["cases"]
         for fl in FLAVOURS:
             a = all(c["pass"] for c in clean if c["case"].split()[2:4] == [rx, fl])
             b = next(c["B_pass"] for c in got if c["case"] == f"summary {rx} {fl}")
