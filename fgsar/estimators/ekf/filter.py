@@ -14,6 +14,7 @@ from fgsar.estimators.ekf.gnss import GnssUpdates
 from fgsar.estimators.ekf.imu_watch import ImuWatch
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
 from fgsar.estimators.ekf.options import EkfOptions
+from fgsar.estimators.ekf.replay import Replay, _Loop
 from fgsar.estimators.ekf.updates import Updates
 from fgsar.models import earth, imu_spikes, noise, strapdown
 from fgsar.models.noise import level_flight_accel_bias_sigma_mps2
@@ -63,7 +64,7 @@ def run(missions, options: EkfOptions = EkfOptions()):
         e.compute_time_s = wall / len(ests)
     return ests[0] if single else ests
 
-class _Filter(Dynamics, Updates, GnssUpdates):
+class _Filter(Dynamics, Updates, GnssUpdates, Replay):
 
     def __init__(self, missions, options):
         self.missions = missions
@@ -121,6 +122,8 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         self._slip_prev = None  # cpgps: the last epoch's channels, SD phases and antenna (slip test)
         self.watch = None  # the IMU watch (``imu_watch``), made by run()
         self._taken = None  # (epoch, (R, C) channels whose code no screen left out), set by _gnss_update
+        self._freed = None  # {GNSS epoch: (R, n, n) covariance added} while a replay runs (``Replay``)
+        self._checkpoints = {}  # GNSS epoch -> the loop's state after it (``Replay``; with the watch)
 
     # ---------------------------------------------------------------- setup
     def _initial(self):
@@ -156,9 +159,86 @@ class _Filter(Dynamics, Updates, GnssUpdates):
             x, P = self._height_update(x, P)
         return nav, x, P
 
+    def _event(self, st, i):
+        """Propagate the loop's state ``st`` to IMU sample i and make the updates of its event
+        (baro, GNSS, SAR). With ``_freed`` (a replay, ``Replay``), the navigation covariance of
+        its runs grows at the GNSS epochs it names, after their propagation and before their updates."""
+        L, R, s = self.L, self.R, self.spec
+        events, dt_imu = self._events, self._dt_imu
+        nav, x, P, i_prev, sub = st.nav, st.x, st.P, st.i_prev, st.sub
+        if i > i_prev:
+            sl = slice(i_prev, i)
+            dth, dvv = self.dtheta[:, sl], self.dv[:, sl]
+            # Compensate with the estimated biases (vertical aiding and, if on, IMU biases).
+            dt_col = dt_imu[sl][None, :, None]
+            c_be = np.swapaxes(nav.C_eb, -1, -2)
+            lla = earth.ecef_to_geodetic(nav.r_e)
+            c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+            down_b = np.einsum("rij,rj->ri", c_be, c_en[:, :, 2])
+            dvv = dvv - (x[:, L.fd.start][:, None] * down_b)[:, None, :] * dt_col
+            if L.gb is not None:
+                dth = dth - x[:, None, L.gb] * dt_col
+                dvv = dvv - x[:, None, L.ab] * dt_col
+            dt_prop = self.t_imu[i] - self.t_imu[i_prev]
+            if sub is not None and sub[0] == i_prev:
+                # A sub-step that a SAR sample makes inside a GNSS interval: F and Q of the
+                # interval's first step, and the transition of a step of this length, are
+                # reused (a CHOICE: F moves with the nominal state by under 1e-3 relative in a
+                # second; a 10 Hz collection would otherwise cost ten discretizations a second).
+                _, F, q, cache = sub
+                key = round(float(dt_prop), 9)
+                if key not in cache:
+                    cache[key] = self._discretize(F, q, dt_prop)
+                phi, Qd = cache[key]
+            else:
+                f_mean = dvv.sum(axis=1) / dt_prop
+                w_mean = dth.sum(axis=1) / dt_prop
+                F, q = self._F_Q(nav, f_mean, w_mean)
+                phi, Qd = self._discretize(F, q, dt_prop)
+                cache = {round(float(dt_prop), 9): (phi, Qd)}
+            sub = (i, F, q, cache) if not ({"gnss", "baro"} & set(events[i])) else None
+            nav = strapdown.integrate(nav, self.t_imu[i_prev : i + 1], dth, dvv)
+            # The mechanization is compensated with the bias estimates, so the
+            # predicted navigation errors stay zero; only total states evolve.
+            x = np.einsum("rij,rj->ri", phi, x)
+            x[:, : L.psi.stop] = 0.0
+            P = phi @ P @ np.swapaxes(phi, -1, -2) + Qd
+            if self.watch is not None:
+                self.watch.propagate(phi, dvv, dt_prop)
+            i_prev = i
+        ev = events[i]
+        if self._freed is not None and ev.get("gnss") in self._freed:
+            P = P + self._freed[ev["gnss"]]
+        if "baro" in ev:
+            kb = ev["baro"]
+            z = self.baro_z[:, kb]
+            h_ins = earth.ecef_to_geodetic(nav.r_e)[:, 2]
+            y = (z - (h_ins + x[:, L.baro.start]))[:, None]
+            H = np.zeros((R, 1, L.n))
+            H[:, 0, L.p.start + 2] = 1.0  # h_true = h_ins + dp_D
+            H[:, 0, L.baro.start] = 1.0
+            Rb = np.full((R, 1, 1), s.baro_noise_sigma_m**2)
+            P, y, H, held = self._baro_jump(kb, P, y, H, Rb)
+            x, P = self._update(x, P, y, H, Rb, kind="baro")
+            if held.any():
+                self.innov[-1][held] = np.nan  # held out: no innovation, as the gate's exclusions
+            baro_taken = np.isfinite(self.innov[-1][:, 0])
+            # Feed back after every update, so the next one is linearized at the
+            # corrected solution with zero navigation error states.
+            nav, x = self._feedback(nav, x)
+        if "gnss" in ev:
+            x, P = self._gnss_update(ev["gnss"], nav, x, P)
+            nav, x = self._feedback(nav, x)
+        # (A SAR-only event has no navigation errors to feed back: the propagation zeroed them.)
+        if "sar" in ev:
+            nav, x, P = self._sar_update(ev["sar"], nav, x, P)
+        if "baro" in ev:  # the baro jump test's reference: the sample against this epoch's final solution
+            self._remember_baro(kb, z, nav, x, baro_taken)
+        st.nav, st.x, st.P, st.i_prev, st.sub = nav, x, P, i_prev, sub
+
     # ---------------------------------------------------------------- run
     def run(self):
-        L, R, s = self.L, self.R, self.spec
+        L, R = self.L, self.R
         m0 = self.missions[0]
         self.innov = []
         self.rejected = np.zeros(R, dtype=np.int64)  # measurement rows excluded by the gate, per run
@@ -216,82 +296,20 @@ class _Filter(Dynamics, Updates, GnssUpdates):
         out_tp = np.zeros((R, n_out, T, 3))
         out_tP = np.zeros((R, n_out, T, 3, 3))
         epoch_time = np.zeros(n_out)
-        i_prev = 0
-        sub = None  # (event index, F, Q, {dt: (Phi, Qd)}) while sub-steps of an interval follow
-        for i in order:
+        self._events, self._order, self._dt_imu = events, order, dt_imu
+        st = _Loop(nav, x, P)
+        for n, i in enumerate(order):
             t0 = time.perf_counter()
-            if i > i_prev:
-                sl = slice(i_prev, i)
-                dth, dvv = self.dtheta[:, sl], self.dv[:, sl]
-                # Compensate with the estimated biases (vertical aiding and, if on, IMU biases).
-                dt_col = dt_imu[sl][None, :, None]
-                c_be = np.swapaxes(nav.C_eb, -1, -2)
-                lla = earth.ecef_to_geodetic(nav.r_e)
-                c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
-                down_b = np.einsum("rij,rj->ri", c_be, c_en[:, :, 2])
-                dvv = dvv - (x[:, L.fd.start][:, None] * down_b)[:, None, :] * dt_col
-                if L.gb is not None:
-                    dth = dth - x[:, None, L.gb] * dt_col
-                    dvv = dvv - x[:, None, L.ab] * dt_col
-                dt_prop = self.t_imu[i] - self.t_imu[i_prev]
-                if sub is not None and sub[0] == i_prev:
-                    # A sub-step that a SAR sample makes inside a GNSS interval: F and Q of the
-                    # interval's first step, and the transition of a step of this length, are
-                    # reused (a CHOICE: F moves with the nominal state by under 1e-3 relative in a
-                    # second; a 10 Hz collection would otherwise cost ten discretizations a second).
-                    _, F, q, cache = sub
-                    key = round(float(dt_prop), 9)
-                    if key not in cache:
-                        cache[key] = self._discretize(F, q, dt_prop)
-                    phi, Qd = cache[key]
-                else:
-                    f_mean = dvv.sum(axis=1) / dt_prop
-                    w_mean = dth.sum(axis=1) / dt_prop
-                    F, q = self._F_Q(nav, f_mean, w_mean)
-                    phi, Qd = self._discretize(F, q, dt_prop)
-                    cache = {round(float(dt_prop), 9): (phi, Qd)}
-                sub = (i, F, q, cache) if not ({"gnss", "baro"} & set(events[i])) else None
-                nav = strapdown.integrate(nav, self.t_imu[i_prev : i + 1], dth, dvv)
-                # The mechanization is compensated with the bias estimates, so the
-                # predicted navigation errors stay zero; only total states evolve.
-                x = np.einsum("rij,rj->ri", phi, x)
-                x[:, : L.psi.stop] = 0.0
-                P = phi @ P @ np.swapaxes(phi, -1, -2) + Qd
-                if self.watch is not None:
-                    self.watch.propagate(phi, dvv, dt_prop)
-                i_prev = i
+            self._event(st, i)
             ev = events[i]
-            if "baro" in ev:
-                kb = ev["baro"]
-                z = self.baro_z[:, kb]
-                h_ins = earth.ecef_to_geodetic(nav.r_e)[:, 2]
-                y = (z - (h_ins + x[:, L.baro.start]))[:, None]
-                H = np.zeros((R, 1, L.n))
-                H[:, 0, L.p.start + 2] = 1.0  # h_true = h_ins + dp_D
-                H[:, 0, L.baro.start] = 1.0
-                Rb = np.full((R, 1, 1), s.baro_noise_sigma_m**2)
-                P, y, H, held = self._baro_jump(kb, P, y, H, Rb)
-                x, P = self._update(x, P, y, H, Rb, kind="baro")
-                if held.any():
-                    self.innov[-1][held] = np.nan  # held out: no innovation, as the gate's exclusions
-                baro_taken = np.isfinite(self.innov[-1][:, 0])
-                # Feed back after every update, so the next one is linearized at the
-                # corrected solution with zero navigation error states.
-                nav, x = self._feedback(nav, x)
-            if "gnss" in ev:
-                x, P = self._gnss_update(ev["gnss"], nav, x, P)
-                nav, x = self._feedback(nav, x)
-            # (A SAR-only event has no navigation errors to feed back: the propagation zeroed them.)
-            if "sar" in ev:
-                nav, x, P = self._sar_update(ev["sar"], nav, x, P)
-            if "baro" in ev:  # the baro jump test's reference: the sample against this epoch's final solution
-                self._remember_baro(kb, z, nav, x, baro_taken)
             if "gnss" in ev:
                 k = ev["gnss"]
                 if self.watch is not None:
                     taken = self._taken[1] if self._taken is not None and self._taken[0] == k else \
                         np.zeros((R, self.channels), dtype=bool)
-                    P = self.watch.observe(k, nav, P, taken)
+                    self.watch.observe(k, n, st, taken)
+                    self._checkpoint(n, k, st)
+                nav, x, P = st.nav, st.x, st.P
                 out_pos[:, k], out_vel[:, k], out_att[:, k] = nav.r_e, nav.v_e, nav.C_eb
                 out_Pp[:, k] = P[:, L.p, L.p]
                 out_Pv[:, k] = P[:, L.v, L.v]

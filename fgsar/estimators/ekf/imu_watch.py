@@ -18,23 +18,26 @@ nominal state moves it by that correction. That is the chain's own integration t
 the deviations it carries are the filter's corrections since the anchor (metres, milliradians).
 
 A failure of a chain's test (a chi-square of three rows at ``gate_sigma``) locates the interval of
-the best-fitting velocity step (``IMU_WATCH_FLAGGED`` each side). A filter cannot make that
-interval's factor again, as the graph does; it widens its navigation covariance now by what the
-accelerometers' noise freed on those intervals would have given, carried to the present by the
-transitions since (``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS``), so that the next updates take the
-navigation from the measurements. A second failure within a span of a repair (the graph's
-escalation: a gyro fault's tilt, which a velocity widening does not free) widens the attitude too
-(``IMU_WATCH_FREED_TILT_SIGMA_RAD``). The chains of a repaired run anchor again one epoch after
-the repair (after the first update with the widened covariance: the filter's repaired estimate).
+the best-fitting velocity step (``IMU_WATCH_FLAGGED`` each side), and the filter processes that
+run's epochs since the checkpoint before those intervals again (``replay.Replay``) with its
+velocity freed on them (``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS`` added to its covariance at each),
+as the graph makes their factors again with the accelerometers' noise scaled: the measurements
+since the fault then tell the filter what the IMU did not. A second failure within a span of a
+repair (the graph's escalation: a gyro fault's tilt, which freeing the velocity does not free)
+replays that repair's intervals with the attitude freed too (``IMU_WATCH_FREED_TILT_SIGMA_RAD``).
+The repaired run's chains anchor again at the repaired estimate.
 
-What it does not do, against the graph's: the updates made between the fault and its finding
-stay made (their information about the fault's interval is not used again; the widening is the
-upper bound of a replay's covariance), and the SAR samples of those intervals stay in the target.
+A first form widened the covariance at the finding instead of replaying (the updates since the
+fault kept; ``benchmarks/probe_ekf_imu_watch.py``, 2026-12-25): it made gyro faults worse (the
+full EKF on sgps, one run 5.9 -> 109 m; pooled over 48 faulty runs 11.6 -> 17.5 m), because the
+filter's slow states (the range errors) had taken the fault's position error in by then.
+
+What a replay does not redo: the Estimate's record of the epochs between the fault and its
+finding (the online estimates, as the filter gave them then), and the SAR samples of those epochs
+are taken again with the replayed navigation (the graph's watch leaves them out).
 """
 
 from __future__ import annotations
-
-from collections import deque
 
 import numpy as np
 
@@ -51,17 +54,12 @@ from fgsar.models.dead_reckoning import (
     locate_step,
 )
 
-#: A repair widens each flagged interval's velocity by this many times the velocity step the
-#: locator's fit gives (``dead_reckoning.locate_step``), at least ``IMU_WATCH_WIDEN_FLOOR_MPS`` and
-#: at most ``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS`` (CHOICES: freeing the velocity outright, as the
-#: graph frees the interval's factor, left a filter without the velocity it observes a tilt by:
-#: a development look, tuning seed 1001, sgps, a gyro burst 3.2 -> 6.8 m with NEES 9 -> 34).
-IMU_WATCH_WIDEN_SIGMAS = 3.0
-IMU_WATCH_WIDEN_FLOOR_MPS = 0.5
-#: The largest velocity sigma (m/s) a repair gives an interval (a CHOICE: six times the largest
-#: step a burst under the spike repair's 4 g floor makes in 100 ms).
+#: The velocity sigma (m/s) a replay adds on each flagged interval, the accelerometers' noise
+#: freed there (a CHOICE: the graph scales that noise by 1e10, 300 m/s on the U-2's 1 s interval;
+#: in a filter's covariance beside attitude variances of 1e-9 rad^2 that invites round-off, and
+#: 30 m/s is six times the largest step a burst under the spike repair's 4 g floor makes in 100 ms).
 IMU_WATCH_FREED_VELOCITY_SIGMA_MPS = 30.0
-#: The tilt sigma (rad) an escalated repair gives each flagged interval, as the gyros' noise freed
+#: The tilt sigma (rad) an escalated replay adds on each flagged interval, the gyros' noise freed
 #: there (a CHOICE: 0.1 rad, 5.7 deg, above the 4.6 deg a burst of ten gyro increments of 8 mrad
 #: under the spike floors makes).
 IMU_WATCH_FREED_TILT_SIGMA_RAD = 0.1
@@ -100,24 +98,22 @@ class ImuWatch:
         self.code_var_m2 = np.nan  # the code noise's variance (white equivalent, m^2), set at an anchor
         self.t = filt.missions[0].gnss.time_s
         self.sv_id = filt.missions[0].gnss.sv_id
-        self.phi_int = np.broadcast_to(np.eye(_NAV), (R, _NAV, _NAV)).copy()  # this interval's transition
         self.dv_int = np.zeros((R, 3))
         self.dt_int = 0.0
-        # (epoch, (R, 9, 9)) of the intervals: a chain's anchor is at most about a span back
+        # Epochs of checkpoints the repairs can reach back to (``Replay``): a chain's anchor is at
+        # most about a span back, an escalation's intervals about two
         dt_min = float(np.min(np.diff(self.t))) if self.t.size > 1 else 1.0
-        self.phis = deque(maxlen=int(np.ceil(2.0 * self.span_s / max(dt_min, 1e-3))) + 8)
+        self.reach = int(np.ceil(2.5 * self.span_s / max(dt_min, 1e-3))) + 4
         self.repairs = [[] for _ in range(R)]  # per run: (epoch found, intervals, chi-square, escalated)
+        self.unmade = np.zeros(R, dtype=np.int64)  # failures whose checkpoint was gone, per run
         self.largest_chi2 = np.zeros(R)  # the largest statistic, per run (clean-data checks)
         self.count = np.zeros(R, dtype=np.int64)  # repairs made, per run
-        self._reanchor_after = np.full(R, -1)  # a repaired run's chains anchor after this epoch
 
     # ------------------------------------------------------------ hooks
     def propagate(self, phi, dv_b, dt_s):
         """A propagation step: ``phi`` (R, n, n) its transition, ``dv_b`` (R, s, 3) the
         compensated velocity increments it integrated over ``dt_s``."""
-        p9 = phi[:, :_NAV, :_NAV]
-        self.c.delta = np.einsum("rij,crj->cri", p9, self.c.delta)
-        self.phi_int = p9 @ self.phi_int
+        self.c.delta = np.einsum("rij,crj->cri", phi[:, :_NAV, :_NAV], self.c.delta)
         self.dv_int += dv_b.sum(axis=1)
         self.dt_int += float(dt_s)
 
@@ -192,80 +188,64 @@ class ImuWatch:
         tested = live & ok & (np.count_nonzero(use, axis=1) >= 4)
         return d, tr, np.where(tested, chi2, 0.0), tested
 
-    def observe(self, k, nav, P, taken):
-        """GNSS epoch k, after its updates and feedback: close interval k, test both chains of
-        every run, repair the runs that fail (their covariance ``P`` widened in place), anchor
-        the chains that are due. ``taken`` (R, C): the channels whose pseudoranges no screen left
-        out at k. Returns ``P``."""
+    def observe(self, k, n, st, taken):
+        """GNSS epoch k (event ``n`` of the filter's loop), after its updates and feedback: test
+        both chains of every run, repair the runs that fail (their state in the loop's ``st``
+        replayed), anchor the chains that are due. ``taken`` (R, C): the channels whose
+        pseudoranges no screen left out at k."""
         c = self.c
         f_int = np.linalg.norm(self.dv_int, axis=1) / max(self.dt_int, 1e-9)
-        self.phis.append((k, self.phi_int))
-        self.phi_int = np.broadcast_to(np.eye(_NAV), self.phi_int.shape).copy()
         self.dv_int[:] = 0.0
         self.dt_int = 0.0
-        failed = np.zeros(self.f.R, dtype=bool)
+        fails = []
         for i in range(2):
             c.f_max[i] = np.maximum(c.f_max[i], f_int)
-            d, tr, chi2, tested = self._test(i, k, nav, taken)
+            d, tr, chi2, tested = self._test(i, k, st.nav, taken)
             if not tested.any():
                 continue
             c.hist[i].append((k, self.t[k], d, tr, tested))
             self.largest_chi2 = np.maximum(self.largest_chi2, chi2)
-            for r in np.flatnonzero(tested & (chi2 > self.gate) & ~failed):
+            fails.append((i, chi2, tested & (chi2 > self.gate)))
+        failed = np.zeros(self.f.R, dtype=bool)
+        for i, chi2, bad in fails:
+            for r in np.flatnonzero(bad & ~failed):
                 if self.count[r] >= IMU_WATCH_MAX_REPAIRS:
                     continue
                 failed[r] = True
-                P = self._repair(r, i, k, float(chi2[r]), P)
-        for r in np.flatnonzero(failed):
-            c.anchor[:, r] = -1
-            self._reanchor_after[r] = k
+                self._repair(r, i, k, n, float(chi2[r]), st)
+        c.anchor[:, failed] = -1
         t0 = self.t[0]
         for i in range(2):
             phase = np.floor((self.t[k] - t0) / self.span_s + 0.5 * i + 1e-9)
             due = (c.anchor[i] < 0) | (np.floor((c.t_anchor[i] - t0) / self.span_s + 0.5 * i + 1e-9) != phase)
-            due &= self._reanchor_after < k
             if due.any():
-                self._anchor(i, due, k, nav, P, taken)
+                self._anchor(i, due, k, st.nav, st.P, taken)
             start = c.anchor[i][c.anchor[i] >= 0]
             if start.size:
                 oldest = int(start.min())
                 c.hist[i][:] = [h for h in c.hist[i] if h[0] > oldest]
             else:
                 c.hist[i].clear()
-        return P
 
     # ------------------------------------------------------------ the repair
-    def _repair(self, r, i, k, chi2, P):
+    def _repair(self, r, i, k, n, chi2, st):
+        """Run r failed chain i at epoch k: its epochs since the flagged intervals replayed with the
+        velocity freed on them, or, for a second failure within a span of such a repair, that
+        repair's intervals with the attitude freed too."""
         last = self.repairs[r][-1] if self.repairs[r] else None
         if (IMU_WATCH_ESCALATE and last is not None and not last[3]
                 and self.t[k] - self.t[last[0]] <= self.span_s):
-            # failing again within a span of an accelerometers-only repair: the estimate carries
-            # a tilt (a gyro fault); that repair's intervals widened in attitude too
-            intervals, escalated, sigma = last[1], True, IMU_WATCH_FREED_TILT_SIGMA_RAD
+            intervals, escalated = last[1], True
         else:
-            (intervals, step), escalated = self._locate(r, i), False
-            sigma = float(np.clip(IMU_WATCH_WIDEN_SIGMAS * np.linalg.norm(step), IMU_WATCH_WIDEN_FLOOR_MPS,
-                                  IMU_WATCH_FREED_VELOCITY_SIGMA_MPS))
-        self.repairs[r].append((k, intervals, chi2, escalated, sigma))
+            intervals, escalated = self._locate(r, i), False
+        q = np.zeros(self.f.L.n)
+        q[3:6] = IMU_WATCH_FREED_VELOCITY_SIGMA_MPS**2
+        if escalated:
+            q[6:9] = IMU_WATCH_FREED_TILT_SIGMA_RAD**2
+        made = self.f.replay(r, min(intervals) - 1, n, st, {f: np.diag(q) for f in intervals})
+        self.repairs[r].append((k, intervals, chi2, escalated, made))
         self.count[r] += 1
-        add = np.zeros((_NAV, _NAV))
-        for fi in intervals:
-            q = np.zeros(_NAV)
-            # the fault is in one of the flagged intervals: the widening spread over them
-            q[slice(6, 9) if escalated else slice(3, 6)] = sigma**2 / len(intervals)
-            T = self._transition(r, fi, k)
-            add += T @ np.diag(q) @ T.T
-        P = P.copy()
-        P[r, :_NAV, :_NAV] += add
-        return P
-
-    def _transition(self, r, f, k):
-        """Run r's navigation transition (9, 9) from the end of interval f to epoch k."""
-        T = np.eye(_NAV)
-        for e, phi in self.phis:
-            if f < e <= k:
-                T = phi[r] @ T
-        return T
+        self.unmade[r] += not made
 
     def _locate(self, r, i):
         """Run r's intervals around the best-fitting onset of a velocity step in chain i's
@@ -273,7 +253,7 @@ class ImuWatch:
         a = int(self.c.anchor[i, r])
         rows = [h for h in self.c.hist[i] if h[0] > a and h[4][r]]
         ks = np.array([h[0] for h in rows])
-        best, step = locate_step(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
-                           np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
+        best, _ = locate_step(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
+                              np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
         lo, hi = max(a + 1, best - IMU_WATCH_FLAGGED), min(int(ks[-1]), best + IMU_WATCH_FLAGGED)
-        return list(range(lo, hi + 1)), step
+        return list(range(lo, hi + 1))
