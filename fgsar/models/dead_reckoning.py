@@ -74,28 +74,38 @@ def displacement_test(z, los, w, dr_var):
     return d, trace, chi2, ok
 
 
-def locate_step(ks, ts, D, tr, first, start_time_s):
-    """The interval whose onset of a velocity step best fits a chain's displacements: ``ks`` (h,)
-    the epochs tested since the anchor, ``ts`` (h,) their times (s), ``D`` (h, 3) the
-    displacements, ``tr`` (h,) their covariances' traces; candidate intervals f = ``first`` ..
-    ``ks[-1]``, starting at ``start_time_s(f)``; each fit zero before f, a constant and a rate from
-    its start after it, least squares weighted by 3 / trace. Returns the best f and its fit's rate
-    (3,), the velocity step (m/s) the fit gives (zero if no epoch is after f)."""
+def step_fits(ks, ts, D, tr, first, start_time_s):
+    """The fits of a velocity step's onset to a chain's displacements: ``ks`` (h,) the epochs
+    tested since the anchor, ``ts`` (h,) their times (s), ``D`` (h, 3) the displacements, ``tr``
+    (h,) their covariances' traces; candidate intervals f = ``first`` .. ``ks[-1]``, starting at
+    ``start_time_s(f)``; each fit zero before f, a constant and a rate from its start after it,
+    least squares weighted by 3 / trace. Returns the candidates (c,), each fit's weighted residual
+    sum of squares (c,) and rate (c, 3), the velocity step (m/s) it gives (zero with fewer than two
+    epochs after f)."""
     w = 3.0 / tr
-    best, best_f, best_rate = np.inf, None, np.zeros(3)
-    for f in range(first, int(ks[-1]) + 1):
-        t0 = start_time_s(f)
+    fs = np.arange(first, int(ks[-1]) + 1)
+    rss = np.zeros(fs.size)
+    rates = np.zeros((fs.size, 3))
+    for n, f in enumerate(fs):
+        t0 = start_time_s(int(f))
         after = ks >= f
-        rss = float(np.sum(w[~after] * np.sum(D[~after] ** 2, axis=1)))
-        rate = np.zeros(3)
+        rss[n] = float(np.sum(w[~after] * np.sum(D[~after] ** 2, axis=1)))
         if after.any():
             A = np.stack([np.ones(after.sum()), ts[after] - t0], axis=1) * np.sqrt(w[after])[:, None]
             Y = D[after] * np.sqrt(w[after])[:, None]
             coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
-            rss += float(np.sum((Y - A @ coef) ** 2))
-            rate = coef[1] if after.sum() > 1 else rate
-        # (candidates with the same epochs after them and two points fitted exactly tie; the
-        # round-off of the displacements picks one, as it did before this module)
-        if rss < best:
-            best, best_f, best_rate = rss, f, rate
-    return best_f, best_rate
+            rss[n] += float(np.sum((Y - A @ coef) ** 2))
+            if after.sum() > 1:
+                rates[n] = coef[1]
+    return fs, rss, rates
+
+
+def locate_step(ks, ts, D, tr, first, start_time_s):
+    """The best candidate of :func:`step_fits` (the first of equal fits) and its rate (3,).
+
+    Candidates with the same epochs after them and two points fitted exactly tie: the round-off of
+    the displacements picks among them, as it did before this module (the graph's watch; the
+    EKF's takes every tied candidate, ``fgsar.estimators.ekf.imu_watch``)."""
+    fs, rss, rates = step_fits(ks, ts, D, tr, first, start_time_s)
+    n = int(np.argmin(rss))
+    return int(fs[n]), rates[n]

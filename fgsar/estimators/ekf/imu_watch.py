@@ -51,7 +51,7 @@ from fgsar.models.dead_reckoning import (
     IMU_WATCH_MIN_SPAN_S,
     dead_reckoning_var,
     displacement_test,
-    locate_step,
+    step_fits,
 )
 
 #: The velocity sigma (m/s) a replay adds on each flagged interval, the accelerometers' noise
@@ -63,6 +63,10 @@ IMU_WATCH_FREED_VELOCITY_SIGMA_MPS = 30.0
 #: there (a CHOICE: 0.1 rad, 5.7 deg, above the 4.6 deg a burst of ten gyro increments of 8 mrad
 #: under the spike floors makes).
 IMU_WATCH_FREED_TILT_SIGMA_RAD = 0.1
+#: Candidate onsets whose fits' weighted residual sums of squares are within this of the best's
+#: are taken as tied (a CHOICE: far under the fits' noise, a chi-square of order one per epoch,
+#: and far over their round-off).
+IMU_WATCH_TIE_CHI2 = 1e-6
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
 
@@ -253,7 +257,11 @@ class ImuWatch:
         a = int(self.c.anchor[i, r])
         rows = [h for h in self.c.hist[i] if h[0] > a and h[4][r]]
         ks = np.array([h[0] for h in rows])
-        best, _ = locate_step(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
-                              np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
-        lo, hi = max(a + 1, best - IMU_WATCH_FLAGGED), min(int(ks[-1]), best + IMU_WATCH_FLAGGED)
+        fs, rss, _ = step_fits(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
+                               np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
+        # every candidate that fits as well as the best (the onsets before the first epoch tested
+        # fit two points exactly alike): the fault lies in one of them, whichever the round-off
+        # of a batch of runs would pick (the graph's takes the first)
+        tied = fs[rss <= rss.min() + IMU_WATCH_TIE_CHI2]
+        lo, hi = max(a + 1, int(tied.min()) - IMU_WATCH_FLAGGED), min(int(ks[-1]), int(tied.max()) + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
