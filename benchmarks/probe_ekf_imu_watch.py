@@ -34,6 +34,22 @@ bursts mixed, ekf sgps 3.2 / 3.6 -> 4.4 / 4.6 m (worse), ekf-paper sgps 87 -> 11
   NEES at most 1.05 times; and no faulty run's RMS on above 1.25 times its off RMS plus 0.1 m.
   Otherwise it stays off for it (an option). Reported either way.
 
+Outcome (2026-12-25, 07:52-08:08 UTC, two processes on 2 cores beside development runs,
+calibration 29.2 ms; code 7c045dd, the widening form; ``benchmarks/results/probe-ekf-imu-watch-*.json``):
+**held for cpgps (both flavours), missed for sgps and dgps (both flavours).** A: 48 clean missions,
+no repair, every answer equal to the bit. B, pooled over 48 faulty runs, off / on: sgps ``ekf``
+11.63 / 17.51 m, target 43.8 / 23.4 m, mean NEES 43.7 / 121.0, one gyro-x burst 5.9 -> 109 m;
+sgps ``ekf-paper`` 79.8 / 244.4 m, target 58.5 / 166.7 m, NEES 244 / 116, one gyro-y burst 80.7 ->
+1,575 m; dgps ``ekf`` 1.68 / 1.62 m but target 5.36 / 6.18 m (past its 1.05 bound); dgps ``ekf-paper``
+3.84 / 2.32 m, target 10.5 / 6.4 m, NEES 40.7 / 9.3, one run past its bound (gyro-z 2.25 -> 3.26 m);
+cpgps ``ekf`` 0.72 / 0.73 m, target 5.70 / 5.73, NEES 2.94 / 2.91; cpgps ``ekf-paper`` 2.47 / 2.13 m,
+target 5.90 / 5.80, NEES 19.5 / 10.5. Why (a development look on tuning seeds 1003-1005 after the
+runs): by the finding, 5-7 s after the fault, the filter's slow states (the range errors) hold the
+fault's position error, which a widening of the navigation states does not free, and widening the
+velocity of a gyro fault leaves the filter without the velocity it observes the tilt by. Not made
+the default anywhere: before this probe finished, the repair became a replay (e1d54b4, 6884750),
+judged by its own pre-registered probe, ``benchmarks/probe_ekf_imu_replay.py``.
+
 ``python -m benchmarks.probe_ekf_imu_watch [RECEIVER ... | clean]`` writes
 ``benchmarks/results/probe-ekf-imu-watch-{RECEIVER,clean}.json``.
 """
