@@ -33,6 +33,26 @@ Prototype on tuning seeds 1001-1002 (sgps, off / on): the full EKF after the gyr
   0.05 m, the mean of the runs' NEES at most 1.05 times; and no faulty run's RMS on above 1.25
   times its off RMS plus 0.1 m. Otherwise it stays off for it (an option). Reported either way.
 
+Outcome (2026-12-25, 08:08-08:25 UTC, two processes on 2 cores, calibration 30.0 ms: a slow
+hour; code 6884750, the replay with the tied-onset locator; the first start on e1d54b4 was stopped
+before any of its output was read, when a batched-against-alone check found the locator's tie;
+``benchmarks/results/probe-ekf-imu-replay-*.json``): **held for the full EKF on sgps and dgps and
+for ``ekf-paper`` on dgps; missed for ``ekf-paper`` on sgps and for both flavours on cpgps.** A: 48
+clean missions (16 per receiver, both flavours), no repair, every answer equal to the bit. B,
+pooled over 48 faulty runs, off / on: **sgps ``ekf`` 27.26 / 5.23 m, target 43.8 / 9.9 m, mean NEES
+249 / 5.9** (no run past its bound; the largest ratio to it 0.94); **dgps ``ekf`` 1.68 / 1.52 m,
+target 6.91 / 6.98 m (within 1.05), NEES 10.0 / 8.9; dgps ``ekf-paper`` 3.54 / 1.62 m, target 9.74 /
+9.45 m, NEES 38.5 / 4.7**. Missed: sgps ``ekf-paper`` 79.3 / 31.0 m, NEES 239 / 21, but its target
+52.2 / 59.3 m (past 1.05); cpgps ``ekf`` 0.88 / 1.47 m, NEES 3.8 / 8.9, the pitch bursts 0.64 ->
+5.64 m and 1.42 -> 6.04 m (seeds 7685, 7689); cpgps ``ekf-paper`` 2.45 / 2.06 m, target 8.27 / 7.43 m,
+NEES 19.6 / 9.3, but one run past its bound (the yaw burst, seed 7685, 2.69 -> 3.90 m). Why the
+cpgps pitch bursts (a development look after the runs, tuning seeds 1001-1006): the step locator
+fits a velocity step, and a tilt's displacement grows with the time squared, so the best onset
+falls late: on seeds 1004 and 1006 it flagged 302-304 and 303-305 for a burst in 301, and the
+replay freed the wrong intervals (1004: 0.38 -> 4.85 m). Faulty runs' median time off / on 1.1-1.8
+/ 1.6-2.5 s. Default since: ``IMU_WATCH_SPAN_S_BY_RECEIVER`` 20 s for (ekf, sgps), (ekf, dgps),
+(ekf-paper, dgps); off for the rest and for ``ekf-white-bias`` (not probed).
+
 ``python -m benchmarks.probe_ekf_imu_replay [RECEIVER ... | clean]`` writes
 ``benchmarks/results/probe-ekf-imu-replay-{RECEIVER,clean}.json``.
 """

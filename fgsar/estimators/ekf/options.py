@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fgsar.errors import FgsarError
+
 #: ``EkfOptions.prediction_inflation="by-receiver"``: the widening's form per receiver. dgps
 #: "added" (``benchmarks/probe_fault_inflation_differential.py``, seeds 7631-7640, 50 sub-floor
 #: IMU bursts per flavour: the full EKF's pooled RMS 1.61 -> 1.47 m, target 8.23 -> 6.37 m, NEES
@@ -14,6 +16,27 @@ from dataclasses import dataclass
 #: batched or alone past 1.25 x "scaled" + 0.1 m); sgps "scaled" (the earlier probe's misses and a
 #: development look, RMS 7.76 -> 8.73 m).
 PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": "added-coast"}
+
+
+#: ``EkfOptions.imu_watch_span_s="by-receiver"``: the watch's span (s) per (filter, receiver),
+#: None (off) where not listed. By the pre-registered ``benchmarks/probe_ekf_imu_replay.py``
+#: (2026-12-25, fresh seeds 7685-7692, 48 sub-floor IMU faults per cell): on where its rule held
+#: (the full EKF on sgps: pooled RMS 27.3 -> 5.2 m, NEES 249 -> 5.9; on dgps 1.68 -> 1.52 m;
+#: ``ekf-paper`` on dgps 3.54 -> 1.62 m, NEES 38.5 -> 4.7), off where it missed (``ekf-paper`` on
+#: sgps: its target 52 -> 59 m; cpgps, both: pitch bursts located late, 0.64 -> 5.64 m) and for
+#: ``ekf-white-bias`` (not probed). The graph's span, 20 s (``GraphOptions.imu_watch_span_s``).
+IMU_WATCH_SPAN_S_BY_RECEIVER = {("ekf", "sgps"): 20.0, ("ekf", "dgps"): 20.0, ("ekf-paper", "dgps"): 20.0}
+
+
+def imu_watch_span_s(options, receiver):
+    """The IMU watch's span (s) for ``options`` on a Mission of ``receiver``, None for off; a
+    value that is not a span is refused with the option's name."""
+    v = options.imu_watch_span_s
+    if v == "by-receiver":
+        return IMU_WATCH_SPAN_S_BY_RECEIVER.get((options.name, receiver))
+    if v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0.0):
+        return float(v) if v else None
+    raise FgsarError(f"ekf: imu_watch_span_s must be a span in seconds, None or 'by-receiver', got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -145,11 +168,11 @@ class EkfOptions:
     #: to the pseudorange (and double-difference) noise as white noise (None: not added). The
     #: paper's reduced-order filter tuning (``paper_options``).
     white_range_error_scale: float | None = None
-    #: The IMU watch (``fgsar.estimators.ekf.imu_watch``; with the gate): the span (s) of each
-    #: dead-reckoning chain against the time-differenced pseudoranges (None or 0: off), as the
-    #: graph's ``GraphOptions.imu_watch_span_s``. Off by default until its pre-registered probe
-    #: (``benchmarks/probe_ekf_imu_watch.py``) decides.
-    imu_watch_span_s: float | None = None
+    #: The IMU watch (``fgsar.estimators.ekf.imu_watch``, its repair by replay; with the gate): the
+    #: span (s) of each dead-reckoning chain against the time-differenced pseudoranges (None or 0:
+    #: off), as the graph's ``GraphOptions.imu_watch_span_s``; "by-receiver" (the default):
+    #: ``IMU_WATCH_SPAN_S_BY_RECEIVER``'s for the filter (``name``) and the Mission's receiver.
+    imu_watch_span_s: float | str | None = "by-receiver"
     #: Name written to the Estimate.
     name: str = "ekf"
 

@@ -1,0 +1,139 @@
+"""The EKFs' IMU watch (``fgsar.estimators.ekf.imu_watch``) and its repair by replay
+(``fgsar.estimators.ekf.replay``): found faults under the gate, clean missions untouched, runs of a
+batch independent. Missions: the gross-error mission (U-2, SAR thinned by 5) cut at 450 s, test
+seed 41; faults from 300 s as ``benchmarks/probe_ekf_imu_replay.py``'s."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from analysis.metrics import run_errors
+from fgsar.estimators import default_options, ekf
+from fgsar.models.dead_reckoning import displacement_test
+from fgsar.scenario import load_scenario
+from fgsar.simulation.simulate import simulate
+
+from .conftest import SCENARIOS
+
+SEED = 41
+SPAN_S = 20.0
+
+
+def _rms_m(est, truth):
+    return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+
+def _repairs(est):
+    parts = [p for p in est.rejected_by_kind.split(", ") if p.startswith("imu watch repairs ")]
+    return int(parts[0].rsplit(" ", 1)[1]) if parts else 0
+
+
+def _options(flavour, rx, span=SPAN_S):
+    return dataclasses.replace(default_options(flavour, rx), imu_watch_span_s=span)
+
+
+@pytest.fixture(scope="module")
+def sgps():
+    scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(450.0)
+    clean, truth, _ = simulate(scen, "sgps", SEED)
+    return clean, truth
+
+
+def test_a_channel_of_weight_zero_is_a_channel_left_out():
+    """The vectorized test (the EKF's runs) with a channel's weight 0 gives what it gives without
+    the channel, and each run of a stack what it gives alone."""
+    rng = np.random.default_rng(7)
+    los = rng.normal(size=(3, 6, 3))
+    los /= np.linalg.norm(los, axis=-1, keepdims=True)
+    z = rng.normal(scale=3.0, size=(3, 6))
+    w = rng.uniform(0.05, 0.2, size=(3, 6))
+    dr = np.array([0.5, 2.0, 9.0])
+    w0 = w.copy()
+    w0[1, 2] = 0.0
+    d, tr, chi2, ok = displacement_test(z, los, w0, dr)
+    keep = [0, 1, 3, 4, 5]
+    d1, tr1, chi1, ok1 = displacement_test(z[1, keep], los[1, keep], w[1, keep], dr[1])
+    np.testing.assert_allclose([*d[1], tr[1], chi2[1]], [*d1, tr1, chi1], rtol=1e-10)
+    for r in (0, 2):
+        dr_, tr_, ch_, _ = displacement_test(z[r], los[r], w[r], dr[r])
+        np.testing.assert_allclose([*d[r], tr[r], chi2[r]], [*dr_, tr_, ch_], rtol=1e-10)
+    assert ok.all() and ok1
+    _, _, _, none = displacement_test(z, los, np.zeros_like(w), dr)
+    assert not none.any()
+
+
+@pytest.mark.parametrize("flavour", ["ekf", "ekf-paper"])
+def test_the_watch_leaves_a_clean_mission_as_it_was(sgps, flavour):
+    """No repair on the clean mission, and the answer equal to the bit to the filter without it
+    (the probe's rule A, here on a test seed)."""
+    clean, _ = sgps
+    off = ekf.run(clean, _options(flavour, "sgps", None))
+    on = ekf.run(clean, _options(flavour, "sgps"))
+    assert _repairs(on) == 0
+    assert np.array_equal(off.position_e_m, on.position_e_m)
+    assert np.array_equal(off.position_cov_n_m2, on.position_cov_n_m2)
+    assert np.array_equal(off.target_position_e_m, on.target_position_e_m)
+
+
+@pytest.mark.parametrize("flavour, fault, off_over_clean", [
+    ("ekf", "accel +0.1 m/s x10", 5.0),  # a 1 m/s step: measured 18.8 m off, 2.5 on, 2.4 clean
+    ("ekf-paper", "accel +0.25 m/s x20", 5.0),  # a 5 m/s burst: measured 69.3 m off, 6.6 on, 6.6 clean
+])
+def test_the_watch_finds_an_imu_fault_under_the_gate_and_replays_it(sgps, flavour, fault, off_over_clean):
+    """An accelerometer fault under the spike floors at 300 s: without the watch the filter takes
+    it in (past ``off_over_clean`` times its clean RMS); with it, found and replayed, the RMS within
+    1.25 times clean plus 0.5 m, with one repair or more."""
+    from benchmarks.probe_ekf_fault_inflation import _burst
+    from benchmarks.probe_imu_watch_gyro import _fault
+
+    clean, truth = sgps
+    bad = _burst(clean, 0.1) if fault == "accel +0.1 m/s x10" else _fault(clean, "accel", 0)
+    base = _rms_m(ekf.run(clean, _options(flavour, "sgps")), truth)
+    assert _rms_m(ekf.run(bad, _options(flavour, "sgps", None)), truth) > off_over_clean * base
+    on = ekf.run(bad, _options(flavour, "sgps"))
+    assert _repairs(on) >= 1
+    assert _rms_m(on, truth) <= 1.25 * base + 0.5
+
+
+@pytest.mark.parametrize("rx", ["sgps", "cpgps"])
+def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
+    """A clean and a faulty mission in one batch: each run's answer as it is alone (to 1e-6 m:
+    the batch's linear algebra rounds differently), the repair in the faulty run only. cpgps: the
+    replay's slip-test state is the faulty run's."""
+    from benchmarks.probe_imu_watch_gyro import _fault
+
+    if rx == "sgps":
+        clean, truth = sgps
+    else:
+        scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(450.0)
+        clean, truth, _ = simulate(scen, rx, SEED)
+    bad = _fault(clean, "accel", 0)
+    opt = _options("ekf", rx)
+    both = ekf.run([clean, bad], opt)
+    alone = [ekf.run(m, opt) for m in (clean, bad)]
+    for b, a in zip(both, alone):
+        assert np.abs(b.position_e_m - a.position_e_m).max() < 1e-6
+        assert np.abs(b.target_position_e_m - a.target_position_e_m).max() < 1e-6
+    assert _repairs(both[0]) == 0 and _repairs(both[1]) >= 1
+    assert _rms_m(both[1], truth) <= 1.25 * _rms_m(both[0], truth) + 0.5
+
+
+def test_the_watch_is_on_by_default_where_its_probe_held():
+    """``imu_watch_span_s="by-receiver"`` (the default) reads ``IMU_WATCH_SPAN_S_BY_RECEIVER`` by the
+    filter's name and the receiver (off where not listed); a span or None is taken as given;
+    anything else is refused with the option's name."""
+    from fgsar.errors import FgsarError
+    from fgsar.estimators.ekf.options import IMU_WATCH_SPAN_S_BY_RECEIVER, imu_watch_span_s
+
+    assert IMU_WATCH_SPAN_S_BY_RECEIVER  # the probe turned it on somewhere
+    for flavour in ("ekf", "ekf-paper", "ekf-white-bias"):
+        for rx in ("sgps", "dgps", "cpgps"):
+            assert imu_watch_span_s(default_options(flavour, rx), rx) == IMU_WATCH_SPAN_S_BY_RECEIVER.get((flavour, rx))
+    assert imu_watch_span_s(_options("ekf", "cpgps", 12.5), "cpgps") == 12.5
+    assert imu_watch_span_s(_options("ekf", "sgps", None), "sgps") is None
+    for bad in (-1.0, "20", True):
+        with pytest.raises(FgsarError, match="imu_watch_span_s must be"):
+            imu_watch_span_s(_options("ekf", "sgps", bad), "sgps")
