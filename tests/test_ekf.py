@@ -308,7 +308,9 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
     (under the spike floors) at 300 s of the gross-error mission (U-2 600 s, SAR thinned by 5),
     seed 42: measured, mean position NEES from 310 s 9.13 against 30.25 with "scaled" (clean
     5.13), RMS 3.12 against 3.35 m. Bounds: the default's answer is "added"'s to the bit, its NEES
-    under half of "scaled"'s, its RMS at most 1.05 times. Every receiver has a form."""
+    under half of "scaled"'s, its RMS at most 1.05 times. Every receiver has a form. With the IMU
+    watch off: on by default for dgps since ``benchmarks/probe_ekf_imu_replay.py``, it finds this
+    burst and replays it before the widening's form matters (mean NEES 5.81 with either form)."""
     from benchmarks.probe_ekf_fault_inflation import _burst, _figures
     from fgsar.estimators.ekf.options import PREDICTION_INFLATION_BY_RECEIVER
     from fgsar.models.noise import RECEIVERS
@@ -323,8 +325,8 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
     scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     mission, truth, _ = simulate(scen, "dgps", 42)
     burst = _burst(mission, 0.2)
-    default = ekf.run(burst)
-    added, scaled = (ekf.run(burst, ekf.EkfOptions(prediction_inflation=f)) for f in ("added", "scaled"))
+    default = ekf.run(burst, ekf.EkfOptions(imu_watch_span_s=None))
+    added, scaled = (ekf.run(burst, ekf.EkfOptions(prediction_inflation=f, imu_watch_span_s=None)) for f in ("added", "scaled"))
     np.testing.assert_array_equal(default.position_e_m, added.position_e_m)
     d, s = _figures(default, truth), _figures(scaled, truth)
     assert d["nees_window"] < 0.5 * s["nees_window"]
