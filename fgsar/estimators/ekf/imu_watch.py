@@ -67,6 +67,9 @@ IMU_WATCH_FREED_TILT_SIGMA_RAD = 0.1
 #: are taken as tied (a CHOICE: far under the fits' noise, a chi-square of order one per epoch,
 #: and far over their round-off).
 IMU_WATCH_TIE_CHI2 = 1e-6
+#: How far above the best onset's weighted residual sum of squares a candidate's may lie and be
+#: flagged too (0: the ties alone, the form ``benchmarks/probe_ekf_imu_replay.py`` judged).
+IMU_WATCH_ONSET_CHI2 = 0.0
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
 
@@ -259,9 +262,11 @@ class ImuWatch:
         ks = np.array([h[0] for h in rows])
         fs, rss, _ = step_fits(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
                                np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
-        # every candidate that fits as well as the best (the onsets before the first epoch tested
-        # fit two points exactly alike): the fault lies in one of them, whichever the round-off
-        # of a batch of runs would pick (the graph's takes the first)
-        tied = fs[rss <= rss.min() + IMU_WATCH_TIE_CHI2]
+        # every candidate that fits about as well as the best: within round-off (the onsets before
+        # the first epoch tested fit two points exactly alike, and a batch of runs rounds
+        # otherwise than a run alone; the graph's takes the first), and within
+        # ``IMU_WATCH_ONSET_CHI2`` (a tilt's displacement grows with the time squared, which a
+        # velocity step fits best with a later onset)
+        tied = fs[rss <= rss.min() + max(IMU_WATCH_TIE_CHI2, IMU_WATCH_ONSET_CHI2)]
         lo, hi = max(a + 1, int(tied.min()) - IMU_WATCH_FLAGGED), min(int(ks[-1]), int(tied.max()) + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
