@@ -40,6 +40,22 @@ NEES 3.0 / 20.3 / 3.1; cpgps ``ekf-paper`` yaw 2.46 / 2.31 / 2.36 m; sgps ``ekf`
   A2 repair); if not adopted, ``IMU_WATCH_ONSET_CHI2`` stays 0 and the defaults stay as they are.
   Reported either way.
 
+Outcome (2026-12-25, 08:42-09:00 UTC, two processes on 2 cores, calibration 42.9 ms: a slow hour;
+code 97ab75f; ``benchmarks/results/probe-ekf-imu-onset-*.json``): **not adopted**
+(``IMU_WATCH_ONSET_CHI2`` stays 0, the defaults stay the replay probe's): in the cell (ekf-paper,
+dgps) "onset" against "replay" pooled 2.165 against 2.097 m, past 1.02 times plus 0.01 m (target
+6.59 / 6.60 m, NEES 8.71 / 8.31); in the other two default-on cells it held ((ekf, sgps) 7.05 / 7.07
+m, target 15.07 / 15.13 m, NEES 11.6 / 11.8; (ekf, dgps) 1.650 / 1.641 m, target 5.43 / 5.29 m, NEES
+8.86 / 8.79). Where it was made for, cpgps ``ekf``, it cut the replay's harm but not below off:
+pooled 0.925 m against the replay's 1.122 and off's 0.882, NEES 4.96 / 10.09 / 4.16 (the replay
+arm had two runs past their bound, the pitch burst of seed 7694 0.50 -> 4.61 m). A1: 48 clean
+missions, no repair, equal to the bit. A2: the targeting study's 600 EKF runs, no repair
+(largest statistic 16.4-19.6 against the gate's 31.8): no stored figure moves. The replay's form
+against off on these fresh seeds, a second look at the replay probe's three default-on cells
+(not a rule here): (ekf, sgps) pooled 21.12 -> 7.07 m, target 32.6 -> 15.1 m, NEES 143 -> 11.8;
+(ekf, dgps) 1.78 -> 1.64 m, target 5.96 -> 5.29 m, NEES 9.4 -> 8.8; (ekf-paper, dgps) 3.75 -> 2.10 m,
+target 11.9 -> 6.6 m, NEES 37.3 -> 8.3; no run past its bound in any of the three.
+
 ``python -m benchmarks.probe_ekf_imu_onset [RECEIVER ... | clean | targeting]`` writes
 ``benchmarks/results/probe-ekf-imu-onset-{RECEIVER,clean,targeting}.json``.
 """

@@ -68,7 +68,10 @@ IMU_WATCH_FREED_TILT_SIGMA_RAD = 0.1
 #: and far over their round-off).
 IMU_WATCH_TIE_CHI2 = 1e-6
 #: How far above the best onset's weighted residual sum of squares a candidate's may lie and be
-#: flagged too (0: the ties alone, the form ``benchmarks/probe_ekf_imu_replay.py`` judged).
+#: flagged too (0: the ties alone, the form ``benchmarks/probe_ekf_imu_replay.py`` judged). 4 was
+#: tried by the pre-registered ``benchmarks/probe_ekf_imu_onset.py`` and not adopted (2026-12-25:
+#: 3 % worse pooled for ``ekf-paper`` on dgps; on cpgps's full EKF, the case it was made for,
+#: 1.12 -> 0.93 m, still above the filter without the watch, 0.88 m).
 IMU_WATCH_ONSET_CHI2 = 0.0
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
