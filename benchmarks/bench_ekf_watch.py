@@ -19,7 +19,7 @@ import numpy as np
 
 from benchmarks.harness import write
 
-REPEAT = 5
+REPEAT = 3
 SEED = 6000
 BATCH = 25
 SPAN_S = 20.0
