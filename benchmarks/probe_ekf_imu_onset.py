@@ -72,9 +72,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import write
-from benchmarks.probe_ekf_fault_inflation import _burst, _figures, _sims
-from benchmarks.probe_ekf_imu_watch import FLAVOURS, RECEIVERS, _repairs
-from benchmarks.probe_fault_inflation_differential import _faults, _pooled
+from benchmarks.probe_ekf_fault_inflation import _figures
+from benchmarks.probe_ekf_imu_watch import FLAVOURS, RECEIVERS, _repairs, faulty_missions
+from benchmarks.probe_fault_inflation_differential import _pooled
 
 BASE_COMMIT = "35db571"
 SEEDS = tuple(range(7693, 7701))
@@ -122,12 +122,8 @@ def _rule(rows, new, base):
 
 def run_receiver(rx, quick=False, seeds=SEEDS):
     """B for receiver ``rx``: every arm on the faulty runs, both flavours, the two comparisons."""
-    from fgsar.scenario import load_scenario
-
     seeds = seeds[:1] if quick else seeds
-    gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-    missions, truths = _sims(gross, rx, seeds)
-    faulty = {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}
+    faulty, truths = faulty_missions(rx, seeds)
     cases = []
     for fl in FLAVOURS:
         rows = []
@@ -157,21 +153,9 @@ def run_receiver(rx, quick=False, seeds=SEEDS):
 
 def run_clean(seeds=CLEAN_SEEDS):
     """A1: the "onset" arm's repairs on clean missions, and its answers against off."""
-    from benchmarks.probe_ekf_fault_inflation import clean_missions
+    from benchmarks import probe_ekf_imu_watch
 
-    cases = []
-    for name, rx, missions, _truths in clean_missions(RECEIVERS, seeds):
-        for fl in FLAVOURS:
-            for m, seed in zip(missions, seeds):
-                (a, _), (b, dt) = (_run(m, fl, arm) for arm in ("off", "onset"))
-                n = _repairs(b)
-                same = bool(np.array_equal(a.position_e_m, b.position_e_m)
-                            and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
-                            and np.array_equal(a.target_position_e_m, b.target_position_e_m))
-                cases.append({"case": f"A1 {name} {rx} {fl} seed {seed}", "repairs": n, "equal_to_the_bit": same,
-                              "seconds_on": dt, "pass": bool(n == 0 and same)})
-                print(cases[-1], flush=True)
-    return cases
+    return probe_ekf_imu_watch.run_clean(seeds, _run, ("off", "onset"), "A1")
 
 
 def run_targeting(seeds=TARGETING_SEEDS):

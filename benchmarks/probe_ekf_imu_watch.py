@@ -95,14 +95,20 @@ def _repairs(est):
     return 0
 
 
-def run_receiver(rx, quick=False, seeds=SEEDS):
-    """B: the faulty runs of receiver ``rx``, both flavours, and the rule's summary."""
+def faulty_missions(rx, seeds):
+    """B's missions: ``({fault: missions of seeds}, truths)``, the gross-error mission (U-2 600 s,
+    SAR thinned by 5) of receiver ``rx`` with the six sub-floor faults from epoch 300."""
     from fgsar.scenario import load_scenario
 
-    seeds = seeds[:1] if quick else seeds
     gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     missions, truths = _sims(gross, rx, seeds)
-    faulty = {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}
+    return {**_faults(missions), "B3 accel +0.1 m/s x10": [_burst(m, 0.1) for m in missions]}, truths
+
+
+def run_receiver(rx, quick=False, seeds=SEEDS):
+    """B: the faulty runs of receiver ``rx``, both flavours, and the rule's summary."""
+    seeds = seeds[:1] if quick else seeds
+    faulty, truths = faulty_missions(rx, seeds)
     cases = []
     for fl in FLAVOURS:
         rows = {n: [] for n in NAMES}
@@ -131,20 +137,22 @@ def run_receiver(rx, quick=False, seeds=SEEDS):
     return cases
 
 
-def run_clean(seeds=CLEAN_SEEDS):
-    """A: the watch's repairs on clean missions, each flavour and receiver."""
+def run_clean(seeds=CLEAN_SEEDS, run=_run, arms=ARMS, label="A"):
+    """A: the watch's repairs on clean missions, each flavour and receiver: ``run(mission,
+    flavour, arm)`` with the two ``arms`` (off first), the second's repairs and its answers
+    against the first's (also the later probes', with their arms and case ``label``)."""
     from benchmarks.probe_ekf_fault_inflation import clean_missions
 
     cases = []
     for name, rx, missions, _truths in clean_missions(RECEIVERS, seeds):
         for fl in FLAVOURS:
             for m, seed in zip(missions, seeds):
-                (a, _), (b, dt) = (_run(m, fl, span) for span in ARMS)
+                (a, _), (b, dt) = (run(m, fl, arm) for arm in arms)
                 n = _repairs(b)
                 same = bool(np.array_equal(a.position_e_m, b.position_e_m)
                             and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
                             and np.array_equal(a.target_position_e_m, b.target_position_e_m))
-                cases.append({"case": f"A {name} {rx} {fl} seed {seed}", "repairs": n, "equal_to_the_bit": same,
+                cases.append({"case": f"{label} {name} {rx} {fl} seed {seed}", "repairs": n, "equal_to_the_bit": same,
                               "seconds_on": dt, "pass": bool(n == 0 and same)})
                 print(cases[-1], flush=True)
     return cases
