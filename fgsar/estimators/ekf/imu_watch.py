@@ -136,10 +136,14 @@ class ImuWatch:
         self.c.ok[:, runs, slots] = False
 
     # ------------------------------------------------------------ the test
-    def _antenna(self, nav, delta):
-        """The chain's antenna (R, 3) in ECEF: the nominal state less the deviation ``delta``."""
+    @staticmethod
+    def _c_en(nav):
         lla = earth.ecef_to_geodetic(nav.r_e)
-        c_en = earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+        return earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
+
+    def _antenna(self, nav, delta, c_en):
+        """The chain's antenna (R, 3) in ECEF: the nominal state less the deviation ``delta``
+        (``c_en``: the nominal state's NED-to-ECEF rotation)."""
         r = nav.r_e - np.einsum("rij,rj->ri", c_en, delta[:, :3])
         tilt = np.eye(3) + skew(delta[:, 6:9])  # C_nb of the chain = (I + [psi x]) C_nb of the nominal
         C_eb = c_en @ tilt @ np.swapaxes(c_en, -1, -2) @ nav.C_eb
@@ -161,7 +165,7 @@ class ImuWatch:
         c.ok[i, runs] = False
         if ch.size == 0:
             return
-        ant = self._antenna(nav, np.zeros((f.R, _NAV)))
+        ant = self._antenna(nav, np.zeros((f.R, _NAV)), self._c_en(nav))
         res, _ = self._residual(k, ant)
         nz = noise.gnss_noise(f.spec, self.raw_rx, ant, f.obs["rover", "sv_position_e_m"][:, k][:, ch])
         self.code_var_m2 = float(nz.code_sigma_m) ** 2
@@ -178,15 +182,18 @@ class ImuWatch:
         c.vel_sigma[i, go] = np.sqrt(np.trace(P[go][:, 3:6, 3:6], axis1=1, axis2=2))
         c.f_max[i, go] = 0.0
 
-    def _test(self, i, k, nav, taken):
-        """Chain i at epoch k: (d (R, 3), trace (R,), chi-square (R,), tested (R,))."""
+    def _test(self, i, k, nav, taken, c_en):
+        """Chain i at epoch k: (d (R, 3), trace (R,), chi-square (R,), tested (R,)), or None where
+        no run's chain is due a test."""
         c, f = self.c, self.f
         ids = self.sv_id[k]
         span = self.t[k] - c.t_anchor[i]
         live = (c.anchor[i] >= 0) & (span >= IMU_WATCH_MIN_SPAN_S - 1e-9)
+        if not live.any():
+            return None
         slots = f.sat_slot[np.maximum(ids, 0)]
         use = taken & (ids > 0)[None, :] & c.ok[i][:, slots] & live[:, None]
-        ant = self._antenna(nav, c.delta[i])
+        ant = self._antenna(nav, c.delta[i], c_en)
         res, los = self._residual(k, ant)
         z = np.where(use, res - c.res[i][:, slots], 0.0)
         los = np.where(use[..., None], los, 0.0)
@@ -208,11 +215,13 @@ class ImuWatch:
         self.dv_int[:] = 0.0
         self.dt_int = 0.0
         fails = []
+        c_en = self._c_en(st.nav)
         for i in range(2):
             c.f_max[i] = np.maximum(c.f_max[i], f_int)
-            d, tr, chi2, tested = self._test(i, k, st.nav, taken)
-            if not tested.any():
+            got = self._test(i, k, st.nav, taken, c_en)
+            if got is None or not got[3].any():
                 continue
+            d, tr, chi2, tested = got
             c.hist[i].append((k, self.t[k], d, tr, tested))
             self.largest_chi2 = np.maximum(self.largest_chi2, chi2)
             fails.append((i, chi2, tested & (chi2 > self.gate)))
