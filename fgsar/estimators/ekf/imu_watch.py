@@ -142,18 +142,19 @@ class ImuWatch:
         return earth.ned_to_ecef_matrix(lla[:, 0], lla[:, 1])
 
     def _antenna(self, nav, delta, c_en):
-        """The chain's antenna (R, 3) in ECEF: the nominal state less the deviation ``delta``
-        (``c_en``: the nominal state's NED-to-ECEF rotation)."""
-        r = nav.r_e - np.einsum("rij,rj->ri", c_en, delta[:, :3])
-        tilt = np.eye(3) + skew(delta[:, 6:9])  # C_nb of the chain = (I + [psi x]) C_nb of the nominal
+        """The chains' antennas (..., R, 3) in ECEF: the nominal state less the deviations
+        ``delta`` (..., R, 9) (``c_en``: the nominal state's NED-to-ECEF rotation)."""
+        r = nav.r_e - np.einsum("rij,...rj->...ri", c_en, delta[..., :3])
+        tilt = np.eye(3) + skew(delta[..., 6:9])  # C_nb of the chain = (I + [psi x]) C_nb of the nominal
         C_eb = c_en @ tilt @ np.swapaxes(c_en, -1, -2) @ nav.C_eb
-        return r + np.einsum("rij,j->ri", C_eb, self.f.spec.gps_lever_arm_b_m)
+        return r + np.einsum("...rij,j->...ri", C_eb, self.f.spec.gps_lever_arm_b_m)
 
     def _residual(self, k, ant):
-        """Raw code residuals (R, C) at epoch k from antennas ``ant`` (R, 3), and the lines of sight."""
+        """Raw code residuals (..., R, C) at epoch k from antennas ``ant`` (..., R, 3), and the
+        lines of sight."""
         sv = self.f.obs["rover", "sv_position_e_m"][:, k]
-        rng = sv - ant[:, None, :]
-        dist = np.sqrt(np.einsum("rcj,rcj->rc", rng, rng))
+        rng = sv - ant[..., None, :]
+        dist = np.sqrt(np.einsum("...cj,...cj->...c", rng, rng))
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.f.obs["rover", "pseudorange_m"][:, k] - dist, rng / dist[..., None]
 
@@ -182,27 +183,27 @@ class ImuWatch:
         c.vel_sigma[i, go] = np.sqrt(np.trace(P[go][:, 3:6, 3:6], axis1=1, axis2=2))
         c.f_max[i, go] = 0.0
 
-    def _test(self, i, k, nav, taken, c_en):
-        """Chain i at epoch k: (d (R, 3), trace (R,), chi-square (R,), tested (R,)), or None where
-        no run's chain is due a test."""
+    def _test(self, k, nav, taken, c_en):
+        """Both chains at epoch k, in one pass: (d (2, R, 3), trace (2, R), chi-square (2, R),
+        tested (2, R)), or None where no run's chain is due a test."""
         c, f = self.c, self.f
         ids = self.sv_id[k]
-        span = self.t[k] - c.t_anchor[i]
-        live = (c.anchor[i] >= 0) & (span >= IMU_WATCH_MIN_SPAN_S - 1e-9)
+        span = self.t[k] - c.t_anchor
+        live = (c.anchor >= 0) & (span >= IMU_WATCH_MIN_SPAN_S - 1e-9)
         if not live.any():
             return None
         slots = f.sat_slot[np.maximum(ids, 0)]
-        use = taken & (ids > 0)[None, :] & c.ok[i][:, slots] & live[:, None]
-        ant = self._antenna(nav, c.delta[i], c_en)
+        use = taken & (ids > 0)[None, :] & c.ok[:, :, slots] & live[..., None]
+        ant = self._antenna(nav, c.delta, c_en)
         res, los = self._residual(k, ant)
-        z = np.where(use, res - c.res[i][:, slots], 0.0)
+        z = np.where(use, res - c.res[:, :, slots], 0.0)
         los = np.where(use[..., None], los, 0.0)
         decay = 1.0 - np.exp(-span / self.tau_s)
         with np.errstate(invalid="ignore", divide="ignore"):
-            w = np.where(use, 1.0 / (2.0 * self.code_var_m2 + 2.0 * c.var[i][:, slots] * decay[:, None]), 0.0)
-        dr = dead_reckoning_var(c.vel_sigma[i], span, c.f_max[i])
+            w = np.where(use, 1.0 / (2.0 * self.code_var_m2 + 2.0 * c.var[:, :, slots] * decay[..., None]), 0.0)
+        dr = dead_reckoning_var(c.vel_sigma, span, c.f_max)
         d, tr, chi2, ok = displacement_test(z, los, w, dr)
-        tested = live & ok & (np.count_nonzero(use, axis=1) >= 4)
+        tested = live & ok & (np.count_nonzero(use, axis=-1) >= 4)
         return d, tr, np.where(tested, chi2, 0.0), tested
 
     def observe(self, k, n, st, taken):
@@ -215,13 +216,12 @@ class ImuWatch:
         self.dv_int[:] = 0.0
         self.dt_int = 0.0
         fails = []
-        c_en = self._c_en(st.nav)
-        for i in range(2):
-            c.f_max[i] = np.maximum(c.f_max[i], f_int)
-            got = self._test(i, k, st.nav, taken, c_en)
-            if got is None or not got[3].any():
+        c.f_max = np.maximum(c.f_max, f_int)
+        got = self._test(k, st.nav, taken, self._c_en(st.nav))
+        for i in range(2 if got is not None else 0):
+            d, tr, chi2, tested = (g[i] for g in got)
+            if not tested.any():
                 continue
-            d, tr, chi2, tested = got
             c.hist[i].append((k, self.t[k], d, tr, tested))
             self.largest_chi2 = np.maximum(self.largest_chi2, chi2)
             fails.append((i, chi2, tested & (chi2 > self.gate)))
