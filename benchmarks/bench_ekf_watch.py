@@ -6,12 +6,13 @@ Cases: the U-2 scenario cut at 1,200 s, sgps and dgps (where the watch is on by 
 EKF runs a block of missions at once). Per case the median of ``REPEAT`` alternated pairs and the
 ratio of the medians (on / off); the clean answers equal to the bit (no repair).
 
-Result (2026-12-25, 09:08-09:12 UTC, code 2fbc5a7; one process, the
-other core idle): a batch of 25 runs on / off 1.11 (sgps 10.39 -> 11.57 s) and 1.08 (dgps 11.59 ->
-12.51 s); one run 1.45 (sgps 2.68 -> 3.87 s) and 1.27 (dgps 2.68 -> 3.40 s): the watch's test is
-about 0.5-1 ms an epoch of small-array work whatever the number of runs (a profile of one sgps run:
-its observe 13 % of the filter's time), so a filter of one run pays it most; answers equal to the
-bit (no repair on these clean missions).
+Result (2026-12-25, 09:21-09:24 UTC, code ee94f64, both chains tested in one pass; one process,
+the other core idle): a batch of 25 runs on / off 1.10 (sgps 11.96 -> 13.17 s) and 1.06 (dgps
+12.94 -> 13.70 s); one run 1.12 (sgps 3.28 -> 3.67 s) and 1.21 (dgps 2.93 -> 3.53 s): the watch's
+test is a fixed per-epoch cost of small-array work whatever the number of runs, so a filter of one
+run pays it most. Before the one-pass test (2fbc5a7, 09:08-09:12): a batch 1.08-1.11, one run
+1.27-1.45 (the VM's spread: the off runs alone moved 2.68 -> 3.28 s between the two). Answers equal
+to the bit (no repair on these clean missions).
 
 ``python -m benchmarks.bench_ekf_watch`` writes ``benchmarks/results/bench-ekf-watch.json``.
 """
