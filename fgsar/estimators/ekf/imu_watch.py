@@ -18,7 +18,8 @@ nominal state moves it by that correction. That is the chain's own integration t
 the deviations it carries are the filter's corrections since the anchor (metres, milliradians).
 
 A failure of a chain's test (a chi-square of three rows at ``gate_sigma``) locates the interval of
-the best-fitting velocity step (``IMU_WATCH_FLAGGED`` each side), and the filter processes that
+the best-fitting velocity step (every onset tied with it, and ``IMU_WATCH_FLAGGED`` each side),
+and the filter processes that
 run's epochs since the checkpoint before those intervals again (``replay.Replay``) with its
 velocity freed on them (``IMU_WATCH_FREED_VELOCITY_SIGMA_MPS`` added to its covariance at each),
 as the graph makes their factors again with the accelerometers' noise scaled: the measurements
@@ -33,8 +34,11 @@ full EKF on sgps, one run 5.9 -> 109 m; pooled over 48 faulty runs 11.6 -> 17.5 
 filter's slow states (the range errors) had taken the fault's position error in by then.
 
 What a replay does not redo: the Estimate's record of the epochs between the fault and its
-finding (the online estimates, as the filter gave them then), and the SAR samples of those epochs
-are taken again with the replayed navigation (the graph's watch leaves them out).
+finding (the online estimates, as the filter gave them then). The SAR samples of those epochs are
+taken again with the replayed navigation (the graph's watch leaves them out).
+
+On by default where the pre-registered ``benchmarks/probe_ekf_imu_replay.py`` held (the full EKF
+on sgps and dgps, ``ekf-paper`` on dgps; ``options.IMU_WATCH_SPAN_S_BY_RECEIVER``).
 """
 
 from __future__ import annotations
@@ -114,7 +118,8 @@ class ImuWatch:
         # most about a span back, an escalation's intervals about two
         dt_min = float(np.min(np.diff(self.t))) if self.t.size > 1 else 1.0
         self.reach = int(np.ceil(2.5 * self.span_s / max(dt_min, 1e-3))) + 4
-        self.repairs = [[] for _ in range(R)]  # per run: (epoch found, intervals, chi-square, escalated)
+        # per run: (epoch found, intervals, chi-square, escalated, replayed)
+        self.repairs = [[] for _ in range(R)]
         self.unmade = np.zeros(R, dtype=np.int64)  # failures whose checkpoint was gone, per run
         self.largest_chi2 = np.zeros(R)  # the largest statistic, per run (clean-data checks)
         self.count = np.zeros(R, dtype=np.int64)  # repairs made, per run
@@ -268,7 +273,7 @@ class ImuWatch:
 
     def _locate(self, r, i):
         """Run r's intervals around the best-fitting onset of a velocity step in chain i's
-        displacements since its anchor (``dead_reckoning.locate_step``)."""
+        displacements since its anchor (``dead_reckoning.step_fits``), every tied onset among them."""
         a = int(self.c.anchor[i, r])
         rows = [h for h in self.c.hist[i] if h[0] > a and h[4][r]]
         ks = np.array([h[0] for h in rows])

@@ -98,9 +98,9 @@ class Replay:
         del self.slips[n_slips:]
         for name in _PER_RUN:
             getattr(self, name)[r] = got[name][r]
-        for kind, v in got["rejected_kind"].items():
+        for kind in {**self.rejected_kind, **got["rejected_kind"]}:  # a kind either pass counted
             mine = np.broadcast_to(np.asarray(self.rejected_kind.get(kind, 0)), (self.R,)).copy()
-            mine[r] = np.broadcast_to(np.asarray(v), (self.R,))[r]
+            mine[r] = np.broadcast_to(np.asarray(got["rejected_kind"].get(kind, 0)), (self.R,))[r]
             self.rejected_kind[kind] = mine
         if self._slip_prev is not None and got["_slip_prev"] is not None and got["_slip_prev"][0] == self._slip_prev[0]:
             prev = list(self._slip_prev)
