@@ -50,6 +50,9 @@ velocity of a gyro fault leaves the filter without the velocity it observes the 
 the default anywhere: before this probe finished, the repair became a replay (e1d54b4, 6884750),
 judged by its own pre-registered probe, ``benchmarks/probe_ekf_imu_replay.py``.
 
+The widening form exists at 7c045dd only: run on later code this probe measures the replay (its
+functions are also ``probe_ekf_imu_replay``'s and ``probe_ekf_imu_onset``'s).
+
 ``python -m benchmarks.probe_ekf_imu_watch [RECEIVER ... | clean]`` writes
 ``benchmarks/results/probe-ekf-imu-watch-{RECEIVER,clean}.json``.
 """
