@@ -79,13 +79,11 @@ def step_fits(ks, ts, D, tr, first, start_time_s):
     tested since the anchor, ``ts`` (h,) their times (s), ``D`` (h, 3) the displacements, ``tr``
     (h,) their covariances' traces; candidate intervals f = ``first`` .. ``ks[-1]``, starting at
     ``start_time_s(f)``; each fit zero before f, a constant and a rate from its start after it,
-    least squares weighted by 3 / trace. Returns the candidates (c,), each fit's weighted residual
-    sum of squares (c,) and rate (c, 3), the velocity step (m/s) it gives (zero with fewer than two
-    epochs after f)."""
+    least squares weighted by 3 / trace. Returns the candidates (c,) and each fit's weighted
+    residual sum of squares (c,)."""
     w = 3.0 / tr
     fs = np.arange(first, int(ks[-1]) + 1)
     rss = np.zeros(fs.size)
-    rates = np.zeros((fs.size, 3))
     for n, f in enumerate(fs):
         t0 = start_time_s(int(f))
         after = ks >= f
@@ -95,17 +93,14 @@ def step_fits(ks, ts, D, tr, first, start_time_s):
             Y = D[after] * np.sqrt(w[after])[:, None]
             coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
             rss[n] += float(np.sum((Y - A @ coef) ** 2))
-            if after.sum() > 1:
-                rates[n] = coef[1]
-    return fs, rss, rates
+    return fs, rss
 
 
 def locate_step(ks, ts, D, tr, first, start_time_s):
-    """The best candidate of :func:`step_fits` (the first of equal fits) and its rate (3,).
+    """The best candidate of :func:`step_fits` (the first of equal fits).
 
     Candidates with the same epochs after them and two points fitted exactly tie: the round-off of
     the displacements picks among them, as it did before this module (the graph's watch; the
     EKF's takes every tied candidate, ``fgsar.estimators.ekf.imu_watch``)."""
-    fs, rss, rates = step_fits(ks, ts, D, tr, first, start_time_s)
-    n = int(np.argmin(rss))
-    return int(fs[n]), rates[n]
+    fs, rss = step_fits(ks, ts, D, tr, first, start_time_s)
+    return int(fs[int(np.argmin(rss))])

@@ -120,7 +120,6 @@ class ImuWatch:
         self.reach = int(np.ceil(2.5 * self.span_s / max(dt_min, 1e-3))) + 4
         # per run: (epoch found, intervals, chi-square, escalated, replayed)
         self.repairs = [[] for _ in range(R)]
-        self.unmade = np.zeros(R, dtype=np.int64)  # failures whose checkpoint was gone, per run
         self.largest_chi2 = np.zeros(R)  # the largest statistic, per run (clean-data checks)
         self.count = np.zeros(R, dtype=np.int64)  # repairs made, per run
 
@@ -269,7 +268,6 @@ class ImuWatch:
         made = self.f.replay(r, min(intervals) - 1, n, st, {f: np.diag(q) for f in intervals})
         self.repairs[r].append((k, intervals, chi2, escalated, made))
         self.count[r] += 1
-        self.unmade[r] += not made
 
     def _locate(self, r, i):
         """Run r's intervals around the best-fitting onset of a velocity step in chain i's
@@ -277,8 +275,8 @@ class ImuWatch:
         a = int(self.c.anchor[i, r])
         rows = [h for h in self.c.hist[i] if h[0] > a and h[4][r]]
         ks = np.array([h[0] for h in rows])
-        fs, rss, _ = step_fits(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
-                               np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
+        fs, rss = step_fits(ks, np.array([h[1] for h in rows]), np.array([h[2][r] for h in rows]),
+                            np.array([h[3][r] for h in rows]), a + 1, lambda f: float(self.t[f - 1]))
         # every candidate that fits about as well as the best: within round-off (the onsets before
         # the first epoch tested fit two points exactly alike, and a batch of runs rounds
         # otherwise than a run alone; the graph's takes the first), and within

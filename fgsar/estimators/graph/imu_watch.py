@@ -232,7 +232,7 @@ class ImuWatch:
         D = np.array([h[2] for h in c.hist])
         tr = np.array([h[3] for h in c.hist])
         b = self.b
-        best_f, _ = locate_step(ks, ts, D, tr, c.anchor + 1, lambda f: float(b.t[f - 1]))
+        best_f = locate_step(ks, ts, D, tr, c.anchor + 1, lambda f: float(b.t[f - 1]))
         lo = max(c.anchor + 1, best_f - IMU_WATCH_FLAGGED)
         hi = min(int(ks[-1]), best_f + IMU_WATCH_FLAGGED)
         return list(range(lo, hi + 1))
