@@ -120,8 +120,11 @@ def _rule(rows, new, base):
     return s, ok
 
 
-def run_receiver(rx, quick=False, seeds=SEEDS):
-    """B for receiver ``rx``: every arm on the faulty runs, both flavours, the two comparisons."""
+def run_receiver(rx, quick=False, seeds=SEEDS, run=None, arms=ARMS, new="onset", base="replay"):
+    """B for receiver ``rx``: every arm on the faulty runs, both flavours, the two comparisons
+    (arm ``new`` against ``base`` and against off; also the later probes', with their ``run(mission,
+    flavour, arm)`` and arms)."""
+    run = run or _run
     seeds = seeds[:1] if quick else seeds
     faulty, truths = faulty_missions(rx, seeds)
     cases = []
@@ -130,23 +133,23 @@ def run_receiver(rx, quick=False, seeds=SEEDS):
         for label, ms in faulty.items():
             for m, t, seed in zip(ms, truths, seeds):
                 row = {"case": f"B {rx} {fl} {label} seed {seed}"}
-                for arm in ARMS:
-                    est, dt = _run(m, fl, arm)
+                for arm in arms:
+                    est, dt = run(m, fl, arm)
                     f = _figures(est, t)
                     row[arm] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
                                 "target_m": f["target_sq_m2"] ** 0.5, "seconds": dt, "repairs": _repairs(est),
                                 "figures": f}
                 rows.append(row)
-                print(row["case"], {a: round(row[a]["rms_m"], 2) for a in ARMS}, flush=True)
-        s_adopt, adopt_ok = _rule(rows, "onset", "replay")
-        s_off, off_ok = _rule(rows, "onset", "off")
-        worst = all(r["onset"]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in rows)
+                print(row["case"], {a: round(row[a]["rms_m"], 2) for a in arms}, flush=True)
+        s_adopt, adopt_ok = _rule(rows, new, base)
+        s_off, off_ok = _rule(rows, new, "off")
+        worst = all(r[new]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in rows)
         for r in rows:
-            for arm in ARMS:
+            for arm in arms:
                 del r[arm]["figures"]
         cases.extend(rows)
-        cases.append({"case": f"summary {rx} {fl}", "onset_vs_replay": s_adopt, "onset_vs_replay_pass": adopt_ok,
-                      "onset_vs_off": s_off, "no_run_past_its_bound": bool(worst), "B_pass": bool(off_ok and worst)})
+        cases.append({"case": f"summary {rx} {fl}", f"{new}_vs_{base}": s_adopt, f"{new}_vs_{base}_pass": adopt_ok,
+                      f"{new}_vs_off": s_off, "no_run_past_its_bound": bool(worst), "B_pass": bool(off_ok and worst)})
         print(cases[-1], flush=True)
     return cases
 
@@ -158,8 +161,9 @@ def run_clean(seeds=CLEAN_SEEDS):
     return probe_ekf_imu_watch.run_clean(seeds, _run, ("off", "onset"), "A1")
 
 
-def run_targeting(seeds=TARGETING_SEEDS):
-    """A2: the "onset" arm on the targeting study's missions: repairs and the largest statistic."""
+def run_targeting(seeds=TARGETING_SEEDS, run=None, arm="onset"):
+    """A2: the ``arm`` (``run(missions, flavour, arm)``, "onset" by default) on the targeting
+    study's missions: repairs and the largest statistic."""
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
@@ -180,7 +184,7 @@ def run_targeting(seeds=TARGETING_SEEDS):
             for fl in FLAVOURS:
                 made.clear()
                 for i in range(0, len(ms), 25):
-                    _run(ms[i : i + 25], fl, "onset")
+                    (run or _run)(ms[i : i + 25], fl, arm)
                 rep = np.concatenate([w.count for w in made])
                 big = np.concatenate([w.largest_chi2 for w in made])
                 cases.append({"case": f"A2 {rx} {fl}", "missions": int(rep.size), "repairs": int(rep.sum()),
