@@ -31,8 +31,8 @@ def _repairs(est):
     return int(parts[0].rsplit(" ", 1)[1]) if parts else 0
 
 
-def _options(flavour, rx, span=SPAN_S):
-    return dataclasses.replace(default_options(flavour, rx), imu_watch_span_s=span)
+def _options(flavour, rx, span=SPAN_S, **kw):
+    return dataclasses.replace(default_options(flavour, rx), imu_watch_span_s=span, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +98,25 @@ def test_the_watch_finds_an_imu_fault_under_the_gate_and_replays_it(sgps, flavou
     assert _rms_m(on, truth) <= 1.25 * base + 0.5
 
 
+def test_a_gyro_burst_is_repaired_by_freeing_the_attitude_at_the_first_replay(sgps):
+    """``ekf-paper`` on sgps, a heading burst under the spike floors (ten gyro-z increments of 8 mrad
+    at 300 s, 4.6 deg): it makes no displacement until the aircraft turns, so the watch finds it
+    late and locates a velocity step after it. Freeing the velocity there leaves the heading error
+    (measured 23.2 m RMS after five repairs, against 6.60 m clean and 157 m without the watch);
+    freeing the attitude with it at the first replay lets the measurements since set the heading
+    again: within 1.25 times clean plus 0.5 m (measured 6.79 m, one repair)."""
+    from benchmarks.probe_imu_watch_gyro import _fault
+
+    clean, truth = sgps
+    bad = _fault(clean, "gyro", 2)
+    base = _rms_m(ekf.run(clean, _options("ekf-paper", "sgps")), truth)
+    velocity = ekf.run(bad, _options("ekf-paper", "sgps", imu_watch_attitude_first=False))
+    assert _repairs(velocity) >= 1 and _rms_m(velocity, truth) > 2.0 * base
+    attitude = ekf.run(bad, _options("ekf-paper", "sgps", imu_watch_attitude_first=True))
+    assert _repairs(attitude) >= 1
+    assert _rms_m(attitude, truth) <= 1.25 * base + 0.5
+
+
 @pytest.mark.parametrize("rx", ["sgps", "cpgps"])
 def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
     """A clean and a faulty mission in one batch: each run's answer as it is alone (to 1e-6 m:
@@ -124,9 +143,15 @@ def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
 def test_the_watch_is_on_by_default_where_its_probe_held():
     """``imu_watch_span_s="by-receiver"`` (the default) reads ``IMU_WATCH_SPAN_S_BY_RECEIVER`` by the
     filter's name and the receiver (off where not listed); a span or None is taken as given;
-    anything else is refused with the option's name."""
+    anything else is refused with the option's name. ``imu_watch_attitude_first`` likewise, by
+    ``IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``."""
     from fgsar.errors import FgsarError
-    from fgsar.estimators.ekf.options import IMU_WATCH_SPAN_S_BY_RECEIVER, imu_watch_span_s
+    from fgsar.estimators.ekf.options import (
+        IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER,
+        IMU_WATCH_SPAN_S_BY_RECEIVER,
+        imu_watch_attitude_first,
+        imu_watch_span_s,
+    )
 
     assert IMU_WATCH_SPAN_S_BY_RECEIVER  # the probe turned it on somewhere
     for flavour in ("ekf", "ekf-paper", "ekf-white-bias"):
@@ -137,3 +162,12 @@ def test_the_watch_is_on_by_default_where_its_probe_held():
     for bad in (-1.0, "20", True):
         with pytest.raises(FgsarError, match="imu_watch_span_s must be"):
             imu_watch_span_s(_options("ekf", "sgps", bad), "sgps")
+    # the repair's form: by the same cells' table, a bool as given, anything else refused
+    for flavour in ("ekf", "ekf-paper", "ekf-white-bias"):
+        for rx in ("sgps", "dgps", "cpgps"):
+            assert imu_watch_attitude_first(default_options(flavour, rx), rx) == ((flavour, rx) in IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER)
+    assert imu_watch_attitude_first(_options("ekf", "cpgps", imu_watch_attitude_first=True), "cpgps") is True
+    assert imu_watch_attitude_first(_options("ekf-paper", "dgps", imu_watch_attitude_first=False), "dgps") is False
+    for bad in (1, "yes", None):
+        with pytest.raises(FgsarError, match="imu_watch_attitude_first must be"):
+            imu_watch_attitude_first(_options("ekf", "sgps", imu_watch_attitude_first=bad), "sgps")

@@ -13,7 +13,7 @@ from fgsar.estimators.ekf.dynamics import Dynamics
 from fgsar.estimators.ekf.gnss import GnssUpdates
 from fgsar.estimators.ekf.imu_watch import ImuWatch
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
-from fgsar.estimators.ekf.options import EkfOptions, imu_watch_span_s
+from fgsar.estimators.ekf.options import EkfOptions, imu_watch_attitude_first, imu_watch_span_s
 from fgsar.estimators.ekf.replay import Replay, _Loop
 from fgsar.estimators.ekf.updates import Updates
 from fgsar.models import earth, imu_spikes, noise, strapdown
@@ -259,7 +259,8 @@ class _Filter(Dynamics, Updates, GnssUpdates, Replay):
         self.baro_jump_stat = np.zeros(R)
         nav, x, P = self._initial()
         span = imu_watch_span_s(self.opt, self.receiver)
-        self.watch = ImuWatch(self, span) if span and self.opt.gate_sigma is not None else None
+        self.watch = ImuWatch(self, span, imu_watch_attitude_first(self.opt, self.receiver)) \
+            if span and self.opt.gate_sigma is not None else None
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
         # Every feedback's antenna correction, summed (read only by slip_reference "fed-back")

@@ -101,9 +101,10 @@ class ImuWatch:
     (a satellite's confirmed range-error jump) and :meth:`observe` (each GNSS epoch, after its
     updates); see the module docstring."""
 
-    def __init__(self, filt, span_s):
+    def __init__(self, filt, span_s, attitude_first=False):
         self.f = filt
         self.span_s = float(span_s)
+        self.attitude_first = bool(attitude_first)
         R = filt.R
         self.gate = gate_thresholds(filt.opt.gate_sigma, 3)[3]
         self.c = _Chains(R, filt.n_sats)
@@ -253,8 +254,10 @@ class ImuWatch:
     # ------------------------------------------------------------ the repair
     def _repair(self, r, i, k, n, chi2, st):
         """Run r failed chain i at epoch k: its epochs since the flagged intervals replayed with the
-        velocity freed on them, or, for a second failure within a span of such a repair, that
-        repair's intervals with the attitude freed too."""
+        velocity freed on them (and the attitude, ``attitude_first``), or, for a second failure
+        within a span of such a repair, that repair's intervals with the attitude freed too; with
+        ``attitude_first`` there is nothing more to free then, and no replay is made (the same
+        replay again would give the state the run has)."""
         last = self.repairs[r][-1] if self.repairs[r] else None
         if (IMU_WATCH_ESCALATE and last is not None and not last[3]
                 and self.t[k] - self.t[last[0]] <= self.span_s):
@@ -263,9 +266,12 @@ class ImuWatch:
             intervals, escalated = self._locate(r, i), False
         q = np.zeros(self.f.L.n)
         q[3:6] = IMU_WATCH_FREED_VELOCITY_SIGMA_MPS**2
-        if escalated:
+        if escalated or self.attitude_first:
             q[6:9] = IMU_WATCH_FREED_TILT_SIGMA_RAD**2
-        made = self.f.replay(r, min(intervals) - 1, n, st, {f: np.diag(q) for f in intervals})
+        if escalated and self.attitude_first:
+            made = False
+        else:
+            made = self.f.replay(r, min(intervals) - 1, n, st, {f: np.diag(q) for f in intervals})
         self.repairs[r].append((k, intervals, chi2, escalated, made))
         self.count[r] += 1
 

@@ -28,6 +28,25 @@ PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": 
 IMU_WATCH_SPAN_S_BY_RECEIVER = {("ekf", "sgps"): 20.0, ("ekf", "dgps"): 20.0, ("ekf-paper", "dgps"): 20.0}
 
 
+#: ``EkfOptions.imu_watch_attitude_first="by-receiver"``: the (filter, receiver) cells whose repairs
+#: free the attitude with the velocity at the first replay (the velocity alone elsewhere, the
+#: attitude then on an escalation). Empty until the pre-registered
+#: ``benchmarks/probe_ekf_imu_attitude.py`` (seeds 7701-7708) decides.
+IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER = frozenset()
+
+
+def imu_watch_attitude_first(options, receiver):
+    """Whether the IMU watch's repairs free the attitude at the first replay, for ``options`` on a
+    Mission of ``receiver``; a value that is not a bool or "by-receiver" is refused with the
+    option's name."""
+    v = options.imu_watch_attitude_first
+    if v == "by-receiver":
+        return (options.name, receiver) in IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER
+    if isinstance(v, bool):
+        return v
+    raise FgsarError(f"ekf: imu_watch_attitude_first must be True, False or 'by-receiver', got {v!r}")
+
+
 def imu_watch_span_s(options, receiver):
     """The IMU watch's span (s) for ``options`` on a Mission of ``receiver``, None for off; a
     value that is not a span is refused with the option's name."""
@@ -173,6 +192,12 @@ class EkfOptions:
     #: off), as the graph's ``GraphOptions.imu_watch_span_s``; "by-receiver" (the default):
     #: ``IMU_WATCH_SPAN_S_BY_RECEIVER``'s for the filter (``name``) and the Mission's receiver.
     imu_watch_span_s: float | str | None = "by-receiver"
+    #: The watch's repair: True frees the attitude (``imu_watch.IMU_WATCH_FREED_TILT_SIGMA_RAD``) with
+    #: the velocity on the located intervals at the first replay, and a second failure within a span
+    #: of a repair replays nothing (nothing more to free); False frees the velocity alone, the
+    #: attitude too on such a second failure (the graph's escalation); "by-receiver" (the default):
+    #: ``IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``'s for the filter and the Mission's receiver.
+    imu_watch_attitude_first: bool | str = "by-receiver"
     #: Name written to the Estimate.
     name: str = "ekf"
 
