@@ -53,6 +53,25 @@ answers are to be checked equal to the prototype's, to round-off, before the run
   against off, no faulty run past its bound (as above), A1 and A2 have no repair; otherwise it
   stays off. Reported either way.
 
+Outcome (2026-12-25, 10:24-10:41 UTC, two processes on 2 cores, calibration 35.5 ms: a slow hour;
+code f89f1c3; ``benchmarks/results/probe-ekf-imu-attitude-*.json``; ``decision()`` gives the
+defaults below): **``ekf-paper`` takes the attitude form on every receiver, its watch now on for
+sgps and cpgps too; the full EKF keeps the velocity form on sgps and dgps and stays off on cpgps.**
+Pooled over each cell's 48 faulty runs, off / velocity / attitude: **``ekf-paper`` sgps 79.1 / 24.8 /
+9.3 m, target 59.4 / 58.0 / 18.4 m, mean NEES 244 / 31.1 / 2.7** (the gyro bursts per axis 85 / 81 /
+135 m off, 47 / 26 / 25 m velocity, 8.7 / 10.4 / 9.2 m attitude; the accelerometer faults 8.1-10.0
+m velocity against 8.5-10.2 m attitude); ``ekf-paper`` dgps 3.56 / 1.80 / 1.67 m, target 9.26 / 9.69 /
+9.60 m, NEES 39.0 / 7.1 / 6.3; ``ekf-paper`` cpgps 2.50 / 2.03 / 1.96 m, target 7.27 / 6.27 / 5.99 m,
+NEES 18.0 / 8.0 / 7.5; no ``ekf-paper`` run past its bound. The full EKF: sgps 11.03 / 5.67 / 5.71
+m, target 34.3 / 9.44 / 10.15 m (past 1.05 times the velocity form's plus 0.05 m), NEES 48.9 / 8.3
+/ 8.3, and a yaw burst (seed 7702) 6.34 m off, 8.56 velocity, 8.52 attitude, past its bound with
+either form; dgps 1.65 / 1.51 / 1.46 m, target 8.05 / 7.37 / 7.90 m (past the rule), NEES 11.4 / 9.7
+/ 9.2; cpgps 0.70 / 1.21 / 1.26 m, NEES 3.0 / 6.8 / 8.2 (runs past their bound). Repairs over the
+48 runs, velocity / attitude: ``ekf-paper`` sgps 135 / 46, dgps 76 / 48, cpgps 76 / 56. A1: 48 clean
+missions, no repair, equal to the bit; A2: the targeting study's 600 EKF runs, no repair (largest
+statistic 16.4-19.6, gate 31.8), so no stored figure moves. Faulty runs' median time off /
+velocity / attitude 1.05-1.23 / 1.32-1.64 / 1.35-1.55 s.
+
 ``python -m benchmarks.probe_ekf_imu_attitude [RECEIVER ... | clean | targeting]`` writes
 ``benchmarks/results/probe-ekf-imu-attitude-{RECEIVER,clean,targeting}.json``.
 """

@@ -37,8 +37,17 @@ What a replay does not redo: the Estimate's record of the epochs between the fau
 finding (the online estimates, as the filter gave them then). The SAR samples of those epochs are
 taken again with the replayed navigation (the graph's watch leaves them out).
 
+A gyro fault is a step of the attitude, which a velocity step fits late or not at all (a heading
+error makes no displacement until the aircraft turns): with ``attitude_first``
+(``EkfOptions.imu_watch_attitude_first``) each repair frees the attitude with the velocity at its
+first replay, so the measurements since set it again wherever the located onset falls, and a
+second failure within a span replays nothing (there is nothing more to free).
+
 On by default where the pre-registered ``benchmarks/probe_ekf_imu_replay.py`` held (the full EKF
-on sgps and dgps, ``ekf-paper`` on dgps; ``options.IMU_WATCH_SPAN_S_BY_RECEIVER``).
+on sgps and dgps, ``ekf-paper`` on dgps) and, with the attitude freed first, where
+``benchmarks/probe_ekf_imu_attitude.py`` held (``ekf-paper`` on every receiver; its sgps pooled RMS
+over 48 faulty runs 79.1 m without the watch, 24.8 m with the velocity form, 9.3 m with this one);
+``options.IMU_WATCH_SPAN_S_BY_RECEIVER``, ``options.IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``.
 """
 
 from __future__ import annotations

@@ -25,14 +25,23 @@ PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": 
 #: ``ekf-paper`` on dgps 3.54 -> 1.62 m, NEES 38.5 -> 4.7), off where it missed (``ekf-paper`` on
 #: sgps: its target 52 -> 59 m; cpgps, both: pitch bursts located late, 0.64 -> 5.64 m) and for
 #: ``ekf-white-bias`` (not probed). The graph's span, 20 s (``GraphOptions.imu_watch_span_s``).
-IMU_WATCH_SPAN_S_BY_RECEIVER = {("ekf", "sgps"): 20.0, ("ekf", "dgps"): 20.0, ("ekf-paper", "dgps"): 20.0}
+#: ``ekf-paper`` on sgps and cpgps on since the pre-registered ``benchmarks/probe_ekf_imu_attitude.py``
+#: (2026-12-25, seeds 7701-7708) with the repair freeing the attitude at its first replay
+#: (``IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``); the full EKF on cpgps stays off (that probe: 0.70 m
+#: off, 1.26 m with the watch, NEES 3.0 / 8.2).
+IMU_WATCH_SPAN_S_BY_RECEIVER = {("ekf", "sgps"): 20.0, ("ekf", "dgps"): 20.0, ("ekf-paper", "sgps"): 20.0,
+                                ("ekf-paper", "dgps"): 20.0, ("ekf-paper", "cpgps"): 20.0}
 
 
 #: ``EkfOptions.imu_watch_attitude_first="by-receiver"``: the (filter, receiver) cells whose repairs
 #: free the attitude with the velocity at the first replay (the velocity alone elsewhere, the
-#: attitude then on an escalation). Empty until the pre-registered
-#: ``benchmarks/probe_ekf_imu_attitude.py`` (seeds 7701-7708) decides.
-IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER = frozenset()
+#: attitude then on an escalation). By the pre-registered ``benchmarks/probe_ekf_imu_attitude.py``
+#: (2026-12-25, fresh seeds 7701-7708, 48 sub-floor IMU faults per cell): ``ekf-paper`` on every
+#: receiver (sgps pooled RMS 79.1 off / 24.8 velocity form / 9.3 m, target 59.4 / 58.0 / 18.4 m, NEES
+#: 244 / 31 / 2.7; dgps 3.56 / 1.80 / 1.67 m; cpgps 2.50 / 2.03 / 1.96 m, NEES 18.0 / 8.0 / 7.5);
+#: not the full EKF (its target on sgps 9.44 -> 10.15 m and dgps 7.37 -> 7.90 m against the
+#: velocity form, past the rule's 1.05 times plus 0.05 m).
+IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER = frozenset({("ekf-paper", "sgps"), ("ekf-paper", "dgps"), ("ekf-paper", "cpgps")})
 
 
 def imu_watch_attitude_first(options, receiver):
