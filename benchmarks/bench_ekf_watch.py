@@ -1,9 +1,10 @@
 """The EKF IMU watch's cost on clean missions (issue 20's cases): the EKF with the watch off and
 with it on (its test at each GNSS epoch, the replay's checkpoints), alternated in one process.
 
-Cases: the U-2 scenario cut at 1,200 s, sgps and dgps (where the watch is on by default), seed
-6000 (issue 20's benchmark seed): one run, and a batch of 25 runs (seeds 6000-6024; the study's
-EKF runs a block of missions at once). Per case the median of ``REPEAT`` alternated pairs and the
+Cases: the U-2 scenario cut at 1,200 s, each (filter, receiver) where the watch is on by default
+(``IMU_WATCH_SPAN_S_BY_RECEIVER``: the full EKF on sgps and dgps, ``ekf-paper`` on every receiver
+since 2026-12-25's ``probe_ekf_imu_attitude``), seed 6000 (issue 20's benchmark seed): one run, and
+a batch of 25 runs (seeds 6000-6024; the study's EKF runs a block of missions at once). Per case the median of ``REPEAT`` alternated pairs and the
 ratio of the medians (on / off); the clean answers equal to the bit (no repair).
 
 Result (2026-12-25, 09:21-09:24 UTC, code ee94f64, both chains tested in one pass; one process,
@@ -36,15 +37,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(repeat=REPEAT):
     from fgsar.estimators import default_options, ekf
+    from fgsar.estimators.ekf.options import IMU_WATCH_SPAN_S_BY_RECEIVER
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
     scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(1200.0)
     cases = []
-    for rx in ("sgps", "dgps"):
+    for rx in ("sgps", "dgps", "cpgps"):
+        cells = [fl for fl in ("ekf", "ekf-paper") if (fl, rx) in IMU_WATCH_SPAN_S_BY_RECEIVER]
+        if not cells:
+            continue
         missions = [simulate(scen, rx, SEED + k)[0] for k in range(BATCH)]
-        for label, ms in (("one run", missions[0]), (f"a batch of {BATCH} runs", missions)):
-            opts = {arm: dataclasses.replace(default_options("ekf", rx), imu_watch_span_s=span)
+        runs = (("one run", missions[0]), (f"a batch of {BATCH} runs", missions))
+        for fl, (label, ms) in ((fl, r) for fl in cells for r in runs):
+            opts = {arm: dataclasses.replace(default_options(fl, rx), imu_watch_span_s=span)
                     for arm, span in (("off", None), ("on", SPAN_S))}
             times = {arm: [] for arm in opts}
             got = {}
@@ -56,7 +62,7 @@ def run(repeat=REPEAT):
             a, b = (got[arm] if isinstance(got[arm], list) else [got[arm]] for arm in ("off", "on"))
             same = all(np.array_equal(x.position_e_m, y.position_e_m) for x, y in zip(a, b))
             med = {arm: float(np.median(v)) for arm, v in times.items()}
-            cases.append({"case": f"ekf {rx} 1200 s, {label}", "median_s": med["on"], "off_median_s": med["off"],
+            cases.append({"case": f"{fl} {rx} 1200 s, {label}", "median_s": med["on"], "off_median_s": med["off"],
                           "on_over_off": med["on"] / med["off"], "min_s": min(times["on"]), "max_s": max(times["on"]),
                           "repeat": repeat, "equal_to_the_bit": bool(same)})
             print(cases[-1], flush=True)
