@@ -120,15 +120,16 @@ def _rule(rows, new, base):
     return s, ok
 
 
-def run_receiver(rx, quick=False, seeds=SEEDS, run=None, arms=ARMS, new="onset", base="replay"):
-    """B for receiver ``rx``: every arm on the faulty runs, both flavours, the two comparisons
-    (arm ``new`` against ``base`` and against off; also the later probes', with their ``run(mission,
-    flavour, arm)`` and arms)."""
+def run_receiver(rx, quick=False, seeds=SEEDS, run=None, arms=ARMS, new="onset", base="replay", ref="off",
+                 flavours=FLAVOURS):
+    """B for receiver ``rx``: every arm on the faulty runs, each flavour, the two comparisons
+    (arm ``new`` against ``base`` and against ``ref``, each run's bound from ``ref``'s; also the
+    later probes', with their ``run(mission, flavour, arm)``, arms and flavours)."""
     run = run or _run
     seeds = seeds[:1] if quick else seeds
     faulty, truths = faulty_missions(rx, seeds)
     cases = []
-    for fl in FLAVOURS:
+    for fl in flavours:
         rows = []
         for label, ms in faulty.items():
             for m, t, seed in zip(ms, truths, seeds):
@@ -142,14 +143,14 @@ def run_receiver(rx, quick=False, seeds=SEEDS, run=None, arms=ARMS, new="onset",
                 rows.append(row)
                 print(row["case"], {a: round(row[a]["rms_m"], 2) for a in arms}, flush=True)
         s_adopt, adopt_ok = _rule(rows, new, base)
-        s_off, off_ok = _rule(rows, new, "off")
-        worst = all(r[new]["rms_m"] <= 1.25 * r["off"]["rms_m"] + 0.1 for r in rows)
+        s_off, off_ok = _rule(rows, new, ref)
+        worst = all(r[new]["rms_m"] <= 1.25 * r[ref]["rms_m"] + 0.1 for r in rows)
         for r in rows:
             for arm in arms:
                 del r[arm]["figures"]
         cases.extend(rows)
         cases.append({"case": f"summary {rx} {fl}", f"{new}_vs_{base}": s_adopt, f"{new}_vs_{base}_pass": adopt_ok,
-                      f"{new}_vs_off": s_off, "no_run_past_its_bound": bool(worst), "B_pass": bool(off_ok and worst)})
+                      f"{new}_vs_{ref}": s_off, "no_run_past_its_bound": bool(worst), "B_pass": bool(off_ok and worst)})
         print(cases[-1], flush=True)
     return cases
 
