@@ -43,6 +43,17 @@ applying a widening that explains nothing (design notes, cpgps).
   at most 1.05 times, no run's RMS above 1.25 times its "scaled" RMS plus 0.1 m; A1 and A2 equal to
   the bit. Otherwise "scaled" stays. Reported either way.
 
+Outcome (2026-12-25, 10:56-11:00 UTC, two processes on 2 cores, calibration 32.5 ms; code 567136b;
+``benchmarks/results/probe-ekf-sgps-widening-*.json``; ``decision()`` True): **adopted**, "added-coast"
+is the full EKF's sgps form (``options.PREDICTION_INFLATION_BY_FILTER``). B, 48 faulty runs,
+"scaled" / "added-coast": pooled RMS 8.50 / 8.48 m, target 14.62 / 14.62 m, **mean position NEES
+11.4 / 6.8**; nine runs differ, none past its bound (the largest ratio to it 0.97); by fault, the
+heading bursts 10.37 / 10.77 m with NEES 20.9 / 6.5 (seed 7710 5.78 -> 2.56 m, seed 7711 25.5 -> 27.0
+m, NEES 73 -> 31), the 1 m/s steps 13.17 / 12.77 m, NEES 30.9 / 17.8, the other four faults equal to
+the bit. A1: 8 clean missions equal to the bit; A2: the targeting study's 100 sgps missions equal to
+the bit, so no stored figure moves. Still far off after it, either form (not this change's): the
+1 m/s step of seed 7713 (31.7 m, NEES 106) and the heading burst of seed 7711 (27 m, NEES 31).
+
 ``python -m benchmarks.probe_ekf_sgps_widening [B | clean | targeting]`` writes
 ``benchmarks/results/probe-ekf-sgps-widening-{B,clean,targeting}.json``.
 """

@@ -308,11 +308,12 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
     (under the spike floors) at 300 s of the gross-error mission (U-2 600 s, SAR thinned by 5),
     seed 42: measured, mean position NEES from 310 s 9.13 against 30.25 with "scaled" (clean
     5.13), RMS 3.12 against 3.35 m. Bounds: the default's answer is "added"'s to the bit, its NEES
-    under half of "scaled"'s, its RMS at most 1.05 times. Every receiver has a form. With the IMU
+    under half of "scaled"'s, its RMS at most 1.05 times. Every receiver has a form (and a
+    (filter, receiver) entry of ``PREDICTION_INFLATION_BY_FILTER`` one of the forms). With the IMU
     watch off: on by default for dgps since ``benchmarks/probe_ekf_imu_replay.py``, it finds this
     burst and replays it before the widening's form matters (mean NEES 5.81 with either form)."""
     from benchmarks.probe_ekf_fault_inflation import _burst, _figures
-    from fgsar.estimators.ekf.options import PREDICTION_INFLATION_BY_RECEIVER
+    from fgsar.estimators.ekf.options import PREDICTION_INFLATION_BY_FILTER, PREDICTION_INFLATION_BY_RECEIVER
     from fgsar.models.noise import RECEIVERS
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
@@ -321,6 +322,8 @@ def test_a_dgps_ekf_widens_an_imu_fault_as_added_process_noise():
 
     assert set(PREDICTION_INFLATION_BY_RECEIVER) == set(RECEIVERS)
     assert set(PREDICTION_INFLATION_BY_RECEIVER.values()) <= {"scaled", "added", "added-coast"}
+    assert {rx for _, rx in PREDICTION_INFLATION_BY_FILTER} <= set(RECEIVERS)
+    assert set(PREDICTION_INFLATION_BY_FILTER.values()) <= {"scaled", "added", "added-coast"}
 
     scen = load_scenario(SCENARIOS / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
     mission, truth, _ = simulate(scen, "dgps", 42)

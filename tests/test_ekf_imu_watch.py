@@ -117,6 +117,26 @@ def test_a_gyro_burst_is_repaired_by_freeing_the_attitude_at_the_first_replay(sg
     assert _rms_m(attitude, truth) <= 1.25 * base + 0.5
 
 
+def test_the_full_ekf_widens_an_sgps_heading_burst_as_added_process_noise(sgps):
+    """The full EKF on sgps, its watch on, a heading burst (ten gyro-z increments of 8 mrad at 300
+    s): the default widening (``PREDICTION_INFLATION_BY_FILTER``, "added-coast" since the
+    pre-registered ``benchmarks/probe_ekf_sgps_widening.py``) is "added-coast"'s to the bit, and
+    keeps its sigmas where "scaled" pins a wrong position through the range-error states'
+    correlations: measured mean position NEES from 310 s 2.85 against 16.7 (clean 0.75), RMS 3.48
+    against 3.69 m. Bounds: NEES under half of "scaled"'s, RMS at most 1.05 times."""
+    from benchmarks.probe_ekf_fault_inflation import _figures
+    from benchmarks.probe_imu_watch_gyro import _fault
+
+    clean, truth = sgps
+    bad = _fault(clean, "gyro", 2)
+    default = ekf.run(bad, default_options("ekf", "sgps"))
+    coast, scaled = (ekf.run(bad, _options("ekf", "sgps", prediction_inflation=f)) for f in ("added-coast", "scaled"))
+    np.testing.assert_array_equal(default.position_e_m, coast.position_e_m)
+    d, s = _figures(default, truth), _figures(scaled, truth)
+    assert d["nees_window"] < 0.5 * s["nees_window"]
+    assert d["pos_sq_m2"] ** 0.5 <= 1.05 * s["pos_sq_m2"] ** 0.5
+
+
 @pytest.mark.parametrize("rx", ["sgps", "cpgps"])
 def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
     """A clean and a faulty mission in one batch: each run's answer as it is alone (to 1e-6 m:

@@ -16,6 +16,17 @@ from fgsar.errors import FgsarError
 #: batched or alone past 1.25 x "scaled" + 0.1 m); sgps "scaled" (the earlier probe's misses and a
 #: development look, RMS 7.76 -> 8.73 m).
 PREDICTION_INFLATION_BY_RECEIVER = {"sgps": "scaled", "dgps": "added", "cpgps": "added-coast"}
+#: ``prediction_inflation="by-receiver"``: a (filter, receiver) entry here is taken over the
+#: receiver's form above. The full EKF on sgps "added-coast" since the pre-registered
+#: ``benchmarks/probe_ekf_sgps_widening.py`` (2026-12-25, fresh seeds 7709-7716, 48 sub-floor IMU
+#: faults, its IMU watch on): pooled RMS "scaled" / "added-coast" 8.50 / 8.48 m, target 14.62 / 14.62
+#: m, mean position NEES 11.4 / 6.8, no run past 1.25 x "scaled" + 0.1 m, clean and targeting-study
+#: answers equal to the bit. "scaled" keeps position's correlation coefficients with the range-error
+#: states as it widens it, so the rows then pin a wrong position through them (a heading burst,
+#: tuning seed 1002: the sigma fell below its clean value, the errors 5-16 m). ``ekf-white-bias``
+#: (no watch) keeps "scaled" (a development look: pooled 7.97 -> 10.2 m with "added-coast");
+#: ``ekf-paper``'s gate does not fire on these faults (equal to the bit either way).
+PREDICTION_INFLATION_BY_FILTER = {("ekf", "sgps"): "added-coast"}
 
 
 #: ``EkfOptions.imu_watch_span_s="by-receiver"``: the watch's span (s) per (filter, receiver),
@@ -140,12 +151,14 @@ class EkfOptions:
     #: covariances with the other states kept, so their correlations shrink); "added-coast",
     #: "added" but no widening where even the largest (sigmas times 1,000) leaves the update failing
     #: its gate, and that epoch's GNSS update skipped for the run; "by-receiver" (the
-    #: default), ``PREDICTION_INFLATION_BY_RECEIVER``'s for the Mission's receiver. A CHOICE by three
+    #: default), ``PREDICTION_INFLATION_BY_FILTER``'s for the filter (``name``) and the Mission's
+    #: receiver where it has an entry, else ``PREDICTION_INFLATION_BY_RECEIVER``'s. A CHOICE by four
     #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
     #: 2026-12-24: "added" the better in most cells, missed in two),
     #: ``probe_fault_inflation_differential.py`` (per receiver, on the code with the slip
     #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged), and
-    #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour).
+    #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour) and
+    #: ``probe_ekf_sgps_widening.py`` ("added-coast" for the full EKF on sgps, with its IMU watch).
     prediction_inflation: str = "by-receiver"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
     #: channel's single-difference phase against the INS-predicted range change, less the median

@@ -12,7 +12,7 @@ from fgsar.models.attitude import cross, skew
 from fgsar.models.measurements import sar_bias_rows, sar_range, sar_range_rate, target_height, terrain_height
 from fgsar.models.noise import sar_bias_prior_var, sar_sigmas
 
-from .options import PREDICTION_INFLATION_BY_RECEIVER
+from .options import PREDICTION_INFLATION_BY_FILTER, PREDICTION_INFLATION_BY_RECEIVER
 
 
 @lru_cache(maxsize=64)
@@ -211,12 +211,13 @@ class Updates:
         still exceeds the row count at that cap is not widened, and is returned in ``coast``
         (:meth:`_update` then leaves out all its rows: a prediction fault does not explain the
         update, so neither the widening nor the rows are trusted). "by-receiver":
-        ``options.PREDICTION_INFLATION_BY_RECEIVER``'s form for the Mission's receiver.
+        ``options.PREDICTION_INFLATION_BY_FILTER``'s form for the filter and the Mission's receiver,
+        where it has one, else ``options.PREDICTION_INFLATION_BY_RECEIVER``'s.
         Returns ``(P, coast (R,) bool)``."""
         L, k = self.L, y.shape[1]
         form = self.opt.prediction_inflation
         if form == "by-receiver":
-            form = PREDICTION_INFLATION_BY_RECEIVER[self.receiver]
+            form = PREDICTION_INFLATION_BY_FILTER.get((self.opt.name, self.receiver), PREDICTION_INFLATION_BY_RECEIVER[self.receiver])
         states = np.zeros(L.n, bool)
         for sl in (L.p, L.v, L.psi, L.clock):
             if sl is not None:
