@@ -33,7 +33,7 @@ PREDICTION_INFLATION_BY_FILTER = {("ekf", "sgps"): "added-coast"}
 #: None (off) where not listed. By the pre-registered ``benchmarks/probe_ekf_imu_replay.py``
 #: (2026-12-25, fresh seeds 7685-7692, 48 sub-floor IMU faults per cell): on where its rule held
 #: (the full EKF on sgps: pooled RMS 27.3 -> 5.2 m, NEES 249 -> 5.9; on dgps 1.68 -> 1.52 m;
-#: ``ekf-paper`` on dgps 3.54 -> 1.62 m, NEES 38.5 -> 4.7), off where it missed (``ekf-paper`` on
+#: ``ekf-paper`` on dgps 3.54 -> 1.62 m, NEES 38.5 -> 4.7), off then where it missed (``ekf-paper`` on
 #: sgps: its target 52 -> 59 m; cpgps, both: pitch bursts located late, 0.64 -> 5.64 m) and for
 #: ``ekf-white-bias`` (not probed). The graph's span, 20 s (``GraphOptions.imu_watch_span_s``).
 #: ``ekf-paper`` on sgps and cpgps on since the pre-registered ``benchmarks/probe_ekf_imu_attitude.py``
@@ -156,8 +156,8 @@ class EkfOptions:
     #: pre-registered probes: ``benchmarks/probe_ekf_fault_inflation.py`` (every receiver at once,
     #: 2026-12-24: "added" the better in most cells, missed in two),
     #: ``probe_fault_inflation_differential.py`` (per receiver, on the code with the slip
-    #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged), and
-    #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour) and
+    #: majority rules, 2026-12-25: dgps held, cpgps missed: one pitch burst diverged),
+    #: ``probe_fault_inflation_cpgps.py`` ("added-coast" for cpgps: held for every flavour), and
     #: ``probe_ekf_sgps_widening.py`` ("added-coast" for the full EKF on sgps, with its IMU watch).
     prediction_inflation: str = "by-receiver"
     #: cpgps cycle-slip detection, as the graph's (GraphOptions.slip_threshold_m): the change of a
