@@ -15,6 +15,13 @@ run pays it most. Before the one-pass test (2fbc5a7, 09:08-09:12): a batch 1.08-
 1.27-1.45 (the VM's spread: the off runs alone moved 2.68 -> 3.28 s between the two). Answers equal
 to the bit (no repair on these clean missions).
 
+Rerun (2026-12-25, 11:05-11:13 UTC, code ef4399a, every default-on cell, calibration 28.5 ms; one
+process, the other core idle): one run on / off 1.38 (``ekf`` sgps 2.74 -> 3.79 s), 1.28 (``ekf``
+dgps), 1.36 / 1.26 / 1.18 (``ekf-paper`` sgps / dgps / cpgps, 2.54-2.87 -> 3.10-3.62 s); a batch of
+25 runs 1.21, 0.86, 1.02, 1.01, 1.07: the batches' ratios spread past the effect (the dgps
+batch's off median 15.6 s against 13.4 s on), so this run's batch figures say the cost is small,
+not how small. Answers equal to the bit.
+
 ``python -m benchmarks.bench_ekf_watch`` writes ``benchmarks/results/bench-ekf-watch.json``.
 """
 
