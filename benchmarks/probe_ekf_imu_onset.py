@@ -186,6 +186,10 @@ def run_targeting(seeds=TARGETING_SEEDS, run=None, arm="onset"):
                 made.clear()
                 for i in range(0, len(ms), 25):
                     (run or _run)(ms[i : i + 25], fl, arm)
+                if not made:  # the arm's filter has no watch on these missions (off by default)
+                    cases.append({"case": f"A2 {rx} {fl}", "missions": len(ms), "repairs": 0, "watch": False, "pass": True})
+                    print(cases[-1], flush=True)
+                    continue
                 rep = np.concatenate([w.count for w in made])
                 big = np.concatenate([w.largest_chi2 for w in made])
                 cases.append({"case": f"A2 {rx} {fl}", "missions": int(rep.size), "repairs": int(rep.sum()),
