@@ -52,6 +52,8 @@ over 48 faulty runs 79.1 m without the watch, 24.8 m with the velocity form, 9.3
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from fgsar.estimators.ekf.updates import gate_thresholds
@@ -86,6 +88,14 @@ IMU_WATCH_TIE_CHI2 = 1e-6
 #: 3 % worse pooled for ``ekf-paper`` on dgps; on cpgps's full EKF, the case it was made for,
 #: 1.12 -> 0.93 m, still above the filter without the watch, 0.88 m).
 IMU_WATCH_ONSET_CHI2 = 0.0
+#: A pseudorange the filter's code screen left out at the test epoch is tested by the watch too
+#: when its residual change since the anchor is within this (m) of the median of the chain's rows'
+#: (a CHOICE: four times the largest position error a fault under the spike floors makes within the
+#: watch's reach, 5 m/s for 50 s; far under a gross record's 1e4-1e7 m). Why: with four satellites
+#: a prediction fault makes the screen leave one row out at each epoch, and a chain needs four (its
+#: clock unknown); testing the left-out rows unguarded made a false IMU repair on each gross
+#: pseudorange record (a development look, design notes). 0: the rows the screen took only.
+IMU_WATCH_SCREENED_MAX_M = 0.0
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
 
@@ -207,9 +217,17 @@ class ImuWatch:
         if not live.any():
             return None
         slots = f.sat_slot[np.maximum(ids, 0)]
-        use = taken & (ids > 0)[None, :] & c.ok[:, :, slots] & live[..., None]
         ant = self._antenna(nav, c.delta, c_en)
         res, los = self._residual(k, ant)
+        use = taken & (ids > 0)[None, :] & c.ok[:, :, slots] & live[..., None]
+        if IMU_WATCH_SCREENED_MAX_M > 0.0:
+            # the rows the screen left out, within the guard of the chain's rows' median change
+            cand = np.isfinite(res) & (ids > 0)[None, :] & c.ok[:, :, slots] & live[..., None]
+            dz = np.where(cand, res - c.res[:, :, slots], np.nan)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a chain without rows: all NaN
+                med = np.nanmedian(dz, axis=-1, keepdims=True)
+                use = use | (cand & (np.abs(dz - med) < IMU_WATCH_SCREENED_MAX_M))
         z = np.where(use, res - c.res[:, :, slots], 0.0)
         los = np.where(use[..., None], los, 0.0)
         decay = 1.0 - np.exp(-span / self.tau_s)
