@@ -137,6 +137,25 @@ def test_the_full_ekf_widens_an_sgps_heading_burst_as_added_process_noise(sgps):
     assert d["pos_sq_m2"] ** 0.5 <= 1.05 * s["pos_sq_m2"] ** 0.5
 
 
+def test_the_watch_tests_a_row_the_screen_left_out_only_within_its_guard(sgps, monkeypatch):
+    """A pseudorange +1e6 m at 300 s, which the code screen leaves out: tested by the watch without
+    a guard (``IMU_WATCH_SCREENED_MAX_M`` infinite) it makes a false IMU repair (measured: one);
+    within the guard (1,000 m of the chain's rows' median change) it is not tested, and the answer
+    is the taken-rows form's (the guard 0) to the bit."""
+    from benchmarks.probe_gross_errors import corrupt
+    from fgsar.estimators.ekf import imu_watch
+
+    clean, _ = sgps
+    bad = corrupt(clean, "pseudorange +1e6 m")
+    got = {}
+    for guard in (0.0, 1000.0, np.inf):
+        monkeypatch.setattr(imu_watch, "IMU_WATCH_SCREENED_MAX_M", guard)
+        got[guard] = ekf.run(bad, _options("ekf", "sgps"))
+    assert _repairs(got[np.inf]) >= 1
+    assert _repairs(got[1000.0]) == 0
+    np.testing.assert_array_equal(got[1000.0].position_e_m, got[0.0].position_e_m)
+
+
 @pytest.mark.parametrize("rx", ["sgps", "cpgps"])
 def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
     """A clean and a faulty mission in one batch: each run's answer as it is alone (to 1e-6 m:
