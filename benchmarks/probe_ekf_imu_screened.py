@@ -42,6 +42,25 @@ each; one satellite +30 m from 300 s on still makes one repair (2.63 -> 2.87 m a
   times plus 0.01 m; A1 no repair and equal to the bit; A2 no repair. Otherwise it stays 0.
   Reported either way, with C's repairs.
 
+Outcome (2026-12-25, 11:21-11:40 UTC, two processes on 2 cores, calibration 58.7 ms at the end: a
+slow hour; code f95f148; ``benchmarks/results/probe-ekf-imu-screened-*.json``; ``decision()``
+False): **not adopted**, ``IMU_WATCH_SCREENED_MAX_M`` stays 0. It missed on C in the cell
+(ekf-paper, dgps): one satellite +30 m from 300 s on made 2-4 false IMU repairs per run and 1.0-2.8
+m became 7.5-8.1 m (pooled over the cell's 36 records 1.88 -> 3.18 m): a four-row displacement test
+cannot tell one satellite's step from the IMU's, and the guard is for gross rows only. B held in
+every cell, taken / screened: the full EKF sgps 5.75 / 5.25 m, target 8.73 / 7.65 m, NEES 4.14 /
+3.01 (the 1 m/s steps 7.30 / 5.26 m, NEES 8.5 / 3.0); dgps 1.92 / 1.69 m, NEES 12.4 / 6.8 (the 1 m/s
+steps 2.41 / 1.84 m, NEES 40.1 / 13.2); ``ekf-paper`` dgps 2.06 / 1.77 m, NEES 8.0 / 5.6; cpgps 2.41 /
+2.24 m, NEES 12.0 / 7.3; sgps equal to the bit (its code screen leaves no row out on these faults).
+C elsewhere: the full EKF sgps 5.057 / 5.067 m and dgps 1.645 / 1.658 m, one false repair on each
++30 m step run (at most 2.86 -> 3.11 m and 1.08 -> 1.34 m), none on the gross records (the guard
+held them out). Found beside the rule, with today's form: ``ekf-paper``'s watch, on by default for
+sgps and cpgps since ``probe_ekf_imu_attitude`` (which had no C records), makes false repairs there:
+sgps one per +30 m step run (4 of 36 records), cpgps two per run on the +1e6 m pseudorange and the
+ten epochs of +1e4 m (its carrier-only filter has no code screen, so the watch sees those rows) and
+one per +30 m step run (20 of 36). A1: 48 clean missions, no repair, equal to the bit; A2: the
+targeting study's EKF runs, no repair.
+
 ``python -m benchmarks.probe_ekf_imu_screened [RECEIVER ... | records | clean | targeting]`` writes
 ``benchmarks/results/probe-ekf-imu-screened-{RECEIVER,records,clean,targeting}.json``.
 """

@@ -94,7 +94,10 @@ IMU_WATCH_ONSET_CHI2 = 0.0
 #: watch's reach, 5 m/s for 50 s; far under a gross record's 1e4-1e7 m). Why: with four satellites
 #: a prediction fault makes the screen leave one row out at each epoch, and a chain needs four (its
 #: clock unknown); testing the left-out rows unguarded made a false IMU repair on each gross
-#: pseudorange record (a development look, design notes). 0: the rows the screen took only.
+#: pseudorange record (a development look, design notes). 0: the rows the screen took only, the
+#: default: 1,000 m was not adopted by the pre-registered ``benchmarks/probe_ekf_imu_screened.py``
+#: (2026-12-25: better on every cell's IMU faults, the full EKF sgps 5.75 -> 5.25 m, NEES 4.1 -> 3.0,
+#: but one satellite's +30 m step made ``ekf-paper`` dgps repair falsely, 1.9 -> 3.2 m pooled).
 IMU_WATCH_SCREENED_MAX_M = 0.0
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
