@@ -66,10 +66,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from benchmarks import probe_ekf_imu_onset as onset
 from benchmarks.harness import write
+from benchmarks.probe_ekf_fault_inflation import _equal
 
 BASE_COMMIT = "1d6893a"
 SEEDS = tuple(range(7709, 7717))
@@ -89,12 +88,6 @@ def _run(missions, flavour, arm):
     return est, time.perf_counter() - t
 
 
-def _same(a, b):
-    a, b = (x if isinstance(x, list) else [x] for x in (a, b))
-    return bool(all(np.array_equal(x.position_e_m, y.position_e_m) and np.array_equal(x.position_cov_n_m2, y.position_cov_n_m2)
-                    and np.array_equal(x.target_position_e_m, y.target_position_e_m) for x, y in zip(a, b)))
-
-
 def run_b(quick=False):
     return onset.run_receiver("sgps", quick, SEEDS, _run, ARMS, "added-coast", "scaled", "scaled", ("ekf",))
 
@@ -106,8 +99,8 @@ def run_clean(seeds=CLEAN_SEEDS):
     for name, rx, missions, _truths in clean_missions(("sgps",), seeds):
         for m, seed in zip(missions, seeds):
             (a, _), (b, dt) = (_run(m, "ekf", arm) for arm in ARMS)
-            cases.append({"case": f"A1 {name} {rx} ekf seed {seed}", "equal_to_the_bit": _same(a, b), "seconds": dt,
-                          "pass": _same(a, b)})
+            same = bool(_equal([a], [b]))
+            cases.append({"case": f"A1 {name} {rx} ekf seed {seed}", "equal_to_the_bit": same, "seconds": dt, "pass": same})
             print(cases[-1], flush=True)
     return cases
 
@@ -118,7 +111,7 @@ def run_targeting(seeds=onset.TARGETING_SEEDS):
 
     scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(700.0)
     ms = [simulate(scen, "sgps", s)[0] for s in seeds]
-    same = all(_same(*(_run(ms[i : i + 25], "ekf", arm)[0] for arm in ARMS)) for i in range(0, len(ms), 25))
+    same = all(_equal(*(_run(ms[i : i + 25], "ekf", arm)[0] for arm in ARMS)) for i in range(0, len(ms), 25))
     case = {"case": "A2 sgps ekf", "missions": len(ms), "equal_to_the_bit": bool(same), "pass": bool(same)}
     print(case, flush=True)
     return [case]
