@@ -110,36 +110,45 @@ def run_receiver(rx, quick=False):
     return onset.run_receiver(rx, quick, SEEDS, _run, ARMS, "screened", "taken", "taken", flavours)
 
 
-def run_records(seeds=CLEAN_SEEDS):
-    """C: the non-IMU corrupt records, every cell, both arms."""
+def run_records(seeds=CLEAN_SEEDS, run=_run, arms=tuple(ARMS), new="screened", base="taken", cells=CELLS,
+                extra=(), target=False):
+    """C: the non-IMU corrupt records, every cell, arms ``arms`` (``run(mission, flavour, arm)``),
+    ``new`` against ``base``; ``extra``: more records, ``(kind, corrupt(mission))``; ``target``: the
+    rule bounds the pooled final target too (1.05 times plus 0.05 m)."""
     from benchmarks.probe_ekf_fault_inflation import _figures, _sims
     from benchmarks.probe_gross_errors import CASES, PREDICTION_CASES, SAR_CASES, corrupt
     from fgsar.scenario import load_scenario
 
     gross = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
-    kinds = [c for c in (*CASES, *SAR_CASES, *PREDICTION_CASES) if c != "clean" and "IMU" not in c]
+    kinds = [(c, lambda m, c=c: corrupt(m, c)) for c in (*CASES, *SAR_CASES, *PREDICTION_CASES)
+             if c != "clean" and "IMU" not in c]
+    kinds += list(extra)
     cases = []
-    for rx in dict.fromkeys(r for _, r in CELLS):
+    for rx in dict.fromkeys(r for _, r in cells):
         missions, truths = _sims(gross, rx, seeds)
-        for fl in (f for f, r in CELLS if r == rx):
+        for fl in (f for f, r in cells if r == rx):
             rows = []
-            for kind in kinds:
+            for kind, make in kinds:
                 for m, t, seed in zip(missions, truths, seeds):
-                    bad = corrupt(m, kind)
+                    bad = make(m)
                     row = {"case": f"C {rx} {fl} {kind} seed {seed}"}
-                    for arm in ARMS:
-                        est, dt = _run(bad, fl, arm)
+                    for arm in arms:
+                        est, dt = run(bad, fl, arm)
                         f = _figures(est, t)
                         row[arm] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
-                                    "repairs": first._repairs(est), "seconds": dt, "pos_sq_m2": f["pos_sq_m2"]}
+                                    "repairs": first._repairs(est), "seconds": dt, "pos_sq_m2": f["pos_sq_m2"],
+                                    "target_sq_m2": f["target_sq_m2"], "kinds": est.rejected_by_kind}
                     rows.append(row)
-                    print(row["case"], {a: (round(row[a]["rms_m"], 2), row[a]["repairs"]) for a in ARMS}, flush=True)
-            pooled = {a: float(np.sqrt(np.mean([r[a]["pos_sq_m2"] for r in rows]))) for a in ARMS}
-            worst = all(r["screened"]["rms_m"] <= 1.25 * r["taken"]["rms_m"] + 0.1 for r in rows)
-            ok = bool(worst and pooled["screened"] <= 1.02 * pooled["taken"] + 0.01)
+                    print(row["case"], {a: (round(row[a]["rms_m"], 2), row[a]["repairs"]) for a in arms}, flush=True)
+            pooled = {a: float(np.sqrt(np.mean([r[a]["pos_sq_m2"] for r in rows]))) for a in arms}
+            tgt = {a: float(np.sqrt(np.mean([r[a]["target_sq_m2"] for r in rows]))) for a in arms}
+            worst = all(r[new]["rms_m"] <= 1.25 * r[base]["rms_m"] + 0.1 for r in rows)
+            ok = bool(worst and pooled[new] <= 1.02 * pooled[base] + 0.01
+                      and (not target or tgt[new] <= 1.05 * tgt[base] + 0.05))
             cases.extend(rows)
-            cases.append({"case": f"summary C {rx} {fl}", "pooled_rms_m": pooled, "no_run_past_its_bound": bool(worst),
-                          "repairs": {a: int(sum(r[a]["repairs"] for r in rows)) for a in ARMS}, "C_pass": ok})
+            cases.append({"case": f"summary C {rx} {fl}", "pooled_rms_m": pooled, "pooled_target_m": tgt,
+                          "no_run_past_its_bound": bool(worst),
+                          "repairs": {a: int(sum(r[a]["repairs"] for r in rows)) for a in arms}, "C_pass": ok})
             print(cases[-1], flush=True)
     return cases
 
