@@ -96,6 +96,35 @@ def step_fits(ks, ts, D, tr, first, start_time_s):
     return fs, rss
 
 
+def jump_or_ramp(ks, ts, D, tr, first, start_time_s):
+    """A chain's displacements since its anchor, fitted two ways: each a constant over all of
+    them (the anchor's own code noise, in every later residual alike) and a jump (a constant from
+    an epoch f on: one satellite's pseudoranges stepped at f, the displacement that four rows with
+    the clock unknown make of it) or a ramp (a rate from the start of interval f on,
+    ``start_time_s(f)``: the IMU's velocity error, which cannot move the antenna at once); six
+    parameters each. ``ks``, ``ts``, ``D``, ``tr`` as in :func:`step_fits`; candidates f from the
+    second epoch tested after ``first`` on (a jump at the first is the anchor's constant). Returns
+    ``(f, rss, n)`` of each, jump first: the best candidate, its weighted residual sum of squares,
+    and the epochs tested from it on; ``None`` with fewer than three epochs."""
+    if ks.size < 3:
+        return None
+    sw = np.sqrt(3.0 / tr)
+    Y = D * sw[:, None]
+    out = []
+    for ramp in (False, True):
+        best = (0, np.inf, 0)
+        for f in ks[1:]:
+            after = ks >= f
+            x = np.where(after, ts - start_time_s(int(f)), 0.0) if ramp else after.astype(float)
+            A = np.stack([np.ones(ks.size), x], axis=1) * sw[:, None]
+            coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
+            rss = float(np.sum((Y - A @ coef) ** 2))
+            if rss < best[1]:
+                best = (int(f), rss, int(after.sum()))
+        out.append(best)
+    return tuple(out)
+
+
 def locate_step(ks, ts, D, tr, first, start_time_s):
     """The best candidate of :func:`step_fits` (the first of equal fits).
 

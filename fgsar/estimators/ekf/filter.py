@@ -13,7 +13,12 @@ from fgsar.estimators.ekf.dynamics import Dynamics
 from fgsar.estimators.ekf.gnss import GnssUpdates
 from fgsar.estimators.ekf.imu_watch import ImuWatch
 from fgsar.estimators.ekf.layout import _collection_slots, _Layout
-from fgsar.estimators.ekf.options import EkfOptions, imu_watch_attitude_first, imu_watch_span_s
+from fgsar.estimators.ekf.options import (
+    EkfOptions,
+    imu_watch_attitude_first,
+    imu_watch_code_steps,
+    imu_watch_span_s,
+)
 from fgsar.estimators.ekf.replay import Replay, _Loop
 from fgsar.estimators.ekf.updates import Updates
 from fgsar.models import earth, imu_spikes, noise, strapdown
@@ -259,7 +264,8 @@ class _Filter(Dynamics, Updates, GnssUpdates, Replay):
         self.baro_jump_stat = np.zeros(R)
         nav, x, P = self._initial()
         span = imu_watch_span_s(self.opt, self.receiver)
-        self.watch = ImuWatch(self, span, imu_watch_attitude_first(self.opt, self.receiver)) \
+        self.watch = ImuWatch(self, span, imu_watch_attitude_first(self.opt, self.receiver),
+                              imu_watch_code_steps(self.opt, self.receiver)) \
             if span and self.opt.gate_sigma is not None else None
         self.slips = []  # cpgps: detected cycle slips (epoch, channel, run)
         self._slip_prev = None
@@ -346,6 +352,7 @@ class _Filter(Dynamics, Updates, GnssUpdates, Replay):
                                              "range-error jumps": self.range_jumps[r],
                                              "baro jumps": self.baro_jumps[r],
                                              "imu watch repairs": 0 if self.watch is None else self.watch.count[r],
+                                             "imu watch code steps": 0 if self.watch is None else self.watch.code_steps[r],
                                              "imu samples repaired": self.imu_repaired[r]}),
                 chi2_per_dof=float(np.mean(innov[r] ** 2)) if innov[r].size else float("nan"),
                 chi2_dof=int(innov[r].size),

@@ -43,6 +43,15 @@ error makes no displacement until the aircraft turns): with ``attitude_first``
 first replay, so the measurements since set it again wherever the located onset falls, and a
 second failure within a span replays nothing (there is nothing more to free).
 
+A chain of four rows with the clock unknown (the U-2's four-channel receiver) turns one
+satellite's pseudorange step into a displacement, and its test has no redundancy at an epoch:
+with ``code_steps`` (``EkfOptions.imu_watch_code_steps``) a failing chain's displacements since its
+anchor are fitted as a jump (a code step, constant from its epoch on) and as a ramp (the IMU's
+velocity error, moving the antenna from an interval's start on), each over a constant for the
+anchor's own noise (``dead_reckoning.jump_or_ramp``); the jump fitting better anchors the chain
+again with no repair, and a failure the jump fits from too few epochs on is held a few epochs
+(``IMU_WATCH_CODE_STEP_EPOCHS``).
+
 On by default where the pre-registered ``benchmarks/probe_ekf_imu_replay.py`` held (the full EKF
 on sgps and dgps, ``ekf-paper`` on dgps) and, with the attitude freed first, where
 ``benchmarks/probe_ekf_imu_attitude.py`` held (``ekf-paper`` on every receiver; its sgps pooled RMS
@@ -66,6 +75,7 @@ from fgsar.models.dead_reckoning import (
     IMU_WATCH_MIN_SPAN_S,
     dead_reckoning_var,
     displacement_test,
+    jump_or_ramp,
     step_fits,
 )
 
@@ -99,6 +109,17 @@ IMU_WATCH_ONSET_CHI2 = 0.0
 #: (2026-12-25: better on every cell's IMU faults, the full EKF sgps 5.75 -> 5.25 m, NEES 4.1 -> 3.0,
 #: but one satellite's +30 m step made ``ekf-paper`` dgps repair falsely, 1.9 -> 3.2 m pooled).
 IMU_WATCH_SCREENED_MAX_M = 0.0
+#: A chain's failure is judged by its displacements since the anchor, fitted as a jump (a code
+#: step: one satellite's pseudoranges stepped, which four rows with the clock unknown make a
+#: displacement of, constant from the step on) and as a ramp (the IMU's velocity error, which moves
+#: the antenna from the start of an interval on, ``dead_reckoning.jump_or_ramp``): the better fit
+#: of the two, each of three parameters, decides; a jump anchors the chain again with no repair.
+#: While the jump's fit has no more than this many tested epochs from its onset on (one epoch after
+#: a step fits either exactly) the failure is held, at most this many epochs (a CHOICE: 4 s at 1 Hz
+#: of delay to a repair against a code step's false one). Why: a four-channel receiver's chain has
+#: no redundancy against one bad row at an epoch; the time history has. On per (filter, receiver)
+#: cell, ``EkfOptions.imu_watch_code_steps``.
+IMU_WATCH_CODE_STEP_EPOCHS = 4
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
 
@@ -115,6 +136,7 @@ class _Chains:
         self.vel_sigma = np.zeros((2, R))  # the anchor's 3-D velocity sigma (m/s)
         self.f_max = np.zeros((2, R))  # the largest mean specific force of an interval since (m/s^2)
         self.hist = ([], [])  # per chain: (epoch, time s, d (R, 3), trace (R,), tested (R,))
+        self.hold_k = np.full((2, R), -1)  # a failure held since this epoch, -1: none
 
 
 class ImuWatch:
@@ -123,10 +145,11 @@ class ImuWatch:
     (a satellite's confirmed range-error jump) and :meth:`observe` (each GNSS epoch, after its
     updates); see the module docstring."""
 
-    def __init__(self, filt, span_s, attitude_first=False):
+    def __init__(self, filt, span_s, attitude_first=False, code_steps=False):
         self.f = filt
         self.span_s = float(span_s)
         self.attitude_first = bool(attitude_first)
+        self.code_steps_judged = bool(code_steps)
         R = filt.R
         self.gate = gate_thresholds(filt.opt.gate_sigma, 3)[3]
         self.c = _Chains(R, filt.n_sats)
@@ -145,6 +168,7 @@ class ImuWatch:
         self.repairs = [[] for _ in range(R)]
         self.largest_chi2 = np.zeros(R)  # the largest statistic, per run (clean-data checks)
         self.count = np.zeros(R, dtype=np.int64)  # repairs made, per run
+        self.code_steps = np.zeros(R, dtype=np.int64)  # failures judged code steps, per run
 
     # ------------------------------------------------------------ hooks
     def propagate(self, phi, dv_b, dt_s):
@@ -190,6 +214,7 @@ class ImuWatch:
         ids = self.sv_id[k]
         ch = np.flatnonzero(ids > 0)
         c.anchor[i, runs] = -1
+        c.hold_k[i, runs] = -1
         c.ok[i, runs] = False
         if ch.size == 0:
             return
@@ -259,7 +284,10 @@ class ImuWatch:
                 continue
             c.hist[i].append((k, self.t[k], d, tr, tested))
             self.largest_chi2 = np.maximum(self.largest_chi2, chi2)
-            fails.append((i, chi2, tested & (chi2 > self.gate)))
+            bad = tested & (chi2 > self.gate)
+            if self.code_steps_judged:
+                bad = self._judge(i, k, tested, bad)
+            fails.append((i, chi2, bad))
         failed = np.zeros(self.f.R, dtype=bool)
         for i, chi2, bad in fails:
             for r in np.flatnonzero(bad & ~failed):
@@ -268,6 +296,7 @@ class ImuWatch:
                 failed[r] = True
                 self._repair(r, i, k, n, float(chi2[r]), st)
         c.anchor[:, failed] = -1
+        c.hold_k[:, failed] = -1
         t0 = self.t[0]
         for i in range(2):
             phase = np.floor((self.t[k] - t0) / self.span_s + 0.5 * i + 1e-9)
@@ -280,6 +309,35 @@ class ImuWatch:
                 c.hist[i][:] = [h for h in c.hist[i] if h[0] > oldest]
             else:
                 c.hist[i].clear()
+
+    # ------------------------------------------------------------ a code step or the IMU's
+    def _judge(self, i, k, tested, bad):
+        """Chain i at epoch k: its failures, and the failures it holds, judged a code step or the
+        IMU's (``IMU_WATCH_CODE_STEP_EPOCHS``). A code step anchors the chain again (below, at k);
+        returns the failures to repair now."""
+        c = self.c
+        out = bad.copy()
+        for r in np.flatnonzero((bad | (c.hold_k[i] >= 0)) & tested):
+            a = int(c.anchor[i, r])
+            rows = [h for h in c.hist[i] if h[0] > a and h[4][r]]
+            fits = jump_or_ramp(np.array([h[0] for h in rows]), np.array([h[1] for h in rows]),
+                                np.array([h[2][r] for h in rows]), np.array([h[3][r] for h in rows]), a + 1,
+                                lambda f: float(self.t[f - 1]))
+            if fits is None:
+                continue  # too few epochs to judge: repaired as it fails
+            (fj, rj, nj), (_, rv, _) = fits
+            if c.hold_k[i, r] < 0:
+                c.hold_k[i, r] = k
+            early = nj <= IMU_WATCH_CODE_STEP_EPOCHS and k - c.hold_k[i, r] < IMU_WATCH_CODE_STEP_EPOCHS
+            if early and rj <= rv:
+                out[r] = False  # held: one epoch after a step fits either way
+                continue
+            c.hold_k[i, r] = -1
+            if rj < rv:
+                out[r] = False
+                self.code_steps[r] += 1
+                c.anchor[i, r] = -1  # anchored again below, at k
+        return out
 
     # ------------------------------------------------------------ the repair
     def _repair(self, r, i, k, n, chi2, st):

@@ -55,16 +55,35 @@ IMU_WATCH_SPAN_S_BY_RECEIVER = {("ekf", "sgps"): 20.0, ("ekf", "dgps"): 20.0, ("
 IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER = frozenset({("ekf-paper", "sgps"), ("ekf-paper", "dgps"), ("ekf-paper", "cpgps")})
 
 
+#: ``EkfOptions.imu_watch_code_steps="by-receiver"``: the (filter, receiver) cells whose watch judges
+#: a failing chain's displacements a code step or the IMU's before it repairs
+#: (``imu_watch.IMU_WATCH_CODE_STEP_EPOCHS``); none until the pre-registered
+#: ``benchmarks/probe_ekf_imu_code_step.py`` decides.
+IMU_WATCH_CODE_STEPS_BY_RECEIVER = frozenset()
+
+
+def _by_cell(options, receiver, field, table):
+    """A watch switch of ``options`` (``field``) on a Mission of ``receiver``: True, False, or
+    "by-receiver" (whether the cell is in ``table``); anything else refused with the option's name."""
+    v = getattr(options, field)
+    if v == "by-receiver":
+        return (options.name, receiver) in table
+    if isinstance(v, bool):
+        return v
+    raise FgsarError(f"ekf: {field} must be True, False or 'by-receiver', got {v!r}")
+
+
 def imu_watch_attitude_first(options, receiver):
     """Whether the IMU watch's repairs free the attitude at the first replay, for ``options`` on a
     Mission of ``receiver``; a value that is not a bool or "by-receiver" is refused with the
     option's name."""
-    v = options.imu_watch_attitude_first
-    if v == "by-receiver":
-        return (options.name, receiver) in IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER
-    if isinstance(v, bool):
-        return v
-    raise FgsarError(f"ekf: imu_watch_attitude_first must be True, False or 'by-receiver', got {v!r}")
+    return _by_cell(options, receiver, "imu_watch_attitude_first", IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER)
+
+
+def imu_watch_code_steps(options, receiver):
+    """Whether the IMU watch judges a failure a code step or the IMU's before it repairs, for
+    ``options`` on a Mission of ``receiver``; refused as :func:`imu_watch_attitude_first`."""
+    return _by_cell(options, receiver, "imu_watch_code_steps", IMU_WATCH_CODE_STEPS_BY_RECEIVER)
 
 
 def imu_watch_span_s(options, receiver):
@@ -220,6 +239,11 @@ class EkfOptions:
     #: attitude too on such a second failure (the graph's escalation); "by-receiver" (the default):
     #: ``IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``'s for the filter and the Mission's receiver.
     imu_watch_attitude_first: bool | str = "by-receiver"
+    #: The watch's judgement of a failure (``imu_watch.IMU_WATCH_CODE_STEP_EPOCHS``): True fits the
+    #: failing chain's displacements as a code step and as the IMU's velocity error and makes no
+    #: repair where the step fits better (one satellite's pseudoranges stepped); False repairs
+    #: every failure; "by-receiver" (the default): ``IMU_WATCH_CODE_STEPS_BY_RECEIVER``'s.
+    imu_watch_code_steps: bool | str = "by-receiver"
     #: Name written to the Estimate.
     name: str = "ekf"
 
