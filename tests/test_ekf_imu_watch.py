@@ -156,6 +156,49 @@ def test_the_watch_tests_a_row_the_screen_left_out_only_within_its_guard(sgps, m
     np.testing.assert_array_equal(got[1000.0].position_e_m, got[0.0].position_e_m)
 
 
+def test_a_code_step_and_a_velocity_error_are_told_apart_by_their_displacements():
+    """``jump_or_ramp`` on a chain's displacements (1 Hz, 20 epochs, 1 m per axis of noise, seed 7,
+    a constant of the anchor's noise in all): a jump of 20 m at epoch 10 fits better as the jump,
+    with its onset there; a 1 m/s velocity error from the start of interval 10 fits better as the
+    ramp; each by more than a chi-square of 20 (measured 434 and 64.5)."""
+    from fgsar.models.dead_reckoning import jump_or_ramp
+
+    rng = np.random.default_rng(7)
+    ks = np.arange(1, 21)
+    ts = ks.astype(float)
+    tr = np.full(ks.size, 3.0)  # 1 m^2 per axis
+    base = np.array([3.0, -2.0, 1.0]) + rng.normal(size=(ks.size, 3))
+    step = base + np.where((ks >= 10)[:, None], [12.0, -16.0, 0.0], 0.0)
+    ramp = base + np.clip(ts - 9.0, 0.0, None)[:, None] * np.array([0.6, 0.8, 0.0])
+    (fj, rj, nj), (_, rv, _) = jump_or_ramp(ks, ts, step, tr, 1, lambda f: float(f - 1))
+    assert fj == 10 and nj == 11 and rj + 20.0 < rv
+    (_, rj, _), (_, rv, _) = jump_or_ramp(ks, ts, ramp, tr, 1, lambda f: float(f - 1))
+    assert rv + 20.0 < rj
+    assert jump_or_ramp(ks[:2], ts[:2], step[:2], tr[:2], 1, lambda f: float(f - 1)) is None
+
+
+def test_a_satellites_code_step_is_judged_no_imu_fault_and_an_imu_fault_still_is(sgps):
+    """``ekf-paper`` on sgps, one satellite's pseudoranges +30 m from 300 s on (four channels, so
+    the chain's test cannot tell that row at an epoch): without the judgement the watch repairs
+    (measured one repair); with it (``imu_watch_code_steps``) the failure is judged a code step, no
+    repair, the answer the filter's without the watch to the bit. An accelerometer fault (a 5 m/s
+    burst at 300 s) is still judged the IMU's and repaired, within 1.25 times clean plus 0.5 m."""
+    from benchmarks.probe_gross_errors import corrupt
+    from benchmarks.probe_imu_watch_gyro import _fault
+
+    clean, truth = sgps
+    bad = corrupt(clean, "one satellite +30 m from the epoch on")
+    now = ekf.run(bad, _options("ekf-paper", "sgps", imu_watch_code_steps=False))
+    judged = ekf.run(bad, _options("ekf-paper", "sgps", imu_watch_code_steps=True))
+    off = ekf.run(bad, _options("ekf-paper", "sgps", None))
+    assert _repairs(now) >= 1
+    assert _repairs(judged) == 0 and "imu watch code steps" in judged.rejected_by_kind
+    np.testing.assert_array_equal(judged.position_e_m, off.position_e_m)
+    imu = ekf.run(_fault(clean, "accel", 0), _options("ekf-paper", "sgps", imu_watch_code_steps=True))
+    base = _rms_m(ekf.run(clean, _options("ekf-paper", "sgps")), truth)
+    assert _repairs(imu) >= 1 and _rms_m(imu, truth) <= 1.25 * base + 0.5
+
+
 @pytest.mark.parametrize("rx", ["sgps", "cpgps"])
 def test_a_replay_changes_its_own_run_of_a_batch_only(sgps, rx):
     """A clean and a faulty mission in one batch: each run's answer as it is alone (to 1e-6 m:
@@ -210,3 +253,12 @@ def test_the_watch_is_on_by_default_where_its_probe_held():
     for bad in (1, "yes", None):
         with pytest.raises(FgsarError, match="imu_watch_attitude_first must be"):
             imu_watch_attitude_first(_options("ekf", "sgps", imu_watch_attitude_first=bad), "sgps")
+    # the judgement of a failure: by its cells' table, a bool as given, anything else refused
+    from fgsar.estimators.ekf.options import IMU_WATCH_CODE_STEPS_BY_RECEIVER, imu_watch_code_steps
+
+    for flavour in ("ekf", "ekf-paper", "ekf-white-bias"):
+        for rx in ("sgps", "dgps", "cpgps"):
+            assert imu_watch_code_steps(default_options(flavour, rx), rx) == ((flavour, rx) in IMU_WATCH_CODE_STEPS_BY_RECEIVER)
+    assert imu_watch_code_steps(_options("ekf", "dgps", imu_watch_code_steps=True), "dgps") is True
+    with pytest.raises(FgsarError, match="imu_watch_code_steps must be"):
+        imu_watch_code_steps(_options("ekf", "sgps", imu_watch_code_steps="on"), "sgps")
