@@ -35,6 +35,21 @@ IMU_WATCH_MIN_SPAN_S = 2.0
 #: alignment attitude sigmas, 0.008-0.01 deg or 1.4-1.7e-4 rad; a fighter's turns at 9 g then give
 #: 4 m over 10 s).
 IMU_WATCH_TILT_RAD = 1e-3
+#: A chain's failure is judged by its displacements since the anchor, fitted as a jump (a code
+#: step: one satellite's pseudoranges stepped, which four rows with the clock unknown make a
+#: displacement of, constant from the step on) and as a ramp (the IMU's velocity error, which moves
+#: the antenna from the start of an interval on), each over a constant for the anchor's own noise
+#: (:func:`jump_or_ramp`, six parameters each): the better fit decides; a jump anchors the chain
+#: again with no repair.
+#: While the jump's fit has no more than this many tested epochs from its onset on (one epoch after
+#: a step fits either exactly) the failure is held, at most this many epochs (a CHOICE: 4 s at 1 Hz
+#: of delay to a repair against a code step's false one). Why: a four-channel receiver's chain has
+#: no redundancy against one bad row at an epoch; the time history has. On per (filter, receiver)
+#: cell, ``EkfOptions.imu_watch_code_steps``. The graph's watch has none: on the development
+#: records (tuning seed 1001, sgps and dgps, iSAM2 and fixed-lag, a satellite +10 m and +30 m) its
+#: code screen or range-error jump test took the stepped satellite out of its chains first, and a
+#: prototype of the judgement there changed no answer.
+IMU_WATCH_CODE_STEP_EPOCHS = 4
 
 
 def dead_reckoning_var(vel_sigma_mps, span_s, f_max_mps2):

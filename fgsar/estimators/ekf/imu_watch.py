@@ -69,6 +69,7 @@ from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.models import earth, noise
 from fgsar.models.attitude import skew
 from fgsar.models.dead_reckoning import (
+    IMU_WATCH_CODE_STEP_EPOCHS,
     IMU_WATCH_ESCALATE,
     IMU_WATCH_FLAGGED,
     IMU_WATCH_MAX_REPAIRS,
@@ -109,17 +110,6 @@ IMU_WATCH_ONSET_CHI2 = 0.0
 #: (2026-12-25: better on every cell's IMU faults, the full EKF sgps 5.75 -> 5.25 m, NEES 4.1 -> 3.0,
 #: but one satellite's +30 m step made ``ekf-paper`` dgps repair falsely, 1.9 -> 3.2 m pooled).
 IMU_WATCH_SCREENED_MAX_M = 0.0
-#: A chain's failure is judged by its displacements since the anchor, fitted as a jump (a code
-#: step: one satellite's pseudoranges stepped, which four rows with the clock unknown make a
-#: displacement of, constant from the step on) and as a ramp (the IMU's velocity error, which moves
-#: the antenna from the start of an interval on, ``dead_reckoning.jump_or_ramp``): the better fit
-#: of the two, each of three parameters, decides; a jump anchors the chain again with no repair.
-#: While the jump's fit has no more than this many tested epochs from its onset on (one epoch after
-#: a step fits either exactly) the failure is held, at most this many epochs (a CHOICE: 4 s at 1 Hz
-#: of delay to a repair against a code step's false one). Why: a four-channel receiver's chain has
-#: no redundancy against one bad row at an epoch; the time history has. On per (filter, receiver)
-#: cell, ``EkfOptions.imu_watch_code_steps``.
-IMU_WATCH_CODE_STEP_EPOCHS = 4
 _NAV = 9  # the navigation error states (position, velocity, attitude), first in the layout
 
 
