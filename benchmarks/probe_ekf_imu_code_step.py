@@ -55,6 +55,29 @@ is a constant in every later displacement, hence the common constant in both fit
   the cell, equal to the bit. Otherwise the cell stays as it is. Reported either way, with C's
   repairs and code steps per record.
 
+Outcome (2026-12-25, 12:28-12:49 UTC, two processes on 2 cores, a development look beside them
+part of the time; code 12fd473; ``benchmarks/results/probe-ekf-imu-code-step-*.json``;
+``decision()``): **adopted for (ekf-paper, sgps) and (ekf-paper, cpgps)**, not for the other three
+cells. B, now / judged, pooled RMS, target, mean NEES over 48 faulty runs: (ekf-paper, sgps) 8.957 /
+8.952 m, 16.53 / 16.55 m, 2.33 / 2.32; (ekf-paper, cpgps) 2.608 / 2.629 m, 5.17 / 5.25 m, 13.9 /
+14.6 (inside 1.05 times, 14.64); (ekf, sgps) 5.673 / 5.677 m but target 8.44 / 9.41 m, past 1.05
+times plus 0.05 (a pitch burst, seed 7730: the failure held, a third repair, its target 15.5 -> 31.7
+m); (ekf, dgps) 1.585 / 1.601 m, target 4.03 / 4.86 m, NEES 9.15 / 9.39, and one run past its bound
+(the same pitch burst, 1.21 -> 1.96 m); (ekf-paper, dgps) 1.669 / 1.772 m, NEES 6.63 / 8.09, one run
+past its bound (a 2 m/s step, seed 7730, 1.10 -> 4.16 m: jump and ramp fitted within 0.1 of each
+other four epochs after, 2.6 / 2.7, the failure held, then the chain left untested and anchored
+again with the hold dropped, so no repair). C (40 records per cell), now / judged: (ekf-paper,
+sgps) pooled 8.18 / 7.69 m, target 14.32 / 14.25 m, false repairs 4 / 0 (the +30 m step's four runs
+13.2 / 9.8 m); (ekf-paper, cpgps) 2.23 / 2.06 m, target 5.14 / 5.18 m, repairs 24 / 4 (left: the
++1e6 m pseudorange, one per run: a chain anchored at that epoch took the row as its reference, the
+carrier-only filter screening no code, and failed at its first test, too few epochs to judge;
+seed 7725 looked at after the outcome); (ekf-paper, dgps) 1.555 / 1.550 m, repairs 3 / 0; the
+full EKF made no false repair on any record, so C is equal there. A1: 48 clean missions per flavour,
+no repair or code step, equal to the bit. Median run time on B 2.29 / 2.32 s (sgps), no cost to
+speak of. What this leaves: the judgement cannot tell a velocity step of about 2 m/s from a code
+step within four epochs at the raw code's noise (2.7 m per axis), and a held failure whose chain
+re-anchors before it is judged is dropped.
+
 ``python -m benchmarks.probe_ekf_imu_code_step [RECEIVER ... | records | clean]`` writes
 ``benchmarks/results/probe-ekf-imu-code-step-{RECEIVER,records,clean}.json``.
 """

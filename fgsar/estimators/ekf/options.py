@@ -57,9 +57,15 @@ IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER = frozenset({("ekf-paper", "sgps"), ("ekf-p
 
 #: ``EkfOptions.imu_watch_code_steps="by-receiver"``: the (filter, receiver) cells whose watch judges
 #: a failing chain's displacements a code step or the IMU's before it repairs
-#: (``imu_watch.IMU_WATCH_CODE_STEP_EPOCHS``); none until the pre-registered
-#: ``benchmarks/probe_ekf_imu_code_step.py`` decides.
-IMU_WATCH_CODE_STEPS_BY_RECEIVER = frozenset()
+#: (``dead_reckoning.IMU_WATCH_CODE_STEP_EPOCHS``). By the pre-registered
+#: ``benchmarks/probe_ekf_imu_code_step.py`` (2026-12-25, fresh seeds 7725-7732, per cell):
+#: ``ekf-paper`` on sgps (non-IMU corrupt records pooled RMS 8.18 -> 7.69 m, false repairs 4 -> 0, a
+#: satellite's +30 m step 13.2 -> 9.8 m; IMU faults 8.96 -> 8.95 m) and cpgps (records 2.23 -> 2.06 m,
+#: false repairs 24 -> 4; IMU faults 2.61 -> 2.63 m, NEES 13.9 -> 14.6, inside the rule's bounds). Not
+#: the full EKF (no false repair there to withhold; a held repair of a pitch burst cost a target, sgps
+#: pooled 8.44 -> 9.41 m, dgps 4.03 -> 4.86 m) nor ``ekf-paper`` on dgps (a 2 m/s step judged a code
+#: step, 1.10 -> 4.16 m).
+IMU_WATCH_CODE_STEPS_BY_RECEIVER = frozenset({("ekf-paper", "sgps"), ("ekf-paper", "cpgps")})
 
 
 def _by_cell(options, receiver, field, table):
