@@ -50,7 +50,9 @@ anchor are fitted as a jump (a code step, constant from its epoch on) and as a r
 velocity error, moving the antenna from an interval's start on), each over a constant for the
 anchor's own noise (``dead_reckoning.jump_or_ramp``); the jump fitting better anchors the chain
 again with no repair, and a failure the jump fits from too few epochs on is held a few epochs
-(``IMU_WATCH_CODE_STEP_EPOCHS``).
+(``IMU_WATCH_CODE_STEP_EPOCHS``). On by default where the pre-registered
+``benchmarks/probe_ekf_imu_code_step.py`` held: ``ekf-paper`` on sgps and cpgps
+(``options.IMU_WATCH_CODE_STEPS_BY_RECEIVER``).
 
 On by default where the pre-registered ``benchmarks/probe_ekf_imu_replay.py`` held (the full EKF
 on sgps and dgps, ``ekf-paper`` on dgps) and, with the attitude freed first, where
