@@ -22,6 +22,27 @@ metres while its sigmas stay at decimetres.
 - per run: RMS 3-D position, mean position NEES from 310 s, final target error, the Estimate's
   rejections by kind, time; per (estimator, receiver, step): pooled RMS, mean NEES, pooled target.
 
+Outcome (2026-12-25, 13:02-13:09 UTC, two processes on 2 cores; code 98d7e41;
+``benchmarks/results/probe-code-step-reach-*.json``), pooled RMS (m) / mean position NEES over 4
+runs, steps 0 / 2 / 5 / 10 / 20 / 50 m:
+
+- dgps: batch 0.75 / 3.1, 1.67 / 9.6, 3.55 / 42.8, 4.61 / 77.0, 0.74 / 3.4, 0.74 / 3.4; iSAM2 1.31 /
+  2.7, 1.86 / 9.6, 3.44 / 42.2, 4.59 / 77.3, 1.30 / 2.9, 1.30 / 2.9; the full EKF 1.32 / 2.7, 1.86 /
+  9.3, 3.41 / 40.5, 3.42 / 39.8, 1.31 / 2.9, 1.31 / 2.9; ``ekf-paper`` 1.61 / 2.4, 1.66 / 3.7, 2.02 /
+  10.6, 2.99 / 35.1, 1.61 / 2.4, 1.61 / 2.4;
+- cpgps: batch 0.60 / 2.7, 0.68 / 4.9, 1.06 / 16.0, 1.85 / 53.5, 0.60 / 2.8, 0.60 / 2.8; iSAM2 1.02
+  / 2.3 to 1.89 / 52.8 at 10 m; the full EKF 1.02 / 2.4, 1.28 / 14.9 at 5 m, 1.05 / 3.5 at 10 m;
+  ``ekf-paper`` (carrier only) 2.75 / 4.2 at every step;
+- sgps: every estimator within 1 m of its clean answer at every step (batch 7.42 -> 8.20 m at 5
+  m), NEES 7-10 clean and stepped alike, except ``ekf-paper`` at 50 m (11.2 -> 16.3 m, NEES 3.1 ->
+  12.2: it has no range-error states, and no jump test).
+
+So on dgps a one-satellite step of 5-10 m is taken by every estimator, at errors of metres and
+mean NEES of 11-77 (2 m: NEES up to 9.6), and on cpgps by the batch and iSAM2 (NEES 15-54; the full
+EKF's gate held out the 10 m one); from 20 m it is caught. The lever: a test over several
+epochs (the step persists; one epoch's change is under the jump test's 5 sqrt(2) sigmas, a few
+epochs' level is not), giving the step to the satellite's range error where it is found.
+
 ``python -m benchmarks.probe_code_step_reach [RECEIVER ...]`` writes
 ``benchmarks/results/probe-code-step-reach-{RECEIVER}.json``.
 """
