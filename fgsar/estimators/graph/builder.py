@@ -18,7 +18,7 @@ from fgsar.estimators.graph.gnss_rows import GnssRows
 from fgsar.estimators.graph.imu_rows import ImuRows
 from fgsar.estimators.graph.imu_watch import ImuWatch
 from fgsar.estimators.graph.nav import Nav
-from fgsar.estimators.graph.options import GraphOptions
+from fgsar.estimators.graph.options import GraphOptions, range_level_test
 from fgsar.estimators.graph.sar_rows import SarRows
 from fgsar.models import earth, imu_spikes, noise
 from fgsar.models.measurements import target_height, terrain_height
@@ -140,6 +140,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.baro_taken, self.baro_ref, self.baro_pending, self.baro_held, self.baro_jumps = None, None, None, set(), []
         self.baro_jump_stat = 0.0
         self.range_jump_stat = 0.0  # the jump test's largest statistic, in white-code sigmas of a difference
+        self.range_level = range_level_test(options, mission.receiver) and options.gate_sigma is not None
+        self.code_level = {}  # satellite -> [(epoch, level m)] of the level test (``_range_levels``)
+        self.range_level_jumps = []  # (epoch, channel, jump m) the level test found
+        self.range_level_stat = 0.0  # the level test's largest statistic, in its sigmas
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
@@ -482,6 +486,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
             counts[r[1]] = counts.get(r[1], 0) + 1
         counts["clock jumps repaired"] = len(self.clock_jumps)
         counts["range-error jumps"] = len(self.range_jumps)
+        counts["range-error jumps by level"] = len(self.range_level_jumps)
         counts["baro jumps"] = len(self.baro_jumps)
         counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)

@@ -20,6 +20,10 @@ from fgsar.models.noise import new_arc_ambiguity_sigma_m
 #: a CHOICE, 1.0 (the statistic's largest clean value: 3.64 on tuning seeds, 4.22 on the
 #: pre-registered check, ``benchmarks/results/dev-range-jumps-2.json``, against 5).
 RANGE_JUMP_MARGIN = 1.0
+#: The code level test (``_range_levels``, ``GraphOptions.range_level_test``): the epochs in each
+#: of its two windows (a CHOICE: 5 s at 1 Hz, the difference of two means then 0.63 times one
+#: residual's sigma, so a 5 m step on dgps is 5 of them; a step is found 3-5 epochs after it).
+RANGE_LEVEL_WINDOW = 5
 
 
 class GnssRows:
@@ -178,7 +182,47 @@ class GnssRows:
             else:
                 pend.pop(sat, None)
         self.rejected.extend((k, "gnss", j) for j in held)
+        if self.range_level:
+            self._range_levels(k, used, resid, sig_pr, jumps, held)
         return jumps, held
+
+    def _range_levels(self, k, used, resid, sig_pr, jumps, held):
+        """A step of one satellite's code under the jump test's reach: each satellite's residual
+        less the median of the others' at the epoch (the clock taken out), its mean over the last
+        ``RANGE_LEVEL_WINDOW`` epochs against the mean over as many before; beyond ``gate_sigma``
+        times that difference's sigma (white code noise, the median's share counted), for the
+        largest of them, a jump of that size at k (added to ``jumps``)."""
+        g = self.m.gnss
+        hist = self.code_level
+        sats = [int(g.sv_id[k, j]) for j in used]
+        if len(sats) < 4:
+            hist.clear()
+            return
+        W = RANGE_LEVEL_WINDOW
+        var_x = sig_pr**2 * (1.0 + np.pi / (2.0 * (len(sats) - 1)))
+        sig_d = np.sqrt(2.0 * var_x / W)
+        best = (0.0, None, 0.0)
+        for n, sat in enumerate(sats):
+            others = np.delete(resid, n)
+            x = float(resid[n] - np.median(others))
+            h = hist.get(sat)
+            if h is None or h[-1][0] != k - 1 or int(used[n]) in held:
+                h = hist[sat] = []
+            h.append((k, x))
+            del h[:-2 * W]
+            if len(h) == 2 * W and int(used[n]) not in jumps:
+                diff = np.mean([v for _, v in h[W:]]) - np.mean([v for _, v in h[:W]])
+                stat = abs(diff) / sig_d
+                self.range_level_stat = max(self.range_level_stat, stat)
+                if stat > self.opt.gate_sigma and stat > best[0]:
+                    best = (stat, n, diff)
+        if best[1] is not None:
+            n = best[1]
+            jumps[int(used[n])] = float(best[2])
+            self.range_level_jumps.append((k, int(used[n]), float(best[2])))
+            self.range_pending.pop(sats[n], None)
+            for sat in sats:  # every level moved with the median: start afresh
+                hist.pop(sat, None)
 
     def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None, r_ant_prev=None):
         s, g, opt = self.s, self.m.gnss, self.opt

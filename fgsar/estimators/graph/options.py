@@ -32,6 +32,10 @@ IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 5, "dgps": 5, "cpgps": 5}
 #: no run changed; on the targeting study's 300 clean missions the largest interval chi-square
 #: was 0.36, under the trigger, so no stored figure moves).
 IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": True, "dgps": True, "cpgps": True}
+#: ``GraphOptions.range_level_test="by-receiver"``: the code level test per receiver
+#: (``gnss_rows.GnssRows._range_levels``); off for each until the pre-registered
+#: ``benchmarks/probe_range_levels.py`` decides (cpgps: its double-difference code has no jump test).
+RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 
 
 @dataclass(frozen=True)
@@ -194,6 +198,12 @@ class GraphOptions:
     #: each, and 5 is every receiver's default since. A faulty run takes about 3 times as long
     #: (median 4.4-5.6 s -> 11.6-15.9 s); a clean one, where the screen does not fire, the same.
     imu_fault_candidates: int | str = "by-receiver"
+    #: The code level test (``gnss_rows.GnssRows._range_levels``; with the gate): a step of one
+    #: satellite's pseudoranges under the range-error jump test's reach (a few metres on dgps), found
+    #: by its level over ``gnss_rows.RANGE_LEVEL_WINDOW`` epochs against as many before, and given
+    #: to that satellite's range error as a jump at the epoch it is found. True, False, or
+    #: "by-receiver" (the default): ``RANGE_LEVEL_TEST_BY_RECEIVER``'s for the Mission's receiver.
+    range_level_test: bool | str = "by-receiver"
     #: The batch's second IMU screen (``batch._likelihood_ratio_fault``; with the gate): where no
     #: interval passes the first's gate but one's chi-square is beyond
     #: ``batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2``, the five largest are each left out and solved
@@ -212,3 +222,16 @@ class GraphOptions:
     #: SAR factors are built again at the solution when the target moved farther than this from
     #: the point they were linearized at (a CHOICE: 1 m moves a 30 km range's gradient by 3e-5).
     relin_sar_target_m: float = 1.0
+
+
+def range_level_test(options, receiver):
+    """Whether the code level test runs (``GraphOptions.range_level_test``; "by-receiver":
+    ``RANGE_LEVEL_TEST_BY_RECEIVER``'s for ``receiver``); anything else refused with the option's name."""
+    from fgsar.errors import FgsarError
+
+    v = options.range_level_test
+    if v == "by-receiver":
+        return RANGE_LEVEL_TEST_BY_RECEIVER[receiver]
+    if isinstance(v, bool):
+        return v
+    raise FgsarError(f"graph: range_level_test must be True, False or 'by-receiver', got {v!r}")
