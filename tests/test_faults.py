@@ -587,6 +587,33 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
         assert faulty <= 1.2 * clean + 0.3, (name, faulty, clean)
 
 
+def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
+    """dgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +8 m from
+    100 s on, under the one-epoch jump test's 8.3 m (5 sqrt(2) white code sigmas) and the code
+    screen's. Without the level test (``GraphOptions.range_level_test`` False) the batch takes the
+    step into the trajectory (measured 7.65 m RMS against 0.60 m clean); with it the step is found
+    from the satellite's level over five epochs against the five before and given to its range
+    error ("range-error jumps by level 1"): within 1.25 times clean plus 0.5 m (measured 1.12 m).
+    On the clean mission the test finds nothing and the answer is the same to the bit."""
+    from fgsar.estimators.graph.options import GraphOptions
+
+    mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
+    faulty = copy.deepcopy(mission)
+    g = faulty.gnss
+    g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 8.0
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    clean, found = (graph.batch(m, GraphOptions(range_level_test=True)) for m in (mission, faulty))
+    plain = graph.batch(mission, GraphOptions(range_level_test=False))
+    assert clean.rejected_by_kind == "" and np.array_equal(clean.position_e_m, plain.position_e_m)
+    without = graph.batch(faulty, GraphOptions(range_level_test=False))
+    assert rms(without) > 5.0 * rms(clean)
+    assert "range-error jumps by level 1" in found.rejected_by_kind
+    assert rms(found) <= 1.25 * rms(clean) + 0.5
+
+
 def test_a_baro_step_is_let_into_the_baro_error_by_every_estimator():
     """sgps, seed 43, the mission of ``_sar_gross_scenario``: the baro +5 m from 100 s on (a
     data-bus or setting error), under the baro screen's reach (5 x its 10 m budget). The EKF, the
@@ -728,8 +755,8 @@ def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_rati
 
 
 def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
-    """``imu_fault_candidates`` and ``imu_fault_likelihood_ratio`` "by-receiver" (their defaults)
-    read the per-receiver maps; a whole number >= 1 / a bool is taken as given; anything else is
+    """``imu_fault_candidates``, ``imu_fault_likelihood_ratio`` and ``range_level_test``
+    "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is taken as given; anything else is
     refused with the option's name."""
     import importlib
 
@@ -751,3 +778,11 @@ def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
     for bad in (1, "yes", None):
         with pytest.raises(FgsarError, match="imu_fault_likelihood_ratio must be"):
             second(graph.GraphOptions(imu_fault_likelihood_ratio=bad), "sgps")
+    # the graph's code level test, likewise
+    from fgsar.estimators.graph.options import RANGE_LEVEL_TEST_BY_RECEIVER, range_level_test
+
+    for rx, on in RANGE_LEVEL_TEST_BY_RECEIVER.items():
+        assert range_level_test(graph.GraphOptions(), rx) is on
+    assert range_level_test(graph.GraphOptions(range_level_test=True), "cpgps") is True
+    with pytest.raises(FgsarError, match="range_level_test must be"):
+        range_level_test(graph.GraphOptions(range_level_test="on"), "dgps")
