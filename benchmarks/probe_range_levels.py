@@ -47,6 +47,22 @@ jump found where the step had not hurt; +10 m a jump found 30 s late on the wron
   by level and equal to the bit; in A2 no jump by level. Otherwise it stays off. Reported either
   way.
 
+Outcome (2026-12-25, 13:21-13:44 UTC, two processes on 2 cores; code 3477422;
+``benchmarks/results/probe-range-levels-*.json``; ``decision()``): **adopted for dgps, not for
+sgps.** dgps, now / level over B's 24 runs: the batch pooled RMS 3.20 / 2.44 m, target 7.13 / 6.81
+m, mean NEES 41.3 / 22.0; iSAM2 and fixed-lag (one builder) 3.39 / 2.85 m, target 7.46 / 7.44 m, NEES
+41.8 / 28.3; no run past its bound. By step: +2 m never found (equal); +5 m found in 3 of 8 runs,
+the batch 3.26 / 2.66 m, NEES 42.1 / 26.1; +10 m found in 4 of 8 (iSAM2 3), the batch 4.24 / 2.94 m,
+NEES 72.9 / 31.1, iSAM2 4.64 / 3.86 m (one run found but still 5.16 m, seed 7742). Where found, the
+run comes back to about its clean error (the batch 3.25 -> 0.64, 6.27 -> 0.34 m); about half the
+steps stay under the test at 5 sigmas. C (24 corrupt records): no jump by level, equal. A1 (8
+clean missions, three estimators each) and A2 (25 targeting missions): none (A2's largest
+statistic 4.27). sgps: B and C held (the batch 6.52 / 6.46 m, NEES 4.8 / 4.6) but false jumps on
+clean missions, 3 over the three estimators' runs of ``fighter_targeting`` (A1, not equal to the
+bit) and 2 on the targeting study's (A2, largest statistic 5.56): off. Next: the power (a longer window, or the onset's epochs' links made again so
+a found step leaves nothing behind), and the same test for the EKFs (the full EKF on dgps: +5 m
+3.41 m, NEES 40.5, ``probe_code_step_reach``).
+
 ``python -m benchmarks.probe_range_levels [RECEIVER ... | clean | targeting]`` writes
 ``benchmarks/results/probe-range-levels-{RECEIVER,clean,targeting}.json``.
 """
