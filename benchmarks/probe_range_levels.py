@@ -57,7 +57,8 @@ NEES 72.9 / 31.1, iSAM2 4.64 / 3.86 m (one run found but still 5.16 m, seed 7742
 run comes back to about its clean error (the batch 3.25 -> 0.64, 6.27 -> 0.34 m); about half the
 steps stay under the test at 5 sigmas. C (24 corrupt records): no jump by level, equal. A1 (8
 clean missions, three estimators each) and A2 (25 targeting missions): none (A2's largest
-statistic 4.27). sgps: B and C held (the batch 6.52 / 6.46 m, NEES 4.8 / 4.6) but false jumps on
+statistic 4.27; beside the rule, the study's other 75 dgps missions, 90026-90100, through the
+batch with the test: none either, largest 4.30, so no stored targeting figure moves). sgps: B and C held (the batch 6.52 / 6.46 m, NEES 4.8 / 4.6) but false jumps on
 clean missions, 3 over the three estimators' runs of ``fighter_targeting`` (A1, not equal to the
 bit) and 2 on the targeting study's (A2, largest statistic 5.56): off. Next: the power (a longer window, or the onset's epochs' links made again so
 a found step leaves nothing behind), and the same test for the EKFs (the full EKF on dgps: +5 m
