@@ -158,12 +158,7 @@ def run_clean(seeds=CLEAN_SEEDS):
 def decision(results_dir=ROOT / "benchmarks" / "results"):
     """{(flavour, receiver): adopted} by the rule, from the stored files."""
     load = lambda what: json.loads((results_dir / f"{STEM}-{what}.json").read_text())["cases"]  # noqa: E731
-    b = {}
-    for rx in dict.fromkeys(r for _, r in CELLS):
-        for c in load(rx):
-            if c["case"].startswith("summary"):
-                b[c["case"].split()[2], rx] = bool(c["B_pass"] and c["judged_vs_now_pass"])
-    recs = {tuple(c["case"].split()[3:1:-1]): c["C_pass"] for c in load("records") if c["case"].startswith("summary")}
+    b, recs = screened.cell_verdicts(load, CELLS, "judged_vs_now_pass")
     a1 = {}
     for c in load("clean"):
         _, _, rx, fl = c["case"].split()

@@ -153,15 +153,22 @@ def run_records(seeds=CLEAN_SEEDS, run=_run, arms=tuple(ARMS), new="screened", b
     return cases
 
 
+def cell_verdicts(load, cells, vs_key):
+    """From a probe's stored files (``load(what)`` their cases): ({cell: B passed, with the arms'
+    comparison ``vs_key``}, {cell: C passed}), cells as (flavour, receiver)."""
+    b = {}
+    for rx in dict.fromkeys(r for _, r in cells):
+        for c in load(rx):
+            if c["case"].startswith("summary"):
+                b[c["case"].split()[2], rx] = bool(c["B_pass"] and c[vs_key])
+    recs = {tuple(c["case"].split()[3:1:-1]): c["C_pass"] for c in load("records") if c["case"].startswith("summary")}
+    return b, recs
+
+
 def decision(results_dir=ROOT / "benchmarks" / "results"):
     """True if the guard's 1,000 m is adopted by the rule, from the stored files."""
     load = lambda what: json.loads((results_dir / f"{STEM}-{what}.json").read_text())["cases"]  # noqa: E731
-    b = {}
-    for rx in dict.fromkeys(r for _, r in CELLS):
-        for c in load(rx):
-            if c["case"].startswith("summary"):
-                b[c["case"].split()[2], rx] = bool(c["B_pass"] and c["screened_vs_taken_pass"])
-    recs = {tuple(c["case"].split()[3:1:-1]): c["C_pass"] for c in load("records") if c["case"].startswith("summary")}
+    b, recs = cell_verdicts(load, CELLS, "screened_vs_taken_pass")
     a1 = all(c["pass"] for c in load("clean"))
     a2 = all(c["pass"] for c in load("targeting"))
     return bool(all(b[cell] and recs[cell] for cell in CELLS) and a1 and a2)

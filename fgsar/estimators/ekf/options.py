@@ -245,7 +245,7 @@ class EkfOptions:
     #: attitude too on such a second failure (the graph's escalation); "by-receiver" (the default):
     #: ``IMU_WATCH_ATTITUDE_FIRST_BY_RECEIVER``'s for the filter and the Mission's receiver.
     imu_watch_attitude_first: bool | str = "by-receiver"
-    #: The watch's judgement of a failure (``imu_watch.IMU_WATCH_CODE_STEP_EPOCHS``): True fits the
+    #: The watch's judgement of a failure (``dead_reckoning.IMU_WATCH_CODE_STEP_EPOCHS``): True fits the
     #: failing chain's displacements as a code step and as the IMU's velocity error and makes no
     #: repair where the step fits better (one satellite's pseudoranges stepped); False repairs
     #: every failure; "by-receiver" (the default): ``IMU_WATCH_CODE_STEPS_BY_RECEIVER``'s.
