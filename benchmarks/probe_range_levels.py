@@ -48,8 +48,14 @@ jump found where the step had not hurt; +10 m a jump found 30 s late on the wron
   way.
 
 Outcome (2026-12-25, 13:21-13:44 UTC, two processes on 2 cores; code 3477422;
-``benchmarks/results/probe-range-levels-*.json``; ``decision()``): **adopted for dgps, not for
-sgps.** dgps, now / level over B's 24 runs: the batch pooled RMS 3.20 / 2.44 m, target 7.13 / 6.81
+``benchmarks/results/probe-range-levels-*.json``; ``decision()``): **the rule adopted it for dgps,
+not for sgps; the default was then turned off for dgps too** (a fresh clone's test suite, 13:56
+UTC: the sub-floor pitch burst of
+``test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault``, dgps seed 43, a
+fault kind this protocol's C did not hold, made the test find a false jump, the batch 0.93 -> 4.24
+m; an IMU fault's position error projects on each line of sight differently, and the level test
+takes that for one satellite's step). A protocol that has the sub-floor IMU faults of
+``probe_ekf_imu_watch`` in C, and a guard against a prediction in doubt, come before it is on. dgps, now / level over B's 24 runs: the batch pooled RMS 3.20 / 2.44 m, target 7.13 / 6.81
 m, mean NEES 41.3 / 22.0; iSAM2 and fixed-lag (one builder) 3.39 / 2.85 m, target 7.46 / 7.44 m, NEES
 41.8 / 28.3; no run past its bound. By step: +2 m never found (equal); +5 m found in 3 of 8 runs,
 the batch 3.26 / 2.66 m, NEES 42.1 / 26.1; +10 m found in 4 of 8 (iSAM2 3), the batch 4.24 / 2.94 m,

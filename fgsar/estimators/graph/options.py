@@ -34,13 +34,17 @@ IMU_FAULT_CANDIDATES_BY_RECEIVER = {"sgps": 5, "dgps": 5, "cpgps": 5}
 IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": True, "dgps": True, "cpgps": True}
 #: ``GraphOptions.range_level_test="by-receiver"``: the code level test per receiver
 #: (``gnss_rows.GnssRows._range_levels``). By the pre-registered ``benchmarks/probe_range_levels.py``
-#: (2026-12-25, fresh seeds 7737-7744, a satellite's +2 / +5 / +10 m step): on for dgps (the batch's
-#: pooled RMS 3.20 -> 2.44 m, NEES 41.3 -> 22.0; +10 m 4.24 -> 2.94 m, NEES 73 -> 31, found in 4 of 8
-#: runs; iSAM2 and fixed-lag 3.39 -> 2.85 m; no jump on its clean missions, largest statistic 4.27
-#: against 5); off for sgps (false jumps on clean missions: 3 on ``fighter_targeting``, 2 on 25 of
-#: the targeting study's, largest statistic 5.56); cpgps: its double-difference code has no jump
-#: test, so none.
-RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": True, "cpgps": False}
+#: (2026-12-25, fresh seeds 7737-7744, a satellite's +2 / +5 / +10 m step) its rule held for dgps
+#: (the batch's pooled RMS 3.20 -> 2.44 m, NEES 41.3 -> 22.0; +10 m 4.24 -> 2.94 m, NEES 73 -> 31,
+#: found in 4 of 8 runs; iSAM2 and fixed-lag 3.39 -> 2.85 m; no jump on its clean missions, largest
+#: statistic 4.27 against 5), but it is **off for dgps too**: the suite's sub-floor pitch burst
+#: (``test_the_batch_can_leave_out_the_interval_that_explains_a_smeared_imu_fault``, dgps seed 43,
+#: a fault the protocol's records did not hold) made it find a false jump, the batch 0.93 -> 4.24 m
+#: (an IMU fault's position error projects on each line of sight differently, and the level test
+#: takes that for one satellite's step). Off for sgps (false jumps on clean missions: 3 on
+#: ``fighter_targeting``, 2 on 25 of the targeting study's, largest statistic 5.56); cpgps: its
+#: double-difference code has no jump test, so none.
+RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 
 
 @dataclass(frozen=True)
