@@ -756,8 +756,8 @@ def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_rati
 
 def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
     """``imu_fault_candidates``, ``imu_fault_likelihood_ratio`` and ``range_level_test``
-    "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is taken as given; anything else is
-    refused with the option's name."""
+    "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is
+    taken as given; anything else is refused with the option's name."""
     import importlib
 
     from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER
