@@ -90,12 +90,18 @@ def _run(mission, flavour, span):
     return est, time.perf_counter() - t
 
 
-def _repairs(est):
-    """The watch's repairs of a run, from its Estimate's ``rejected_by_kind`` line."""
+def kind_count(est, kind):
+    """The count of ``kind`` (e.g. "imu watch repairs") in an Estimate's ``rejected_by_kind`` line, 0
+    where it is not there."""
     for part in est.rejected_by_kind.split(", "):
-        if part.startswith("imu watch repairs "):
+        if part.startswith(kind + " "):
             return int(part.rsplit(" ", 1)[1])
     return 0
+
+
+def _repairs(est):
+    """The watch's repairs of a run, from its Estimate's ``rejected_by_kind`` line."""
+    return kind_count(est, "imu watch repairs")
 
 
 def faulty_missions(rx, seeds):

@@ -99,10 +99,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _kinds(est):
-    for part in est.rejected_by_kind.split(", "):
-        if part.startswith("range-error jumps by level "):
-            return int(part.rsplit(" ", 1)[1])
-    return 0
+    """The level test's jumps in a run, from its Estimate's ``rejected_by_kind`` line."""
+    from benchmarks.probe_ekf_imu_watch import kind_count
+
+    return kind_count(est, "range-error jumps by level")
 
 
 def _run(mission, arm):

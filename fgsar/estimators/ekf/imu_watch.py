@@ -317,7 +317,7 @@ class ImuWatch:
                                 lambda f: float(self.t[f - 1]))
             if fits is None:
                 continue  # too few epochs to judge: repaired as it fails
-            (fj, rj, nj), (_, rv, _) = fits
+            (_, rj, nj), (_, rv, _) = fits
             if c.hold_k[i, r] < 0:
                 c.hold_k[i, r] = k
             early = nj <= IMU_WATCH_CODE_STEP_EPOCHS and k - c.hold_k[i, r] < IMU_WATCH_CODE_STEP_EPOCHS

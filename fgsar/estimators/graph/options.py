@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fgsar.errors import FgsarError
+
 ZERO_SIGMA = 1e-6  # prior sigma (m) of the per-epoch variables K.Z(k) that fill unused factor slots
 #: Sigma (cycles) of the factor that equates an ambiguity arc's variable of one span with the next
 #: span's (``GraphOptions.ambiguity_span_s``; a CHOICE: 1e-4 cycles, 19 um, 150 times below
@@ -236,8 +238,6 @@ class GraphOptions:
 def range_level_test(options, receiver):
     """Whether the code level test runs (``GraphOptions.range_level_test``; "by-receiver":
     ``RANGE_LEVEL_TEST_BY_RECEIVER``'s for ``receiver``); anything else refused with the option's name."""
-    from fgsar.errors import FgsarError
-
     v = options.range_level_test
     if v == "by-receiver":
         return RANGE_LEVEL_TEST_BY_RECEIVER[receiver]
