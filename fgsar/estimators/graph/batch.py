@@ -13,6 +13,7 @@ from fgsar.errors import FgsarError
 from fgsar.estimators import ekf
 from fgsar.estimators.ekf.updates import gate_thresholds
 from fgsar.estimators.graph.builder import build
+from fgsar.estimators.graph.code_levels import MAX_CODE_STEPS, code_level_step
 from fgsar.estimators.graph.covariance import _smoothed_estimate
 from fgsar.estimators.graph.fixing import _ambiguity_table, resolve_ambiguities
 from fgsar.estimators.graph.imu_rows import IMU_FAULT_SCALE
@@ -20,6 +21,7 @@ from fgsar.estimators.graph.options import (
     IMU_FAULT_CANDIDATES_BY_RECEIVER,
     IMU_LIKELIHOOD_RATIO_BY_RECEIVER,
     GraphOptions,
+    code_level_screen,
 )
 from fgsar.estimators.graph.solve import _small_step, _solve_whole, _unconstrained_message, check_determined
 
@@ -31,25 +33,20 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     check_determined(mission)
     candidates = imu_fault_candidates(options, mission.receiver)
     likelihood_ratio = imu_fault_likelihood_ratio(options, mission.receiver)
+    code_screen = code_level_screen(options, mission.receiver)
     if init is None:
         init = ekf.run(mission)
     t0 = time.perf_counter()
-    faults, iterations = {}, 0
-    for _ in range(MAX_IMU_FAULTS + 1):  # one solve, and one more for each interval left out
-        mg = build(mission, init, options, faults)
-        ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
-        values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
+    steps, iterations = [], 0
+    while True:  # the IMU screens; and again with each code step the level screen finds
+        mg, values, tree, its = _screened_solve(mission, init, options, candidates, likelihood_ratio, steps)
         iterations += its
-        fault = None
-        if len(faults) < MAX_IMU_FAULTS:
-            fault = _imu_fault(mg, values, options)
-            if fault is not None and candidates > 1:
-                fault = _explaining_interval(mission, init, options, faults, mg, values, candidates)[1:]
-            elif fault is None and likelihood_ratio:
-                fault = _likelihood_ratio_fault(mission, init, options, faults, mg, values)
-        if fault is None:
+        if not code_screen or len(steps) >= MAX_CODE_STEPS:
             break
-        faults[fault[0]] = fault[1]
+        step = code_level_step(mg, values, options.gate_sigma, given=[(s[0], s[1]) for s in steps])[0]
+        if step is None:
+            break
+        steps.append(step[:3])
         tree = None
     b = mg.builder
     solve = lambda values, ordering=None: _solve_whole(mg.graph, values, options, ordering)  # noqa: E731
@@ -68,6 +65,29 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
     if flags is not None:
         est.ambiguity_fixed, est.ambiguity_dd_cycles = flags, _ambiguity_table(b, flags, values.atDouble)
     return est
+
+
+def _screened_solve(mission, init, options, candidates, likelihood_ratio, code_steps):
+    """Build and solve, then the IMU screens: one solve, and one more for each interval left out.
+    Returns ``(MissionGraph, values, tree, linearizations)``."""
+    faults, iterations = {}, 0
+    for _ in range(MAX_IMU_FAULTS + 1):
+        mg = build(mission, init, options, faults, code_steps)
+        ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(mg.graph)  # the structure stays while relinearizing
+        values, tree, its = _relinearizing_gauss_newton(mg, options, ordering)
+        iterations += its
+        fault = None
+        if len(faults) < MAX_IMU_FAULTS:
+            fault = _imu_fault(mg, values, options)
+            if fault is not None and candidates > 1:
+                fault = _explaining_interval(mission, init, options, faults, mg, values, candidates, code_steps)[1:]
+            elif fault is None and likelihood_ratio:
+                fault = _likelihood_ratio_fault(mission, init, options, faults, mg, values, code_steps)
+        if fault is None:
+            break
+        faults[fault[0]] = fault[1]
+        tree = None
+    return mg, values, tree, iterations
 
 
 def imu_fault_candidates(options, receiver):
@@ -141,7 +161,7 @@ IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2 = 1.0
 IMU_LIKELIHOOD_RATIO_CANDIDATES = 5
 
 
-def _likelihood_ratio_fault(mission, init, options, faults, mg, values):
+def _likelihood_ratio_fault(mission, init, options, faults, mg, values, code_steps=()):
     """The batch's second IMU screen, for a fault its solution has spread under the first's gate.
     The IMU factors' noise is conservative, so a sub-floor fault the solution spreads along the
     trajectory leaves each interval's residual under the gate while the fit as a whole pays for
@@ -156,12 +176,13 @@ def _likelihood_ratio_fault(mission, init, options, faults, mg, values):
     chi2 = _imu_chi2(mg, values)
     if not chi2.size or chi2.max() <= IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2:
         return None
-    err, k, scales = _explaining_interval(mission, init, options, faults, mg, values, IMU_LIKELIHOOD_RATIO_CANDIDATES)
+    err, k, scales = _explaining_interval(mission, init, options, faults, mg, values, IMU_LIKELIHOOD_RATIO_CANDIDATES,
+                                          code_steps)
     ratio = 2.0 * (mg.graph.error(values) - err)
     return (k, scales) if ratio > gate_thresholds(options.gate_sigma, 9)[9] else None
 
 
-def _explaining_interval(mission, init, options, faults, mg, values, candidates):
+def _explaining_interval(mission, init, options, faults, mg, values, candidates, code_steps=()):
     """Of the ``candidates`` intervals with the largest chi-squares at the
     solution ``values``, the one that, left out (with :func:`_faulty_sensors`' scales) and the
     graph built and solved again, gives the least total error: the interval that explains the
@@ -172,7 +193,7 @@ def _explaining_interval(mission, init, options, faults, mg, values, candidates)
     for k in np.argsort(chi2)[::-1][:candidates] + 1:
         k = int(k)
         trial = {**faults, k: _faulty_sensors(mg.graph.at(int(mg.builder.imu_index[k])), values, options.gate_sigma)}
-        mgt = build(mission, init, options, trial)
+        mgt = build(mission, init, options, trial, code_steps)
         vt, _, _ = _relinearizing_gauss_newton(mgt, options, gtsam.Ordering.ColamdNonlinearFactorGraph(mgt.graph))
         err = mgt.graph.error(vt)
         if best is None or err < best[0]:

@@ -64,7 +64,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
 
     def __init__(self, mission: Mission, options: GraphOptions = GraphOptions(), target_init: dict | None = None,
                  link_horizon_s: float = np.inf, complete: bool = False, imu_faults: dict | None = None,
-                 keep_fold_parts: bool = False, watch_imu: bool = False):
+                 keep_fold_parts: bool = False, watch_imu: bool = False, code_steps=()):
         self.m = mission
         self.rx = noise.receiver(mission.receiver)
         self.opt = options
@@ -144,6 +144,10 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.code_level = {}  # satellite -> [(epoch, level m)] of the level test (``_range_levels``)
         self.range_level_jumps = []  # (epoch, channel, jump m) the level test found
         self.range_level_stat = 0.0  # the level test's largest statistic, in its sigmas
+        #: Code steps given to the build (the batch's code level screen, ``code_levels``): satellite ->
+        #: (onset epoch, step m) still to be let through; (epoch, channel, step m) let through.
+        self.code_steps_due = {int(sat): (int(k), float(v)) for sat, k, v in code_steps}
+        self.code_steps_given = []
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
@@ -487,6 +491,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         counts["clock jumps repaired"] = len(self.clock_jumps)
         counts["range-error jumps"] = len(self.range_jumps)
         counts["range-error jumps by level"] = len(self.range_level_jumps)
+        counts["code steps by level"] = len(self.code_steps_given)
         counts["baro jumps"] = len(self.baro_jumps)
         counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)
@@ -573,16 +578,18 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
 
 
 def build(mission: Mission, init: Estimate, options: GraphOptions = GraphOptions(),
-          imu_faults: dict | None = None) -> MissionGraph:
+          imu_faults: dict | None = None, code_steps=()) -> MissionGraph:
     """Build the whole-mission graph with initial values from ``init`` (an Estimate at the epochs);
-    ``imu_faults``: the IMU intervals to leave out (``GraphBuilder.imu_fault_scale``)."""
+    ``imu_faults``: the IMU intervals to leave out (``GraphBuilder.imu_fault_scale``); ``code_steps``:
+    (satellite, onset epoch, step m) to let through (``GraphBuilder.code_steps_due``)."""
     validate_mission(mission)
     if init.time_s.shape != mission.gnss.time_s.shape or np.any(np.abs(init.time_s - mission.gnss.time_s) > 1e-9):
         raise FgsarError("graph: the initial estimate must be given at the mission's GNSS epochs")
     # The targets start at the initial estimate's final answer (the SAR factors are linearized there).
     tinit = {int(t): init.target_position_e_m[-1, j] for j, t in enumerate(init.target_id)} if init.target_id.size else {}
     # The outer relinearization folds the IMU factors: the builder keeps what that needs.
-    b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults, keep_fold_parts=True)
+    b = GraphBuilder(mission, options, tinit, complete=True, imu_faults=imu_faults, keep_fold_parts=True,
+                     code_steps=code_steps)
     graph = b.build_all(lambda k: Nav(init.C_eb[k], init.position_e_m[k], init.velocity_e_mps[k]),
                         lambda k: float(np.sqrt(np.trace(init.position_cov_n_m2[k]))),
                         lambda k: float(np.sqrt(np.trace(init.velocity_cov_n_m2ps2[k]))))

@@ -224,6 +224,19 @@ class GnssRows:
             for sat in sats:  # every level moved with the median: start afresh
                 hist.pop(sat, None)
 
+    def _given_code_steps(self, k, used, jumps):
+        """The code steps given to the build (``code_steps``; the batch's code level screen,
+        ``code_levels``): a satellite's range-error link at the first epoch from the step's onset
+        it is taken in is freed as a jump's is (added to ``jumps``)."""
+        g = self.m.gnss
+        for j in used:
+            sat = int(g.sv_id[k, j])
+            due = self.code_steps_due.get(sat)
+            if due is not None and due[0] <= k:
+                jumps.setdefault(int(j), due[1])
+                self.code_steps_given.append((k, int(j), due[1]))
+                del self.code_steps_due[sat]
+
     def _pseudoranges(self, k, r_ant, graph, extra, pred_sigma_m=None, r_ant_prev=None):
         s, g, opt = self.s, self.m.gnss, self.opt
         rx = self.rx
@@ -248,6 +261,8 @@ class GnssRows:
             self.code_taken = (k, used, r_ant, resid)
         else:
             self.code_taken = (k, used, r_ant, None) if used.size else None
+        if self.code_steps_due:
+            self._given_code_steps(k, used, jumps)
         # An unused slot (troposphere for sgps, range error when off) takes a variable held at
         # zero; one per epoch, so no variable links all epochs (which would make every iSAM2
         # update touch the whole tree).

@@ -47,6 +47,9 @@ IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": True, "dgps": True, "cpgps": True}
 #: ``fighter_targeting``, 2 on 25 of the targeting study's, largest statistic 5.56); cpgps: its
 #: double-difference code has no jump test, so none.
 RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
+#: ``GraphOptions.code_level_screen="by-receiver"``: the batch's code level screen per receiver
+#: (``code_levels``); cpgps: its double-difference code has no range-error chain to free, so none.
+CODE_LEVEL_SCREEN_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 
 
 @dataclass(frozen=True)
@@ -215,6 +218,12 @@ class GraphOptions:
     #: to that satellite's range error as a jump at the epoch it is found. True, False, or
     #: "by-receiver" (the default): ``RANGE_LEVEL_TEST_BY_RECEIVER``'s for the Mission's receiver.
     range_level_test: bool | str = "by-receiver"
+    #: The batch's code level screen (``code_levels``; with the gate): after its IMU screens, a
+    #: step of one satellite's pseudoranges found by its level at the solution, over
+    #: ``code_levels.CODE_LEVEL_WINDOW`` epochs against as many before, scanned over the mission,
+    #: and given to the satellite's range error at its onset (built and solved again). True,
+    #: False, or "by-receiver" (the default): ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for the receiver.
+    code_level_screen: bool | str = "by-receiver"
     #: The batch's second IMU screen (``batch._likelihood_ratio_fault``; with the gate): where no
     #: interval passes the first's gate but one's chi-square is beyond
     #: ``batch.IMU_LIKELIHOOD_RATIO_TRIGGER_CHI2``, the five largest are each left out and solved
@@ -233,6 +242,17 @@ class GraphOptions:
     #: SAR factors are built again at the solution when the target moved farther than this from
     #: the point they were linearized at (a CHOICE: 1 m moves a 30 km range's gradient by 3e-5).
     relin_sar_target_m: float = 1.0
+
+
+def code_level_screen(options, receiver):
+    """Whether the batch's code level screen runs (``GraphOptions.code_level_screen``; "by-receiver":
+    ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for ``receiver``; never for cpgps); anything else refused."""
+    v = options.code_level_screen
+    if v == "by-receiver":
+        v = CODE_LEVEL_SCREEN_BY_RECEIVER[receiver]
+    if isinstance(v, bool):
+        return v and receiver != "cpgps" and options.gate_sigma is not None
+    raise FgsarError(f"graph: code_level_screen must be True, False or 'by-receiver', got {v!r}")
 
 
 def range_level_test(options, receiver):

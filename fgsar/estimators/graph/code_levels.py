@@ -1,0 +1,132 @@
+"""The batch's code level screen: one satellite's code step under the jump test's reach, found at
+the solution and given to the satellite's range error at its onset.
+
+The build's one-epoch jump test (``gnss_rows.GnssRows._range_jumps``) needs 5 sqrt(2) white code
+sigmas (8.3 m on dgps); a smaller step of one satellite's pseudoranges (a multipath or tracking
+fault, a satellite clock step) is held by the range error's Gauss-Markov chain and pulls the
+whole trajectory (dgps, one satellite +5 / +10 m: the batch 3.55 / 4.61 m pooled RMS, mean
+position NEES 43 / 77, against 0.75 m and 3.1 clean; ``benchmarks/probe_code_step_reach.py``).
+A level test while the graph is built (``GnssRows._range_levels``) found such steps, but it tests
+the residuals at the guess (the EKF's trajectory), where an IMU fault's position error projects
+on each line of sight differently and looks like one satellite's step (a sub-floor pitch burst on
+dgps: a false jump, the batch 0.93 -> 4.24 m), so it is off.
+
+This screen tests after the batch's IMU screens, at the solution: there an IMU fault the screens
+found is left out, and its error is gone from the residuals. Each satellite's code residual at
+the solution's antenna (station-corrected for dgps), less the median of the others' at the epoch
+(the clock), is a series over the epochs it is taken in; the difference of its mean over the
+``CODE_LEVEL_WINDOW`` epochs from an epoch on and over as many before, over that difference's
+sigma (white code noise with the median's share), is scanned over every epoch and satellite. The
+largest, beyond ``gate_sigma``, is a step at that epoch of that size: the batch builds and solves
+again with the satellite's range-error link at that epoch free (``noise.JUMP_STEP_SIGMAS`` times
+the size), the IMU screens run again, and the screen looks again (at most ``MAX_CODE_STEPS``).
+Windows do not straddle a jump the build already let through, an epoch the satellite was held out
+or out of view, an epoch with fewer than four satellites taken, or a change of the satellites
+taken.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from fgsar.errors import FgsarError
+from fgsar.models import noise
+
+#: The epochs in each of the screen's two windows (a CHOICE, from a development look on tuning
+#: seeds; at 1 Hz the difference of two means is sqrt(2 / W) of one residual's sigma).
+CODE_LEVEL_WINDOW = 10
+#: At most this many code steps are given, one a solve (a CHOICE: a mission with more needs its
+#: receiver looked at, not screened).
+MAX_CODE_STEPS = 3
+
+
+def code_level_residuals(mg, values):
+    """(residuals (n, m) m, NaN where not taken; taken (n, m) bool): each channel's code residual at
+    the solution's antenna (station-corrected for dgps), and whether the graph took that
+    pseudorange."""
+    b = mg.builder
+    g = b.m.gnss
+    n = g.sv_id.shape[0]
+    taken = g.sv_id > 0
+    for e in b.rejected:
+        if e[1] == "gnss" and e[0] < n:
+            taken[e[0], e[2]] = False
+    poses = gtsam.utilities.extractPose3(values)  # [R row-major, t] of each Pose3, in key order: X(0..n-1)
+    if poses.shape[0] != n:
+        raise FgsarError(f"graph: the code level screen expects {n} poses in the solution, found {poses.shape[0]}")
+    ant = poses[:, 9:] + poses[:, :9].reshape(n, 3, 3) @ b.s.gps_lever_arm_b_m
+    pr = g.rover.pseudorange_m
+    if b.rx.station_corrected:
+        pr = noise.dgps_corrected(pr, g.base.pseudorange_m, g.base.sv_position_e_m, g.base_position_e_m)
+    res = pr - np.linalg.norm(g.rover.sv_position_e_m - ant[:, None, :], axis=-1)
+    return np.where(taken, res, np.nan), taken
+
+
+def _less_others_median(res, taken):
+    """(x (n, m), others (n,)): each taken channel's residual less the median of the others taken
+    at its epoch (NaN elsewhere, and at epochs with fewer than four taken), and how many others."""
+    n, m = res.shape
+    count = taken.sum(axis=1)
+    x = np.full((n, m), np.nan)
+    for c in np.unique(count[count >= 4]):
+        rows = np.flatnonzero(count == c)
+        # the taken channels of each row, in channel order, and for each the others' indices
+        cols = np.argsort(~taken[rows], axis=1, kind="stable")[:, :c]
+        vals = np.take_along_axis(res[rows], cols, axis=1)
+        others = np.array([[i for i in range(c) if i != j] for j in range(c)])
+        med = np.median(vals[:, others], axis=-1)
+        xr = np.full((rows.size, m), np.nan)
+        np.put_along_axis(xr, cols, vals - med, axis=1)
+        x[rows] = xr
+    return x, count - 1
+
+
+def code_level_step(mg, values, gate_sigma, window=CODE_LEVEL_WINDOW, given=()):
+    """The largest code level step at the solution ``values`` beyond ``gate_sigma``: ``((satellite,
+    onset epoch, step m, statistic) or None, the largest statistic)``. ``given``: the (satellite,
+    epoch) of steps already given (no window straddles them)."""
+    b = mg.builder
+    g = b.m.gnss
+    res, taken = code_level_residuals(mg, values)
+    n = res.shape[0]
+    x, n_others = _less_others_median(res, taken)
+    sig_pr = noise.code_sigma_m(b.s, b.rx.station_corrected)
+    var = sig_pr**2 * (1.0 + np.pi / (2.0 * np.maximum(n_others, 1)))  # (n,): the median's share counted
+    cuts = {}  # satellite -> epochs a window must not straddle (a jump let through there)
+    for k, j, _v in b.range_jumps:
+        cuts.setdefault(int(g.sv_id[k, j]), set()).add(int(k))
+    for sat, k in given:
+        cuts.setdefault(int(sat), set()).add(int(k))
+    # the satellites taken at each epoch: no window straddles a change of them (the median of
+    # the others would change by their range errors' differences, metres on sgps)
+    ids = np.where(taken, g.sv_id, 0)
+    ids.sort(axis=1)
+    changed = np.r_[True, np.any(ids[1:] != ids[:-1], axis=1)]
+    W = int(window)
+    best, largest = None, 0.0
+    for sat in np.unique(g.sv_id[taken]):
+        sat = int(sat)
+        xs_all = np.where(g.sv_id == sat, x, np.nan)
+        xk = np.nanmax(np.where(np.isnan(xs_all), -np.inf, xs_all), axis=1)  # its value at each epoch
+        ok = np.isfinite(xk)
+        seg_start = ok & (~np.r_[False, ok[:-1]] | changed)
+        for k in cuts.get(sat, ()):
+            if 0 <= k < n:
+                seg_start[k] = ok[k]
+        seg = np.cumsum(seg_start) * ok
+        bounds = np.flatnonzero(np.diff(np.r_[0, seg, 0]) != 0)
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            if seg[lo] == 0 or hi - lo < 2 * W:
+                continue
+            xs, vs = xk[lo:hi], var[lo:hi]
+            c = np.r_[0.0, np.cumsum(xs)]
+            cv = np.r_[0.0, np.cumsum(vs)]
+            on = np.arange(W, hi - lo - W + 1)  # the onset's position in the segment
+            diff = (c[on + W] - 2.0 * c[on] + c[on - W]) / W
+            stat = np.abs(diff) / (np.sqrt(cv[on + W] - cv[on - W]) / W)
+            i = int(np.argmax(stat))
+            largest = max(largest, float(stat[i]))
+            if stat[i] > gate_sigma and (best is None or stat[i] > best[3]):
+                best = (sat, int(lo + on[i]), float(diff[i]), float(stat[i]))
+    return best, largest
