@@ -13,13 +13,17 @@ IMU screens, each satellite's code residual at the solution less the median of t
 the epoch, the mean over ``CODE_LEVEL_WINDOW`` = 10 epochs from each epoch on against as many
 before, scanned over the mission; the largest beyond ``gate_sigma`` is a step at that onset, the
 satellite's range-error link there freed, built and solved again with the IMU screens (at most
-``MAX_CODE_STEPS`` = 3). Development look (tuning seeds 1001-1003 and the suite's seed 43, U-2
+``MAX_CODE_STEPS`` = 3; a step already let through, by the build's jump test or given, is taken
+out of its satellite's residuals from its epoch on, and no satellite's window straddles its epoch:
+amended before any evaluation result was read, after tuning seed 1003 showed a given +5 m sgps
+step leave the others' medians moved, a second "step" of -5.33 m at the same epoch; the first
+runs, started on 5e93a0f, were stopped unread). Development look (tuning seeds 1001-1003 and the suite's seed 43, U-2
 600 s, SAR thinned by 5), off / on: dgps +5 m 3.45 / 0.40, 4.71 / 1.66, 3.24 / 0.52 m (clean 0.41,
 1.56, 0.53), NEES 33.7 / 2.8, 52.6 / 4.5, 34.4 / 1.3; +10 m 6.73 / 0.44, 7.98 / 1.64-1.78 m; +2 m
 not found (largest statistic 4.2-4.8); clean 2.8-4.0 (W 10 / 20); the six sub-floor IMU faults
 on seeds 1001-1002 and the gyro bursts of seed 43: no step, every answer equal; a clean run's
 screen 4-7 ms (1,200 s). sgps: a false step on a clean mission (seed 1001, statistic 5.15, 2.91
--> 3.27 m) and +5 m worse (seed 1002, 2.88 -> 5.46 m), so sgps is not judged here (off); cpgps:
+-> 3.27 m) and +5 m worse (seed 1002, 2.88 -> 5.31 m with the amendment), so sgps is not judged here (off); cpgps:
 its double-difference code has no range-error chain to free (off).
 
 - code: the working tree after the change; two arms in one process: "now"
