@@ -43,7 +43,7 @@ def batch(mission: Mission, options: GraphOptions = GraphOptions(), init: Estima
         iterations += its
         if not code_screen or len(steps) >= MAX_CODE_STEPS:
             break
-        step = code_level_step(mg, values, options.gate_sigma, given=[(s[0], s[1]) for s in steps])[0]
+        step = code_level_step(mg, values, options.gate_sigma, given=steps)[0]
         if step is None:
             break
         steps.append(step[:3])

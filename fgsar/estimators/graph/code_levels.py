@@ -82,51 +82,65 @@ def _less_others_median(res, taken):
     return x, count - 1
 
 
+def level_scan(x, var, starts, window):
+    """The largest level change of the series ``x`` (n,; NaN where not taken, each value's variance
+    ``var``): within each segment (consecutive finite values, a new one also where ``starts`` is
+    True), the mean over ``window`` values from each position on less the mean over as many
+    before, over that difference's sigma. Returns (statistic, onset index, change) or None (no
+    segment of two windows)."""
+    ok = np.isfinite(x)
+    seg = np.cumsum(ok & (np.asarray(starts, bool) | ~np.r_[False, ok[:-1]])) * ok
+    bounds = np.flatnonzero(np.diff(np.r_[0, seg, 0]) != 0)
+    W, best = int(window), None
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        if seg[lo] == 0 or hi - lo < 2 * W:
+            continue
+        c = np.r_[0.0, np.cumsum(x[lo:hi])]
+        cv = np.r_[0.0, np.cumsum(var[lo:hi])]
+        on = np.arange(W, hi - lo - W + 1)  # the onset's position in the segment
+        diff = (c[on + W] - 2.0 * c[on] + c[on - W]) / W
+        stat = np.abs(diff) / (np.sqrt(cv[on + W] - cv[on - W]) / W)
+        i = int(np.argmax(stat))
+        if best is None or stat[i] > best[0]:
+            best = (float(stat[i]), int(lo + on[i]), float(diff[i]))
+    return best
+
+
 def code_level_step(mg, values, gate_sigma, window=CODE_LEVEL_WINDOW, given=()):
     """The largest code level step at the solution ``values`` beyond ``gate_sigma``: ``((satellite,
     onset epoch, step m, statistic) or None, the largest statistic)``. ``given``: the (satellite,
-    epoch) of steps already given (no window straddles them)."""
+    onset epoch, step m) of the steps already given to the build."""
     b = mg.builder
     g = b.m.gnss
     res, taken = code_level_residuals(mg, values)
     n = res.shape[0]
+    # the steps already let through (the build's jump test, ``given``): taken out of their
+    # satellite's residuals from their epoch on, and no window straddles their epoch, for any
+    # satellite (each one's median of the others moved there)
+    let = [(int(g.sv_id[k, j]), int(k), float(v)) for k, j, v in b.range_jumps]
+    let += [(int(sat), int(k), float(v)) for sat, k, v in given]
+    cut = np.zeros(n, bool)
+    for sat, k, v in let:
+        res[k:][g.sv_id[k:] == sat] -= v
+        cut[k] = True
     x, n_others = _less_others_median(res, taken)
     sig_pr = noise.code_sigma_m(b.s, b.rx.station_corrected)
     var = sig_pr**2 * (1.0 + np.pi / (2.0 * np.maximum(n_others, 1)))  # (n,): the median's share counted
-    cuts = {}  # satellite -> epochs a window must not straddle (a jump let through there)
-    for k, j, _v in b.range_jumps:
-        cuts.setdefault(int(g.sv_id[k, j]), set()).add(int(k))
-    for sat, k in given:
-        cuts.setdefault(int(sat), set()).add(int(k))
     # the satellites taken at each epoch: no window straddles a change of them (the median of
     # the others would change by their range errors' differences, metres on sgps)
     ids = np.where(taken, g.sv_id, 0)
     ids.sort(axis=1)
-    changed = np.r_[True, np.any(ids[1:] != ids[:-1], axis=1)]
-    W = int(window)
+    starts = np.r_[True, np.any(ids[1:] != ids[:-1], axis=1)] | cut
     best, largest = None, 0.0
     for sat in np.unique(g.sv_id[taken]):
         sat = int(sat)
-        xs_all = np.where(g.sv_id == sat, x, np.nan)
-        xk = np.nanmax(np.where(np.isnan(xs_all), -np.inf, xs_all), axis=1)  # its value at each epoch
-        ok = np.isfinite(xk)
-        seg_start = ok & (~np.r_[False, ok[:-1]] | changed)
-        for k in cuts.get(sat, ()):
-            if 0 <= k < n:
-                seg_start[k] = ok[k]
-        seg = np.cumsum(seg_start) * ok
-        bounds = np.flatnonzero(np.diff(np.r_[0, seg, 0]) != 0)
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            if seg[lo] == 0 or hi - lo < 2 * W:
-                continue
-            xs, vs = xk[lo:hi], var[lo:hi]
-            c = np.r_[0.0, np.cumsum(xs)]
-            cv = np.r_[0.0, np.cumsum(vs)]
-            on = np.arange(W, hi - lo - W + 1)  # the onset's position in the segment
-            diff = (c[on + W] - 2.0 * c[on] + c[on - W]) / W
-            stat = np.abs(diff) / (np.sqrt(cv[on + W] - cv[on - W]) / W)
-            i = int(np.argmax(stat))
-            largest = max(largest, float(stat[i]))
-            if stat[i] > gate_sigma and (best is None or stat[i] > best[3]):
-                best = (sat, int(lo + on[i]), float(diff[i]), float(stat[i]))
+        mine = g.sv_id == sat
+        xk = np.where(np.isfinite(x) & mine, x, 0.0).sum(axis=1)  # its value at each epoch (one channel)
+        xk[~(np.isfinite(x) & mine).any(axis=1)] = np.nan
+        got = level_scan(xk, var, starts, window)
+        if got is None:
+            continue
+        largest = max(largest, got[0])
+        if got[0] > gate_sigma and (best is None or got[0] > best[3]):
+            best = (sat, got[1], got[2], got[0])
     return best, largest
