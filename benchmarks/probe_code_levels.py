@@ -47,6 +47,23 @@ its double-difference code has no range-error chain to free (off).
   0.1 m; in C1 and C2 each the same four; in A1 no code step and equal to the bit; in A2 no code
   step. Otherwise it stays off. Reported either way.
 
+Outcome (2026-12-25, 14:47-15:06 UTC, two processes on 2 cores; code 9fa755e;
+``benchmarks/results/probe-code-levels-*.json``; ``decision()`` True): **the rule held; the screen
+is dgps's default.** B, now / screen over 32 stepped runs: pooled RMS 3.03 / 1.64 m, pooled target
+4.18 / 4.06 m, mean NEES 35.2 / 10.6, no run past its bound. By step: +5 m and -5 m found in 8 of
+8 runs each (+5 m: 2.40-4.32 m -> 0.49-1.23 m, NEES 36.6-64.5 -> 1.1-6.7); +10 m: 6 of 8 the jump
+test had caught already, of the two it had not one was found (seed 7749, 5.65 -> 1.25 m, NEES 149
+-> 4.1) and one was not (seed 7751, 7.16 m, NEES 187: the jump test held the stepped satellite
+out at the step's first epoch, and the screen's windows did not straddle a pseudorange held out,
+so no window held the step); +2 m found in 1 of 8 (seed 7746, 2.39 -> 1.07 m; the others' 0.67-2.05
+m with NEES 6.5-17 stay). C1 (22 corrupt records) and C2 (24 sub-floor IMU faults, the pitch
+bursts among them): no step, every answer as now. A1 (4 U-2 1,200 s and 4 ``fighter_targeting``
+missions): no step, equal to the bit (median batch 7.49 / 8.10 s and 5.41 / 4.93 s beside the
+other process: the screen's own cost is 4-9 ms). A2 (100 targeting missions): no step, largest
+statistic 4.36. Next: a held-out pseudorange skipped inside a window instead of ending it (seed
+7751's miss), judged on fresh seeds; the same screen for cpgps (its code rows left out from the
+onset).
+
 ``python -m benchmarks.probe_code_levels [B | C1 | C2 | clean | targeting]`` writes
 ``benchmarks/results/probe-code-levels-{B,C1,C2,clean,targeting}.json``.
 """

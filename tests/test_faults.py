@@ -590,11 +590,13 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
 def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
     """dgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +8 m from
     100 s on, under the one-epoch jump test's 8.3 m (5 sqrt(2) white code sigmas) and the code
-    screen's. Without the level test (``GraphOptions.range_level_test`` False) the batch takes the
-    step into the trajectory (measured 7.65 m RMS against 0.60 m clean); with it the step is found
-    from the satellite's level over five epochs against the five before and given to its range
-    error ("range-error jumps by level 1"): within 1.25 times clean plus 0.5 m (measured 1.12 m).
-    On the clean mission the test finds nothing and the answer is the same to the bit."""
+    screen's. With neither level test the batch takes the step into the trajectory (measured
+    7.65 m RMS against 0.60 m clean). The batch's code level screen (``code_level_screen``, dgps's
+    default) finds it at the solution, ten epochs against ten, and gives it to the satellite's
+    range error ("code steps by level 1"; measured 1.09 m); the level test while the graph is
+    built (``range_level_test``, off by default) finds it from five epochs against five (measured
+    1.12 m). Each within 1.25 times clean plus 0.5 m; on the clean mission the screen finds
+    nothing."""
     from fgsar.estimators.graph.options import GraphOptions
 
     mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
@@ -605,13 +607,38 @@ def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
 
-    clean, found = (graph.batch(m, GraphOptions(range_level_test=True)) for m in (mission, faulty))
-    plain = graph.batch(mission, GraphOptions(range_level_test=False))
-    assert clean.rejected_by_kind == "" and np.array_equal(clean.position_e_m, plain.position_e_m)
-    without = graph.batch(faulty, GraphOptions(range_level_test=False))
+    clean = graph.batch(mission)
+    assert clean.rejected_by_kind == ""
+    without = graph.batch(faulty, GraphOptions(range_level_test=False, code_level_screen=False))
     assert rms(without) > 5.0 * rms(clean)
-    assert "range-error jumps by level 1" in found.rejected_by_kind
-    assert rms(found) <= 1.25 * rms(clean) + 0.5
+    for opt, kind in ((GraphOptions(), "code steps by level 1"),
+                      (GraphOptions(range_level_test=True, code_level_screen=False), "range-error jumps by level 1")):
+        found = graph.batch(faulty, opt)
+        assert kind in found.rejected_by_kind, (kind, found.rejected_by_kind)
+        assert rms(found) <= 1.25 * rms(clean) + 0.5, (kind, rms(found))
+
+
+def test_the_level_scan_finds_a_step_at_its_onset_and_nothing_in_white_noise():
+    """``code_levels.level_scan`` (10 values against 10): 200 series of 300 unit-variance white
+    values (seed 7) have no statistic past 5 (measured largest 4.07); a step of 3 (6.7 of the
+    difference's sigmas) from value 150 on is found at 150 (within one value) with its size within
+    1.0, 2.2 of its sigmas (measured 8.0 sigmas, at 150, 3.58); a segment start at 150 leaves
+    no window across it (the step unseen, statistic under 5)."""
+    from fgsar.estimators.graph.code_levels import level_scan
+
+    rng = np.random.default_rng(7)
+    var, no_cut = np.ones(300), np.zeros(300, bool)
+    largest = max(level_scan(rng.standard_normal(300), var, no_cut, 10)[0] for _ in range(200))
+    assert largest < 5.0
+    x = rng.standard_normal(300)
+    x[150:] += 3.0
+    stat, onset, size = level_scan(x, var, no_cut, 10)
+    assert stat > 5.0 and abs(onset - 150) <= 1 and abs(size - 3.0) <= 1.0
+    cut = no_cut.copy()
+    cut[150] = True
+    assert level_scan(x, var, cut, 10)[0] < 5.0
+    x[40:50] = np.nan  # a gap is a segment's end: nothing straddles it, the step is still found
+    assert abs(level_scan(x, var, no_cut, 10)[1] - 150) <= 1
 
 
 def test_a_baro_step_is_let_into_the_baro_error_by_every_estimator():
@@ -755,8 +782,8 @@ def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_rati
 
 
 def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
-    """``imu_fault_candidates``, ``imu_fault_likelihood_ratio`` and ``range_level_test``
-    "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is
+    """``imu_fault_candidates``, ``imu_fault_likelihood_ratio``, ``range_level_test`` and
+    ``code_level_screen`` "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is
     taken as given; anything else is refused with the option's name."""
     import importlib
 
@@ -786,3 +813,13 @@ def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
     assert range_level_test(graph.GraphOptions(range_level_test=True), "cpgps") is True
     with pytest.raises(FgsarError, match="range_level_test must be"):
         range_level_test(graph.GraphOptions(range_level_test="on"), "dgps")
+    # the batch's code level screen: by receiver, as given, never on cpgps nor without the gate
+    from fgsar.estimators.graph.options import CODE_LEVEL_SCREEN_BY_RECEIVER, code_level_screen
+
+    for rx, on in CODE_LEVEL_SCREEN_BY_RECEIVER.items():
+        assert code_level_screen(graph.GraphOptions(), rx) is (on and rx != "cpgps")
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True), "sgps") is True
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True), "cpgps") is False
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True, gate_sigma=None), "dgps") is False
+    with pytest.raises(FgsarError, match="code_level_screen must be"):
+        code_level_screen(graph.GraphOptions(code_level_screen="on"), "dgps")

@@ -48,8 +48,14 @@ IMU_LIKELIHOOD_RATIO_BY_RECEIVER = {"sgps": True, "dgps": True, "cpgps": True}
 #: double-difference code has no jump test, so none.
 RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 #: ``GraphOptions.code_level_screen="by-receiver"``: the batch's code level screen per receiver
-#: (``code_levels``); cpgps: its double-difference code has no range-error chain to free, so none.
-CODE_LEVEL_SCREEN_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
+#: (``code_levels``). On for dgps, a CHOICE by the pre-registered ``benchmarks/probe_code_levels.py``
+#: (2026-12-25, fresh seeds 7745-7752, its rule held): over 32 stepped runs (+2 / +5 / +10 / -5 m)
+#: the batch's pooled RMS 3.03 -> 1.64 m, mean NEES 35.2 -> 10.6; every +5 / -5 m step found; the
+#: 22 corrupt records, 24 sub-floor IMU faults, 8 clean missions and 100 targeting missions
+#: untouched (equal; largest clean statistic 4.36 against 5). Off for sgps (a development look:
+#: a false step on a clean mission, and a found +5 m step made a run worse, 2.88 -> 5.31 m);
+#: cpgps: its double-difference code has no range-error chain to free, so none.
+CODE_LEVEL_SCREEN_BY_RECEIVER = {"sgps": False, "dgps": True, "cpgps": False}
 
 
 @dataclass(frozen=True)
