@@ -1,0 +1,236 @@
+"""Probe (trust): the batch's code level screen, second round: a held-out pseudorange skipped
+inside a window (dgps), and the screen for cpgps (its code rows left out from the onset).
+
+Pre-registered: this protocol was committed before its runs, and before the change it measures
+was committed beyond a development prototype (BASE_COMMIT is the protocol's parent). Why
+(``probe_code_levels``, seeds 7745-7752, the screen dgps's default since afcd432): a +10 m step on
+dgps whose first epoch the one-epoch jump test held out (a first failure, not confirmed at the
+next epoch) was missed, seed 7751, 7.16 m RMS at NEES 187, because a value held out ended the
+screen's window; and cpgps has no screen (``probe_code_step_reach``: the batch, one satellite's
+code +10 m, 1.85 m at NEES 54 against 0.60 m and 2.7 clean). The changes
+(``fgsar.estimators.graph.code_levels``): (1) ``SKIP_HELD``: a pseudorange held out, or an epoch
+with fewer than four satellites taken, is a value skipped, and only a change of the satellites
+in view, a step let through, or more than a window's epochs missing end a window (seed 7751's
+step then found at 301, 8.5 m, statistic 13.0, read after that probe's outcome); (2) cpgps: the
+single-difference code residuals at the solution, and a step given by leaving the satellite's
+code rows out of the double-difference rows from its onset (``GnssRows._dd_rows``, the carrier
+kept; ``GraphBuilder.code_steps_out``), on the rows' path only. Development look (tuning seeds
+1001-1002, the gross-error mission), cpgps off / on: +5 m 0.94 / 0.41 and 1.17 / 0.41 m (clean
+0.40, 0.42), NEES 7.6 / 4.9 and 13.4 / 0.4; +10 m 1.66 / 0.41 and 2.05 / 0.44 m, NEES 29.6 / 5.1,
+51.9 / 0.5; +2 m not found (statistic 4.5-4.8); clean largest 2.8-3.4.
+
+- code: the working tree after the change; two arms in one process per receiver: "now" (today's
+  default: dgps the screen with ``SKIP_HELD`` False, as adopted; cpgps no screen) and "new" (dgps
+  ``SKIP_HELD`` True; cpgps ``code_level_screen`` True); every other option the default;
+- estimator: the batch; receivers dgps and cpgps;
+- B, the gross-error mission (U-2 600 s, SAR thinned by 5), the first satellite in view at epoch
+  300 stepped by +2, +5, +8, +10 and -5 m from that epoch on (``probe_code_step_reach._step``),
+  seeds 7753-7760 (not used before), none of the tuning seeds (40 runs per receiver): per run and
+  arm RMS 3-D position, mean position NEES from 310 s, final target error, code steps, seconds;
+- C1, the same mission with each of ``probe_gross_errors``'s corrupt records (every case but
+  "clean"), seeds 7753-7754; C2, ``probe_ekf_imu_watch``'s six sub-floor IMU faults from epoch
+  300, seeds 7753-7756 (24 runs): the same figures;
+- A1, clean missions: the U-2 scenario cut at 1,200 s and ``fighter_targeting``, seeds
+  7753-7756: code steps of "new" (none expected) and its answers equal to the bit to "now";
+- A2, the targeting study's missions of the receiver (U-2 700 s), seeds 90001-90100, "new": code
+  steps and the largest statistic;
+- decision rule, per receiver: "new" becomes the default (dgps ``SKIP_HELD`` True; cpgps in
+  ``CODE_LEVEL_SCREEN_BY_RECEIVER``) if, against "now", in B pooled RMS at most 1.02 times plus
+  0.01 m, pooled target at most 1.05 times plus 0.05 m, mean NEES at most 1.05 times, and no run's
+  RMS above 1.25 times its "now" RMS plus 0.1 m; in C1 and C2 each the same four; in A1 no code
+  step and equal to the bit; in A2 no code step. Otherwise "now" stays. Reported either way.
+
+``python -m benchmarks.probe_code_levels_held RECEIVER [B | C1 | C2 | clean | targeting ...]``
+writes ``benchmarks/results/probe-code-levels-held-{RECEIVER}-{what}.json``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import write
+
+BASE_COMMIT = "afcd432"
+SEEDS = tuple(range(7753, 7761))
+C1_SEEDS = SEEDS[:2]
+C2_SEEDS = SEEDS[:4]
+CLEAN_SEEDS = SEEDS[:4]
+TARGETING_SEEDS = tuple(range(90001, 90101))
+STEPS_M = (2.0, 5.0, 8.0, 10.0, -5.0)
+ARMS = ("now", "new")
+RECEIVERS = ("dgps", "cpgps")
+STEM = "probe-code-levels-held"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _steps(est):
+    from benchmarks.probe_ekf_imu_watch import kind_count
+
+    return kind_count(est, "code steps by level")
+
+
+def _run(mission, arm):
+    """The batch of ``mission`` in arm ``arm`` (the module's switch set and put back)."""
+    from fgsar.estimators.graph.options import GraphOptions
+
+    bm = importlib.import_module("fgsar.estimators.graph.batch")
+    cl = importlib.import_module("fgsar.estimators.graph.code_levels")
+    new = arm == "new"
+    opt = GraphOptions(code_level_screen=new) if mission.receiver == "cpgps" else GraphOptions(code_level_screen=True)
+    old = cl.SKIP_HELD
+    cl.SKIP_HELD = new if mission.receiver == "dgps" else old
+    try:
+        t = time.perf_counter()
+        est = bm.batch(mission, opt)
+        return est, time.perf_counter() - t
+    finally:
+        cl.SKIP_HELD = old
+
+
+def _row(label, mission, truth):
+    from benchmarks.probe_ekf_fault_inflation import _figures
+
+    row = {"case": label}
+    for arm in ARMS:
+        est, dt = _run(mission, arm)
+        f = _figures(est, truth)
+        row[arm] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
+                    "target_m": f.get("target_sq_m2", 0.0) ** 0.5, "code_steps": _steps(est),
+                    "rejected": est.rejected_by_kind, "seconds": dt, "figures": f}
+    print(label, {a: (round(row[a]["rms_m"], 2), round(row[a]["nees_window"], 1), row[a]["code_steps"]) for a in ARMS},
+          flush=True)
+    return row
+
+
+def _summary(rows, label):
+    f = {a: [r[a]["figures"] for r in rows] for a in ARMS}
+    s = {a: {"pooled_rms_m": float(np.sqrt(np.mean([x["pos_sq_m2"] for x in f[a]]))),
+             "pooled_target_m": float(np.sqrt(np.mean([x.get("target_sq_m2", 0.0) for x in f[a]]))),
+             "mean_nees": float(np.mean([x["nees_window"] for x in f[a]]))} for a in ARMS}
+    worst = all(r["new"]["rms_m"] <= 1.25 * r["now"]["rms_m"] + 0.1 for r in rows)
+    good = bool(worst and s["new"]["pooled_rms_m"] <= 1.02 * s["now"]["pooled_rms_m"] + 0.01
+                and s["new"]["pooled_target_m"] <= 1.05 * s["now"]["pooled_target_m"] + 0.05
+                and s["new"]["mean_nees"] <= 1.05 * s["now"]["mean_nees"])
+    out = {"case": label, **s, "runs": len(rows), "no_run_past_its_bound": bool(worst), "pass": good}
+    print(out, flush=True)
+    return out
+
+
+def _strip(rows):
+    for r in rows:
+        for a in ARMS:
+            del r[a]["figures"]
+    return rows
+
+
+def _gross():
+    from fgsar.scenario import load_scenario
+
+    return load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+
+
+def run_b(rx, seeds=SEEDS):
+    from benchmarks.probe_code_step_reach import _step
+    from benchmarks.probe_ekf_fault_inflation import _sims
+
+    missions, truths = _sims(_gross(), rx, seeds)
+    rows = [_row(f"B {rx} step {size:+g} m seed {seed}", _step(m, size), t)
+            for size in STEPS_M for m, t, seed in zip(missions, truths, seeds)]
+    summary = _summary(rows, f"summary B {rx}")
+    return _strip(rows) + [summary]
+
+
+def run_c1(rx, seeds=C1_SEEDS):
+    from benchmarks.probe_ekf_fault_inflation import _sims
+    from benchmarks.probe_gross_errors import CASES, PREDICTION_CASES, SAR_CASES, corrupt
+
+    missions, truths = _sims(_gross(), rx, seeds)
+    kinds = [c for c in (*CASES, *SAR_CASES, *PREDICTION_CASES) if c != "clean"]
+    rows = [_row(f"C1 {rx} {kind} seed {seed}", corrupt(m, kind), t)
+            for kind in kinds for m, t, seed in zip(missions, truths, seeds)]
+    summary = _summary(rows, f"summary C1 {rx}")
+    return _strip(rows) + [summary]
+
+
+def run_c2(rx, seeds=C2_SEEDS):
+    from benchmarks.probe_ekf_imu_watch import faulty_missions
+
+    faulty, truths = faulty_missions(rx, seeds)
+    rows = [_row(f"C2 {rx} {fault} seed {seed}", m, t)
+            for fault, ms in faulty.items() for m, t, seed in zip(ms, truths, seeds)]
+    summary = _summary(rows, f"summary C2 {rx}")
+    return _strip(rows) + [summary]
+
+
+def run_clean(rx, seeds=CLEAN_SEEDS):
+    from benchmarks.probe_ekf_fault_inflation import _sims
+    from fgsar.scenario import load_scenario
+
+    cases = []
+    for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
+        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+        missions, _ = _sims(scen.truncated(dur) if dur else scen, rx, seeds)
+        steps, equal, secs = 0, True, {a: [] for a in ARMS}
+        for m in missions:
+            got = {a: _run(m, a) for a in ARMS}
+            for a in ARMS:
+                secs[a].append(got[a][1])
+            a, b = got["now"][0], got["new"][0]
+            steps += _steps(b)
+            equal &= bool(np.array_equal(a.position_e_m, b.position_e_m)
+                          and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
+                          and np.array_equal(a.target_position_e_m, b.target_position_e_m))
+        cases.append({"case": f"A1 {rx} {name}", "runs": len(missions), "code_steps": int(steps),
+                      "equal_to_the_bit": bool(equal), "median_s": {a: float(np.median(v)) for a, v in secs.items()},
+                      "pass": bool(steps == 0 and equal)})
+        print(cases[-1], flush=True)
+    return cases
+
+
+def run_targeting(rx, seeds=TARGETING_SEEDS):
+    """A2: "new" on the targeting study's missions: code steps, and the largest statistic
+    (recorded from the screen's calls)."""
+    from fgsar.scenario import load_scenario
+    from fgsar.simulation.simulate import simulate
+
+    bm = importlib.import_module("fgsar.estimators.graph.batch")
+    made, step = [], bm.code_level_step
+
+    def recorded(*a, **k):
+        got = step(*a, **k)
+        made.append(got[1])
+        return got
+
+    bm.code_level_step = recorded
+    scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(700.0)
+    try:
+        steps = sum(_steps(_run(simulate(scen, rx, s)[0], "new")[0]) for s in seeds)
+    finally:
+        bm.code_level_step = step
+    case = {"case": f"A2 {rx}", "missions": len(seeds), "code_steps": int(steps),
+            "largest_statistic": float(max(made)), "pass": bool(steps == 0)}
+    print(case, flush=True)
+    return [case]
+
+
+def decision(results_dir=ROOT / "benchmarks" / "results"):
+    """{receiver: adopted} by the rule, from the stored files."""
+    load = lambda rx, what: json.loads((results_dir / f"{STEM}-{rx}-{what}.json").read_text())["cases"]  # noqa: E731
+    return {rx: bool(all(c["pass"] for what in ("B", "C1", "C2") for c in load(rx, what)
+                         if c["case"].startswith("summary"))
+                     and all(c["pass"] for c in load(rx, "clean")) and all(c["pass"] for c in load(rx, "targeting")))
+            for rx in RECEIVERS}
+
+
+RUNNERS = {"B": run_b, "C1": run_c1, "C2": run_c2, "clean": run_clean, "targeting": run_targeting}
+
+if __name__ == "__main__":
+    rx, whats = sys.argv[1], sys.argv[2:] or list(RUNNERS)
+    for what in whats:
+        write(f"{STEM}-{rx}-{what}", RUNNERS[what](rx), notes=__doc__.split("\n\n")[0])
