@@ -148,6 +148,11 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         #: (onset epoch, step m) still to be let through; (epoch, channel, step m) let through.
         self.code_steps_due = {int(sat): (int(k), float(v)) for sat, k, v in code_steps}
         self.code_steps_given = []
+        #: cpgps (the double differences have no range-error chain to free): satellite -> onset
+        #: epoch from which its code rows are left out (the carrier stays).
+        self.code_steps_out = {int(sat): int(k) for sat, k, _v in code_steps} if self.rx.carrier else {}
+        if self.code_steps_out:
+            self.code_steps_due = {}
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap
@@ -491,7 +496,7 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         counts["clock jumps repaired"] = len(self.clock_jumps)
         counts["range-error jumps"] = len(self.range_jumps)
         counts["range-error jumps by level"] = len(self.range_level_jumps)
-        counts["code steps by level"] = len(self.code_steps_given)
+        counts["code steps by level"] = len(self.code_steps_given) + len(self.code_steps_out)
         counts["baro jumps"] = len(self.baro_jumps)
         counts["imu samples repaired"] = self.imu_repaired
         return kinds_line(counts)

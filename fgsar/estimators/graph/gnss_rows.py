@@ -513,14 +513,30 @@ class GnssRows:
         sel = np.hstack([-np.ones((n, 1)), np.eye(n)])  # (n, n + 1): channel minus reference
         L_inv = _shared_reference_whitening(n)
         sd_phase = g.rover.carrier_phase_m[k, chans] - g.base.carrier_phase_m[k, chans]
-        kinds = [(sd_phase[1:] - sd_phase[0], dd_range + lam * d_amb - d_iono + dm * w0, lam, -1.0, nz.phase_sd_sigma_m)]
+        kinds = [(sd_phase[1:] - sd_phase[0], dd_range + lam * d_amb - d_iono + dm * w0, lam, -1.0, nz.phase_sd_sigma_m,
+                  A_pose, sel, dm, L_inv)]
         if self.opt.dd_code:
             sd_code = g.rover.pseudorange_m[k, chans] - g.base.pseudorange_m[k, chans]
-            kinds.append((sd_code[1:] - sd_code[0], dd_range + d_iono + dm * w0, 0.0, 1.0, nz.code_sigma_m))
+            # the channels whose code is taken: a code step given to the build (the batch's
+            # code level screen) leaves its satellite's code out from its onset on
+            sats = g.sv_id[k, chans]
+            take = np.array([not (int(v) in self.code_steps_out and self.code_steps_out[int(v)] <= k) for v in sats])
+            if take.all():
+                kinds.append((sd_code[1:] - sd_code[0], dd_range + d_iono + dm * w0, 0.0, 1.0, nz.code_sigma_m,
+                              A_pose, sel, dm, L_inv))
+            elif take.sum() >= 2:
+                c = np.flatnonzero(take)  # positions in chans; the first taken is the code's reference
+                sel_c = np.zeros((c.size - 1, n + 1))
+                sel_c[:, c[0]] = -1.0
+                sel_c[np.arange(c.size - 1), c[1:]] = 1.0
+                dm_c = m_trop[c[1:]] - m_trop[c[0]]
+                kinds.append((sd_code[c[1:]] - sd_code[c[0]],
+                              sd_range[c[1:]] - sd_range[c[0]] + sel_c @ iono + dm_c * w0, 0.0, 1.0, nz.code_sigma_m,
+                              (e[c[1:]] - e[c[0]]) @ dr_pose, sel_c, dm_c, _shared_reference_whitening(c.size - 1)))
         A_rows, b_rows = [], []
-        for z, h, a_amb, a_iono, sigma in kinds:
-            A = np.hstack([A_pose, a_amb * sel, a_iono * sel, dm[:, None]])
-            W_ = L_inv / float(sigma)
+        for z, h, a_amb, a_iono, sigma, A_p, sel_k, dm_k, L_k in kinds:
+            A = np.hstack([A_p, a_amb * sel_k, a_iono * sel_k, dm_k[:, None]])
+            W_ = L_k / float(sigma)
             A_rows.append(W_ @ A)
             b_rows.append(W_ @ (z - h))
         A = np.vstack(A_rows)

@@ -54,7 +54,9 @@ RANGE_LEVEL_TEST_BY_RECEIVER = {"sgps": False, "dgps": False, "cpgps": False}
 #: 22 corrupt records, 24 sub-floor IMU faults, 8 clean missions and 100 targeting missions
 #: untouched (equal; largest clean statistic 4.36 against 5). Off for sgps (a development look:
 #: a false step on a clean mission, and a found +5 m step made a run worse, 2.88 -> 5.31 m);
-#: cpgps: its double-difference code has no range-error chain to free, so none.
+#: cpgps: off until its own probe (its double differences have no range-error chain to free; the
+#: stepped satellite's code rows are left out from the onset, the carrier kept, on the
+#: double-difference rows' path only).
 CODE_LEVEL_SCREEN_BY_RECEIVER = {"sgps": False, "dgps": True, "cpgps": False}
 
 
@@ -252,12 +254,15 @@ class GraphOptions:
 
 def code_level_screen(options, receiver):
     """Whether the batch's code level screen runs (``GraphOptions.code_level_screen``; "by-receiver":
-    ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for ``receiver``; never for cpgps); anything else refused."""
+    ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for ``receiver``); with the gate, and for cpgps on the
+    double-difference rows' path with code (``dd_rows``, ``dd_code``, atmosphere variables, no
+    Huber), where a step's code rows can be left out; anything else refused."""
     v = options.code_level_screen
     if v == "by-receiver":
         v = CODE_LEVEL_SCREEN_BY_RECEIVER[receiver]
     if isinstance(v, bool):
-        return v and receiver != "cpgps" and options.gate_sigma is not None
+        rows = options.dd_rows and options.dd_code and options.range_bias_states and options.huber_k is None
+        return v and options.gate_sigma is not None and (receiver != "cpgps" or bool(rows))
     raise FgsarError(f"graph: code_level_screen must be True, False or 'by-receiver', got {v!r}")
 
 
