@@ -21,7 +21,9 @@ kept; ``GraphBuilder.code_steps_out``), on the rows' path only. Development look
 
 - code: the working tree after the change; two arms in one process per receiver: "now" (today's
   default: dgps the screen with ``SKIP_HELD`` False, as adopted; cpgps no screen) and "new" (dgps
-  ``SKIP_HELD`` True; cpgps ``code_level_screen`` True); every other option the default;
+  ``SKIP_HELD`` True; cpgps ``code_level_screen`` True with ``SKIP_HELD`` True); every other option
+  the default (the committed default of ``SKIP_HELD`` stays False until the outcome; amended
+  before any run: the first commit of the change had it True);
 - estimator: the batch; receivers dgps and cpgps;
 - B, the gross-error mission (U-2 600 s, SAR thinned by 5), the first satellite in view at epoch
   300 stepped by +2, +5, +8, +10 and -5 m from that epoch on (``probe_code_step_reach._step``),
@@ -84,7 +86,7 @@ def _run(mission, arm):
     new = arm == "new"
     opt = GraphOptions(code_level_screen=new) if mission.receiver == "cpgps" else GraphOptions(code_level_screen=True)
     old = cl.SKIP_HELD
-    cl.SKIP_HELD = new if mission.receiver == "dgps" else old
+    cl.SKIP_HELD = new  # cpgps "now" has no screen; its "new" the screen with the held values skipped
     try:
         t = time.perf_counter()
         est = bm.batch(mission, opt)
