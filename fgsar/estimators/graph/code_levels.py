@@ -43,8 +43,8 @@ CODE_LEVEL_WINDOW = 10
 #: epoch) is a value skipped inside a window, and only a change of the satellites in view ends
 #: one (True); False: any value missing, or a change of the satellites taken, ends a window (the
 #: screen as first adopted, 9fa755e, which missed a step whose first epoch the jump test held
-#: out; kept for ``benchmarks/probe_code_levels_held.py``'s comparison).
-SKIP_HELD = True
+#: out; the default until ``benchmarks/probe_code_levels_held.py`` judges True).
+SKIP_HELD = False
 #: At most this many code steps are given, one a solve (a CHOICE: a mission with more needs its
 #: receiver looked at, not screened).
 MAX_CODE_STEPS = 3
