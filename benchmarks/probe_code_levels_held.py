@@ -42,6 +42,24 @@ kept; ``GraphBuilder.code_steps_out``), on the rows' path only. Development look
   RMS above 1.25 times its "now" RMS plus 0.1 m; in C1 and C2 each the same four; in A1 no code
   step and equal to the bit; in A2 no code step. Otherwise "now" stays. Reported either way.
 
+Outcome (2026-12-25, 15:17-15:54 UTC, two processes on 2 cores; code 05adabf;
+``benchmarks/results/probe-code-levels-held-*.json``; ``decision()`` {dgps: True, cpgps: False}):
+**dgps: held, ``SKIP_HELD`` True is the default; cpgps: missed on one seed, the screen stays off
+there.** dgps, now (the screen as adopted) / new over B's 40 runs: pooled RMS 1.98 / 0.96 m, target
+6.91 / 6.90 m, mean NEES 13.9 / 3.3; steps found 22 / 25 (+8 m 5 / 7, +10 m 1 / 2 of the ones the
+jump test had not caught; the three: 5.23 -> 0.38, 6.17 -> 1.07, 7.50 -> 1.09 m, NEES 103-196 ->
+0.9-3.2); +5 / -5 m 8 of 8 in both arms; +2 m none (0.54-2.33 m, NEES 2.6-17.7 stay). C1, C2: no
+step, as now; A1 equal to the bit; A2 no step (largest statistic 4.36). cpgps, now (no screen) /
+new: B pooled RMS 1.21 / 0.60 m, target 6.66 / 6.59 m, NEES 23.1 / 3.9; every +5 / +8 / +10 / -5 m
+step found (32 of 32; +10 m 1.17-2.05 -> 0.22-1.35 m, NEES 23.9-64.4 -> 2.3-8.8), +2 m none; but two
+runs past their bound, seed 7755 +5 m 0.92 -> 1.35 m and +8 m 0.98 -> 1.35 m: the answer with the
+satellite's code left out from 300 s on is 1.35 m whatever the step (leaving one satellite's
+code out for the rest of the mission costs that run more than the step did; the mechanism not
+measured), so a small step that had cost little becomes a loss. C1 (22 records), C2 (24 IMU faults): no step, equal; A1 (8 clean): no step,
+equal to the bit; A2 (100 targeting missions): no step, largest statistic 4.27. Next for cpgps: a
+code-bias variable for the stepped satellite from the onset (the code kept, its level free)
+instead of leaving its code out.
+
 ``python -m benchmarks.probe_code_levels_held RECEIVER [B | C1 | C2 | clean | targeting ...]``
 writes ``benchmarks/results/probe-code-levels-held-{RECEIVER}-{what}.json``.
 """

@@ -618,6 +618,31 @@ def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
         assert rms(found) <= 1.25 * rms(clean) + 0.5, (kind, rms(found))
 
 
+def test_a_cpgps_code_step_is_found_by_the_screen_and_its_code_left_out():
+    """cpgps, the same mission and step (+8 m, one satellite, from 100 s): the double differences'
+    code has no jump test, and the batch takes the step (measured 3.70 m RMS against 0.24 m clean).
+    With the code level screen on (``code_level_screen=True``; off by default for cpgps, where
+    ``probe_code_levels_held`` missed its rule on one seed) the step is found at the solution and
+    the satellite's code rows are left out from its onset, the carrier kept ("code steps by level
+    1"; measured 0.28 m): within 1.25 times the clean figure of the same screen plus 0.2 m."""
+    from fgsar.estimators.graph.options import GraphOptions
+
+    mission, truth, _ = simulate(_sar_gross_scenario(), "cpgps", 43)
+    faulty = copy.deepcopy(mission)
+    g = faulty.gnss
+    g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 8.0
+
+    def rms(est):
+        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
+
+    clean = graph.batch(mission, GraphOptions(code_level_screen=True))
+    assert clean.rejected_by_kind == ""
+    assert rms(graph.batch(faulty)) > 5.0 * rms(clean)
+    found = graph.batch(faulty, GraphOptions(code_level_screen=True))
+    assert "code steps by level 1" in found.rejected_by_kind
+    assert rms(found) <= 1.25 * rms(clean) + 0.2
+
+
 def test_the_level_scan_finds_a_step_at_its_onset_and_nothing_in_white_noise():
     """``code_levels.level_scan`` (10 values against 10): 200 series of 300 unit-variance white
     values (seed 7) have no statistic past 5 (measured largest 4.07); a step of 3 (6.7 of the
@@ -813,13 +838,16 @@ def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
     assert range_level_test(graph.GraphOptions(range_level_test=True), "cpgps") is True
     with pytest.raises(FgsarError, match="range_level_test must be"):
         range_level_test(graph.GraphOptions(range_level_test="on"), "dgps")
-    # the batch's code level screen: by receiver, as given, never on cpgps nor without the gate
+    # the batch's code level screen: by receiver, as given; not without the gate, nor for cpgps
+    # off the double-difference rows' path (where its code rows cannot be left out)
     from fgsar.estimators.graph.options import CODE_LEVEL_SCREEN_BY_RECEIVER, code_level_screen
 
     for rx, on in CODE_LEVEL_SCREEN_BY_RECEIVER.items():
-        assert code_level_screen(graph.GraphOptions(), rx) is (on and rx != "cpgps")
+        assert code_level_screen(graph.GraphOptions(), rx) is on
     assert code_level_screen(graph.GraphOptions(code_level_screen=True), "sgps") is True
-    assert code_level_screen(graph.GraphOptions(code_level_screen=True), "cpgps") is False
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True), "cpgps") is True
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True, huber_k=1.5), "cpgps") is False
+    assert code_level_screen(graph.GraphOptions(code_level_screen=True, dd_rows=False), "cpgps") is False
     assert code_level_screen(graph.GraphOptions(code_level_screen=True, gate_sigma=None), "dgps") is False
     with pytest.raises(FgsarError, match="code_level_screen must be"):
         code_level_screen(graph.GraphOptions(code_level_screen="on"), "dgps")

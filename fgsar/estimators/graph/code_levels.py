@@ -41,10 +41,12 @@ from fgsar.models import noise
 CODE_LEVEL_WINDOW = 10
 #: A pseudorange held out (a screen's, or the jump test's first failure, often a step's first
 #: epoch) is a value skipped inside a window, and only a change of the satellites in view ends
-#: one (True); False: any value missing, or a change of the satellites taken, ends a window (the
-#: screen as first adopted, 9fa755e, which missed a step whose first epoch the jump test held
-#: out; the default until ``benchmarks/probe_code_levels_held.py`` judges True).
-SKIP_HELD = False
+#: one (True, the default since the pre-registered ``benchmarks/probe_code_levels_held.py``: dgps,
+#: 40 stepped runs, pooled RMS 1.98 -> 0.96 m, NEES 13.9 -> 3.3, three more steps found, nothing
+#: else touched); False: any value missing, or a change of the satellites taken, ends a window
+#: (the screen as first adopted, 9fa755e, which missed a step whose first epoch the jump test
+#: held out).
+SKIP_HELD = True
 #: At most this many code steps are given, one a solve (a CHOICE: a mission with more needs its
 #: receiver looked at, not screened).
 MAX_CODE_STEPS = 3
