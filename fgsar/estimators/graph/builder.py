@@ -145,14 +145,11 @@ class GraphBuilder(ImuRows, SarRows, GnssRows):
         self.range_level_jumps = []  # (epoch, channel, jump m) the level test found
         self.range_level_stat = 0.0  # the level test's largest statistic, in its sigmas
         #: Code steps given to the build (the batch's code level screen, ``code_levels``): satellite ->
-        #: (onset epoch, step m) still to be let through; (epoch, channel, step m) let through.
-        self.code_steps_due = {int(sat): (int(k), float(v)) for sat, k, v in code_steps}
-        self.code_steps_given = []
-        #: cpgps (the double differences have no range-error chain to free): satellite -> onset
-        #: epoch from which its code rows are left out (the carrier stays).
-        self.code_steps_out = {int(sat): int(k) for sat, k, _v in code_steps} if self.rx.carrier else {}
-        if self.code_steps_out:
-            self.code_steps_due = {}
+        #: (onset epoch, step m) still to be let through; (epoch, channel, step m) let through; cpgps
+        #: (no range-error chain to free): satellite -> the onset its code rows are left out from.
+        steps = {int(sat): (int(k), float(v)) for sat, k, v in code_steps}
+        self.code_steps_out = {sat: kv[0] for sat, kv in steps.items()} if self.rx.carrier else {}
+        self.code_steps_due, self.code_steps_given = ({} if self.rx.carrier else steps), []
         # Each satellite's correlated range error is one Gauss-Markov chain across its tracked
         # epochs, through channel changes and gaps (a satellite that comes back brings back its
         # error): satellite id -> (last epoch, channel, budget variance, variable key). A gap

@@ -54,8 +54,8 @@ MAX_CODE_STEPS = 3
 
 def code_level_residuals(mg, values):
     """(residuals (n, m) m, NaN where not taken; taken (n, m) bool): each channel's code residual at
-    the solution's antenna (station-corrected for dgps), and whether the graph took that
-    pseudorange."""
+    the solution's antenna (station-corrected for dgps; cpgps the single difference, rover less
+    station), and whether the graph took that pseudorange."""
     b = mg.builder
     g = b.m.gnss
     n = g.sv_id.shape[0]

@@ -519,9 +519,9 @@ class GnssRows:
             sd_code = g.rover.pseudorange_m[k, chans] - g.base.pseudorange_m[k, chans]
             # the channels whose code is taken: a code step given to the build (the batch's
             # code level screen) leaves its satellite's code out from its onset on
-            sats = g.sv_id[k, chans]
-            take = np.array([not (int(v) in self.code_steps_out and self.code_steps_out[int(v)] <= k) for v in sats])
-            if take.all():
+            out = self.code_steps_out
+            take = np.array([not (int(v) in out and out[int(v)] <= k) for v in g.sv_id[k, chans]]) if out else None
+            if take is None or take.all():
                 kinds.append((sd_code[1:] - sd_code[0], dd_range + d_iono + dm * w0, 0.0, 1.0, nz.code_sigma_m,
                               A_pose, sel, dm, L_inv))
             elif take.sum() >= 2:
