@@ -107,30 +107,34 @@ def _run(mission, arm):
     return est, time.perf_counter() - t
 
 
-def _row(label, mission, truth):
+def _row(label, mission, truth, run=_run, arms=tuple(ARMS)):
+    """One case's figures in each arm (``run(mission, arm) -> (Estimate, seconds)``; also
+    ``probe_code_levels_held``'s)."""
     from benchmarks.probe_ekf_fault_inflation import _figures
 
     row = {"case": label}
-    for arm in ARMS:
-        est, dt = _run(mission, arm)
+    for arm in arms:
+        est, dt = run(mission, arm)
         f = _figures(est, truth)
         row[arm] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
                     "target_m": f.get("target_sq_m2", 0.0) ** 0.5, "code_steps": _steps(est),
                     "rejected": est.rejected_by_kind, "seconds": dt, "figures": f}
-    print(label, {a: (round(row[a]["rms_m"], 2), round(row[a]["nees_window"], 1), row[a]["code_steps"]) for a in ARMS},
+    print(label, {a: (round(row[a]["rms_m"], 2), round(row[a]["nees_window"], 1), row[a]["code_steps"]) for a in arms},
           flush=True)
     return row
 
 
-def _summary(rows, label):
-    f = {a: [r[a]["figures"] for r in rows] for a in ARMS}
+def _summary(rows, label, arms=tuple(ARMS)):
+    """The rule's four figures of ``arms[1]`` against ``arms[0]`` over ``rows``."""
+    now, new = arms
+    f = {a: [r[a]["figures"] for r in rows] for a in arms}
     s = {a: {"pooled_rms_m": float(np.sqrt(np.mean([x["pos_sq_m2"] for x in f[a]]))),
              "pooled_target_m": float(np.sqrt(np.mean([x.get("target_sq_m2", 0.0) for x in f[a]]))),
-             "mean_nees": float(np.mean([x["nees_window"] for x in f[a]]))} for a in ARMS}
-    worst = all(r["screen"]["rms_m"] <= 1.25 * r["now"]["rms_m"] + 0.1 for r in rows)
-    good = bool(worst and s["screen"]["pooled_rms_m"] <= 1.02 * s["now"]["pooled_rms_m"] + 0.01
-                and s["screen"]["pooled_target_m"] <= 1.05 * s["now"]["pooled_target_m"] + 0.05
-                and s["screen"]["mean_nees"] <= 1.05 * s["now"]["mean_nees"])
+             "mean_nees": float(np.mean([x["nees_window"] for x in f[a]]))} for a in arms}
+    worst = all(r[new]["rms_m"] <= 1.25 * r[now]["rms_m"] + 0.1 for r in rows)
+    good = bool(worst and s[new]["pooled_rms_m"] <= 1.02 * s[now]["pooled_rms_m"] + 0.01
+                and s[new]["pooled_target_m"] <= 1.05 * s[now]["pooled_target_m"] + 0.05
+                and s[new]["mean_nees"] <= 1.05 * s[now]["mean_nees"])
     out = {"case": label, **s, "runs": len(rows), "no_run_past_its_bound": bool(worst), "pass": good}
     print(out, flush=True)
     return out
@@ -138,8 +142,9 @@ def _summary(rows, label):
 
 def _strip(rows):
     for r in rows:
-        for a in ARMS:
-            del r[a]["figures"]
+        for k in r:
+            if k != "case":
+                del r[k]["figures"]
     return rows
 
 

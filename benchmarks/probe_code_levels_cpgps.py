@@ -38,6 +38,16 @@ the code out) gave the same answers in that look (seed 7755 1.34 / 1.35 m; tunin
   RMS above 1.25 times its "now" RMS plus 0.1 m; in A1 no code step and equal to the bit; in A2
   no code step. Otherwise it stays off. Reported either way.
 
+Outcome (2026-12-25, 16:11-16:31 UTC, two processes on 2 cores; code 55f88ef;
+``benchmarks/results/probe-code-levels-cpgps-*.json``; ``decision()`` True): **the rule held; the
+screen is cpgps's default.** B, now / new over 40 stepped runs: pooled RMS 1.22 / 0.53 m, pooled
+target 6.72 / 6.56 m, mean NEES 24.6 / 4.1; no run past its bound (nor past the earlier probe's
+bound against "now" alone, on these seeds). Found: +5, +8, +10 m 8 of 8 each (+10 m 1.25-2.27 ->
+0.27-0.72 m, NEES 27.7-68.6 -> 1.1-4.4), -5 m 7 of 8 (seed 7764 not: 1.11 m, NEES 25.3), +2 m 1 of
+8. The seeds' clean answers 0.27-0.74 m. C1 (22 records), C2 (24 sub-floor IMU faults): no step,
+every answer as now; A1 (8 clean): no step, equal to the bit; A2 (100 targeting missions): no
+step, largest statistic 4.27, so no stored figure moves.
+
 ``python -m benchmarks.probe_code_levels_cpgps [B | C1 | C2 | clean | targeting]`` writes
 ``benchmarks/results/probe-code-levels-cpgps-{what}.json``.
 """

@@ -74,6 +74,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import probe_code_levels as base
 from benchmarks.harness import write
 
 BASE_COMMIT = "afcd432"
@@ -87,12 +88,6 @@ ARMS = ("now", "new")
 RECEIVERS = ("dgps", "cpgps")
 STEM = "probe-code-levels-held"
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _steps(est):
-    from benchmarks.probe_ekf_imu_watch import kind_count
-
-    return kind_count(est, "code steps by level")
 
 
 def _run(mission, arm):
@@ -114,45 +109,14 @@ def _run(mission, arm):
 
 
 def _row(label, mission, truth):
-    from benchmarks.probe_ekf_fault_inflation import _figures
-
-    row = {"case": label}
-    for arm in ARMS:
-        est, dt = _run(mission, arm)
-        f = _figures(est, truth)
-        row[arm] = {"rms_m": f["pos_sq_m2"] ** 0.5, "nees_window": f["nees_window"],
-                    "target_m": f.get("target_sq_m2", 0.0) ** 0.5, "code_steps": _steps(est),
-                    "rejected": est.rejected_by_kind, "seconds": dt, "figures": f}
-    print(label, {a: (round(row[a]["rms_m"], 2), round(row[a]["nees_window"], 1), row[a]["code_steps"]) for a in ARMS},
-          flush=True)
-    return row
+    return base._row(label, mission, truth, _run, ARMS)
 
 
 def _summary(rows, label):
-    f = {a: [r[a]["figures"] for r in rows] for a in ARMS}
-    s = {a: {"pooled_rms_m": float(np.sqrt(np.mean([x["pos_sq_m2"] for x in f[a]]))),
-             "pooled_target_m": float(np.sqrt(np.mean([x.get("target_sq_m2", 0.0) for x in f[a]]))),
-             "mean_nees": float(np.mean([x["nees_window"] for x in f[a]]))} for a in ARMS}
-    worst = all(r["new"]["rms_m"] <= 1.25 * r["now"]["rms_m"] + 0.1 for r in rows)
-    good = bool(worst and s["new"]["pooled_rms_m"] <= 1.02 * s["now"]["pooled_rms_m"] + 0.01
-                and s["new"]["pooled_target_m"] <= 1.05 * s["now"]["pooled_target_m"] + 0.05
-                and s["new"]["mean_nees"] <= 1.05 * s["now"]["mean_nees"])
-    out = {"case": label, **s, "runs": len(rows), "no_run_past_its_bound": bool(worst), "pass": good}
-    print(out, flush=True)
-    return out
+    return base._summary(rows, label, ARMS)
 
 
-def _strip(rows):
-    for r in rows:
-        for a in ARMS:
-            del r[a]["figures"]
-    return rows
-
-
-def _gross():
-    from fgsar.scenario import load_scenario
-
-    return load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").sar_thinned(5).truncated(600.0)
+_steps, _strip, _gross = base._steps, base._strip, base._gross
 
 
 def run_b(rx, seeds=SEEDS):

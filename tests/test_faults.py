@@ -621,10 +621,10 @@ def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
 def test_a_cpgps_code_step_is_found_by_the_screen_and_its_code_left_out():
     """cpgps, the same mission and step (+8 m, one satellite, from 100 s): the double differences'
     code has no jump test, and the batch takes the step (measured 3.70 m RMS against 0.24 m clean).
-    With the code level screen on (``code_level_screen=True``; off by default for cpgps, where
-    ``probe_code_levels_held`` missed its rule on one seed) the step is found at the solution and
-    the satellite's code rows are left out from its onset, the carrier kept ("code steps by level
-    1"; measured 0.28 m): within 1.25 times the clean figure of the same screen plus 0.2 m."""
+    Without the code level screen (``code_level_screen=False``) it stays; with it (cpgps's default
+    since ``probe_code_levels_cpgps``) the step is found at the solution and the satellite's code
+    rows are left out from its onset, the carrier kept ("code steps by level 1"; measured 0.28 m):
+    within 1.25 times the clean figure plus 0.2 m."""
     from fgsar.estimators.graph.options import GraphOptions
 
     mission, truth, _ = simulate(_sar_gross_scenario(), "cpgps", 43)
@@ -635,10 +635,10 @@ def test_a_cpgps_code_step_is_found_by_the_screen_and_its_code_left_out():
     def rms(est):
         return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
 
-    clean = graph.batch(mission, GraphOptions(code_level_screen=True))
+    clean = graph.batch(mission)
     assert clean.rejected_by_kind == ""
-    assert rms(graph.batch(faulty)) > 5.0 * rms(clean)
-    found = graph.batch(faulty, GraphOptions(code_level_screen=True))
+    assert rms(graph.batch(faulty, GraphOptions(code_level_screen=False))) > 5.0 * rms(clean)
+    found = graph.batch(faulty)
     assert "code steps by level 1" in found.rejected_by_kind
     assert rms(found) <= 1.25 * rms(clean) + 0.2
 
