@@ -648,7 +648,8 @@ def test_the_level_scan_finds_a_step_at_its_onset_and_nothing_in_white_noise():
     values (seed 7) have no statistic past 5 (measured largest 4.07); a step of 3 (6.7 of the
     difference's sigmas) from value 150 on is found at 150 (within one value) with its size within
     1.0, 2.2 of its sigmas (measured 8.0 sigmas, at 150, 3.58); a segment start at 150 leaves
-    no window across it (the step unseen, statistic under 5)."""
+    no window across it (the step unseen, statistic under 5); values missing are skipped up to a
+    window's count, and more end the segment."""
     from fgsar.estimators.graph.code_levels import level_scan
 
     rng = np.random.default_rng(7)
@@ -662,8 +663,14 @@ def test_the_level_scan_finds_a_step_at_its_onset_and_nothing_in_white_noise():
     cut = no_cut.copy()
     cut[150] = True
     assert level_scan(x, var, cut, 10)[0] < 5.0
-    x[40:50] = np.nan  # a gap is a segment's end: nothing straddles it, the step is still found
+    x[40:50] = np.nan  # up to a window's values missing are skipped inside a segment
     assert abs(level_scan(x, var, no_cut, 10)[1] - 150) <= 1
+    held = x.copy()
+    held[149:151] = np.nan  # the step's first epochs held out: found at the first value after them
+    assert level_scan(held, var, no_cut, 10)[1] == 151
+    gap = x.copy()
+    gap[144:156] = np.nan  # more than a window's missing end the segment: no window across the step
+    assert level_scan(gap, var, no_cut, 10)[0] < 5.0
 
 
 def test_a_baro_step_is_let_into_the_baro_error_by_every_estimator():
@@ -808,8 +815,8 @@ def test_the_batch_finds_a_fault_it_spread_under_the_gate_by_its_likelihood_rati
 
 def test_the_batch_takes_its_imu_screen_settings_by_receiver_or_as_given():
     """``imu_fault_candidates``, ``imu_fault_likelihood_ratio``, ``range_level_test`` and
-    ``code_level_screen`` "by-receiver" (their defaults) read the per-receiver maps; a whole number >= 1 / a bool is
-    taken as given; anything else is refused with the option's name."""
+    ``code_level_screen`` "by-receiver" (their defaults) read the per-receiver maps; a whole
+    number >= 1 / a bool is taken as given; anything else is refused with the option's name."""
     import importlib
 
     from fgsar.estimators.graph.options import IMU_FAULT_CANDIDATES_BY_RECEIVER
