@@ -233,8 +233,9 @@ class GraphOptions:
     #: The batch's code level screen (``code_levels``; with the gate): after its IMU screens, a
     #: step of one satellite's pseudoranges found by its level at the solution, over
     #: ``code_levels.CODE_LEVEL_WINDOW`` epochs against as many before, scanned over the mission,
-    #: and given to the satellite's range error at its onset (built and solved again). True,
-    #: False, or "by-receiver" (the default): ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for the receiver.
+    #: and given to the satellite's range error at its onset (cpgps: its code rows left out from
+    #: there), built and solved again. True, False, or "by-receiver" (the default):
+    #: ``CODE_LEVEL_SCREEN_BY_RECEIVER``'s for the receiver (on for dgps and cpgps).
     code_level_screen: bool | str = "by-receiver"
     #: The batch's second IMU screen (``batch._likelihood_ratio_fault``; with the gate): where no
     #: interval passes the first's gate but one's chi-square is beyond
