@@ -187,37 +187,46 @@ def run_c2(seeds=C2_SEEDS):
     return _strip(rows) + [summary]
 
 
-def run_clean(seeds=CLEAN_SEEDS):
+def run_clean(seeds=CLEAN_SEEDS, rx=RX, run=_run, arms=tuple(ARMS), prefix="A1"):
+    """A1: code steps of ``arms[1]`` on clean missions (the U-2 1,200 s and ``fighter_targeting``)
+    and its answers against ``arms[0]`` (also ``probe_code_levels_held``'s, with its ``run``)."""
     from benchmarks.probe_ekf_fault_inflation import _sims
     from fgsar.scenario import load_scenario
 
+    now, new = arms
     cases = []
     for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
         scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
-        missions, _ = _sims(scen.truncated(dur) if dur else scen, RX, seeds)
-        steps, equal, secs = 0, True, {a: [] for a in ARMS}
+        missions, _ = _sims(scen.truncated(dur) if dur else scen, rx, seeds)
+        steps, equal, secs = 0, True, {a: [] for a in arms}
         for m in missions:
-            got = {a: _run(m, a) for a in ARMS}
-            for a in ARMS:
+            got = {a: run(m, a) for a in arms}
+            for a in arms:
                 secs[a].append(got[a][1])
-            a, b = got["now"][0], got["screen"][0]
+            a, b = got[now][0], got[new][0]
             steps += _steps(b)
             equal &= bool(np.array_equal(a.position_e_m, b.position_e_m)
                           and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
                           and np.array_equal(a.target_position_e_m, b.target_position_e_m))
-        cases.append({"case": f"A1 {name}", "runs": len(missions), "code_steps": int(steps),
+        cases.append({"case": f"{prefix} {name}", "runs": len(missions), "code_steps": int(steps),
                       "equal_to_the_bit": bool(equal), "median_s": {a: float(np.median(v)) for a, v in secs.items()},
                       "pass": bool(steps == 0 and equal)})
         print(cases[-1], flush=True)
     return cases
 
 
-def run_targeting(seeds=TARGETING_SEEDS):
-    """A2: the batch with the screen on the targeting study's dgps missions: code steps, and the
-    largest statistic (recorded from the screen's calls)."""
+def _screened(mission):
+    from fgsar.estimators.graph.batch import batch
+    from fgsar.estimators.graph.options import GraphOptions
+
+    return batch(mission, GraphOptions(code_level_screen=True))
+
+
+def run_targeting(seeds=TARGETING_SEEDS, rx=RX, estimate=_screened, label="A2"):
+    """A2: the batch with the screen (``estimate(mission) -> Estimate``) on the targeting study's
+    missions of ``rx``: code steps, and the largest statistic (recorded from the screen's calls)."""
     import importlib
 
-    from fgsar.estimators.graph.options import GraphOptions
     from fgsar.scenario import load_scenario
     from fgsar.simulation.simulate import simulate
 
@@ -232,10 +241,10 @@ def run_targeting(seeds=TARGETING_SEEDS):
     bm.code_level_step = recorded
     scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(700.0)
     try:
-        steps = sum(_steps(bm.batch(simulate(scen, RX, s)[0], GraphOptions(code_level_screen=True))) for s in seeds)
+        steps = sum(_steps(estimate(simulate(scen, rx, s)[0])) for s in seeds)
     finally:
         bm.code_level_step = step
-    case = {"case": "A2", "missions": len(seeds), "code_steps": int(steps), "largest_statistic": float(max(made)),
+    case = {"case": label, "missions": len(seeds), "code_steps": int(steps), "largest_statistic": float(max(made)),
             "pass": bool(steps == 0)}
     print(case, flush=True)
     return [case]

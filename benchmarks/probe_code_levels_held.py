@@ -72,8 +72,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from benchmarks import probe_code_levels as base
 from benchmarks.harness import write
 
@@ -153,54 +151,12 @@ def run_c2(rx, seeds=C2_SEEDS):
 
 
 def run_clean(rx, seeds=CLEAN_SEEDS):
-    from benchmarks.probe_ekf_fault_inflation import _sims
-    from fgsar.scenario import load_scenario
-
-    cases = []
-    for name, dur in (("u2_racetrack", 1200.0), ("fighter_targeting", None)):
-        scen = load_scenario(ROOT / "scenarios" / f"{name}.toml")
-        missions, _ = _sims(scen.truncated(dur) if dur else scen, rx, seeds)
-        steps, equal, secs = 0, True, {a: [] for a in ARMS}
-        for m in missions:
-            got = {a: _run(m, a) for a in ARMS}
-            for a in ARMS:
-                secs[a].append(got[a][1])
-            a, b = got["now"][0], got["new"][0]
-            steps += _steps(b)
-            equal &= bool(np.array_equal(a.position_e_m, b.position_e_m)
-                          and np.array_equal(a.position_cov_n_m2, b.position_cov_n_m2)
-                          and np.array_equal(a.target_position_e_m, b.target_position_e_m))
-        cases.append({"case": f"A1 {rx} {name}", "runs": len(missions), "code_steps": int(steps),
-                      "equal_to_the_bit": bool(equal), "median_s": {a: float(np.median(v)) for a, v in secs.items()},
-                      "pass": bool(steps == 0 and equal)})
-        print(cases[-1], flush=True)
-    return cases
+    return base.run_clean(seeds, rx, _run, ARMS, prefix=f"A1 {rx}")
 
 
 def run_targeting(rx, seeds=TARGETING_SEEDS):
-    """A2: "new" on the targeting study's missions: code steps, and the largest statistic
-    (recorded from the screen's calls)."""
-    from fgsar.scenario import load_scenario
-    from fgsar.simulation.simulate import simulate
-
-    bm = importlib.import_module("fgsar.estimators.graph.batch")
-    made, step = [], bm.code_level_step
-
-    def recorded(*a, **k):
-        got = step(*a, **k)
-        made.append(got[1])
-        return got
-
-    bm.code_level_step = recorded
-    scen = load_scenario(ROOT / "scenarios" / "u2_racetrack.toml").truncated(700.0)
-    try:
-        steps = sum(_steps(_run(simulate(scen, rx, s)[0], "new")[0]) for s in seeds)
-    finally:
-        bm.code_level_step = step
-    case = {"case": f"A2 {rx}", "missions": len(seeds), "code_steps": int(steps),
-            "largest_statistic": float(max(made)), "pass": bool(steps == 0)}
-    print(case, flush=True)
-    return [case]
+    """A2: "new" on the targeting study's missions: code steps and the largest statistic."""
+    return base.run_targeting(seeds, rx, lambda m: _run(m, "new")[0], label=f"A2 {rx}")
 
 
 def decision(results_dir=ROOT / "benchmarks" / "results"):

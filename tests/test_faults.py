@@ -587,6 +587,16 @@ def test_a_range_error_step_on_one_satellite_is_let_through_by_every_estimator()
         assert faulty <= 1.2 * clean + 0.3, (name, faulty, clean)
 
 
+def _code_step_case(receiver):
+    """The code-step tests' case: ``_sar_gross_scenario``'s mission (seed 43), the same with the
+    first satellite in view at 100 s +8 m from then on, and an RMS of an Estimate against the truth."""
+    mission, truth, _ = simulate(_sar_gross_scenario(), receiver, 43)
+    faulty = copy.deepcopy(mission)
+    g = faulty.gnss
+    g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 8.0
+    return mission, faulty, lambda est: _rms_m(est, truth)
+
+
 def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
     """dgps, seed 43, the mission of ``_sar_gross_scenario``: one satellite's pseudoranges +8 m from
     100 s on, under the one-epoch jump test's 8.3 m (5 sqrt(2) white code sigmas) and the code
@@ -599,14 +609,7 @@ def test_a_code_step_under_the_jump_tests_reach_is_found_by_its_level():
     nothing."""
     from fgsar.estimators.graph.options import GraphOptions
 
-    mission, truth, _ = simulate(_sar_gross_scenario(), "dgps", 43)
-    faulty = copy.deepcopy(mission)
-    g = faulty.gnss
-    g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 8.0
-
-    def rms(est):
-        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
-
+    mission, faulty, rms = _code_step_case("dgps")
     clean = graph.batch(mission)
     assert clean.rejected_by_kind == ""
     without = graph.batch(faulty, GraphOptions(range_level_test=False, code_level_screen=False))
@@ -627,14 +630,7 @@ def test_a_cpgps_code_step_is_found_by_the_screen_and_its_code_left_out():
     within 1.25 times the clean figure plus 0.2 m."""
     from fgsar.estimators.graph.options import GraphOptions
 
-    mission, truth, _ = simulate(_sar_gross_scenario(), "cpgps", 43)
-    faulty = copy.deepcopy(mission)
-    g = faulty.gnss
-    g.rover.pseudorange_m[(g.sv_id == g.sv_id[100, 0]) & (g.time_s[:, None] >= 100.0)] += 8.0
-
-    def rms(est):
-        return float(np.sqrt(np.mean(np.sum(run_errors(est, truth).position_n_m ** 2, axis=1))))
-
+    mission, faulty, rms = _code_step_case("cpgps")
     clean = graph.batch(mission)
     assert clean.rejected_by_kind == ""
     assert rms(graph.batch(faulty, GraphOptions(code_level_screen=False))) > 5.0 * rms(clean)
